@@ -1,0 +1,185 @@
+"""Build pythonfmu FMUs that pass ``fmpy.validation.validate_fmu`` and build reproducibly.
+
+pythonfmu 0.7.0 writes a model description without units, without
+``dependencies`` on the outputs, with a time-based GUID and date, and zips files
+with their modification times.  :func:`build_python_fmu` builds with pythonfmu,
+then rewrites ``modelDescription.xml`` from the component's variable table
+(units, UnitDefinitions in schema order, ``dependencies=""`` for outputs
+without direct feedthrough, a content-derived GUID, no date) and repacks the
+archive in sorted order with fixed timestamps: same sources, same bytes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import shutil
+import sys
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+from typing import Iterable, Mapping
+
+#: SI base-unit exponents of every unit string the components use.
+BASE_UNITS: dict[str, dict[str, int]] = {
+    "A": {"A": 1},
+    "m": {"m": 1},
+    "s": {"s": 1},
+    "kg": {"kg": 1},
+    "N": {"kg": 1, "m": 1, "s": -2},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
+    "N/(m/s)": {"kg": 1, "s": -1},
+    "N/m": {"kg": 1, "s": -2},
+    "N.m": {"kg": 1, "m": 2, "s": -2},
+    "kg.m2": {"kg": 1, "m": 2},
+    "Pa": {"kg": 1, "m": -1, "s": -2},
+    "Hz": {"s": -1},
+    "1/s": {"s": -1},
+    "m/s3": {"m": 1, "s": -3},
+}
+
+# Schema order of the children of fmiModelDescription (FMI 2.0).
+_ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
+          "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure")
+_FIXED_DATE = (1980, 1, 1, 0, 0, 0)
+_GUID_NAMESPACE = uuid.UUID("6f1c1d1e-9a57-4c39-9f43-64d0b7c5a2e1")
+
+
+def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
+                            feedthrough: Mapping[str, Iterable[str]] | None = None) -> ET.Element:
+    """Return the patched model description tree (GUID still to be set).
+
+    Parameters
+    ----------
+    xml_bytes : bytes
+        pythonfmu's modelDescription.xml.
+    units : mapping
+        Variable name to unit string (None for Integer/Boolean).
+    feedthrough : mapping, optional
+        Output name to the input names it depends on directly; outputs not
+        listed get ``dependencies=""`` (no direct feedthrough).
+    """
+    root = ET.fromstring(xml_bytes)
+    root.attrib.pop("generationDateAndTime", None)
+    feedthrough = feedthrough or {}
+    variables = root.find("ModelVariables")
+    index_of: dict[str, int] = {}
+    used_units: set[str] = set()
+    for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        index_of[name] = i
+        unit = units.get(name)
+        real = sv.find("Real")
+        if unit is not None:
+            if real is None:
+                raise ValueError(f"variable '{name}' has unit '{unit}' but is not a Real")
+            if unit not in BASE_UNITS:
+                raise ValueError(f"unit '{unit}' of '{name}' has no entry in BASE_UNITS")
+            real.set("unit", unit)
+            used_units.add(unit)
+        elif real is not None:
+            raise ValueError(f"Real variable '{name}' has no unit in its variable table")
+
+    for old in root.findall("UnitDefinitions"):
+        root.remove(old)
+    unit_defs = ET.Element("UnitDefinitions")
+    for unit in sorted(used_units):
+        u = ET.SubElement(unit_defs, "Unit", name=unit)
+        ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in BASE_UNITS[unit].items()})
+    root.append(unit_defs)
+
+    structure = root.find("ModelStructure")
+    outputs = structure.find("Outputs")
+    if outputs is not None:
+        name_of = {i: n for n, i in index_of.items()}
+        for unknown in outputs.findall("Unknown"):
+            deps = feedthrough.get(name_of[int(unknown.get("index"))], ())
+            unknown.set("dependencies", " ".join(str(index_of[d]) for d in deps))
+    # Children in schema order.
+    children = sorted(list(root), key=lambda e: _ORDER.index(e.tag))
+    for child in list(root):
+        root.remove(child)
+    root.extend(children)
+    return root
+
+
+def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
+                     units: Mapping[str, str | None],
+                     feedthrough: Mapping[str, Iterable[str]] | None = None,
+                     **options) -> Path:
+    """Build a pythonfmu FMU, patch its model description and repack it reproducibly.
+
+    Parameters
+    ----------
+    script : Path
+        The wrapper script (its stem is the bundled module name: keep it unique).
+    packages : iterable of Path
+        Package folders bundled into ``resources/``.
+    dest : Path
+        Output ``.fmu`` path.
+    units, feedthrough
+        See :func:`patch_model_description`.
+    **options
+        CoSimulation capability flags passed to pythonfmu (e.g.
+        ``canGetAndSetFMUstate=True``).
+
+    Returns
+    -------
+    Path
+        ``dest``.
+    """
+    from pythonfmu.builder import FmuBuilder
+
+    script = Path(script).resolve()
+    dest = Path(dest).resolve()
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="dobguard_build_") as tmp:
+        # Copy sources so no __pycache__ or editor files from the tree get in.
+        src = Path(tmp) / "src"
+        src.mkdir()
+        shutil.copy2(script, src / script.name)
+        bundled = []
+        for pkg in packages:
+            target = src / Path(pkg).name
+            shutil.copytree(pkg, target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+            bundled.append(target)
+        raw = Path(tmp) / "raw.fmu"
+        sys.path.insert(0, str(src))
+        try:
+            FmuBuilder.build_FMU(src / script.name, dest=raw, project_files=bundled, **options)
+        finally:
+            sys.path.remove(str(src))
+        _repack(raw, dest, units, feedthrough)
+    return dest
+
+
+def _repack(raw: Path, dest: Path, units, feedthrough) -> None:
+    with zipfile.ZipFile(raw) as zin:
+        entries = {info.filename: zin.read(info) for info in zin.infolist()
+                   if not info.is_dir() and "__pycache__" not in info.filename}
+    root = patch_model_description(entries.pop("modelDescription.xml"), units, feedthrough)
+    # Content-derived GUID: hash of every other entry and the description without GUID.
+    root.set("guid", "")
+    digest = hashlib.sha256()
+    for name in sorted(entries):
+        digest.update(name.encode() + b"\0" + entries[name] + b"\0")
+    digest.update(ET.tostring(root))
+    root.set("guid", "{" + str(uuid.uuid5(_GUID_NAMESPACE, digest.hexdigest())) + "}")
+    ET.indent(root)
+    buf = io.BytesIO()
+    ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
+    entries["modelDescription.xml"] = buf.getvalue() + b"\n"
+    tmp = dest.with_suffix(".fmu.part")
+    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zout.writestr(info, entries[name])
+    tmp.replace(dest)

@@ -1,0 +1,260 @@
+"""Thin, fast FMPy plumbing: one FMU instance, loaded once, reset and re-initialized per run.
+
+The per-step loop calls FMPy's raw ctypes functions (``FMU2Slave._functions``,
+stable in the pinned fmpy 0.3.32) with pre-built value-reference and value
+arrays; FMPy's list-taking wrappers cost about twice as much per call.  Log
+messages of the FMU are collected in :attr:`FmuInstance.messages` so callers can
+report them.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+FMI2_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+class FmuError(RuntimeError):
+    """An FMI call returned discard, error or fatal; the message holds the FMU's log."""
+
+    def __init__(self, function: str, status: int, messages: Sequence[str], time: float | None = None):
+        label = FMI2_STATUS[status] if 0 <= status < len(FMI2_STATUS) else str(status)
+        where = "" if time is None else f" at t={time!r} s"
+        log = "; ".join(messages) if messages else "(no log message)"
+        super().__init__(f"{function} returned {label}{where}: {log}")
+        self.function, self.status, self.messages, self.time = function, status, list(messages), time
+
+
+@dataclass(frozen=True)
+class _Var:
+    name: str
+    vr: int
+    type: str
+    causality: str
+    start: Any
+
+
+class FmuInstance:
+    """An FMI 2.0 co-simulation FMU, extracted and instantiated once.
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.fmu`` file.
+    instance_name : str
+        Instance name passed to ``fmi2Instantiate``.
+
+    Raises
+    ------
+    FileNotFoundError
+        No file at ``path``.
+    """
+
+    def __init__(self, path: str | Path, instance_name: str = "instance") -> None:
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"FMU not found: {path} (build it with `python build_fmu.py`)")
+        self.path = path
+        self.model_description = md = read_model_description(str(path))
+        self.variables = {v.name: _Var(v.name, v.valueReference, v.type, v.causality, v.start)
+                          for v in md.modelVariables}
+        self._unzip = extract(str(path))
+        self.messages: list[str] = []
+
+        def _log(env, name, status, category, message):
+            self.messages.append(f"[{FMI2_STATUS[status] if status < 6 else status}] "
+                                 f"{message.decode('utf-8', 'replace')}")
+
+        self._callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(_log)  # keep a reference: C holds the pointer
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
+        self._fresh = True
+        f = self.fmu._functions
+        self.c = self.fmu.component
+        self.raw_do_step = f["fmi2DoStep"]
+        self.raw_set_real = f["fmi2SetReal"]
+        self.raw_get_real = f["fmi2GetReal"]
+        self.raw_set_boolean = f["fmi2SetBoolean"]
+        self.raw_get_boolean = f["fmi2GetBoolean"]
+        self.raw_get_integer = f["fmi2GetInteger"]
+
+    # ----------------------------------------------------------- lifecycle
+    def initialize(self, start_values: Mapping[str, Any] | None = None, start_time: float = 0.0,
+                   stop_time: float | None = None) -> None:
+        """(Reset if used before,) set start values, and run the initialization sequence.
+
+        Raises
+        ------
+        KeyError
+            A start value names no variable of this FMU.
+        FmuError
+            The FMU rejected the initialization; the message carries its log.
+        """
+        start_values = dict(start_values or {})
+        unknown = [k for k in start_values if k not in self.variables]
+        if unknown:
+            raise KeyError(f"{self.path.name} has no variable(s) {', '.join(unknown)}")
+        self.messages.clear()
+        try:
+            if not self._fresh:
+                self.fmu.reset()
+            self._fresh = False
+            self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+            self.fmu.enterInitializationMode()
+            self.set(start_values)
+            self.fmu.exitInitializationMode()
+        except Exception as exc:  # FMICallException: re-raise with the FMU's own words
+            status = getattr(exc, "status", 3)
+            raise FmuError(getattr(exc, "function", "initialization"), status, self.messages) from exc
+
+    def set(self, values: Mapping[str, Any]) -> None:
+        """Set variables by name (any type) through FMPy's checked wrappers."""
+        by_type: dict[str, tuple[list[int], list[Any]]] = {}
+        for name, value in values.items():
+            var = self.variables[name]
+            vrs, vals = by_type.setdefault(var.type, ([], []))
+            vrs.append(var.vr)
+            vals.append(value)
+        for typ, (vrs, vals) in by_type.items():
+            getattr(self.fmu, f"set{typ}")(vrs, [bool(v) if typ == "Boolean" else v for v in vals])
+
+    def get(self, names: Sequence[str]) -> dict[str, Any]:
+        """Get variables by name (any type)."""
+        out = {}
+        for name in names:
+            var = self.variables[name]
+            out[name] = getattr(self.fmu, f"get{var.type}")([var.vr])[0]
+        return out
+
+    def vr_array(self, names: Sequence[str]) -> ctypes.Array:
+        """Value references of ``names`` as a ctypes uint array, for the raw calls."""
+        return (ctypes.c_uint * len(names))(*[self.variables[n].vr for n in names])
+
+    def check(self, status: int, function: str, time: float | None = None) -> None:
+        """Raise :class:`FmuError` if a raw call's status is worse than warning."""
+        if status > 1:
+            raise FmuError(function, status, self.messages, time)
+
+    def terminate(self) -> None:
+        """fmi2Terminate (the instance can still be reset and re-initialized)."""
+        self.fmu.terminate()
+
+    def close(self) -> None:
+        """Free the instance and remove the extracted files."""
+        import shutil
+
+        try:
+            self.fmu.freeInstance()
+        finally:
+            shutil.rmtree(self._unzip, ignore_errors=True)
+
+    def __enter__(self) -> "FmuInstance":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+ESTIMATOR_OUTPUTS_REAL = ("force_disturbance", "force_collision", "velocity", "detection_time")
+ESTIMATOR_OUTPUTS_BOOL = ("collision", "exceeding")
+
+
+def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.ndarray,
+                      acknowledge: np.ndarray | None = None, parameters: Mapping[str, Any] | None = None,
+                      start_time: float = 0.0) -> np.ndarray:
+    """Feed recorded samples through a CollisionEstimator FMU, one doStep per sample.
+
+    Sample k is set as input at ``t_k = start_time + k*h`` and the outputs read
+    after ``doStep(t_k, h)`` are that sample's estimate (see the FMU's timing).
+
+    Parameters
+    ----------
+    fmu : FmuInstance
+        A loaded ``CollisionEstimator.fmu`` (reset and re-initialized here).
+    current_ref, position : array_like, shape (n,)
+        Input samples [A], [m].
+    acknowledge : array_like of bool, optional
+        Acknowledge input per sample.
+    parameters : mapping, optional
+        Start values of parameters.
+    start_time : float
+        Time of sample 0 [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array with ``time`` and the estimator's outputs per sample.
+
+    Raises
+    ------
+    FmuError
+        The FMU refused a step; the rows computed before it are in
+        ``exc.partial`` (a structured array).
+    """
+    parameters = dict(parameters or {})
+    cur = np.asarray(current_ref, dtype=float)
+    pos = np.asarray(position, dtype=float)
+    n = cur.size
+    ack = None if acknowledge is None else np.asarray(acknowledge, dtype=bool)
+    h = float(parameters.get("sample_time", fmu.variables["sample_time"].start))
+    fmu.initialize(parameters, start_time=start_time, stop_time=start_time + n * h)
+
+    dtype = [("time", float)] + [(k, float) for k in ESTIMATOR_OUTPUTS_REAL] + \
+            [(k, bool) for k in ESTIMATOR_OUTPUTS_BOOL] + [("detection_count", np.int32)]
+    out = np.zeros(n, dtype=dtype)
+    vr_in = fmu.vr_array(["current_ref", "position"])
+    vr_ack = fmu.vr_array(["acknowledge"])
+    vr_real = fmu.vr_array(ESTIMATOR_OUTPUTS_REAL)
+    vr_bool = fmu.vr_array(ESTIMATOR_OUTPUTS_BOOL)
+    vr_int = fmu.vr_array(["detection_count"])
+    buf_in = (ctypes.c_double * 2)()
+    buf_ack = (ctypes.c_int * 1)()
+    buf_real = (ctypes.c_double * len(ESTIMATOR_OUTPUTS_REAL))()
+    buf_bool = (ctypes.c_int * len(ESTIMATOR_OUTPUTS_BOOL))()
+    buf_int = (ctypes.c_int * 1)()
+    c = fmu.c
+    do_step, set_real, get_real = fmu.raw_do_step, fmu.raw_set_real, fmu.raw_get_real
+    set_bool, get_bool, get_int = fmu.raw_set_boolean, fmu.raw_get_boolean, fmu.raw_get_integer
+    cur_l, pos_l = cur.tolist(), pos.tolist()
+    ack_l = None if ack is None else ack.tolist()
+    rows = []
+    for k in range(n):
+        t = start_time + k * h
+        buf_in[0] = cur_l[k]
+        buf_in[1] = pos_l[k]
+        set_real(c, vr_in, 2, buf_in)
+        if ack_l is not None:
+            buf_ack[0] = ack_l[k]
+            set_bool(c, vr_ack, 1, buf_ack)
+        status = do_step(c, t, h, 1)
+        if status > 1:
+            out = out[:k]
+            out_rows(out, rows)
+            err = FmuError("fmi2DoStep", status, fmu.messages, t)
+            err.partial = out
+            raise err
+        get_real(c, vr_real, 4, buf_real)
+        get_bool(c, vr_bool, 2, buf_bool)
+        get_int(c, vr_int, 1, buf_int)
+        rows.append((t, *buf_real, *buf_bool, buf_int[0]))
+    out_rows(out, rows)
+    return out
+
+
+def out_rows(out: np.ndarray, rows: list) -> None:
+    """Copy collected row tuples into a structured array of the same length."""
+    if rows:
+        out[:] = np.array(rows, dtype=out.dtype)

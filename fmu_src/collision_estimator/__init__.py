@@ -1,0 +1,13 @@
+"""Disturbance-observer tool-collision estimator (dobguard's estimator core).
+
+Plain Python, no FMI: the FMU wrapper ``collision_estimator_fmu.py`` and the
+offline tools both call :class:`CollisionEstimator`.
+"""
+
+from .core import (CollisionEstimator, Coefficients, EstimatorParameters, EstimatorResult,
+                   InputError, ParameterError, check_finite)
+from .variables import DEFAULTS, PARAMETERS, PRESETS, VARIABLES, Variable
+
+__all__ = ["CollisionEstimator", "Coefficients", "EstimatorParameters", "EstimatorResult",
+           "InputError", "ParameterError", "check_finite", "DEFAULTS", "PARAMETERS", "PRESETS",
+           "VARIABLES", "Variable"]

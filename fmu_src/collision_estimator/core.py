@@ -1,0 +1,604 @@
+r"""Disturbance-observer collision-force estimator (Koike et al., Procedia CIRP 14, 2014).
+
+This module knows nothing of FMI.  The same :class:`CollisionEstimator` object
+serves the FMU (per-sample :meth:`~CollisionEstimator.step`, plain floats and
+``math``), the offline vectorized path (:meth:`~CollisionEstimator.run`, numpy
+and ``scipy.signal.lfilter`` over whole arrays) and the tests.  Both paths use
+one set of coefficients and one state, so a run may switch between them.
+
+Continuous-time structure (eq. 9 of the paper)
+----------------------------------------------
+With the thrust force :math:`F_{in} = (2\pi/l) K_{tn} I_{ref}` and one cutoff
+:math:`g` for all three filters,
+
+.. math::
+
+    \hat v &= \frac{g s}{s+g} z                              && \text{pseudo-derivative}\\
+    F_{in,f} &= \frac{g}{s+g} F_{in}                          && \text{input-side LPF (aligns thrust with inertia)}\\
+    \hat F_l &= \frac{g}{s+g}\left(F_{in,f} + g M_{an}\hat v\right) - g M_{an}\hat v && \text{DOB}\\
+    \hat F_{col} &= \hat F_l - M_{zn} g_{grav} - (D_{an}\hat v + C_{an}\,\mathrm{sgn}\,\hat v)
+
+so that :math:`\hat F_l = \left(\frac{g}{s+g}\right)^2 (F_{in} - M_{an} s^2 z)`: thrust and
+inertia force pass through the same second-order low-pass, and no raw
+second derivative of the position is ever formed.
+
+Discretization: Tustin (bilinear), sample time h
+------------------------------------------------
+With :math:`s \to \frac{2}{h}\frac{1-z^{-1}}{1+z^{-1}}` and
+
+.. math::  \alpha = \frac{g h}{2 + g h},\quad \beta = \frac{g h - 2}{g h + 2},\quad
+           \gamma = \frac{2 g}{2 + g h}
+
+the low-pass is :math:`\alpha(1+z^{-1})/(1+\beta z^{-1})` and the
+pseudo-derivative :math:`\gamma(1-z^{-1})/(1+\beta z^{-1})`.  Each filter is run in
+transposed direct form II (one state each), exactly as ``scipy.signal.lfilter``
+runs it, so the two paths agree to rounding::
+
+    F_in[k]   = kf * I[k]                          kf = 2*pi*Ktn/l
+    F_f[k]    = alpha*F_in[k] + s1[k-1]            s1[k] = alpha*F_in[k] - beta*F_f[k]
+    v[k]      = gamma*(z[k] - z[k-1]) + sv[k-1]    sv[k] = -beta*v[k]
+    w[k]      = F_f[k] + g*Man*v[k]
+    y[k]      = alpha*w[k] + s2[k-1]               s2[k] = alpha*w[k] - beta*y[k]
+    F_l[k]    = y[k] - g*Man*v[k]
+    F_col[k]  = F_l[k] - Mzn*g_grav - Dan*v[k] - Can*sgn(v[k])
+
+Tustin keeps the filters' DC gains exact and maps the cutoff with a warping of
+tan(g*h/2)/(g*h/2) - 1 = 0.3 % at the paper's g*h = 0.1875.  The first sample
+primes all states at steady state (the axis at rest, holding that current, at
+that position), so a run that starts at z != 0 or with a holding current on a
+vertical axis gives no start-up transient.
+
+Detection
+---------
+A sample is *exceeding* when ``F_col > threshold`` or ``F_col < threshold_lower``,
+except during the first ``settle_time`` after a reset, while the filters settle
+from the primed first sample (a noisy first current sample is an outlier on the
+filtered scale: the unfiltered noise is about 3x the filtered sigma).
+When ``consecutive`` successive samples exceed on the same side, a detection is
+counted and the ``collision`` alarm latches.  It stays set until a sample with
+``acknowledge`` true, which clears the alarm and both run counters (that sample
+is not counted).  The sample index of the detection that set the alarm is
+``detection_index`` (time ``start_time + detection_index * h``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Iterable, Iterator
+
+from .variables import DEFAULTS, PARAMETERS, PRESETS
+
+if TYPE_CHECKING:  # numpy is needed by the vectorized path only, not inside the FMU
+    import numpy as np
+
+#: Largest cutoff*sample_time accepted: beyond ~1 rad the Tustin warping of the
+#: corner exceeds 9 % and the corner approaches the Nyquist frequency pi/h.
+MAX_CUTOFF_TIMES_STEP = 1.0
+
+#: Samples processed at a time by :meth:`CollisionEstimator.run`: keeps the
+#: temporaries in cache and the memory bounded whatever the trace length.
+CHUNK = 1 << 16
+
+
+class ParameterError(ValueError):
+    """A parameter value is impossible; the message names the parameter."""
+
+
+class InputError(ValueError):
+    """An input sample is not finite; the message names the input and sample."""
+
+
+@dataclass(frozen=True)
+class EstimatorParameters:
+    """Validated nominal model and detector settings (see ``variables.py`` for units)."""
+
+    torque_constant: float
+    lead: float
+    mass_total: float
+    mass_stage: float
+    damping: float
+    coulomb: float
+    gravity: float
+    cutoff: float
+    threshold: float
+    threshold_lower: float
+    consecutive: int
+    sample_time: float
+    settle_time: float
+    velocity_deadband: float
+
+    @classmethod
+    def from_values(cls, **values: Any) -> "EstimatorParameters":
+        """Build from keyword values, defaults from the variable table, and validate.
+
+        Raises
+        ------
+        ParameterError
+            Unknown name, non-finite value or impossible value; the message
+            names the parameter.
+        """
+        unknown = set(values) - set(DEFAULTS)
+        if unknown:
+            raise ParameterError(f"unknown estimator parameter(s): {', '.join(sorted(unknown))}; "
+                                 f"known: {', '.join(DEFAULTS)}")
+        merged = {**DEFAULTS, **values}
+        clean: dict[str, Any] = {}
+        for var in PARAMETERS:
+            raw = merged[var.name]
+            if var.type == "Integer":
+                if isinstance(raw, bool) or not float(raw).is_integer():
+                    raise ParameterError(f"parameter '{var.name}' must be an integer, got {raw!r}")
+                clean[var.name] = int(raw)
+            else:
+                try:
+                    value = float(raw)
+                except (TypeError, ValueError):
+                    raise ParameterError(f"parameter '{var.name}' must be a number, got {raw!r}") from None
+                if not math.isfinite(value):
+                    raise ParameterError(f"parameter '{var.name}' must be finite, got {value!r}")
+                clean[var.name] = value
+        p = cls(**clean)
+        p._check()
+        return p
+
+    def _check(self) -> None:
+        for name in ("torque_constant", "lead", "mass_total", "cutoff", "sample_time"):
+            if getattr(self, name) <= 0.0:
+                raise ParameterError(f"parameter '{name}' must be > 0, got {getattr(self, name)!r}")
+        for name in ("mass_stage", "damping", "coulomb", "velocity_deadband", "settle_time"):
+            if getattr(self, name) < 0.0:
+                raise ParameterError(f"parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
+        if self.mass_stage > self.mass_total:
+            raise ParameterError(f"parameter 'mass_stage' ({self.mass_stage} kg) exceeds "
+                                 f"'mass_total' ({self.mass_total} kg): the total includes the stage")
+        if self.consecutive < 1:
+            raise ParameterError(f"parameter 'consecutive' must be >= 1, got {self.consecutive}")
+        if self.threshold_lower >= self.threshold:
+            raise ParameterError(f"parameter 'threshold_lower' ({self.threshold_lower} N) must be "
+                                 f"below 'threshold' ({self.threshold} N)")
+        gh = self.cutoff * self.sample_time
+        if gh > MAX_CUTOFF_TIMES_STEP:
+            raise ParameterError(
+                f"parameter 'cutoff' = {self.cutoff} rad/s is too high for sample_time = "
+                f"{self.sample_time} s: cutoff*sample_time = {gh:.3g} > {MAX_CUTOFF_TIMES_STEP} "
+                f"(Nyquist is pi/h = {math.pi / self.sample_time:.4g} rad/s)")
+
+    def as_dict(self) -> dict[str, Any]:
+        """Parameters as a plain dict (JSON-ready)."""
+        return {v.name: getattr(self, v.name) for v in PARAMETERS}
+
+
+@dataclass(frozen=True)
+class Coefficients:
+    """Tustin coefficients shared by the per-sample and the vectorized path."""
+
+    alpha: float        # LPF numerator, both taps
+    beta: float         # pole term of all three filters (denominator 1 + beta z^-1)
+    gamma: float        # pseudo-derivative gain, 1/s
+    thrust_gain: float  # kf = 2 pi Ktn / l, N/A
+    g_mass: float       # g * Man, N/(m/s)
+    force_gravity: float  # Mzn * g_grav, N
+
+    @classmethod
+    def tustin(cls, p: EstimatorParameters) -> "Coefficients":
+        """Discretize the continuous filters of eq. (9) at ``p.sample_time``."""
+        gh = p.cutoff * p.sample_time
+        return cls(alpha=gh / (2.0 + gh), beta=(gh - 2.0) / (gh + 2.0),
+                   gamma=2.0 * p.cutoff / (2.0 + gh),
+                   thrust_gain=2.0 * math.pi * p.torque_constant / p.lead,
+                   g_mass=p.cutoff * p.mass_total, force_gravity=p.mass_stage * p.gravity)
+
+
+@dataclass
+class EstimatorResult:
+    """Outputs of :meth:`CollisionEstimator.run`, one entry per input sample.
+
+    Attributes
+    ----------
+    force_disturbance, force_collision, velocity : numpy.ndarray
+        F_l^ [N], F_col^ [N], v^ [m/s].
+    collision : numpy.ndarray of bool
+        The latched alarm after each sample.
+    exceeding : numpy.ndarray of bool
+        Sample beyond a threshold (acknowledged samples are never exceeding).
+    detections : numpy.ndarray of int
+        Absolute sample indices (counted from the last reset) of all detections.
+    first_index : int
+        Absolute sample index of the first sample in this result.
+    """
+
+    force_disturbance: "np.ndarray"
+    force_collision: "np.ndarray"
+    velocity: "np.ndarray"
+    collision: "np.ndarray"
+    exceeding: "np.ndarray"
+    detections: "np.ndarray"
+    first_index: int = 0
+
+
+_STATE_KEYS = ("primed", "s1", "sv", "s2", "z_prev", "run_up", "run_lo", "latched",
+               "detection_index", "detection_count", "sample_index", "start_time")
+
+
+class CollisionEstimator:
+    """The paper's DOB collision-force estimator and threshold detector.
+
+    Parameters
+    ----------
+    preset : str, optional
+        ``"x"`` (default values) or ``"z"``: the paper's nominal axis models.
+    **parameters
+        Any parameter of the variable table (``torque_constant``, ``lead``,
+        ``mass_total``, ``mass_stage``, ``damping``, ``coulomb``, ``gravity``,
+        ``cutoff``, ``threshold``, ``threshold_lower``, ``consecutive``,
+        ``sample_time``, ``velocity_deadband``); overrides the preset.
+
+    Raises
+    ------
+    ParameterError
+        An unknown preset or parameter, or an impossible value.
+    """
+
+    __slots__ = ("params", "coef", "_c", "_thr", "_thr_lo", "_n_req", "_deadband", "_n_settle",
+                 "_primed", "_s1", "_sv", "_s2", "_z_prev", "_run_up", "_run_lo", "_latched",
+                 "_det_index", "_det_count", "_n", "start_time")
+
+    def __init__(self, preset: str | None = None, **parameters: Any) -> None:
+        base: dict[str, Any] = {}
+        if preset is not None:
+            if preset not in PRESETS:
+                raise ParameterError(f"unknown estimator preset '{preset}'; known: {', '.join(PRESETS)}")
+            base = dict(PRESETS[preset])
+        self.params = EstimatorParameters.from_values(**{**base, **parameters})
+        self.coef = Coefficients.tustin(self.params)
+        c = self.coef
+        # One tuple unpacked per step is cheaper than eight attribute loads.
+        self._c = (c.alpha, c.beta, c.gamma, c.thrust_gain, c.g_mass, c.force_gravity,
+                   self.params.damping, self.params.coulomb)
+        self._thr = self.params.threshold
+        self._thr_lo = self.params.threshold_lower
+        self._n_req = self.params.consecutive
+        self._deadband = self.params.velocity_deadband
+        self._n_settle = math.ceil(self.params.settle_time / self.params.sample_time - 1e-9)
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self, start_time: float = 0.0) -> None:
+        """Forget all history; the next sample primes the filters at steady state.
+
+        Parameters
+        ----------
+        start_time : float
+            Time of sample 0 [s]; sample n is at ``start_time + n * sample_time``.
+        """
+        self._primed = False
+        self._s1 = self._sv = self._s2 = self._z_prev = 0.0
+        self._run_up = self._run_lo = 0
+        self._latched = False
+        self._det_index = -1
+        self._det_count = 0
+        self._n = 0
+        self.start_time = float(start_time)
+
+    def _prime(self, current_ref: float, position: float) -> None:
+        # Steady state of the TDF-II filters for constant inputs, axis at rest.
+        a, b = self.coef.alpha, self.coef.beta
+        f0 = self.coef.thrust_gain * current_ref
+        self._s1 = (a - b) * f0
+        self._s2 = (a - b) * f0
+        self._sv = 0.0
+        self._z_prev = position
+        self._primed = True
+
+    def get_state(self) -> dict[str, Any]:
+        """Full internal state as plain Python values (JSON-serializable)."""
+        return {"primed": self._primed, "s1": self._s1, "sv": self._sv, "s2": self._s2,
+                "z_prev": self._z_prev, "run_up": self._run_up, "run_lo": self._run_lo,
+                "latched": self._latched, "detection_index": self._det_index,
+                "detection_count": self._det_count, "sample_index": self._n,
+                "start_time": self.start_time}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore a state from :meth:`get_state` (values are copied)."""
+        missing = set(_STATE_KEYS) - set(state)
+        if missing:
+            raise ValueError(f"estimator state lacks {', '.join(sorted(missing))}")
+        self._primed = bool(state["primed"])
+        self._s1, self._sv, self._s2 = float(state["s1"]), float(state["sv"]), float(state["s2"])
+        self._z_prev = float(state["z_prev"])
+        self._run_up, self._run_lo = int(state["run_up"]), int(state["run_lo"])
+        self._latched = bool(state["latched"])
+        self._det_index, self._det_count = int(state["detection_index"]), int(state["detection_count"])
+        self._n = int(state["sample_index"])
+        self.start_time = float(state["start_time"])
+
+    # -------------------------------------------------------------- read-outs
+    @property
+    def collision(self) -> bool:
+        """The latched alarm."""
+        return self._latched
+
+    @property
+    def sample_index(self) -> int:
+        """Number of samples processed since the last reset."""
+        return self._n
+
+    @property
+    def detection_index(self) -> int:
+        """Sample index of the detection that set the latched alarm (-1: no alarm)."""
+        return self._det_index
+
+    @property
+    def detection_time(self) -> float:
+        """Time of the detection that set the latched alarm [s] (-1.0: no alarm)."""
+        if self._det_index < 0:
+            return -1.0
+        return self.start_time + self._det_index * self.params.sample_time
+
+    @property
+    def detection_count(self) -> int:
+        """Number of detections since the last reset (acknowledge does not clear it)."""
+        return self._det_count
+
+    @property
+    def exceeding(self) -> bool:
+        """Whether the last sample was beyond a threshold."""
+        return self._run_up > 0 or self._run_lo > 0
+
+    def time_of(self, index: int) -> float:
+        """Time of sample ``index`` [s]: ``start_time + index * sample_time``."""
+        return self.start_time + index * self.params.sample_time
+
+    # ------------------------------------------------------- per-sample path
+    def step(self, current_ref: float, position: float, acknowledge: bool = False
+             ) -> tuple[float, float, float, bool]:
+        """Process one sample (plain floats and ``math``; this runs inside the FMU).
+
+        Parameters
+        ----------
+        current_ref : float
+            Current reference of this sample [A].
+        position : float
+            Encoder position of this sample [m].
+        acknowledge : bool
+            Clear the alarm and the counters at this sample.
+
+        Returns
+        -------
+        force_disturbance, force_collision, velocity : float
+            F_l^ [N], F_col^ [N], v^ [m/s] of this sample.
+        collision : bool
+            The latched alarm after this sample.
+
+        Notes
+        -----
+        Inputs are not checked for NaN here (the FMU wrapper does that before
+        calling); use :func:`check_finite` where inputs are untrusted.
+        """
+        if not self._primed:
+            self._prime(current_ref, position)
+        a, b, c, kf, gm, fg, dmp, cl = self._c
+        f_in = kf * current_ref
+        f_f = a * f_in + self._s1
+        self._s1 = a * f_in - b * f_f
+        v = c * (position - self._z_prev) + self._sv
+        self._sv = -b * v
+        self._z_prev = position
+        w = f_f + gm * v
+        y = a * w + self._s2
+        self._s2 = a * w - b * y
+        f_l = y - gm * v
+        db = self._deadband
+        if db > 0.0:
+            sgn = v / db
+            sgn = 1.0 if sgn > 1.0 else (-1.0 if sgn < -1.0 else sgn)
+        else:
+            sgn = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
+        f_col = f_l - fg - dmp * v - cl * sgn
+
+        n = self._n
+        self._n = n + 1
+        if acknowledge:
+            self._latched = False
+            self._det_index = -1
+            self._run_up = self._run_lo = 0
+        elif n < self._n_settle:
+            pass  # settling after the start: counters stay at zero
+        elif f_col > self._thr:
+            self._run_lo = 0
+            self._run_up += 1
+            if self._run_up == self._n_req:
+                self._detect(n)
+        elif f_col < self._thr_lo:
+            self._run_up = 0
+            self._run_lo += 1
+            if self._run_lo == self._n_req:
+                self._detect(n)
+        else:
+            self._run_up = self._run_lo = 0
+        return f_l, f_col, v, self._latched
+
+    def _detect(self, n: int) -> None:
+        self._det_count += 1
+        if not self._latched:
+            self._latched = True
+            self._det_index = n
+
+    # ------------------------------------------------------- vectorized path
+    def run(self, current_ref: "np.ndarray", position: "np.ndarray",
+            acknowledge: "np.ndarray | None" = None) -> EstimatorResult:
+        """Process whole arrays of samples; continues from, and updates, the state.
+
+        Equal to calling :meth:`step` on each sample in turn (to rounding; see
+        the tests), but runs ``scipy.signal.lfilter`` over chunks of
+        :data:`CHUNK` samples, so a long trace can also be fed in pieces by
+        calling ``run`` repeatedly.
+
+        Parameters
+        ----------
+        current_ref, position : array_like, shape (n,)
+            Current reference [A] and encoder position [m].
+        acknowledge : array_like of bool, shape (n,), optional
+            Acknowledge input per sample (default: never).
+
+        Returns
+        -------
+        EstimatorResult
+
+        Raises
+        ------
+        InputError
+            A NaN or Inf sample; the message names the input and the sample
+            index.  The state is left as it was before the call.
+        """
+        import numpy as np
+
+        cur = np.ascontiguousarray(current_ref, dtype=np.float64)
+        pos = np.ascontiguousarray(position, dtype=np.float64)
+        if cur.ndim != 1 or cur.shape != pos.shape:
+            raise ValueError(f"current_ref and position must be 1-D arrays of equal length, "
+                             f"got shapes {cur.shape} and {pos.shape}")
+        n = cur.size
+        ack = None
+        if acknowledge is not None:
+            ack = np.ascontiguousarray(acknowledge, dtype=bool)
+            if ack.shape != cur.shape:
+                raise ValueError(f"acknowledge must have shape {cur.shape}, got {ack.shape}")
+        check_finite_array(cur, "current_ref", self._n)
+        check_finite_array(pos, "position", self._n)
+
+        out_fl = np.empty(n)
+        out_fc = np.empty(n)
+        out_v = np.empty(n)
+        out_col = np.empty(n, dtype=bool)
+        out_exc = np.empty(n, dtype=bool)
+        first = self._n
+        detections = []
+        for lo in range(0, n, CHUNK):
+            hi = min(n, lo + CHUNK)
+            det = self._run_chunk(cur[lo:hi], pos[lo:hi], None if ack is None else ack[lo:hi],
+                                  out_fl[lo:hi], out_fc[lo:hi], out_v[lo:hi],
+                                  out_col[lo:hi], out_exc[lo:hi])
+            if det.size:
+                detections.append(det)
+        dets = np.concatenate(detections) if detections else np.empty(0, dtype=np.int64)
+        return EstimatorResult(out_fl, out_fc, out_v, out_col, out_exc, dets, first)
+
+    def _run_chunk(self, cur, pos, ack, out_fl, out_fc, out_v, out_col, out_exc):
+        import numpy as np
+        from scipy.signal import lfilter
+
+        n = cur.size
+        if n == 0:
+            return np.empty(0, dtype=np.int64)
+        if not self._primed:
+            self._prime(float(cur[0]), float(pos[0]))
+        a, b, c, kf, gm, fg, dmp, cl = self._c
+        lpf_b = np.array([a, a])
+        den = np.array([1.0, b])
+
+        f_in = kf * cur
+        f_f, zf1 = lfilter(lpf_b, den, f_in, zi=np.array([self._s1]))
+        dz = np.empty(n)
+        dz[0] = pos[0] - self._z_prev
+        np.subtract(pos[1:], pos[:-1], out=dz[1:])
+        v, zfv = lfilter(np.array([c, 0.0]), den, dz, zi=np.array([self._sv]))
+        gmv = gm * v
+        y, zf2 = lfilter(lpf_b, den, f_f + gmv, zi=np.array([self._s2]))
+        np.subtract(y, gmv, out=out_fl)
+        db = self._deadband
+        sgn = np.clip(v / db, -1.0, 1.0) if db > 0.0 else np.sign(v)
+        # Same operation order as step(): ((F_l - Mzn g) - Dan v) - Can sgn(v).
+        np.subtract(out_fl, fg, out=out_fc)
+        out_fc -= dmp * v
+        out_fc -= cl * sgn
+        out_v[:] = v
+        self._s1, self._sv, self._s2 = float(zf1[0]), float(zfv[0]), float(zf2[0])
+        self._z_prev = float(pos[-1])
+
+        up = out_fc > self._thr
+        lo = out_fc < self._thr_lo
+        if ack is not None:
+            up &= ~ack
+            lo &= ~ack
+        settle = self._n_settle - self._n
+        if settle > 0:
+            up[:settle] = False
+            lo[:settle] = False
+        np.logical_or(up, lo, out=out_exc)
+        first = self._n
+        self._n += n
+        if ack is None and not out_exc.any():
+            # Idle chunk: nothing exceeds and nothing is acknowledged.
+            self._run_up = self._run_lo = 0
+            out_col[:] = self._latched
+            return np.empty(0, dtype=np.int64)
+
+        idx = np.arange(n)
+        run_up = _run_lengths(up, self._run_up, idx)
+        run_lo = _run_lengths(lo, self._run_lo, idx)
+        trips = np.flatnonzero((run_up == self._n_req) | (run_lo == self._n_req))
+        self._run_up, self._run_lo = int(run_up[-1]), int(run_lo[-1])
+        # Latched after sample k if the last trip at or before k is later than
+        # the last acknowledge at or before k (the carried latch counts as a
+        # trip at -1, an earlier acknowledge as -2).
+        trip_mark = np.full(n, -1 if self._latched else -2, dtype=np.int64)
+        trip_mark[trips] = trips
+        last_trip = np.maximum.accumulate(trip_mark)
+        if ack is not None:
+            last_ack = np.maximum.accumulate(np.where(ack, idx, -2 if self._latched else -1))
+        else:
+            last_ack = np.full(n, -2 if self._latched else -1, dtype=np.int64)
+        np.greater(last_trip, last_ack, out=out_col)
+
+        # Detection index of the latch in force at the end of the chunk; a latch
+        # carried in with no acknowledge in this chunk keeps its index.
+        ack_last = int(last_ack[-1])
+        if not out_col[-1]:
+            self._det_index = -1
+        elif ack_last >= 0 or not self._latched:
+            self._det_index = first + int(trips[trips > ack_last][0])
+        self._latched = bool(out_col[-1])
+        self._det_count += int(trips.size)
+        return first + trips
+
+    def stream(self, chunks: Iterable[tuple["np.ndarray", "np.ndarray"]]) -> Iterator[EstimatorResult]:
+        """Run successive (current_ref, position) chunks with bounded memory.
+
+        Parameters
+        ----------
+        chunks : iterable of (array, array)
+            Consecutive pieces of one trace.
+
+        Yields
+        ------
+        EstimatorResult
+            One per chunk, sample indices continuing across chunks.
+        """
+        for cur, pos in chunks:
+            yield self.run(cur, pos)
+
+
+def _run_lengths(cond: "np.ndarray", carried: int, idx: "np.ndarray") -> "np.ndarray":
+    """Length of the run of True ending at each sample, continuing a run of ``carried``."""
+    import numpy as np
+
+    breaks = np.where(cond, -1 - carried, idx)
+    return idx - np.maximum.accumulate(breaks)
+
+
+def check_finite(value: float, name: str, index: int) -> None:
+    """Raise :class:`InputError` naming ``name`` and ``index`` if ``value`` is NaN or Inf."""
+    if not math.isfinite(value):
+        raise InputError(f"input '{name}' is {value!r} at sample {index}")
+
+
+def check_finite_array(values: "np.ndarray", name: str, first_index: int) -> None:
+    """Raise :class:`InputError` at the first non-finite element, naming its sample index."""
+    import numpy as np
+
+    bad = ~np.isfinite(values)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise InputError(f"input '{name}' is {values[k]!r} at sample {first_index + k}")

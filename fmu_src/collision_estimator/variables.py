@@ -1,0 +1,133 @@
+"""The one table of the estimator's variables.
+
+Every parameter, input and output of the collision estimator is declared here
+once: name, type, causality, default, unit and description.  The core takes its
+defaults from it, the FMU wrapper registers its variables from it, the build
+writes units and descriptions into the model description from it, and the
+README's variable table is generated from it (``dobguard docs estimator``).
+
+This module imports nothing but the standard library: it is loaded inside the
+FMU.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Union
+
+Value = Union[float, int, bool]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable.
+
+    Parameters
+    ----------
+    name : str
+        Variable name, used verbatim in the FMU and the core.
+    type : str
+        ``"Real"``, ``"Integer"`` or ``"Boolean"``.
+    causality : str
+        ``"parameter"``, ``"input"`` or ``"output"``.
+    start : float, int or bool
+        Default (parameters) or start value (inputs, outputs).
+    unit : str or None
+        Unit string as written into the model description (None for
+        Integer and Boolean, which FMI 2.0 gives no unit).
+    description : str
+        One line for the model description and the docs.
+    piecewise_constant : bool
+        A Real that changes only at discrete instants (FMI variability discrete).
+    """
+
+    name: str
+    type: str
+    causality: str
+    start: Value
+    unit: str | None
+    description: str
+    piecewise_constant: bool = False
+
+    @property
+    def variability(self) -> str:
+        """FMI variability: parameters fixed; Reals continuous unless piecewise constant."""
+        if self.causality == "parameter":
+            return "fixed"
+        if self.type == "Real" and not self.piecewise_constant:
+            return "continuous"
+        return "discrete"
+
+
+#: Torque constant assumed for the paper's machine; the paper does not give it.
+#: 0.8 N.m/A is typical of the 1-2 kW, 3000 1/min AC servo motors that drive
+#: 16 mm-lead ball screws at 50 m/min (3125 1/min).  The estimated forces scale
+#: with it, so set ``torque_constant`` from the motor's data sheet.
+TORQUE_CONSTANT_ASSUMED = 0.8
+
+VARIABLES: tuple[Variable, ...] = (
+    # --- inputs -----------------------------------------------------------
+    Variable("current_ref", "Real", "input", 0.0, "A",
+             "Drive current reference (q-axis, torque-producing), sampled at the step start"),
+    Variable("position", "Real", "input", 0.0, "m",
+             "Stage position from the encoder, sampled at the step start"),
+    Variable("acknowledge", "Boolean", "input", False, None,
+             "While true: clears the latched collision alarm and the exceedance counters"),
+    # --- outputs ----------------------------------------------------------
+    Variable("force_disturbance", "Real", "output", 0.0, "N",
+             "Estimated load force F_l^ (eq. 9), of the sample at the step start"),
+    Variable("force_collision", "Real", "output", 0.0, "N",
+             "Estimated collision force F_col^ = F_l^ - Mzn*g - (Dan*v^ + Can*sgn(v^))"),
+    Variable("velocity", "Real", "output", 0.0, "m/s",
+             "Estimated stage velocity v^ (pseudo-derivative g*s/(s+g) of position)"),
+    Variable("collision", "Boolean", "output", False, None,
+             "Latched alarm: `consecutive` successive samples beyond a threshold; held until acknowledged"),
+    Variable("exceeding", "Boolean", "output", False, None,
+             "The current sample's force_collision is above threshold or below threshold_lower"),
+    Variable("detection_time", "Real", "output", -1.0, "s",
+             "Sample time of the detection that set the current alarm; -1 while no alarm is latched",
+             piecewise_constant=True),
+    Variable("detection_count", "Integer", "output", 0, None,
+             "Number of detections (exceedance runs reaching `consecutive`) since the start"),
+    # --- parameters (defaults: the paper's x axis, Tables 1-3) ------------
+    Variable("torque_constant", "Real", "parameter", TORQUE_CONSTANT_ASSUMED, "N.m/A",
+             "Nominal motor torque constant Ktzn (ASSUMED 0.8: not given in the paper; set it from the motor data sheet)"),
+    Variable("lead", "Real", "parameter", 0.016, "m",
+             "Ball-screw lead l per revolution (paper: 16 mm)"),
+    Variable("mass_total", "Real", "parameter", 227.0, "kg",
+             "Nominal total mass of the moving parts Man, screw inertia reflected (paper x: 227, z: 380)"),
+    Variable("mass_stage", "Real", "parameter", 55.0, "kg",
+             "Nominal stage mass Mzn, used for the gravity force (paper x: 55, z: 175)"),
+    Variable("damping", "Real", "parameter", 667.0, "N/(m/s)",
+             "Nominal viscous friction Dan (paper x: 667, z: 1968)"),
+    Variable("coulomb", "Real", "parameter", 104.0, "N",
+             "Nominal Coulomb friction Can (paper x: 104, z: 240)"),
+    Variable("gravity", "Real", "parameter", 0.0, "m/s2",
+             "Gravitational acceleration acting towards -position (0 horizontal; 9.80665 vertical with +position up)"),
+    Variable("cutoff", "Real", "parameter", 1500.0, "rad/s",
+             "Cutoff g of the pseudo-derivative and of both low-pass filters (paper: 1500)"),
+    Variable("threshold", "Real", "parameter", 391.8, "N",
+             "Upper collision threshold, mu + 5 sigma of an idle run (paper x: 391.8, z: 653.8)"),
+    Variable("threshold_lower", "Real", "parameter", -421.2, "N",
+             "Lower threshold, mu - 5 sigma (paper x: -421.2), for collisions while feeding in -position"),
+    Variable("consecutive", "Integer", "parameter", 3, None,
+             "Successive samples beyond a threshold that declare a collision (paper: 3)"),
+    Variable("sample_time", "Real", "parameter", 0.000125, "s",
+             "Sample time h the filters are discretized at; must equal the communication step (paper: 0.125 ms)"),
+    Variable("settle_time", "Real", "parameter", 0.005, "s",
+             "Detection is off for this long after the start: the filters settle from the first sample"),
+    Variable("velocity_deadband", "Real", "parameter", 0.0, "m/s",
+             "Half-width of a linear zone replacing sgn(v^) in the Coulomb term; 0 gives the paper's sign function"),
+)
+
+BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
+PARAMETERS: tuple[Variable, ...] = tuple(v for v in VARIABLES if v.causality == "parameter")
+DEFAULTS: dict[str, Value] = {v.name: v.start for v in PARAMETERS}
+
+#: Nominal parameter sets of the paper's two axes (Table 2; thresholds from Table 3).
+#: The z thresholds use the mean +10.8 N, the one for which mu + 5 sigma = 653.8 N.
+PRESETS: dict[str, dict[str, Value]] = {
+    "x": dict(DEFAULTS),
+    "z": dict(DEFAULTS, mass_total=380.0, mass_stage=175.0, damping=1968.0, coulomb=240.0,
+              gravity=9.80665, threshold=653.8, threshold_lower=-632.2),
+}
