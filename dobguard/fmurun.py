@@ -24,7 +24,7 @@ class FmuError(RuntimeError):
 
     def __init__(self, function: str, status: int, messages: Sequence[str], time: float | None = None):
         label = FMI2_STATUS[status] if 0 <= status < len(FMI2_STATUS) else str(status)
-        where = "" if time is None else f" at t={time!r} s"
+        where = "" if time is None else f" at t={time:.9g} s"
         log = "; ".join(messages) if messages else "(no log message)"
         super().__init__(f"{function} returned {label}{where}: {log}")
         self.function, self.status, self.messages, self.time = function, status, list(messages), time
@@ -119,6 +119,11 @@ class FmuInstance:
         except Exception as exc:  # FMICallException: re-raise with the FMU's own words
             status = getattr(exc, "status", 3)
             raise FmuError(getattr(exc, "function", "initialization"), status, self.messages) from exc
+        # pythonfmu FMUs cannot return fmi2Error from initialization (see the
+        # estimator's wrapper): an error-status log message is the refusal.
+        errors = [m for m in self.messages if m.startswith(("[error]", "[fatal]"))]
+        if errors:
+            raise FmuError("fmi2ExitInitializationMode", 3, errors)
 
     def set(self, values: Mapping[str, Any]) -> None:
         """Set variables by name (any type) through FMPy's checked wrappers."""
@@ -156,10 +161,13 @@ class FmuInstance:
         """Free the instance and remove the extracted files."""
         import shutil
 
-        try:
-            self.fmu.freeInstance()
-        finally:
-            shutil.rmtree(self._unzip, ignore_errors=True)
+        # fmi2FreeInstance only, no dlclose (FMPy's freeInstance does both):
+        # the pythonfmu runtime's code shares the host's interpreter, so the
+        # library stays loaded until the process exits.
+        if self.c is not None:
+            self.fmu.fmi2FreeInstance(self.c)
+            self.c = None
+        shutil.rmtree(self._unzip, ignore_errors=True)
 
     def __enter__(self) -> "FmuInstance":
         return self

@@ -8,12 +8,15 @@ Timing: ``doStep(t_k, h)`` reads the inputs sampled at ``t_k`` and publishes the
 estimate of that sample at ``t_k + h`` -- the one-sample computation delay of a
 sampled drive, and the reason the outputs have no direct feedthrough.
 
-Error reporting within what pythonfmu 0.7.0 can return: a bad parameter is
-logged as an error naming it and ``exitInitializationMode`` fails (pythonfmu
-reports every Python exception as fmi2Fatal; ``fmi2Reset`` recovers the
-instance).  A NaN/Inf input or a wrong step is logged as an error naming the
-variable and time and ``doStep`` returns fmi2Discard with the state and the
-outputs of the last good step kept.
+Error reporting within what pythonfmu 0.7.0 can return: it turns a Python
+exception into fmi2Fatal, and a host that then resets, re-initializes and frees
+that instance crashes at its next garbage collection (reproduced with fmpy
+0.3.32).  So nothing here raises.  A bad parameter is logged at
+``exitInitializationMode`` with status fmi2Error, naming the parameter, and
+every ``doStep`` then returns fmi2Discard with the same message.  A NaN/Inf
+input or a wrong step is logged as an error naming the variable and time and
+``doStep`` returns fmi2Discard, the state and the outputs of the last good step
+kept.
 """
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -53,6 +56,7 @@ class CollisionEstimator(Fmi2Slave):
                 variability=_VARIABILITY[var.variability], initial=initial,
                 description=var.description))
         self._core = None
+        self._error = None
         self._start_time = 0.0
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
@@ -62,33 +66,36 @@ class CollisionEstimator(Fmi2Slave):
         try:
             self._core = _Core(**{p.name: getattr(self, p.name) for p in PARAMETERS})
         except ParameterError as exc:
-            self.log(f"CollisionEstimator: {exc}", Fmi2Status.error)
-            raise
+            self._core = None
+            self._error = f"CollisionEstimator not initialized: {exc}"
+            self.log(self._error, Fmi2Status.error)
+            return
+        self._error = None
         self._core.reset(start_time=self._start_time)
 
     def do_step(self, current_time, step_size):
         core = self._core
         if core is None:
-            self.log("doStep called before initialization", Fmi2Status.error)
+            self.log(self._error or "doStep called before initialization", Fmi2Status.error)
             return False
         h = core.params.sample_time
         if abs(step_size - h) > _STEP_RTOL * h:
-            self.log(f"communication step {step_size!r} s at t={current_time!r} s differs from "
+            self.log(f"communication step {step_size!r} s at t={current_time:.9g} s differs from "
                      f"parameter 'sample_time' = {h!r} s: the filters are discretized at "
                      f"sample_time; set it to the communication step", Fmi2Status.error)
             return False
         t_expected = core.time_of(core.sample_index)
         if abs(current_time - t_expected) > _STEP_RTOL * max(h, abs(t_expected)):
-            self.log(f"communication point t={current_time!r} s is not the next sample time "
-                     f"{t_expected!r} s (sample {core.sample_index})", Fmi2Status.error)
+            self.log(f"communication point t={current_time:.9g} s is not the next sample time "
+                     f"{t_expected:.9g} s (sample {core.sample_index})", Fmi2Status.error)
             return False
         current_ref, position = self.current_ref, self.position
         # NaN != NaN; x - x is NaN for +-Inf: one check catches both.
         if current_ref - current_ref != 0.0:
-            self.log(f"input 'current_ref' is {current_ref!r} at t={current_time!r} s", Fmi2Status.error)
+            self.log(f"input 'current_ref' is {current_ref!r} at t={current_time:.9g} s", Fmi2Status.error)
             return False
         if position - position != 0.0:
-            self.log(f"input 'position' is {position!r} at t={current_time!r} s", Fmi2Status.error)
+            self.log(f"input 'position' is {position!r} at t={current_time:.9g} s", Fmi2Status.error)
             return False
         (self.force_disturbance, self.force_collision, self.velocity,
          self.collision) = core.step(current_ref, position, self.acknowledge)
@@ -101,6 +108,7 @@ class CollisionEstimator(Fmi2Slave):
     def _get_fmu_state(self):
         state = {var.name: getattr(self, var.name) for var in VARIABLES}
         state["__start_time"] = self._start_time
+        state["__error"] = self._error
         state["__core"] = None if self._core is None else self._core.get_state()
         return state
 
@@ -108,6 +116,7 @@ class CollisionEstimator(Fmi2Slave):
         for var in VARIABLES:
             setattr(self, var.name, state[var.name])
         self._start_time = state["__start_time"]
+        self._error = state["__error"]
         if state["__core"] is None:
             self._core = None
         else:

@@ -601,4 +601,4 @@ def check_finite_array(values: "np.ndarray", name: str, first_index: int) -> Non
     bad = ~np.isfinite(values)
     if bad.any():
         k = int(np.argmax(bad))
-        raise InputError(f"input '{name}' is {values[k]!r} at sample {first_index + k}")
+        raise InputError(f"input '{name}' is {float(values[k])!r} at sample {first_index + k}")
