@@ -250,7 +250,7 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
         status = do_step(c, t, h, 1)
         if status > 1:
             out = out[:k]
-            out_rows(out, rows)
+            _fill_rows(out, rows)
             err = FmuError("fmi2DoStep", status, fmu.messages, t)
             err.partial = out
             raise err
@@ -258,11 +258,11 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
         get_bool(c, vr_bool, 2, buf_bool)
         get_int(c, vr_int, 1, buf_int)
         rows.append((t, *buf_real, *buf_bool, buf_int[0]))
-    out_rows(out, rows)
+    _fill_rows(out, rows)
     return out
 
 
-def out_rows(out: np.ndarray, rows: list) -> None:
+def _fill_rows(out: np.ndarray, rows: list) -> None:
     """Copy collected row tuples into a structured array of the same length."""
     if rows:
         out[:] = np.array(rows, dtype=out.dtype)

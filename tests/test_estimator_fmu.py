@@ -227,7 +227,8 @@ def test_fmu_module_imports_no_numpy(estimator_fmu, tmp_path):
             "assert s.do_step(0.0, 0.000125); print(s.force_disturbance)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    assert float(out.stdout) == 0.0 or np.isfinite(float(out.stdout))
+    # First sample primes the filters at steady state: F_l = kf * I = 2 pi Kt / l * 1 A.
+    assert float(out.stdout) == pytest.approx(2 * np.pi * 0.8 / 0.016, rel=1e-12)
 
 
 def test_demo_detects_the_synthetic_collision(estimator_fmu):

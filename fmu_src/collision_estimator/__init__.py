@@ -5,9 +5,9 @@ offline tools both call :class:`CollisionEstimator`.
 """
 
 from .core import (CollisionEstimator, Coefficients, EstimatorParameters, EstimatorResult,
-                   InputError, ParameterError, check_finite)
+                   InputError, ParameterError)
 from .variables import DEFAULTS, PARAMETERS, PRESETS, VARIABLES, Variable
 
 __all__ = ["CollisionEstimator", "Coefficients", "EstimatorParameters", "EstimatorResult",
-           "InputError", "ParameterError", "check_finite", "DEFAULTS", "PARAMETERS", "PRESETS",
+           "InputError", "ParameterError", "DEFAULTS", "PARAMETERS", "PRESETS",
            "VARIABLES", "Variable"]

@@ -373,8 +373,8 @@ class CollisionEstimator:
 
         Notes
         -----
-        Inputs are not checked for NaN here (the FMU wrapper does that before
-        calling); use :func:`check_finite` where inputs are untrusted.
+        Inputs are not checked for NaN here, to keep the step cheap: the FMU
+        wrapper checks them before calling, and :meth:`run` checks whole arrays.
         """
         if not self._primed:
             self._prime(current_ref, position)
@@ -586,12 +586,6 @@ def _run_lengths(cond: "np.ndarray", carried: int, idx: "np.ndarray") -> "np.nda
 
     breaks = np.where(cond, -1 - carried, idx)
     return idx - np.maximum.accumulate(breaks)
-
-
-def check_finite(value: float, name: str, index: int) -> None:
-    """Raise :class:`InputError` naming ``name`` and ``index`` if ``value`` is NaN or Inf."""
-    if not math.isfinite(value):
-        raise InputError(f"input '{name}' is {value!r} at sample {index}")
 
 
 def check_finite_array(values: "np.ndarray", name: str, first_index: int) -> None:
