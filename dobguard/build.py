@@ -31,10 +31,20 @@ def _estimator_variables():
     return VARIABLES
 
 
+def _plant_variables():
+    from ballscrew_axis.variables import VARIABLES
+    return VARIABLES
+
+
 SPECS: dict[str, FmuSpec] = {
     "CollisionEstimator": FmuSpec(
         "CollisionEstimator", ROOT / "fmu_src" / "collision_estimator_fmu.py",
         (ROOT / "fmu_src" / "collision_estimator",), _estimator_variables,
+        dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
+             canHandleVariableCommunicationStepSize=False)),
+    "BallScrewAxis": FmuSpec(
+        "BallScrewAxis", ROOT / "plant_models" / "ballscrew_axis_fmu.py",
+        (ROOT / "plant_models" / "ballscrew_axis",), _plant_variables,
         dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
              canHandleVariableCommunicationStepSize=False)),
 }

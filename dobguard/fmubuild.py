@@ -22,8 +22,10 @@ import zipfile
 from pathlib import Path
 from typing import Iterable, Mapping
 
-#: SI base-unit exponents of every unit string the components use.
-BASE_UNITS: dict[str, dict[str, int]] = {
+#: SI base-unit exponents (and a ``factor`` where not 1) of every unit the components use.
+BASE_UNITS: dict[str, dict[str, float]] = {
+    "1": {},
+    "1/min": {"s": -1, "factor": 1.0 / 60.0},
     "A": {"A": 1},
     "m": {"m": 1},
     "s": {"s": 1},
@@ -91,7 +93,8 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
     unit_defs = ET.Element("UnitDefinitions")
     for unit in sorted(used_units):
         u = ET.SubElement(unit_defs, "Unit", name=unit)
-        ET.SubElement(u, "BaseUnit", {k: str(v) for k, v in BASE_UNITS[unit].items()})
+        ET.SubElement(u, "BaseUnit", {k: (repr(v) if k == "factor" else str(v))
+                                      for k, v in BASE_UNITS[unit].items()})
     root.append(unit_defs)
 
     structure = root.find("ModelStructure")
@@ -101,6 +104,16 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
         for unknown in outputs.findall("Unknown"):
             deps = feedthrough.get(name_of[int(unknown.get("index"))], ())
             unknown.set("dependencies", " ".join(str(index_of[d]) for d in deps))
+    # Outputs computed during initialization (initial="calculated") are initial
+    # unknowns; no dependencies attribute = they may depend on every start value.
+    for old in structure.findall("InitialUnknowns"):
+        structure.remove(old)
+    calculated = [i for i, sv in enumerate(variables.findall("ScalarVariable"), start=1)
+                  if sv.get("causality") == "output" and sv.get("initial") == "calculated"]
+    if calculated:
+        init = ET.SubElement(structure, "InitialUnknowns")
+        for i in calculated:
+            ET.SubElement(init, "Unknown", index=str(i))
     # Children in schema order.
     children = sorted(list(root), key=lambda e: _ORDER.index(e.tag))
     for child in list(root):

@@ -266,3 +266,70 @@ def _fill_rows(out: np.ndarray, rows: list) -> None:
     """Copy collected row tuples into a structured array of the same length."""
     if rows:
         out[:] = np.array(rows, dtype=out.dtype)
+
+
+PLANT_OUTPUTS_REAL = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",
+                      "force_cutting_true", "current_actual", "position_reference")
+PLANT_OUTPUTS_BOOL = ("contact", "tool_broken", "stopped")
+
+
+def run_plant_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None = None,
+                  stop: np.ndarray | None = None, start_time: float = 0.0) -> np.ndarray:
+    """Run a BallScrewAxis FMU for ``n`` steps; row 0 is the state after initialization.
+
+    Parameters
+    ----------
+    fmu : FmuInstance
+        A loaded ``BallScrewAxis.fmu`` (reset and re-initialized here).
+    n : int
+        Number of steps.
+    parameters : mapping, optional
+        Start values of parameters.
+    stop : array_like of bool, shape (n,), optional
+        The stop input during each step.
+    start_time : float
+        Time of sample 0 [s].
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array of ``n + 1`` rows: ``time`` and the plant's outputs.
+
+    Raises
+    ------
+    FmuError
+        Initialization or a step refused; rows computed before are in ``exc.partial``.
+    """
+    parameters = dict(parameters or {})
+    h = float(parameters.get("sample_time", fmu.variables["sample_time"].start))
+    fmu.initialize(parameters, start_time=start_time, stop_time=start_time + n * h)
+    dtype = [("time", float)] + [(k, float) for k in PLANT_OUTPUTS_REAL] + [(k, bool) for k in PLANT_OUTPUTS_BOOL]
+    vr_real, vr_bool = fmu.vr_array(PLANT_OUTPUTS_REAL), fmu.vr_array(PLANT_OUTPUTS_BOOL)
+    vr_stop = fmu.vr_array(["stop"])
+    buf_real = (ctypes.c_double * len(PLANT_OUTPUTS_REAL))()
+    buf_bool = (ctypes.c_int * len(PLANT_OUTPUTS_BOOL))()
+    buf_stop = (ctypes.c_int * 1)()
+    c, do_step = fmu.c, fmu.raw_do_step
+    get_real, get_bool, set_bool = fmu.raw_get_real, fmu.raw_get_boolean, fmu.raw_set_boolean
+    stop_l = None if stop is None else np.asarray(stop, dtype=bool).tolist()
+    rows = []
+
+    def read(t):
+        get_real(c, vr_real, len(PLANT_OUTPUTS_REAL), buf_real)
+        get_bool(c, vr_bool, len(PLANT_OUTPUTS_BOOL), buf_bool)
+        rows.append((t, *buf_real, *buf_bool))
+
+    read(start_time)
+    for k in range(n):
+        t = start_time + k * h
+        if stop_l is not None:
+            buf_stop[0] = stop_l[k]
+            set_bool(c, vr_stop, 1, buf_stop)
+        status = do_step(c, t, h, 1)
+        if status > 1:
+            out = np.array(rows, dtype=dtype)
+            err = FmuError("fmi2DoStep", status, fmu.messages, t)
+            err.partial = out
+            raise err
+        read(start_time + (k + 1) * h)
+    return np.array(rows, dtype=dtype)

@@ -1,5 +1,12 @@
-"""Ball-screw feed-axis plant (servo drive, encoder, noise, impact profiles).
+"""Servo-driven ball-screw feed axis plant (dobguard's plant core).
 
-Not built yet: see the plant issue.  The package exists so the layout and the
-unique bundled name are fixed.
+Plain Python, no FMI: the FMU wrapper ``ballscrew_axis_fmu.py`` and the offline
+tools both call :class:`BallScrewAxis`.
 """
+
+from .core import BallScrewAxis, ParameterError, ProfileError, load_profile, s_curve, tool_properties
+from .presets import AXES, IMPACTS, preset_parameters
+from .variables import DEFAULTS, IMPACT_TYPES, PARAMETERS, VARIABLES
+
+__all__ = ["BallScrewAxis", "ParameterError", "ProfileError", "load_profile", "s_curve", "tool_properties",
+           "AXES", "IMPACTS", "preset_parameters", "DEFAULTS", "IMPACT_TYPES", "PARAMETERS", "VARIABLES"]
