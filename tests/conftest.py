@@ -7,3 +7,11 @@ def estimator_fmu(tmp_path_factory):
     from dobguard.build import build
 
     return build("CollisionEstimator", tmp_path_factory.mktemp("fmu"))
+
+
+@pytest.fixture(scope="session")
+def plant_fmu(tmp_path_factory):
+    """BallScrewAxis.fmu built from the working tree into a temporary folder."""
+    from dobguard.build import build
+
+    return build("BallScrewAxis", tmp_path_factory.mktemp("fmu_plant"))

@@ -23,13 +23,20 @@ unless the applied force exceeds ``stiction``; a velocity that would cross zero
 within a substep under a force below stiction stops at zero.  No chatter and no
 drift through zero velocity.
 
-Drive at the sample time h: jerk-limited S-curve trajectory (or braking after
-``stop``), position P loop with velocity feed-forward, velocity PI loop on the
+Drive at the sample time h: jerk-limited S-curve trajectory (or, after a rising
+``stop``, a reference braking at ``stop_deceleration`` -- by default what the
+current limit gives -- and then holding where the axis stands, integrator
+cleared, so a stop against an obstacle does not keep pushing into it), position P loop with velocity feed-forward, velocity PI loop on the
 encoder's backward-difference velocity with acceleration and gravity
 feed-forward and anti-windup, current saturation; the current loop is a
 first-order lag of bandwidth ``current_bandwidth`` integrated exactly within
-each substep.  Sample k: the encoder is read at t_k, the controller computes
+each substep (the force a substep receives uses the lag's exact average current
+over it).  Sample k: the encoder is read at t_k, the controller computes
 ``current_ref[k]`` from it, and that reference is held over [t_k, t_k+1].
+
+Noise: a band-limited random force on the stage (first-order, exact AR(1)
+update per sample, seeded), standing for the friction and load fluctuation of
+sliding: it fades linearly below ``noise_velocity``, so a parked axis is quiet.
 
 Integration: ``substeps`` semi-implicit Euler substeps per sample (velocity
 first, then position: symplectic, so contact springs and the coupling neither
@@ -113,7 +120,7 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
             raise ParameterError(f"parameter '{name}' = {p[name]!r} {what}")
 
     for name in ("mass_stage", "screw_inertia", "lead", "torque_constant", "feed_rate", "acceleration",
-                 "jerk", "position_gain", "velocity_bandwidth", "velocity_integral_time",
+                 "jerk", "noise_velocity", "position_gain", "velocity_bandwidth", "velocity_integral_time",
                  "current_bandwidth", "current_limit", "sample_time", "noise_bandwidth",
                  "ripple_period", "tool_diameter", "tool_overhang", "tool_modulus", "tool_strength",
                  "coupling_stiffness", "obstacle_stiffness", "spindle_speed"):
@@ -288,7 +295,7 @@ class _Profile:
 
 # ---------------------------------------------------------------- the plant
 _STATE_FLOATS = ("z", "v", "zs", "vs", "i_act", "i_ref", "integ", "pos_prev", "noise", "pen_ref",
-                 "pen_break", "offset", "stop_t", "stop_p", "stop_v", "stop_a",
+                 "pen_break", "offset", "stop_t", "stop_p", "stop_v", "stop_a", "hold_position",
                  "current_ref", "position", "position_true", "velocity_true", "force_collision_true",
                  "force_cutting_true", "current_actual", "position_reference", "start_time")
 _STATE_OTHER = ("n", "phase", "hits", "broken", "stop_prev", "stopping", "contact", "stopped")
@@ -341,20 +348,27 @@ class BallScrewAxis:
         self.stop_deceleration = a_stop if a_stop > 0 else p["current_limit"] * self.kf / self.mass_total
         self.noise_a = math.exp(-2 * math.pi * p["noise_bandwidth"] * self.h)
         self.noise_b = p["noise_force_std"] * math.sqrt(1 - self.noise_a ** 2)
-        self.lag = 1.0 - math.exp(-p["current_bandwidth"] * self.dt)
+        # Current lag over a substep, exact: decay factor, and the factor of the
+        # substep average (the force impulse a substep receives).
+        wdt = p["current_bandwidth"] * self.dt
+        self.lag = math.exp(-wdt)
+        self.lag_avg = -math.expm1(-wdt) / wdt
         self.f_tooth = p["spindle_speed"] / 60.0 * p["teeth"]
         self.rng = random.Random()
         # Constants of the substep loop, unpacked once per step.
-        self._consts = (p["substeps"], self.dt, self.lag, self.kf, p["damping"], p["coulomb"], p["stiction"],
+        self._consts = (p["substeps"], self.dt, self.lag, self.lag_avg, self.kf, p["damping"], p["coulomb"],
+                        p["stiction"],
                         p["stick_velocity"], p["ripple_amplitude"], 2.0 * math.pi / p["ripple_period"],
                         p["impact_type"] != 0, p["cutting_mean"] != 0.0 or p["cutting_amplitude"] != 0.0,
                         p["two_mass"], self.mass_total, self.mass_stage, self.mass_screw,
-                        p["coupling_stiffness"], p["coupling_damping"])
+                        p["coupling_stiffness"], p["coupling_damping"], p["noise_velocity"])
         self.reset()
 
     # ------------------------------------------------------------- trajectory
     def reference(self, t: float) -> tuple[float, float, float]:
         """Position [m], velocity [m/s], acceleration [m/s2] references at time ``t``."""
+        if self.stopped:
+            return self.hold_position, 0.0, 0.0
         if self.stopping:
             tau = t - self.stop_t
             v0, a = self.stop_v, self.stop_a
@@ -388,7 +402,7 @@ class BallScrewAxis:
         self.hits = 1
         self.pen_ref = self.pen_break = self.offset = 0.0
         self.broken = self.stop_prev = self.stopping = self.contact = self.stopped = False
-        self.stop_t = self.stop_p = self.stop_v = 0.0
+        self.stop_t = self.stop_p = self.stop_v = self.hold_position = 0.0
         self.stop_a = self.stop_deceleration
         self.integ = 0.0
         self.position = self._encoder(self.zs)
@@ -423,7 +437,11 @@ class BallScrewAxis:
         else:
             self.integ += self.ki_v * e_v * self.h  # anti-windup: no integration into saturation
         if self.stopping and not self.stopped and t - self.stop_t >= abs(self.stop_v) / self.stop_a:
+            # Braking done: hold where the axis stands, the integrator cleared, so
+            # a stop against an obstacle does not keep pushing into it.
             self.stopped = True
+            self.hold_position = pos
+            self.integ = 0.0
         return i
 
     def _outputs(self, f_col: float, f_cut: float) -> None:
@@ -525,15 +543,19 @@ class BallScrewAxis:
         self.stop_prev = bool(stop)
         self.noise = self.noise_a * self.noise + self.noise_b * self.rng.gauss(0.0, 1.0)
 
-        (S, dt, lag, kf, damping, coulomb, stiction, v_band, ripple_a, ripple_k, impact_on, cut_on,
-         two_mass, m_total, m_stage, m_screw, kc, cc) = self._consts
+        (S, dt, lag, lag_avg, kf, damping, coulomb, stiction, v_band, ripple_a, ripple_k, impact_on,
+         cut_on, two_mass, m_total, m_stage, m_screw, kc, cc, v_noise) = self._consts
         i_ref = self.i_ref
-        f_const = self.noise + self.force_gravity
+        # The random force is friction fluctuation of sliding: it fades out below v_noise.
+        speed = abs(self.v)
+        f_const = (self.noise if speed >= v_noise else self.noise * speed / v_noise) + self.force_gravity
         z, v, zs, vs, i_act = self.z, self.v, self.zs, self.vs, self.i_act
         f_col = f_cut = 0.0
         t_sub = self.start_time + n * S * dt
         for j in range(S):
-            i_act += (i_ref - i_act) * lag
+            di = i_act - i_ref
+            i_mean = i_ref + di * lag_avg
+            i_act = i_ref + di * lag
             if impact_on or cut_on:
                 t = t_sub + j * dt
                 if impact_on:
@@ -545,17 +567,21 @@ class BallScrewAxis:
                 f_load = f_const
             if two_mass:
                 f_c = kc * (zs - z) + cc * (vs - v)
-                vs = _friction_step(vs, kf * i_act - f_c, m_screw, dt, damping, coulomb, stiction, v_band,
+                vs = _friction_step(vs, kf * i_mean - f_c, m_screw, dt, damping, coulomb, stiction, v_band,
                                     ripple_a * math.sin(ripple_k * zs) if ripple_a else 0.0)
                 v += (f_c - f_load) / m_stage * dt
                 zs += vs * dt
                 z += v * dt
             else:
-                v = _friction_step(v, kf * i_act - f_load, m_total, dt, damping, coulomb, stiction, v_band,
+                v = _friction_step(v, kf * i_mean - f_load, m_total, dt, damping, coulomb, stiction, v_band,
                                    ripple_a * math.sin(ripple_k * z) if ripple_a else 0.0)
                 z += v * dt
         if not two_mass:
             zs, vs = z, v
+        # Truth outputs belong to t_k+1, like the positions: forces at the final state.
+        t_next = self.start_time + (n + 1) * h
+        f_col = self._impact(t_next, z, v) if impact_on else 0.0
+        f_cut = self._cutting(t_next) if cut_on else 0.0
         self.z, self.v, self.zs, self.vs, self.i_act = z, v, zs, vs, i_act
         self.contact = f_col != 0.0
         self.n = n + 1

@@ -109,6 +109,7 @@ VARIABLES: tuple[Variable, ...] = (
     _p("noise_force_std", 130.0, "N",
        "Std of the band-limited random force on the stage (friction/load fluctuation)"),
     _p("noise_bandwidth", 300.0, "Hz", "Corner of the first-order band limit of the random force"),
+    _p("noise_velocity", 0.05, "m/s", "Below this speed the random force (sliding friction fluctuation) fades linearly"),
     # --- impact ---------------------------------------------------------------
     _p("impact_type", 0, None,
        "Impact profile: 0 none, 1 half-sine, 2 triangle, 3 trapezoid, 4 step, 5 table, 6 tool, 7 obstacle"),

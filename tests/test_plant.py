@@ -1,0 +1,401 @@
+"""The plant core against analytic results, its own invariants, and the paper's idle statistics."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from ballscrew_axis import IMPACTS, BallScrewAxis, ParameterError, ProfileError, load_profile, tool_properties
+from collision_estimator import CollisionEstimator
+
+H = 1.25e-4
+QUIET = dict(noise_force_std=0.0, ripple_amplitude=0.0)
+
+
+def kf(p):
+    return 2 * math.pi * p["torque_constant"] / p["lead"]
+
+
+def cruise_mask(r, feed, sign=1.0, margin=0.03):
+    """Samples well inside the cruise phase of the reference."""
+    v_ref = np.gradient(r["position_reference"], H)
+    cruise = sign * v_ref > 0.9999 * feed
+    idx = np.flatnonzero(cruise)
+    keep = np.zeros_like(cruise)
+    keep[idx[0] + int(margin / H): idx[-1] - int(0.005 / H)] = True
+    return keep & cruise
+
+
+@pytest.mark.parametrize("axis", ["x", "z"])
+def test_steady_current_at_constant_feed(axis):
+    """I = (Da v + Ca sgn v + Mz g) l / (2 pi Kt) at constant feed; within the noise with noise on."""
+    quiet = BallScrewAxis(preset=axis, **QUIET)
+    p = quiet.p
+    sign = math.copysign(1.0, p["end_position"] - p["start_position"])
+    v = sign * p["feed_rate"]
+    expected = (p["damping"] * v + p["coulomb"] * sign + p["mass_stage"] * p["gravity"]) / kf(p)
+    r = quiet.simulate(int(0.55 / H))
+    cruise = cruise_mask(r, p["feed_rate"], sign)
+    assert cruise.sum() > 1000
+    i = r["current_ref"][cruise]
+    assert i.mean() == pytest.approx(expected, rel=2e-3)
+    # Sample by sample it flickers by the encoder's velocity quantization: one
+    # count per sample through the velocity gain.
+    flicker = quiet.kp_v * (p["lead"] / 2 ** p["encoder_bits"]) / H / kf(p)
+    assert np.max(np.abs(i - expected)) < 1.5 * flicker
+    np.testing.assert_allclose(r["velocity_true"][cruise], v, rtol=1e-4)
+    noisy_axis = BallScrewAxis(preset=axis)
+    i_noisy = noisy_axis.simulate(int(0.55 / H))["current_ref"][cruise]
+    # Within the noise: 4 standard errors of the mean of an AR(1) force, N_eff = N (1-a)/(1+a).
+    a = noisy_axis.noise_a
+    n_eff = cruise.sum() * (1 - a) / (1 + a)
+    assert abs(i_noisy.mean() - expected) < 4 * noisy_axis.p["noise_force_std"] / math.sqrt(n_eff) / kf(p)
+
+
+def test_free_acceleration_from_known_current_matches_total_mass():
+    """Open loop (current held at I0, no friction): z = a (t^2/2 - t/w + (1 - e^-wt)/w^2), a = kf I0 / Ma."""
+    ax = BallScrewAxis(damping=0.0, coulomb=0.0, stiction=0.0, **QUIET)
+    i0 = 5.0
+    ax._control = lambda t: i0  # known current: drive loop bypassed
+    ax.i_ref, ax.i_act = i0, 0.0
+    n = 2000
+    r = ax.simulate(n)
+    t = r["time"]
+    w = ax.p["current_bandwidth"]
+    a = kf(ax.p) * i0 / ax.mass_total
+    assert ax.mass_total == pytest.approx(227.0, rel=1e-9)
+    z = a * (t ** 2 / 2 - t / w + (1 - np.exp(-w * t)) / w ** 2)
+    # Semi-implicit Euler: first order in dt = h/4.
+    np.testing.assert_allclose(r["position_true"], z, rtol=0, atol=2e-3 * z[-1])
+    np.testing.assert_allclose(r["current_actual"][1:], i0 * (1 - np.exp(-w * t[1:])), rtol=1e-12)
+    acc = np.gradient(np.gradient(r["position_true"], H), H)[n // 2: -5]
+    np.testing.assert_allclose(acc, a, rtol=2e-3)
+
+
+def test_karnopp_sticks_below_stiction_and_slides_above():
+    """Zero current, a constant external force: below stiction the axis stays exactly put."""
+    for force, moves in ((0.9 * 125.0, False), (1.5 * 125.0, True)):
+        ax = BallScrewAxis(impact_type=4, impact_onset=0.0, impact_peak=force, **QUIET)
+        ax._control = lambda t: 0.0
+        ax.i_ref = ax.i_act = 0.0
+        r = ax.simulate(4000)
+        if moves:
+            # a = (F - Ca - Da v)/Ma towards -position; after 0.5 s clearly moving.
+            assert r["velocity_true"][-1] < -0.05
+        else:
+            assert np.all(r["velocity_true"] == 0.0) and np.all(r["position_true"] == 0.0)
+
+
+@pytest.mark.parametrize("noise", [True, False])
+def test_no_chatter_or_drift_at_rest_between_reciprocating_moves(noise):
+    """Karnopp stick in the dwells: velocity exactly 0 nearly always, no sign chatter.
+
+    The servo's integrator does wind up against stiction (125 N = 0.4 A) and the
+    axis then slips by a fraction of a micrometre (stick-slip hunting, a real
+    servo effect), but the velocity never flips sign at rest.
+    """
+    ax = BallScrewAxis(reciprocate=True, dwell_time=0.4, end_position=0.1, **({} if noise else QUIET))
+    r = ax.simulate(int(1.6 / H))
+    at_rest = np.abs(np.gradient(r["position_reference"], H)) < 1e-12
+    run = np.zeros(at_rest.size, int)
+    for k in range(1, at_rest.size):
+        run[k] = run[k - 1] + 1 if at_rest[k] else 0
+    rest = run > int(0.15 / H)  # settled: 0.15 s into a dwell
+    assert rest.sum() > 2000
+    v = r["velocity_true"]
+    assert np.mean(v[rest] != 0.0) < 0.05
+    moving = v[v != 0.0]
+    flips = np.sum(np.diff(np.sign(moving)) != 0)
+    assert flips <= 4  # the two reversals of the reciprocating moves, and no chatter
+    starts = np.flatnonzero(np.diff(rest.astype(int)) == 1) + 1
+    for k in starts:
+        seg = r["position_true"][k:k + int(0.2 / H)]
+        assert np.ptp(seg) < 1e-6
+
+
+def test_obstacle_contact_force_is_spring_times_penetration():
+    ax = BallScrewAxis(impact="obstacle_x", obstacle_damping=0.0, **QUIET)
+    r = ax.simulate(int(0.5 / H))
+    pen = r["position_true"] - 0.3
+    touching = pen > 0
+    assert touching.sum() > 10 and r["contact"][touching].all() and not r["contact"][~touching].any()
+    np.testing.assert_allclose(r["force_collision_true"][touching], 5e7 * pen[touching], rtol=1e-12)
+    assert np.all(r["force_collision_true"][~touching] == 0.0)
+
+
+@pytest.mark.parametrize("impact", ["drill_7mm_x", "drill_5mm_x", "drill_3mm_x"])
+def test_drill_is_a_spring_that_breaks_at_its_break_force(impact):
+    ax = BallScrewAxis(impact=impact, **QUIET)
+    k, f_break = ax.tool_stiffness, ax.tool_break_force
+    r = ax.simulate(int(0.5 / H))
+    pen = r["position_true"] - 0.3
+    intact = (pen > 0) & ~r["tool_broken"]
+    np.testing.assert_allclose(r["force_collision_true"][intact], k * pen[intact], rtol=1e-12)
+    assert r["tool_broken"][-1]
+    # Sampled at 8 kHz the force rises k*v*h per sample: the last intact sample is within that of F_break.
+    assert f_break - k * 0.84 * H <= r["force_collision_true"].max() < f_break
+    after = r["tool_broken"]
+    assert np.all(r["force_collision_true"][after] == 0.0)
+
+
+def test_drill_physics_orders_of_magnitude():
+    """Issue's rough checks: cantilever 1e5-3e5 N/m (7 and 5 mm), 100 N (3 mm) to 1 kN (7 mm) break;
+    axial loading far stiffer and failing by buckling at a much higher force."""
+    k7, f7 = tool_properties(0.007, 0.045, 210e9, 3.0e9, 0)
+    k5, _ = tool_properties(0.005, 0.040, 210e9, 3.0e9, 0)
+    _, f3 = tool_properties(0.003, 0.045, 210e9, 3.0e9, 0)
+    assert 1e5 <= k5 < k7 <= 5e5 and 800 < f7 < 1500 and 60 < f3 < 150
+    k_ax, f_buckle = tool_properties(0.003, 0.08, 210e9, 3.0e9, 1)
+    k_bend, f_bend = tool_properties(0.003, 0.08, 210e9, 3.0e9, 0)
+    assert k_ax > 100 * k_bend and f_buckle > 10 * f_bend
+
+
+def test_long_drill_z_buckles_breaks_and_hits_again():
+    ax = BallScrewAxis(preset="z", impact="long_drill_3mm_z", **QUIET)
+    r = ax.simulate(int(0.45 / H))
+    f = -r["force_collision_true"]  # moving down: the force pushes up (negative)
+    hits = np.flatnonzero(np.diff((f > 0).astype(int)) == 1)
+    assert hits.size == 2                       # the first hit and the broken tool's second hit
+    assert f.max() == pytest.approx(ax.tool_break_force, rel=1e-9)  # the buckling plateau
+    plateau = np.sum(np.isclose(f, ax.tool_break_force))
+    # 2 mm at 0.833 m/s = 2.4 ms = 19 samples on the plateau, per hit.
+    assert 2 * 15 <= plateau <= 2 * 22
+
+
+@pytest.mark.parametrize("two_mass", [False, True])
+def test_substeps_converge_and_four_suffice(two_mass):
+    """Against S = 64 substeps on the 7 mm drill collision: the sampled contact force converges
+    first order; at the default S = 4 the estimator's output differs by < 5 % of the idle sigma
+    (RMS; a floor of ~2 N comes from encoder-count flips at any S) and detects on the same sample."""
+    def run(substeps):
+        ax = BallScrewAxis(impact="drill_7mm_x", two_mass=two_mass, substeps=substeps, **QUIET)
+        r = ax.simulate(int(0.48 / H))
+        return r, CollisionEstimator().run(r["current_ref"], r["position"])
+    ref, eref = run(64)
+    force_err, est_rms = {}, {}
+    for s in (2, 4, 8):
+        r, e = run(s)
+        force_err[s] = np.max(np.abs(r["force_collision_true"] - ref["force_collision_true"]))
+        est_rms[s] = np.sqrt(np.mean((e.force_collision - eref.force_collision) ** 2))
+        if s == 4:
+            assert abs(int(e.detections[0]) - int(eref.detections[0])) <= 1
+            assert np.max(np.abs(r["position_true"] - ref["position_true"])) < 1e-6
+    assert force_err[2] / force_err[8] > 3.0       # first order: 4x for 4x the substeps
+    assert force_err[4] < 1e-4 * 1341.0
+    assert est_rms[4] < 0.05 * 81.3
+
+
+def test_two_mass_resonance_matches_formula():
+    """Free oscillation of the coupling (drive off, no friction): w = sqrt(kc (1/Ms + 1/Mz))."""
+    ax = BallScrewAxis(two_mass=True, coupling_damping=0.0, damping=0.0, coulomb=0.0, stiction=0.0,
+                       substeps=16, **QUIET)
+    ax._control = lambda t: 0.0
+    ax.i_ref = ax.i_act = 0.0
+    ax.z += 1e-6  # stretch the coupling by 1 um
+    n = 800
+    zs, z = [], []
+    for _ in range(n):
+        ax.step()
+        zs.append(ax.zs)
+        z.append(ax.z)
+    rel = np.array(zs) - np.array(z)
+    crossings = np.flatnonzero(np.diff(np.sign(rel)) != 0)
+    period = 2 * np.mean(np.diff(crossings)) * H
+    w = math.sqrt(ax.p["coupling_stiffness"] * (1 / ax.mass_screw + 1 / ax.mass_stage))
+    assert 2 * math.pi / period == pytest.approx(w, rel=0.01)
+    # Momentum is conserved: the centre of mass does not move.
+    com = (ax.mass_screw * np.array(zs) + ax.mass_stage * np.array(z)) / ax.mass_total
+    assert np.ptp(com) < 1e-12
+
+
+def test_trajectory_reaches_feed_within_limits():
+    ax = BallScrewAxis(**QUIET)
+    p = ax.p
+    r = ax.simulate(int(0.8 / H))
+    ref = r["position_reference"]
+    v = np.diff(ref) / H
+    a = np.diff(v) / H
+    j = np.diff(a) / H
+    assert v.max() == pytest.approx(p["feed_rate"], rel=1e-6)
+    assert np.abs(a).max() <= p["acceleration"] * (1 + 1e-6)
+    assert np.abs(j).max() <= p["jerk"] * 1.01
+    assert ref[-1] == pytest.approx(p["end_position"], abs=1e-12)
+    assert r["position_true"][-1] == pytest.approx(p["end_position"], abs=2e-6)
+    # Feed-forward keeps the following error small (position loop alone: v/Kv = 14 mm).
+    assert np.max(np.abs(ref - r["position_true"])) < 5e-5
+
+
+def test_short_move_lowers_peak_velocity():
+    ax = BallScrewAxis(end_position=0.01, **QUIET)
+    r = ax.simulate(int(0.3 / H))
+    v = np.diff(r["position_reference"]) / H
+    assert 0.05 < v.max() < ax.p["feed_rate"] and r["position_reference"][-1] == pytest.approx(0.01, abs=1e-12)
+
+
+@pytest.mark.parametrize("decel", [10.0, 0.0])
+def test_stop_brings_the_axis_to_rest_within_braking_distance(decel):
+    ax = BallScrewAxis(stop_deceleration=decel, **QUIET)
+    n_stop = int(0.3 / H)
+    stop = np.zeros(int(0.5 / H), bool)
+    stop[n_stop:] = True
+    r = ax.simulate(stop.size, stop)
+    a = ax.stop_deceleration
+    if decel == 0.0:  # what 30 A gives against 227 kg: 41.5 m/s2
+        assert a == pytest.approx(30 * kf(ax.p) / 227.0)
+    v0 = r["velocity_true"][n_stop]
+    travel = r["position_true"][-1] - r["position_true"][n_stop]
+    assert travel == pytest.approx(v0 ** 2 / (2 * a), rel=0.05, abs=2e-4)
+    assert r["stopped"][-1] and abs(r["velocity_true"][-1]) < 1e-3
+    assert np.ptp(r["position_true"][-400:]) < 5e-6  # holds
+    if decel == 0.0:
+        assert np.abs(r["current_ref"]).max() == pytest.approx(30.0)  # braking at the limit
+
+
+def obstacle_run(stiffness, stop_delay):
+    n = int(0.6 / H)
+    k_contact = int(np.argmax(BallScrewAxis(impact="obstacle_x", obstacle_stiffness=stiffness, **QUIET)
+                              .simulate(n)["contact"]))
+    stop = np.zeros(n, bool)
+    if stop_delay is not None:
+        stop[k_contact + int(round(stop_delay / H)):] = True  # like a detection after stop_delay
+    ax = BallScrewAxis(impact="obstacle_x", obstacle_stiffness=stiffness, **QUIET)
+    return ax, ax.simulate(n, stop), k_contact
+
+
+def test_stop_against_a_stiff_obstacle_ends_the_push_but_not_the_impact():
+    """5e7 N/m at 0.833 m/s: the peak v*sqrt(k*Ma) comes a quarter period (pi/2)/sqrt(k/Ma) = 3.3 ms
+    after contact, before a 3 ms detection can act; the stop then ends the push at the current limit."""
+    ax, free, kc = obstacle_run(5e7, None)
+    _, stopped, _ = obstacle_run(5e7, 0.003)
+    w = math.sqrt(5e7 / ax.mass_total)
+    # Energy bound: between the bare impact v*sqrt(k*Ma) and that with the drive pushing at its limit.
+    push = 30.0 * kf(ax.p)
+    bare = 0.833 * math.sqrt(5e7 * ax.mass_total)
+    assert bare < free["force_collision_true"].max() < push + math.sqrt(push ** 2 + bare ** 2)
+    assert (np.argmax(free["force_collision_true"]) - kc) * H == pytest.approx(math.pi / 2 / w, abs=3e-4)
+    assert stopped["force_collision_true"].max() == pytest.approx(free["force_collision_true"].max(), rel=1e-3)
+    assert free["force_collision_true"][-800:].mean() == pytest.approx(push, rel=0.2)
+    assert stopped["force_collision_true"][-800:].mean() < 0.01 * push
+    assert stopped["stopped"][-1]
+
+
+def test_stop_against_a_compliant_obstacle_reduces_peak_and_travel():
+    """2e6 N/m: the force builds over ~20 ms, so braking 3 ms after contact lowers peak and travel."""
+    _, free, _ = obstacle_run(2e6, None)
+    _, stopped, _ = obstacle_run(2e6, 0.003)
+    assert stopped["force_collision_true"].max() < 0.9 * free["force_collision_true"].max()
+    assert stopped["position_true"].max() < free["position_true"].max() - 1e-3
+
+
+def test_seeded_noise_is_reproducible():
+    a = BallScrewAxis(seed=7).simulate(2000)
+    b = BallScrewAxis(seed=7).simulate(2000)
+    c = BallScrewAxis(seed=8).simulate(2000)
+    np.testing.assert_array_equal(a["current_ref"], b["current_ref"])
+    assert not np.array_equal(a["current_ref"], c["current_ref"])
+
+
+def idle_force_collision(axis, seeds):
+    """Estimated F_col (the paper's estimator) in the cruise at 50 m/min, several seeds."""
+    out = []
+    for seed in seeds:
+        ax = BallScrewAxis(preset=axis, seed=seed)
+        r = ax.simulate(int(0.6 / H))
+        e = CollisionEstimator(preset=axis).run(r["current_ref"], r["position"])
+        sign = math.copysign(1.0, ax.p["end_position"] - ax.p["start_position"])
+        out.append(e.force_collision[cruise_mask(r, ax.p["feed_rate"], sign, margin=0.02)])
+    return np.concatenate(out)
+
+
+@pytest.mark.parametrize("axis,sigma,mean", [("x", 81.3, -14.7), ("z", 128.6, 10.8)])
+def test_idle_estimate_matches_the_papers_statistics(axis, sigma, mean):
+    f = idle_force_collision(axis, range(1, 7))
+    assert f.size > 10000
+    assert abs(f.std() - sigma) < 0.10 * sigma
+    assert abs(f.mean() - mean) < 0.25 * sigma  # "of the order the paper reports"
+    assert abs(stats.skew(f)) < 0.15 and abs(stats.kurtosis(f)) < 0.3
+    # Chi-square goodness of fit to the normal on samples spaced 5 filter time
+    # constants apart (roughly independent), 20 equiprobable bins, 2 fitted parameters.
+    sub = f[::27]
+    edges = stats.norm.ppf(np.linspace(0, 1, 21)[1:-1], sub.mean(), sub.std())
+    observed = np.bincount(np.searchsorted(edges, sub), minlength=20)
+    chi2 = np.sum((observed - sub.size / 20) ** 2 / (sub.size / 20))
+    assert chi2 < stats.chi2.ppf(0.95, 20 - 3)
+
+
+def test_cutting_load_has_tooth_passing_frequency_and_mean():
+    ax = BallScrewAxis(cutting_mean=200.0, cutting_amplitude=100.0, spindle_speed=6000.0, teeth=2,
+                       cutting_start=0.2, cutting_end=0.4, **QUIET)
+    r = ax.simulate(int(0.5 / H))
+    f = r["force_cutting_true"]
+    on = (r["time"] >= 0.2) & (r["time"] < 0.4)
+    assert np.all(f[~on] == 0.0)
+    assert f[on].mean() == pytest.approx(200.0, abs=2.0)
+    spectrum = np.abs(np.fft.rfft(f[on] - f[on].mean()))
+    freqs = np.fft.rfftfreq(on.sum(), H)
+    assert freqs[np.argmax(spectrum)] == pytest.approx(200.0, abs=5.0)  # 6000/60 * 2 teeth
+
+
+def test_tabulated_profile_is_followed():
+    times, forces = load_profile("double_hit.csv")
+    ax = BallScrewAxis(impact_type=5, impact_table="double_hit.csv", impact_onset=0.1, **QUIET)
+    r = ax.simulate(int(0.12 / H))
+    np.testing.assert_allclose(r["force_collision_true"], np.interp(r["time"] - 0.1, times, forces, 0, 0),
+                               rtol=1e-12, atol=1e-9)
+
+
+@pytest.mark.parametrize("content,match", [
+    ("time,force\n0,0\n0.001,abc\n", r":3: non-numeric cell"),
+    ("time,force\n0,0\n0.001,5\n0.0005,2\n", r":4: time 0.0005 does not increase"),
+    ("time\n0\n", r":1: header must have 2 columns"),
+    ("time,force\n0,0\n0.001,5,7\n", r":3: expected 2 columns, got 3"),
+    ("time,force\n0,0\n0.001,nan\n", r":3: non-finite value"),
+    ("time,force\n0,0\n", r"needs at least 2 data rows"),
+])
+def test_malformed_profile_names_file_and_line(tmp_path, content, match):
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    with pytest.raises(ProfileError, match=match):
+        BallScrewAxis(impact_type=5, impact_table=str(path))
+
+
+def test_missing_profile_is_a_clear_error():
+    with pytest.raises(ProfileError, match=r"impact_table: file not found: 'no_such.csv'"):
+        BallScrewAxis(impact_type=5, impact_table="no_such.csv")
+
+
+@pytest.mark.parametrize("params,match", [
+    ({"mass_stage": 0.0}, "'mass_stage' = 0.0 must be > 0"),
+    ({"lead": -1.0}, "'lead' = -1.0 must be > 0"),
+    ({"feed_rate": 1.0}, "'feed_rate' = 1.0 exceeds the machine's 50 m/min"),
+    ({"stiction": 50.0}, "'stiction' = 50.0 must be >= coulomb"),
+    ({"damping": float("inf")}, "'damping' must be finite"),
+    ({"impact_type": 9}, "'impact_type' = 9 must be one of"),
+    ({"encoder_bits": 4}, "'encoder_bits' = 4 must be within 8..32"),
+    ({"two_mass": True, "substeps": 1, "coupling_stiffness": 1e10}, "'substeps' = 1 too few for the coupling"),
+    ({"gravity": 9.81, "mass_stage": 2000.0, "screw_inertia": 1e-3}, "'current_limit' = 30.0 cannot hold"),
+    ({"impact_type": 5}, "'impact_table' = '' must name a CSV file"),
+    ({"wheels": 4}, "unknown plant parameter"),
+])
+def test_impossible_parameters_rejected_by_name(params, match):
+    with pytest.raises(ParameterError, match=match):
+        BallScrewAxis(**params)
+
+
+def test_state_round_trip_mid_contact_reproduces_the_rest():
+    a = BallScrewAxis(impact="drill_7mm_x")
+    a.simulate(int(0.46 / H))  # contact starts at 0.4584 s
+    assert a.contact and not a.broken
+    b = BallScrewAxis(impact="drill_7mm_x")
+    b.set_state(a.get_state())
+    ra, rb = a.simulate(200), b.simulate(200)
+    for k in ("current_ref", "position", "force_collision_true"):
+        np.testing.assert_array_equal(ra[k], rb[k])
+    assert ra["tool_broken"][-1]
+
+
+def test_presets_are_known():
+    assert set(IMPACTS) >= {"drill_7mm_x", "drill_5mm_x", "drill_3mm_x", "long_drill_3mm_z", "obstacle_x"}
+    with pytest.raises(ParameterError, match="unknown impact preset 'drill_9mm'"):
+        BallScrewAxis(impact="drill_9mm")
