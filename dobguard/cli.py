@@ -12,8 +12,8 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_docs(args) -> int:
-    from .docs import estimator_table
-    print(estimator_table())
+    from .docs import estimator_table, plant_table
+    print(plant_table() if args.component == "plant" else estimator_table())
     return 0
 
 
@@ -42,7 +42,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("names", nargs="*", default=[])
     p.add_argument("--dest", default=None)
     p.set_defaults(func=_cmd_build)
-    p = sub.add_parser("docs", help="print the estimator's variable table (Markdown)")
+    p = sub.add_parser("docs", help="print a component's variable table (Markdown)")
+    p.add_argument("component", nargs="?", choices=["estimator", "plant"], default="estimator")
     p.set_defaults(func=_cmd_docs)
     p = sub.add_parser("demo", help="build if needed, run the estimator FMU on a synthetic collision")
     p.add_argument("--seed", type=int, default=1)

@@ -19,3 +19,9 @@ def estimator_table() -> str:
     """The CollisionEstimator variable table."""
     from collision_estimator.variables import VARIABLES
     return variable_table(VARIABLES)
+
+
+def plant_table() -> str:
+    """The BallScrewAxis variable table."""
+    from ballscrew_axis.variables import VARIABLES
+    return variable_table(VARIABLES)

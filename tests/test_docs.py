@@ -2,13 +2,15 @@
 
 from pathlib import Path
 
-from dobguard.docs import estimator_table
+from dobguard.docs import estimator_table, plant_table
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
-def test_readme_has_the_generated_estimator_table():
-    assert estimator_table() in (ROOT / "README.md").read_text()
+def test_readme_has_the_generated_variable_tables():
+    readme = (ROOT / "README.md").read_text()
+    assert estimator_table() in readme
+    assert plant_table() in readme
 
 
 def test_readme_and_ci_use_the_same_test_command():

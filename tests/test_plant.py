@@ -399,3 +399,20 @@ def test_presets_are_known():
     assert set(IMPACTS) >= {"drill_7mm_x", "drill_5mm_x", "drill_3mm_x", "long_drill_3mm_z", "obstacle_x"}
     with pytest.raises(ParameterError, match="unknown impact preset 'drill_9mm'"):
         BallScrewAxis(impact="drill_9mm")
+
+
+@pytest.mark.parametrize("kind,area_factor", [(1, 2 / math.pi), (2, 0.5), (3, 1 - 0.001 / 0.003), (4, None)])
+def test_parametric_pulses(kind, area_factor):
+    """Half-sine, triangle, trapezoid (rise 1 ms), step: peak, support and area as specified."""
+    onset, dur, peak = 0.05, 0.003, 800.0
+    ax = BallScrewAxis(impact_type=kind, impact_onset=onset, impact_duration=dur, impact_peak=peak,
+                       impact_rise=0.001, substeps=1, **QUIET)
+    r = ax.simulate(int(0.06 / H))
+    t, f = r["time"], r["force_collision_true"]
+    assert np.all(f[t < onset] == 0.0)
+    assert f.max() == pytest.approx(peak, rel=0.02)
+    if area_factor is None:
+        assert np.all(f[t >= onset] == peak)
+    else:
+        assert np.all(f[t > onset + dur + 1e-12] == 0.0)
+        assert np.sum(f) * H == pytest.approx(area_factor * peak * dur, rel=0.02)
