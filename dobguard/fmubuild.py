@@ -125,6 +125,7 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
 def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
                      units: Mapping[str, str | None],
                      feedthrough: Mapping[str, Iterable[str]] | None = None,
+                     modules: Mapping[str, Path] | None = None,
                      **options) -> Path:
     """Build a pythonfmu FMU, patch its model description and repack it reproducibly.
 
@@ -138,6 +139,8 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
         Output ``.fmu`` path.
     units, feedthrough
         See :func:`patch_model_description`.
+    modules : mapping, optional
+        Extra top-level modules bundled into ``resources/``: name in the FMU to source file.
     **options
         CoSimulation capability flags passed to pythonfmu (e.g.
         ``canGetAndSetFMUstate=True``).
@@ -162,6 +165,9 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
             target = src / Path(pkg).name
             shutil.copytree(pkg, target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
             bundled.append(target)
+        for mod_name, source in (modules or {}).items():
+            shutil.copy2(source, src / mod_name)
+            bundled.append(src / mod_name)
         raw = Path(tmp) / "raw.fmu"
         sys.path.insert(0, str(src))
         try:

@@ -343,6 +343,7 @@ class BallScrewAxis:
         self.kp_v = self.mass_total * p["velocity_bandwidth"]
         self.ki_v = self.kp_v / p["velocity_integral_time"]
         self.force_gravity = p["mass_stage"] * p["gravity"]
+        self.stop_enabled = p["stop_enabled"]
         a_stop = p["stop_deceleration"]
         # 0: the deceleration the current limit gives against the inertia alone.
         self.stop_deceleration = a_stop if a_stop > 0 else p["current_limit"] * self.kf / self.mass_total
@@ -537,6 +538,7 @@ class BallScrewAxis:
         n = self.n
         h = self.h
         t_k = self.start_time + n * h
+        stop = stop and self.stop_enabled
         if stop and not self.stop_prev and not self.stopping:
             p_ref, v_ref, _ = self.reference(t_k)
             self.stopping, self.stop_t, self.stop_p, self.stop_v = True, t_k, p_ref, v_ref

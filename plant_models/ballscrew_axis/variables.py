@@ -103,6 +103,7 @@ VARIABLES: tuple[Variable, ...] = (
     _p("current_bandwidth", 6000.0, "rad/s", "Current loop as a first-order lag with this bandwidth"),
     _p("current_limit", 30.0, "A", "Current (reference) saturation"),
     _p("stop_deceleration", 0.0, "m/s2", "Braking deceleration after stop; 0 = what the current limit gives"),
+    _p("stop_enabled", True, None, "React to the stop input (false: a connected stop is ignored)"),
     # --- encoder, noise -------------------------------------------------------
     _p("encoder_bits", 20, None, "Encoder resolution in bits per screw revolution (paper: 20)"),
     _p("seed", 1, None, "Seed of the noise generator (runs are reproducible)"),

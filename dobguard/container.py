@@ -1,0 +1,166 @@
+"""The bench as one FMU: ``CollisionTestBench.fmu`` built with ``fmpy.container_fmu``.
+
+``fmpy simulate dist/CollisionTestBench.fmu`` then runs a whole collision
+scenario from the shell.  The container exposes every non-String parameter of
+both FMUs as ``plant.<name>`` / ``estimator.<name>`` (start values: the 7 mm
+drill scenario), and the bench's result columns as outputs.  Three fixes that
+fmpy 0.3.32 needs (see the FMI notes): connector variables typed "Float64"
+(the loader rejects "Real"), an independent ``time`` variable with value
+reference 0, and outputs/initial unknowns set so the container validates.
+``parallelDoStep`` stays off (it aborts the process).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import shutil
+import tempfile
+import uuid
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from .master import EST_BOOL, EST_REAL, PLANT_BOOL, PLANT_REAL
+from .scenarios import SAMPLE_TIME, Scenario, get_scenario
+from .ssp import CONNECTIONS
+
+DEFAULT_SCENARIO = "drill_7mm_x"
+_FIXED_DATE = (1980, 1, 1, 0, 0, 0)
+
+
+def _start_literal(var, value: Any) -> str:
+    """Start value as the text both the model description and container.json want."""
+    if var.type == "Real":
+        return repr(float(value))
+    if var.type == "Integer":
+        return str(int(value))
+    return "true" if value else "false"
+
+
+def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str | Path,
+                    scenario: Scenario | None = None) -> Path:
+    """Build the container FMU (reproducible archive) and return its path.
+
+    Parameters
+    ----------
+    path : path
+        Output ``.fmu``.
+    plant_fmu, estimator_fmu : path
+        The component FMUs.
+    scenario : Scenario, optional
+        Whose start values and duration the container carries (default: 7 mm drill).
+    """
+    from fmpy import read_model_description
+    from fmpy.container_fmu.cli import create_container_fmu
+    from fmpy.container_fmu.config import Component, Configuration, Connection
+    from fmpy.model_description import (BaseUnit, CoSimulation, DefaultExperiment, ModelDescription,
+                                        ModelVariable, Unit, Unknown)
+
+    from ballscrew_axis.variables import VARIABLES as PLANT_VARS
+    from collision_estimator.variables import VARIABLES as EST_VARS
+
+    from .fmubuild import BASE_UNITS
+
+    scenario = scenario or get_scenario(DEFAULT_SCENARIO)
+    starts = {"plant": scenario.plant_parameters(), "estimator": scenario.estimator_parameters()}
+    path = Path(path).resolve()
+    plant_fmu, estimator_fmu = Path(plant_fmu).resolve(), Path(estimator_fmu).resolve()
+    components = {}
+    for name, fmu in (("plant", plant_fmu), ("estimator", estimator_fmu)):
+        md = read_model_description(str(fmu))
+        components[name] = (Component(name=name, filename=fmu, modelDescription=md),
+                            {v.name: v for v in md.modelVariables})
+    tables = {"plant": PLANT_VARS, "estimator": EST_VARS}
+
+    variables: list[ModelVariable] = [ModelVariable(name="time", valueReference=0, type="Real",
+                                                    causality="independent", variability="continuous",
+                                                    description="Simulation time")]
+    variables[0].unit = "s"
+    mappings: dict = {}
+    units: set[str] = {"s"}
+    for comp in ("plant", "estimator"):
+        component, inner = components[comp]
+        for var in tables[comp]:
+            if var.causality != "parameter" or var.type == "String":
+                continue
+            mv = ModelVariable(name=f"{comp}.{var.name}", valueReference=len(variables), type=var.type,
+                               causality="parameter", variability="fixed", initial="exact",
+                               description=var.description)
+            mv.start = _start_literal(var, starts[comp].get(var.name, var.start))
+            if var.type == "Real":
+                mv.unit = var.unit
+                units.add(var.unit)
+            variables.append(mv)
+            mappings[mv] = [(component, inner[var.name])]
+    outputs = []
+    for comp, reals, bools in (("plant", PLANT_REAL, PLANT_BOOL), ("estimator", EST_REAL, EST_BOOL)):
+        component, inner = components[comp]
+        by_name = {v.name: v for v in tables[comp]}
+        for name in reals + bools:
+            var = by_name[name]
+            mv = ModelVariable(name=f"{comp}.{name}", valueReference=len(variables), type=var.type,
+                               causality="output", variability=var.variability, initial="calculated",
+                               description=var.description)
+            if var.type == "Real":
+                mv.unit = var.unit
+                units.add(var.unit)
+            variables.append(mv)
+            mappings[mv] = [(component, inner[name])]
+            outputs.append(mv)
+
+    def connector(comp: str, name: str) -> ModelVariable:
+        v = components[comp][1][name]
+        # fmpy 0.3.32's loader knows "Float64", not "Real", for connection variables.
+        return ModelVariable(name=v.name, valueReference=v.valueReference,
+                             type="Float64" if v.type == "Real" else v.type)
+
+    connections = [Connection(startElement=components[a][0], startConnectors=[connector(a, ac)],
+                              endElement=components[b][0], endConnectors=[connector(b, bc)])
+                   for a, ac, b, bc in CONNECTIONS]
+
+    md = ModelDescription(fmiVersion="2.0", modelName="CollisionTestBench",
+                          description=("Container of BallScrewAxis.fmu and CollisionEstimator.fmu "
+                                       f"(fmpy.container_fmu), fixed step {SAMPLE_TIME} s; start values: "
+                                       f"scenario {scenario.name}. Needs the host to provide CPython 3.11."),
+                          generationTool="dobguard", variableNamingConvention="structured")
+    md.coSimulation = CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=SAMPLE_TIME)
+    md.defaultExperiment = DefaultExperiment(startTime="0.0", stopTime=repr(scenario.duration),
+                                             stepSize=repr(SAMPLE_TIME))
+    md.modelVariables = variables
+    md.outputs = [Unknown(variable=v, dependencies=[]) for v in outputs]
+    md.initialUnknowns = [Unknown(variable=v) for v in outputs]
+    for unit in sorted(units):
+        exps = dict(BASE_UNITS[unit])
+        md.unitDefinitions.append(Unit(name=unit, baseUnit=BaseUnit(**exps)))
+    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "dobguard-container:" + hashlib.sha256(
+        plant_fmu.read_bytes() + estimator_fmu.read_bytes() + repr(sorted(
+            (v.name, v.start) for v in variables)).encode()).hexdigest())) + "}"
+    md.guid = token
+    md.instantiationToken = token
+    config = Configuration(parallelDoStep=False, modelDescription=md,
+                           components=[components["plant"][0], components["estimator"][0]],
+                           connections=connections, variableMappings=mappings)
+    with tempfile.TemporaryDirectory(prefix="dobguard_container_") as tmp:
+        work = Path(tmp) / "work"  # create_container_fmu deletes and recreates it
+        work.mkdir()
+        raw = Path(tmp) / "raw.fmu"
+        create_container_fmu(config, work, raw)
+        _repack(raw, path)
+    return path
+
+
+def _repack(raw: Path, dest: Path) -> None:
+    """Sorted entries, fixed timestamps: the same inputs give the same bytes."""
+    with zipfile.ZipFile(raw) as zin:
+        # fmpy archives its work folder from inside it: drop the half-written self-copy.
+        entries = {i.filename: zin.read(i) for i in zin.infolist()
+                   if not i.is_dir() and i.filename != "Container.zip"}
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    part = dest.with_suffix(".fmu.part")
+    with zipfile.ZipFile(part, "w", compression=zipfile.ZIP_DEFLATED) as z:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
+            z.writestr(info, entries[name])
+    shutil.move(str(part), str(dest))

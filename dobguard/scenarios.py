@@ -1,0 +1,130 @@
+"""Scenario descriptions: one place that gives the start values of both FMUs.
+
+A :class:`Scenario` names an axis preset and an impact preset of the plant,
+overrides for either FMU, the simulated time, the noise seed and whether the
+estimator's alarm is wired to the plant's stop input.  The paper's tests are in
+:data:`PAPER_SCENARIOS`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+#: Sample time of the bench [s] (the paper's 8 kHz).
+SAMPLE_TIME = 0.000125
+
+
+class ScenarioError(ValueError):
+    """A scenario cannot be built; the message names what is wrong."""
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Start values for the plant and the estimator, and how to run them.
+
+    Parameters
+    ----------
+    name : str
+        Scenario name (used in file names and tables).
+    axis : str
+        ``"x"`` or ``"z"``: the plant's axis preset and the estimator's nominal model.
+    impact : str or None
+        Plant impact preset (``ballscrew_axis.presets.IMPACTS``), or None for idle.
+    duration : float
+        Simulated time [s].
+    seed : int
+        Plant noise seed.
+    stop_reaction : bool
+        Wire the estimator's ``collision`` to the plant's ``stop``.
+    plant, estimator : dict
+        Start-value overrides by variable name.
+    """
+
+    name: str
+    axis: str = "x"
+    impact: str | None = None
+    duration: float = 0.7
+    seed: int = 1
+    stop_reaction: bool = False
+    plant: dict = field(default_factory=dict)
+    estimator: dict = field(default_factory=dict)
+
+    def plant_parameters(self) -> dict[str, Any]:
+        """Plant start values: axis preset, impact preset, seed, stop wiring, overrides."""
+        from ballscrew_axis.core import ParameterError
+        from ballscrew_axis.presets import preset_parameters
+        from ballscrew_axis.variables import DEFAULTS
+
+        try:
+            values = preset_parameters(self.axis, self.impact)
+        except ParameterError as exc:
+            raise ScenarioError(f"scenario '{self.name}': {exc}") from None
+        unknown = set(self.plant) - set(DEFAULTS)
+        if unknown:
+            raise ScenarioError(f"scenario '{self.name}': unknown plant parameter(s) {', '.join(sorted(unknown))}")
+        values.update(seed=self.seed, stop_enabled=self.stop_reaction)
+        values.update(self.plant)
+        return values
+
+    def estimator_parameters(self, calibration: dict[str, Any] | None = None) -> dict[str, Any]:
+        """Estimator start values: the axis's nominal model, a calibration, overrides."""
+        from collision_estimator.variables import DEFAULTS, PRESETS
+
+        if self.axis not in PRESETS:
+            raise ScenarioError(f"scenario '{self.name}': unknown axis '{self.axis}'; known: {', '.join(PRESETS)}")
+        unknown = set(self.estimator) - set(DEFAULTS)
+        if unknown:
+            raise ScenarioError(f"scenario '{self.name}': unknown estimator parameter(s) "
+                                f"{', '.join(sorted(unknown))}")
+        values = dict(PRESETS[self.axis])
+        values.update(calibration or {})
+        values.update(self.estimator)
+        return values
+
+    def steps(self) -> int:
+        """Number of communication steps: ``round(duration / h)``."""
+        h = self.sample_time()
+        n = int(round(self.duration / h))
+        if n < 1 or abs(n * h - self.duration) > 1e-9 * max(1.0, self.duration):
+            raise ScenarioError(f"scenario '{self.name}': duration {self.duration} s is not a positive "
+                                f"multiple of the sample time {h} s")
+        return n
+
+    def sample_time(self) -> float:
+        """The common sample time; the plant's and the estimator's must agree."""
+        h_plant = float(self.plant.get("sample_time", SAMPLE_TIME))
+        h_est = float(self.estimator.get("sample_time", SAMPLE_TIME))
+        if abs(h_plant - h_est) > 1e-12 * h_plant:
+            raise ScenarioError(f"scenario '{self.name}': inconsistent step sizes: plant sample_time "
+                                f"{h_plant} s, estimator sample_time {h_est} s")
+        return h_plant
+
+    def with_seed(self, seed: int) -> "Scenario":
+        """The same scenario with another noise seed."""
+        return replace(self, seed=seed)
+
+
+PAPER_SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
+    Scenario("idle_x", "x", None, duration=0.7),
+    Scenario("idle_z", "z", None, duration=0.7),
+    Scenario("drill_7mm_x", "x", "drill_7mm_x", duration=0.55),
+    Scenario("drill_5mm_x", "x", "drill_5mm_x", duration=0.55),
+    Scenario("drill_3mm_x", "x", "drill_3mm_x", duration=0.55),
+    Scenario("long_drill_3mm_z", "z", "long_drill_3mm_z", duration=0.45),
+    Scenario("obstacle_x", "x", "obstacle_x", duration=0.55),
+    Scenario("obstacle_x_stop", "x", "obstacle_x", duration=0.55, stop_reaction=True),
+)}
+
+
+def get_scenario(name: str) -> Scenario:
+    """A paper scenario by name.
+
+    Raises
+    ------
+    ScenarioError
+        Unknown name (the message lists the known ones).
+    """
+    if name not in PAPER_SCENARIOS:
+        raise ScenarioError(f"unknown scenario '{name}'; known: {', '.join(PAPER_SCENARIOS)}")
+    return PAPER_SCENARIOS[name]
