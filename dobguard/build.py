@@ -50,6 +50,20 @@ SPECS: dict[str, FmuSpec] = {
 }
 
 
+def source_digest(name: str) -> str:
+    """SHA-256 over the sources an FMU is built from (wrapper, packages, shared base, build code)."""
+    import hashlib
+
+    spec = SPECS[name]
+    files = [spec.script, Path(__file__).parent / "fmi_slave_base.py", Path(__file__).parent / "fmubuild.py"]
+    for pkg in spec.packages:
+        files += sorted(f for f in Path(pkg).rglob("*") if f.is_file() and "__pycache__" not in f.parts)
+    digest = hashlib.sha256()
+    for f in files:
+        digest.update(str(f.relative_to(ROOT)).encode() + b"\0" + f.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
 def build(name: str, dest_dir: Path = DIST, validate: bool = True) -> Path:
     """Build one FMU by name into ``dest_dir`` and (by default) validate it.
 
@@ -85,7 +99,15 @@ def build(name: str, dest_dir: Path = DIST, validate: bool = True) -> Path:
         problems = validate_fmu(str(path))
         if problems:
             raise RuntimeError(f"{path} fails fmpy validation:\n" + "\n".join(problems))
+    path.with_suffix(".fmu.sources").write_text(source_digest(name) + "\n")
     return path
+
+
+def is_current(name: str, dest_dir: Path = DIST) -> bool:
+    """The FMU exists and was built from the present sources."""
+    path = Path(dest_dir) / f"{name}.fmu"
+    stamp = path.with_suffix(".fmu.sources")
+    return path.exists() and stamp.exists() and stamp.read_text().strip() == source_digest(name)
 
 
 def build_bench(dest_dir: Path = DIST) -> tuple[Path, Path]:
@@ -111,14 +133,17 @@ def build_bench(dest_dir: Path = DIST) -> tuple[Path, Path]:
     return ssp, container
 
 
-def ensure_built(dest_dir: Path = DIST) -> None:
-    """Build what is missing in ``dest_dir`` (component FMUs, SSP, container)."""
+def ensure_built(dest_dir: Path = DIST) -> bool:
+    """Build what is missing or out of date in ``dest_dir`` (FMUs, SSP, container); True if it built."""
     dest_dir = Path(dest_dir)
-    for name in SPECS:
-        if not (dest_dir / f"{name}.fmu").exists():
-            build(name, dest_dir)
-    if not ((dest_dir / "CollisionTestBench.ssp").exists() and (dest_dir / "CollisionTestBench.fmu").exists()):
+    stale = [name for name in SPECS if not is_current(name, dest_dir)]
+    for name in stale:
+        build(name, dest_dir)
+    if stale or not ((dest_dir / "CollisionTestBench.ssp").exists()
+                     and (dest_dir / "CollisionTestBench.fmu").exists()):
         build_bench(dest_dir)
+        return True
+    return False
 
 
 def main(argv: list[str] | None = None) -> int:

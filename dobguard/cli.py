@@ -1,9 +1,10 @@
-"""``dobguard`` command line."""
+"""``dobguard`` command line: build, replicate (the main job), calibrate, run, report, docs, demo."""
 
 from __future__ import annotations
 
 import argparse
 import sys
+from pathlib import Path
 
 
 def _cmd_build(args) -> int:
@@ -34,23 +35,165 @@ def _cmd_demo(args) -> int:
     return 0
 
 
+def _cmd_replicate(args) -> int:
+    from .replication import replicate, table
+    from .report import figures
+
+    rep = replicate(args.out, seeds=range(1, args.seeds + 1))
+    print()
+    print(table(rep))
+    print(f"\nbench time {rep.wall_time:.1f} s; results in {args.out}")
+    for fig_dir in [None] + ([args.figures] if args.figures else []):
+        paths = figures(args.out, fig_dir)
+    print(f"figures: {', '.join(str(p) for p in paths)}")
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from .calibration import calibrate, cruise_samples, write_ssv
+
+    if args.trace:
+        from collision_estimator import CollisionEstimator
+
+        from .traces import read_trace
+        tr = read_trace(args.trace)
+        r = CollisionEstimator(preset=args.axis).run(tr["current_ref"], tr["position"])
+        f = cruise_samples(r.velocity, r.force_collision, args.fraction)
+        source = f"trace {args.trace}"
+    else:
+        from .master import Bench
+        from .scenarios import PAPER_SCENARIOS
+        seeds = [int(s) for s in args.seeds.split(",")]
+        segs = []
+        with Bench() as bench:
+            for seed in seeds:
+                res = bench.run(PAPER_SCENARIOS[f"idle_{args.axis}"].with_seed(seed))
+                segs.append(cruise_samples(res["estimator.velocity"], res["estimator.force_collision"], args.fraction))
+        f = np.concatenate(segs)
+        source = f"bench idle_{args.axis}, seeds {seeds}"
+    cal = calibrate(f, k=args.k, consecutive=args.consecutive, axis=args.axis)
+    out = Path(args.out or f"dist/calibration_{args.axis}.json")
+    cal.save(out)
+    write_ssv(cal, out.with_suffix(".ssv"))
+    print(f"calibration of the {args.axis} axis from {source}: {cal.samples} samples at high-speed feed")
+    print(f"  mean {cal.mean:.1f} N, standard deviation {cal.std:.1f} N")
+    for label, c in (("all samples", cal.chi2_all), (f"1 sample in {cal.decimation}", cal.chi2_decimated)):
+        print(f"  chi-square ({label}): dof {c.dof}, statistic {c.statistic:.1f}, critical (0.05) "
+              f"{c.critical:.1f} -> {'normal not rejected' if c.passed else 'normal rejected'}")
+    print(f"  thresholds mu +- {cal.k:g} sigma: {cal.threshold:.1f} N / {cal.threshold_lower:.1f} N, "
+          f"{cal.consecutive} successive samples")
+    print(f"  false alarms per hour of idle feeding: {cal.false_alarms_per_hour:.3g} (measured autocorrelation, "
+          f"rho_1 = {cal.autocorrelation[1]:.3f}); {cal.false_alarms_per_hour_ar1:.3g} (first-order process); "
+          f"{cal.false_alarms_per_hour_independent:.3g} (independent samples, the paper's argument)")
+    for ch in cal.check:
+        print(f"    check at mu +- {ch['k']:g} sigma: counted {ch['counted']}, predicted {ch['predicted']:.1f}, "
+              f"independence would predict {ch['independent']:.3g}")
+    print(f"  written: {out} and {out.with_suffix('.ssv')} (start values threshold, threshold_lower, consecutive)")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    from dataclasses import replace
+
+    import numpy as np
+
+    from .calibration import load_parameters
+    from .master import Bench, write_csv
+    from .scenarios import get_scenario
+
+    calibration = load_parameters(args.calibration) if args.calibration else None
+    if args.ssp:
+        from .ssp import run_ssp
+        result = run_ssp(args.ssp, args.scenario, args.duration)
+    else:
+        sc = get_scenario(args.scenario)
+        if args.seed is not None:
+            sc = sc.with_seed(args.seed)
+        if args.stop:
+            sc = replace(sc, stop_reaction=True)
+        if args.duration:
+            sc = replace(sc, duration=args.duration)
+        with Bench() as bench:
+            result = bench.run(sc, calibration, progress=args.progress)
+    alarm = np.flatnonzero(result["estimator.collision"])
+    contact = np.flatnonzero(result["plant.contact"])
+    print(f"{args.scenario}: {len(result) - 1} steps to t = {result['time'][-1]:.4f} s")
+    if contact.size:
+        print(f"  first contact at {result['time'][contact[0]]:.6f} s, peak true force "
+              f"{np.abs(result['plant.force_collision_true']).max():.1f} N")
+    if alarm.size:
+        t_det = result["estimator.detection_time"][alarm[0]]
+        lat = f", {1e3 * (t_det - result['time'][contact[0]]):.3f} ms after contact" if contact.size else ""
+        print(f"  collision detected at {t_det:.6f} s{lat}")
+    else:
+        print("  no collision detected")
+    if args.csv:
+        print(f"  written: {write_csv(result, args.csv)}")
+    return 0
+
+
+def _cmd_report(args) -> int:
+    from .report import figures
+    for p in figures(args.dir, args.figures):
+        print(p)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dobguard`` console script."""
+    from .replication import DEFAULT_OUT
+    from .scenarios import PAPER_SCENARIOS, ScenarioError
+
     parser = argparse.ArgumentParser(prog="dobguard", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
-    p = sub.add_parser("build", help="build and validate the FMUs into dist/")
+    p = sub.add_parser("build", help="build and validate the FMUs, the SSP and the container into dist/")
     p.add_argument("names", nargs="*", default=[])
     p.add_argument("--dest", default=None)
     p.set_defaults(func=_cmd_build)
+    p = sub.add_parser("replicate", help="the main job: the paper replication (build if needed, calibrate, "
+                                         "collision tests, table, figures)")
+    p.add_argument("--seeds", type=int, default=10, help="noise seeds per collision test (default 10)")
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--figures", type=Path, default=None, help="also write the figures here")
+    p.set_defaults(func=_cmd_replicate)
+    p = sub.add_parser("calibrate", help="thresholds from an idle run (simulated, or a trace CSV)")
+    p.add_argument("--axis", choices=["x", "z"], default="x")
+    p.add_argument("--seeds", default="1,2,3,4", help="idle-run seeds (simulated idle)")
+    p.add_argument("--trace", type=Path, help="CSV with columns time [s], current_ref [A], position [m]")
+    p.add_argument("--fraction", type=float, default=0.98, help="keep samples above this fraction of top speed")
+    p.add_argument("--k", type=float, default=5.0)
+    p.add_argument("--consecutive", type=int, default=3)
+    p.add_argument("--out", type=Path, default=None)
+    p.set_defaults(func=_cmd_calibrate)
+    p = sub.add_parser("run", help="run one scenario on the bench (or an SSP) and write CSV")
+    p.add_argument("scenario", help=f"one of {', '.join(PAPER_SCENARIOS)}")
+    p.add_argument("--seed", type=int)
+    p.add_argument("--stop", action="store_true", help="wire the alarm to the plant's stop input")
+    p.add_argument("--duration", type=float)
+    p.add_argument("--calibration", type=Path, help="calibration JSON: estimator start values")
+    p.add_argument("--ssp", type=Path, help="run this SSP's bench (its parameter set named SCENARIO)")
+    p.add_argument("--csv", type=Path)
+    p.add_argument("--progress", action="store_true")
+    p.set_defaults(func=_cmd_run)
+    p = sub.add_parser("report", help="plot the figures of a replication folder")
+    p.add_argument("dir", nargs="?", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--figures", type=Path, default=None)
+    p.set_defaults(func=_cmd_report)
     p = sub.add_parser("docs", help="print a component's variable table (Markdown)")
     p.add_argument("component", nargs="?", choices=["estimator", "plant"], default="estimator")
     p.set_defaults(func=_cmd_docs)
-    p = sub.add_parser("demo", help="build if needed, run the estimator FMU on a synthetic collision")
+    p = sub.add_parser("demo", help="the estimator FMU alone on synthetic signals")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--peak-force", type=float, default=1500.0)
     p.set_defaults(func=_cmd_demo)
     args = parser.parse_args(argv)
-    return args.func(args)
+    try:
+        return args.func(args)
+    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+        print(f"dobguard {args.command}: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -233,9 +233,11 @@ def test_short_move_lowers_peak_velocity():
     assert 0.05 < v.max() < ax.p["feed_rate"] and r["position_reference"][-1] == pytest.approx(0.01, abs=1e-12)
 
 
-@pytest.mark.parametrize("decel", [10.0, 0.0])
-def test_stop_brings_the_axis_to_rest_within_braking_distance(decel):
-    ax = BallScrewAxis(stop_deceleration=decel, **QUIET)
+@pytest.mark.parametrize("decel,category", [(10.0, 1), (0.0, 1), (10.0, 2)])
+def test_stop_brings_the_axis_to_rest_within_braking_distance(decel, category):
+    """Torque braking with Ma*a (or at the current limit): the travel lies between v^2/(2 (a + friction/Ma))
+    and v^2/(2 a); then the axis rests and stays (torque off, or holding)."""
+    ax = BallScrewAxis(stop_deceleration=decel, stop_category=category, **QUIET)
     n_stop = int(0.3 / H)
     stop = np.zeros(int(0.5 / H), bool)
     stop[n_stop:] = True
@@ -243,11 +245,15 @@ def test_stop_brings_the_axis_to_rest_within_braking_distance(decel):
     a = ax.stop_deceleration
     if decel == 0.0:  # what 30 A gives against 227 kg: 41.5 m/s2
         assert a == pytest.approx(30 * kf(ax.p) / 227.0)
+    else:
+        assert a == pytest.approx(decel)
     v0 = r["velocity_true"][n_stop]
+    friction = (ax.p["coulomb"] + ax.p["damping"] * v0) / ax.mass_total
     travel = r["position_true"][-1] - r["position_true"][n_stop]
-    assert travel == pytest.approx(v0 ** 2 / (2 * a), rel=0.05, abs=2e-4)
-    assert r["stopped"][-1] and abs(r["velocity_true"][-1]) < 1e-3
-    assert np.ptp(r["position_true"][-400:]) < 5e-6  # holds
+    # The drive brakes from its next sample (h later) and the current lags: margin v0*2h.
+    assert v0 ** 2 / (2 * (a + friction)) <= travel <= v0 ** 2 / (2 * a) + v0 * 2 * H
+    assert r["stopped"][-1] and r["velocity_true"][-1] == 0.0
+    assert np.ptp(r["position_true"][-400:]) < 1e-6  # at rest
     if decel == 0.0:
         assert np.abs(r["current_ref"]).max() == pytest.approx(30.0)  # braking at the limit
 
@@ -265,7 +271,8 @@ def obstacle_run(stiffness, stop_delay):
 
 def test_stop_against_a_stiff_obstacle_ends_the_push_but_not_the_impact():
     """5e7 N/m at 0.833 m/s: the peak v*sqrt(k*Ma) comes a quarter period (pi/2)/sqrt(k/Ma) = 3.3 ms
-    after contact, before a 3 ms detection can act; the stop then ends the push at the current limit."""
+    after contact, so a stop 3 ms after contact hardly lowers it; it ends the push at the current limit
+    (stop category 1: torque off).  (A stop at the real detection, 0.5 ms, does lower it: see the bench tests.)"""
     ax, free, kc = obstacle_run(5e7, None)
     _, stopped, _ = obstacle_run(5e7, 0.003)
     w = math.sqrt(5e7 / ax.mass_total)
@@ -274,7 +281,7 @@ def test_stop_against_a_stiff_obstacle_ends_the_push_but_not_the_impact():
     bare = 0.833 * math.sqrt(5e7 * ax.mass_total)
     assert bare < free["force_collision_true"].max() < push + math.sqrt(push ** 2 + bare ** 2)
     assert (np.argmax(free["force_collision_true"]) - kc) * H == pytest.approx(math.pi / 2 / w, abs=3e-4)
-    assert stopped["force_collision_true"].max() == pytest.approx(free["force_collision_true"].max(), rel=1e-3)
+    assert stopped["force_collision_true"].max() == pytest.approx(free["force_collision_true"].max(), rel=0.01)
     assert free["force_collision_true"][-800:].mean() == pytest.approx(push, rel=0.2)
     assert stopped["force_collision_true"][-800:].mean() < 0.01 * push
     assert stopped["stopped"][-1]

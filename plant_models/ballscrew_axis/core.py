@@ -23,13 +23,17 @@ unless the applied force exceeds ``stiction``; a velocity that would cross zero
 within a substep under a force below stiction stops at zero.  No chatter and no
 drift through zero velocity.
 
-Drive at the sample time h: jerk-limited S-curve trajectory (or, after a rising
-``stop``, a reference braking at ``stop_deceleration`` -- by default what the
-current limit gives -- and then holding where the axis stands, integrator
-cleared, so a stop against an obstacle does not keep pushing into it), position P loop with velocity feed-forward, velocity PI loop on the
-encoder's backward-difference velocity with acceleration and gravity
-feed-forward and anti-windup, current saturation; the current loop is a
-first-order lag of bandwidth ``current_bandwidth`` integrated exactly within
+Drive at the sample time h: jerk-limited S-curve trajectory, position P loop
+with velocity feed-forward, velocity PI loop on the encoder's backward-difference
+velocity with acceleration and gravity feed-forward and anti-windup, current
+saturation.  Stop reaction (rising ``stop``): torque braking against the motion
+at the current limit (``stop_deceleration`` = 0) or with ``Ma *
+stop_deceleration``, gravity compensated, from the drive's next sample, until
+the encoder shows no forward count; then the drive holds where the axis
+stands with the integrator cleared (so it does not keep pushing into an
+obstacle).  A trajectory reference would not do: against an obstacle the stage
+stops faster than any braking reference and the velocity loop would keep
+pushing.  The current loop is a first-order lag of bandwidth ``current_bandwidth`` integrated exactly within
 each substep (the force a substep receives uses the lag's exact average current
 over it).  Sample k: the encoder is read at t_k, the controller computes
 ``current_ref[k]`` from it, and that reference is held over [t_k, t_k+1].
@@ -139,6 +143,7 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
     need(p["impact_type"] in IMPACT_TYPES.values(), "impact_type", f"must be one of {IMPACT_TYPES}")
     need(p["contact_side"] in (-1, 1), "contact_side", "must be +1 or -1")
     need(p["tool_loading"] in (0, 1), "tool_loading", "must be 0 (bending) or 1 (axial)")
+    need(p["stop_category"] in (1, 2), "stop_category", "must be 1 (torque off) or 2 (hold position)")
     need(p["teeth"] >= 1, "teeth", "must be >= 1")
     need(p["noise_bandwidth"] < 0.5 / p["sample_time"], "noise_bandwidth", "must be below the Nyquist frequency")
     need(p["impact_type"] not in (1, 2, 3) or p["impact_duration"] > 0, "impact_duration", "must be > 0")
@@ -295,7 +300,7 @@ class _Profile:
 
 # ---------------------------------------------------------------- the plant
 _STATE_FLOATS = ("z", "v", "zs", "vs", "i_act", "i_ref", "integ", "pos_prev", "noise", "pen_ref",
-                 "pen_break", "offset", "stop_t", "stop_p", "stop_v", "stop_a", "hold_position",
+                 "pen_break", "offset", "stop_t", "stop_direction", "hold_position",
                  "current_ref", "position", "position_true", "velocity_true", "force_collision_true",
                  "force_cutting_true", "current_actual", "position_reference", "start_time")
 _STATE_OTHER = ("n", "phase", "hits", "broken", "stop_prev", "stopping", "contact", "stopped")
@@ -344,9 +349,12 @@ class BallScrewAxis:
         self.ki_v = self.kp_v / p["velocity_integral_time"]
         self.force_gravity = p["mass_stage"] * p["gravity"]
         self.stop_enabled = p["stop_enabled"]
+        # Braking current: Ma * stop_deceleration, or the current limit (0 or beyond it);
+        # friction adds to it, so the unobstructed deceleration is at least that.
         a_stop = p["stop_deceleration"]
-        # 0: the deceleration the current limit gives against the inertia alone.
-        self.stop_deceleration = a_stop if a_stop > 0 else p["current_limit"] * self.kf / self.mass_total
+        limit = p["current_limit"] - abs(self.force_gravity) / self.kf
+        self.stop_current = limit if a_stop == 0 else min(limit, self.mass_total * a_stop / self.kf)
+        self.stop_deceleration = self.stop_current * self.kf / self.mass_total
         self.noise_a = math.exp(-2 * math.pi * p["noise_bandwidth"] * self.h)
         self.noise_b = p["noise_force_std"] * math.sqrt(1 - self.noise_a ** 2)
         # Current lag over a substep, exact: decay factor, and the factor of the
@@ -370,14 +378,6 @@ class BallScrewAxis:
         """Position [m], velocity [m/s], acceleration [m/s2] references at time ``t``."""
         if self.stopped:
             return self.hold_position, 0.0, 0.0
-        if self.stopping:
-            tau = t - self.stop_t
-            v0, a = self.stop_v, self.stop_a
-            t_end = abs(v0) / a
-            if tau >= t_end:
-                return self.stop_p + v0 * t_end / 2, 0.0, 0.0
-            s = -math.copysign(a, v0)
-            return self.stop_p + v0 * tau + s * tau * tau / 2, v0 + s * tau, s
         p = self.p
         tau = t - self.start_time - p["move_start"]
         if tau <= 0.0:
@@ -403,8 +403,7 @@ class BallScrewAxis:
         self.hits = 1
         self.pen_ref = self.pen_break = self.offset = 0.0
         self.broken = self.stop_prev = self.stopping = self.contact = self.stopped = False
-        self.stop_t = self.stop_p = self.stop_v = self.hold_position = 0.0
-        self.stop_a = self.stop_deceleration
+        self.stop_t = self.hold_position = self.stop_direction = 0.0
         self.integ = 0.0
         self.position = self._encoder(self.zs)
         self.pos_prev = self.position
@@ -418,11 +417,23 @@ class BallScrewAxis:
     def _control(self, t: float) -> float:
         """Cascade controller at a sample: encoder position -> saturated current reference."""
         p = self.p
+        pos = self.position
+        v_meas = (pos - self.pos_prev) / self.h
+        if self.stopping and not self.stopped:
+            if v_meas * self.stop_direction > 0.0:
+                # Torque braking against the motion; gravity stays compensated.
+                self.position_reference = pos
+                return -self.stop_direction * self.stop_current + self.force_gravity / self.kf
+            # No forward encoder count in the last sample: braked to rest.
+            self.stopped = True
+            self.hold_position = pos
+            self.integ = 0.0
+        if self.stopped and p["stop_category"] == 1:
+            self.position_reference = pos
+            return self.force_gravity / self.kf  # torque off; gravity held (the brake's job)
         p_ref, v_ref, a_ref = self.reference(t)
         self.position_reference = p_ref
         ff = p["feedforward"]
-        pos = self.position
-        v_meas = (pos - self.pos_prev) / self.h
         e_v = p["position_gain"] * (p_ref - pos) + ff * v_ref - v_meas
         force = self.kp_v * e_v + self.integ + ff * self.mass_total * a_ref + self.force_gravity
         i = force / self.kf
@@ -437,12 +448,6 @@ class BallScrewAxis:
                 self.integ += self.ki_v * e_v * self.h
         else:
             self.integ += self.ki_v * e_v * self.h  # anti-windup: no integration into saturation
-        if self.stopping and not self.stopped and t - self.stop_t >= abs(self.stop_v) / self.stop_a:
-            # Braking done: hold where the axis stands, the integrator cleared, so
-            # a stop against an obstacle does not keep pushing into it.
-            self.stopped = True
-            self.hold_position = pos
-            self.integ = 0.0
         return i
 
     def _outputs(self, f_col: float, f_cut: float) -> None:
@@ -540,8 +545,13 @@ class BallScrewAxis:
         t_k = self.start_time + n * h
         stop = stop and self.stop_enabled
         if stop and not self.stop_prev and not self.stopping:
-            p_ref, v_ref, _ = self.reference(t_k)
-            self.stopping, self.stop_t, self.stop_p, self.stop_v = True, t_k, p_ref, v_ref
+            v_meas = (self.position - self.pos_prev) / h
+            self.stopping, self.stop_t = True, t_k
+            self.stop_direction = 1.0 if v_meas > 0.0 else -1.0 if v_meas < 0.0 else 0.0
+            if self.stop_direction == 0.0:  # already at rest: hold at once
+                self.stopped, self.hold_position, self.integ = True, self.position, 0.0
+            # current_ref[k] is published and paired with position[k]: the drive
+            # brakes from its next sample, k+1, like a real servo.
         self.stop_prev = bool(stop)
         self.noise = self.noise_a * self.noise + self.noise_b * self.rng.gauss(0.0, 1.0)
 

@@ -54,7 +54,7 @@ IMPACT_TYPES = {"none": 0, "half_sine": 1, "triangle": 2, "trapezoid": 3, "step"
 VARIABLES: tuple[Variable, ...] = (
     # --- input --------------------------------------------------------------
     Variable("stop", "Boolean", "input", False, None,
-             "Stop reaction: on its rising edge the drive brakes to standstill and holds"),
+             "Stop reaction: from the rising edge the drive brakes (torque) to standstill, then holds"),
     # --- outputs (sampled at the end of each step) ----------------------------
     Variable("current_ref", "Real", "output", 0.0, "A",
              "Drive current reference after saturation, computed from this sample's encoder position"),
@@ -69,7 +69,7 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("position_reference", "Real", "output", 0.0, "m", "Trajectory generator's position reference"),
     Variable("contact", "Boolean", "output", False, None, "An impact force is acting on the stage"),
     Variable("tool_broken", "Boolean", "output", False, None, "The tool has broken (tool contact)"),
-    Variable("stopped", "Boolean", "output", False, None, "Stop reaction finished: reference at rest"),
+    Variable("stopped", "Boolean", "output", False, None, "Stop reaction finished: braked to rest, holding"),
     # --- mechanics (true plant, eq. 8) ----------------------------------------
     _p("mass_stage", 55.0, "kg", "Stage mass Mz incl. workpiece (paper x: 55, z: 175)"),
     _p("screw_inertia", 172.0 * _REFLECT, "kg.m2",
@@ -102,8 +102,10 @@ VARIABLES: tuple[Variable, ...] = (
     _p("feedforward", 1.0, "1", "Velocity and acceleration feed-forward gain (0..1)"),
     _p("current_bandwidth", 6000.0, "rad/s", "Current loop as a first-order lag with this bandwidth"),
     _p("current_limit", 30.0, "A", "Current (reference) saturation"),
-    _p("stop_deceleration", 0.0, "m/s2", "Braking deceleration after stop; 0 = what the current limit gives"),
+    _p("stop_deceleration", 0.0, "m/s2", "Braking after stop with force Ma * this (plus friction); 0 = at the current limit"),
     _p("stop_enabled", True, None, "React to the stop input (false: a connected stop is ignored)"),
+    _p("stop_category", 1, None,
+       "After braking to rest: 1 torque off but gravity holding (IEC 60204-1 cat. 1); 2 hold position (cat. 2)"),
     # --- encoder, noise -------------------------------------------------------
     _p("encoder_bits", 20, None, "Encoder resolution in bits per screw revolution (paper: 20)"),
     _p("seed", 1, None, "Seed of the noise generator (runs are reproducible)"),

@@ -1,0 +1,163 @@
+"""Figures of the paper replication, plotted from the files :func:`dobguard.replication.replicate` wrote.
+
+Only plots: no simulation here.  Figures (PNG): ``fig4_idle``, ``fig5_histogram``,
+``fig6_x_collisions``, ``fig7_z_collision``, ``fig8_zoom_7mm`` (as the paper's
+Figs. 4-8) and ``obstacle_stop``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .replication import DEFAULT_OUT, load
+
+H = 0.000125
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def _thresholds(ax, cal, label=True):
+    ax.axhline(cal["threshold"], color="tab:red", lw=1, ls="--",
+               label=f"mu + 5 sigma = {cal['threshold']:.1f} N" if label else None)
+    ax.axhline(cal["threshold_lower"], color="tab:red", lw=1, ls=":",
+               label=f"mu - 5 sigma = {cal['threshold_lower']:.1f} N" if label else None)
+
+
+def figures(out_dir: str | Path = DEFAULT_OUT, fig_dir: str | Path | None = None) -> list[Path]:
+    """Write the replication figures; returns their paths.
+
+    Parameters
+    ----------
+    out_dir : path
+        A folder written by :func:`dobguard.replication.replicate`.
+    fig_dir : path, optional
+        Where to write the PNGs (default ``out_dir/figures``).
+    """
+    from scipy import stats
+
+    plt = _plt()
+    rep, traces = load(out_dir)
+    fig_dir = Path(fig_dir) if fig_dir else Path(out_dir) / "figures"
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    cal = rep.calibrations
+    written = []
+
+    def save(fig, name):
+        path = fig_dir / f"{name}.png"
+        fig.tight_layout()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        written.append(path)
+
+    # Fig. 4: idle estimates with the thresholds.
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5.5), sharex=True)
+    for ax, axis in zip(axes, ("x", "z")):
+        r = traces[f"idle_{axis}"]
+        ax.plot(r["time"], r["estimator.force_collision"], lw=0.6, color="tab:blue", label="estimated F_col")
+        _thresholds(ax, cal[axis])
+        ax.set_ylabel("force [N]")
+        ax.set_title(f"({'a' if axis == 'x' else 'b'}) idling at 50 m/min, {axis} axis")
+        ax.legend(loc="upper right", fontsize=7)
+        ax.set_ylim(-1.6 * abs(cal[axis]["threshold_lower"]), 1.6 * cal[axis]["threshold"])
+    axes[-1].set_xlabel("time [s]")
+    save(fig, "fig4_idle")
+
+    # Fig. 5: histogram with the normal fit.
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for ax, axis in zip(axes, ("x", "z")):
+        c = cal[axis]
+        counts, edges = np.array(c["histogram_counts"]), np.array(c["histogram_edges"])
+        width = np.diff(edges)
+        ax.bar(edges[:-1], counts / (counts.sum() * width), width=width, align="edge", color="tab:gray",
+               alpha=0.6, label="estimated F_col (idle)")
+        x = np.linspace(edges[0], edges[-1], 400)
+        ax.plot(x, stats.norm.pdf(x, c["mean"], c["std"]), "k", lw=1.2, label="normal fit")
+        cd = c["chi2_decimated"]
+        ax.set_title(f"({'a' if axis == 'x' else 'b'}) {axis}: mu = {c['mean']:.1f} N, sigma = {c['std']:.1f} N\n"
+                     f"chi2 (1 in {c['decimation']}) {cd['statistic']:.1f} < {cd['critical']:.1f}, "
+                     f"dof {cd['dof']}", fontsize=8)
+        ax.set_xlabel("force [N]")
+        ax.legend(fontsize=7)
+    axes[0].set_ylabel("probability density [1/N]")
+    save(fig, "fig5_histogram")
+
+    # Fig. 6: x collisions.
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    for ax, name, label in zip(axes, ("drill_7mm_x", "drill_5mm_x", "drill_3mm_x"),
+                               ("(a) 7 mm drill", "(b) 5 mm drill", "(c) 3 mm drill")):
+        r = traces[name]
+        t0 = r["time"][np.flatnonzero(r["plant.contact"])[0]]
+        t = (r["time"] - t0) * 1e3
+        ax.plot(t, r["estimator.force_collision"], lw=0.8, label="estimated F_col")
+        ax.plot(t, r["plant.force_collision_true"], lw=0.8, color="tab:orange", label="true impact force")
+        _thresholds(ax, cal["x"], label=name == "drill_7mm_x")
+        s = rep.summary(name)
+        ax.set_title(f"{label}: detected in {s['detected']}/{s['runs']} seeds", fontsize=9)
+        ax.set_ylabel("force [N]")
+        ax.set_xlim(-40, 40)
+        ax.legend(loc="upper left", fontsize=7)
+    axes[-1].set_xlabel("time after first contact [ms]")
+    save(fig, "fig6_x_collisions")
+
+    # Fig. 7: z collision.
+    fig, ax = plt.subplots(figsize=(8, 3.4))
+    r = traces["long_drill_3mm_z"]
+    t0 = r["time"][np.flatnonzero(r["plant.contact"])[0]]
+    t = (r["time"] - t0) * 1e3
+    ax.plot(t, r["estimator.force_collision"], lw=0.8, label="estimated F_col")
+    ax.plot(t, r["plant.force_collision_true"], lw=0.8, color="tab:orange", label="true impact force")
+    _thresholds(ax, cal["z"])
+    ax.set_xlim(-40, 40)
+    ax.set_xlabel("time after first contact [ms]")
+    ax.set_ylabel("force [N]")
+    ax.set_title("3 mm long drill, z axis feeding down (forces against the motion are negative)", fontsize=9)
+    ax.legend(loc="lower left", fontsize=7)
+    save(fig, "fig7_z_collision")
+
+    # Fig. 8: zoom on the 7 mm detection.
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    r = traces["drill_7mm_x"]
+    k0 = int(np.flatnonzero(r["plant.contact"])[0])
+    t0 = r["time"][k0]
+    t = (r["time"] - t0) * 1e3
+    ax.plot(t, r["estimator.force_collision"], ".-", lw=0.8, ms=3, label="estimated F_col (FMU output)")
+    ax.plot(t, r["plant.force_collision_true"], lw=0.8, color="tab:orange", label="true impact force")
+    _thresholds(ax, cal["x"])
+    alarm = np.flatnonzero(r["estimator.collision"])
+    if alarm.size:
+        t_det = (r["estimator.detection_time"][alarm[0]] - t0) * 1e3
+        ax.axvline(0, color="k", lw=0.8)
+        ax.axvline(t_det, color="tab:green", lw=1.2, label=f"detection, {t_det:.3f} ms after contact")
+    ax.set_xlim(-2, 8)
+    ax.set_ylim(-400, 1500)
+    ax.set_xlabel("time after first contact [ms]")
+    ax.set_ylabel("force [N]")
+    ax.set_title("7 mm drill, x axis: detection (paper: 2.9 ms)", fontsize=9)
+    ax.legend(loc="upper left", fontsize=7)
+    save(fig, "fig8_zoom_7mm")
+
+    # Obstacle with and without the stop reaction.
+    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
+    for name, label in (("obstacle_x", "no stop"), ("obstacle_x_stop", "stop reaction")):
+        r = traces[name]
+        t0 = r["time"][np.flatnonzero(r["plant.contact"])[0]]
+        t = (r["time"] - t0) * 1e3
+        axes[0].plot(t, r["plant.force_collision_true"] / 1e3, lw=1, label=label)
+        axes[1].plot(t, (r["plant.position_true"] - 0.3) * 1e3, lw=1, label=label)
+    axes[0].set_ylabel("impact force [kN]")
+    axes[1].set_ylabel("position - contact [mm]")
+    axes[1].set_xlabel("time after first contact [ms]")
+    axes[0].set_title("rigid obstacle (5e7 N/m) at 50 m/min, x axis", fontsize=9)
+    for ax in axes:
+        ax.set_xlim(-2, 25)
+        ax.legend(fontsize=7)
+    save(fig, "obstacle_stop")
+    return written
