@@ -99,7 +99,8 @@ def orthant_probability(u: float, rho: Sequence[float], m: int) -> float:
         return float(stats.norm.sf(u))
     cov = toeplitz(np.asarray(rho[:m], dtype=float))
     # Genz's algorithm, relative accuracy ~1e-4 even for probabilities of 1e-12.
-    return float(stats.multivariate_normal.cdf(-u * np.ones(m), mean=np.zeros(m), cov=cov, abseps=1e-300,
+    return float(stats.multivariate_normal.cdf(-u * np.ones(m), mean=np.zeros(m), cov=cov, allow_singular=True,
+                                               abseps=1e-300,
                                                releps=1e-4, maxpts=50_000 * m, rng=0))
 
 

@@ -22,10 +22,11 @@ of sample k-1, exactly what an FMI importer reads at t_k; the stop reaction
 acts one sample after the detecting sample, as a drive would.  The estimator's
 ``detection_time`` is the detecting sample's own time.
 
-Result rows are k = 0..n (n + 1 rows, the last at t0 + n h).  Seven FMI calls a
-step (two reads and two doSteps on the plant side, a write, two reads on the
-estimator side): the pythonfmu bridge costs about 1 us a call, so the loop
-reads what scoring needs and no more.
+Result rows are k = 0..n (n + 1 rows, the last at t0 + n h).  Six FMI calls a
+step (two reads and a doStep on the plant side, a write, a read and a doStep on
+the estimator side): the FMPy/pythonfmu bridge costs about 2 us a call, so the
+loop reads what scoring needs and no more (the estimator's ``collision`` is
+``detection_time >= 0``, which the FMU guarantees).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ PLANT_REAL = ("current_ref", "position", "position_true", "velocity_true", "forc
               "force_cutting_true", "position_reference")
 PLANT_BOOL = ("contact", "tool_broken", "stopped")
 EST_REAL = ("force_disturbance", "force_collision", "velocity", "detection_time")
-EST_BOOL = ("collision",)
+EST_BOOL = ("collision",)  # read as detection_time >= 0: the FMU outputs -1 while no alarm is latched
 
 #: Column names of a bench result (component prefix + the FMUs' variable names).
 COLUMNS = (("time",) + tuple(f"plant.{n}" for n in PLANT_REAL + PLANT_BOOL)
@@ -76,7 +77,7 @@ class Bench:
             raise
         p, e = self.plant, self.estimator
         self._vr = (p.vr_array(PLANT_REAL), p.vr_array(PLANT_BOOL), p.vr_array(["stop"]),
-                    e.vr_array(["current_ref", "position"]), e.vr_array(EST_REAL), e.vr_array(EST_BOOL))
+                    e.vr_array(["current_ref", "position"]), e.vr_array(EST_REAL))
 
     def close(self) -> None:
         """Free both instances."""
@@ -124,15 +125,15 @@ class Bench:
 
     def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool) -> np.ndarray:
         p, e = self.plant, self.estimator
-        vr_pr, vr_pb, vr_stop, vr_ein, vr_er, vr_eb = self._vr
-        n_pr, n_pb, n_er, n_eb = len(PLANT_REAL), len(PLANT_BOOL), len(EST_REAL), len(EST_BOOL)
+        vr_pr, vr_pb, vr_stop, vr_ein, vr_er = self._vr
+        n_pr, n_pb, n_er = len(PLANT_REAL), len(PLANT_BOOL), len(EST_REAL)
         pr, pb = (ctypes.c_double * n_pr)(), (ctypes.c_int * n_pb)()
-        er, eb = (ctypes.c_double * n_er)(), (ctypes.c_int * n_eb)()
+        er = (ctypes.c_double * n_er)()
         stop_buf = (ctypes.c_int * 1)()
         pc, ec = p.c, e.c
         p_step, e_step = p.raw_do_step, e.raw_do_step
         p_get_r, p_get_b, p_set_b = p.raw_get_real, p.raw_get_boolean, p.raw_set_boolean
-        e_set_r, e_get_r, e_get_b = e.raw_set_real, e.raw_get_real, e.raw_get_boolean
+        e_set_r, e_get_r = e.raw_set_real, e.raw_get_real
         bar = None
         if progress:
             from tqdm import tqdm
@@ -148,12 +149,12 @@ class Bench:
                 p_get_b(pc, vr_pb, n_pb, pb)
                 e_set_r(ec, vr_ein, 2, pr)  # current_ref, position are the first two plant reals
                 e_get_r(ec, vr_er, n_er, er)
-                e_get_b(ec, vr_eb, n_eb, eb)
-                append((t, *pr, *pb, *er, *eb))
+                alarm = er[3] >= 0.0  # detection_time: -1 while no alarm is latched
+                append((t, *pr, *pb, *er, alarm))
                 if k == n:
                     break
-                if stop_reaction and eb[0] != stop_state:
-                    stop_state = stop_buf[0] = eb[0]
+                if stop_reaction and alarm != stop_state:
+                    stop_state = stop_buf[0] = alarm
                     p_set_b(pc, vr_stop, 1, stop_buf)
                 status = p_step(pc, t, h, 1)
                 if status > 1:

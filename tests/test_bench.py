@@ -1,0 +1,266 @@
+"""The co-simulation bench: master against the offline cores, SSP and container against the master,
+calibration and false-alarm rates, the paper's scenarios, the stop reaction, bad input."""
+
+import math
+import subprocess
+import sys
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+from scipy import stats
+
+from ballscrew_axis import BallScrewAxis
+from collision_estimator import CollisionEstimator
+from dobguard.calibration import (calibrate, count_detections, false_alarms_per_hour, load_parameters,
+                                  orthant_probability)
+from dobguard.cli import main as cli
+from dobguard.master import COLUMNS, Bench, read_csv, write_csv
+from dobguard.scenarios import PAPER_SCENARIOS, Scenario, ScenarioError, get_scenario
+
+H = 0.000125
+
+
+@pytest.fixture(scope="module")
+def bench(estimator_fmu, plant_fmu):
+    b = Bench(plant_fmu, estimator_fmu)
+    yield b
+    b.close()
+
+
+def test_master_equals_offline_cores_with_the_stated_alignment(bench):
+    """Plant columns = plant core; estimator row k = the estimate of sample k-1 (published at t_k)."""
+    sc = get_scenario("drill_7mm_x")
+    r = bench.run(sc)
+    n = sc.steps()
+    assert len(r) == n + 1
+    np.testing.assert_array_equal(r["time"], np.arange(n + 1) * H)  # t0 + n h
+    core = BallScrewAxis(**sc.plant_parameters()).simulate(n)
+    for name in ("current_ref", "position", "position_true", "force_collision_true", "contact"):
+        np.testing.assert_array_equal(r[f"plant.{name}"], core[name])
+    est = CollisionEstimator(**sc.estimator_parameters()).run(core["current_ref"], core["position"])
+    np.testing.assert_array_equal(r["estimator.force_collision"][1:], est.force_collision[:-1])
+    np.testing.assert_array_equal(r["estimator.collision"][1:], est.collision[:-1])
+    # detection_time is the detecting sample's own time.
+    k = int(est.detections[0])
+    assert r["estimator.detection_time"][-1] == pytest.approx(k * H, abs=1e-15)
+
+
+def test_reuse_with_reset_is_exact_and_seeds_differ(bench):
+    sc = get_scenario("idle_x")
+    a, b, c = bench.run(sc), bench.run(sc), bench.run(sc.with_seed(9))
+    np.testing.assert_array_equal(a["estimator.force_collision"], b["estimator.force_collision"])
+    assert not np.array_equal(a["estimator.force_collision"], c["estimator.force_collision"])
+
+
+def test_no_bias_during_acceleration(bench):
+    """With a quiet plant matching the nominal model, the estimate during constant acceleration is
+    the structural -Dan*a/g of the simple friction compensation (2.2 N at 5 m/s2), not an alignment error."""
+    sc = replace(get_scenario("idle_x"), plant=dict(noise_force_std=0.0, ripple_amplitude=0.0, coulomb=104.0))
+    r = bench.run(sc)
+    acc = np.gradient(np.gradient(r["plant.position_reference"], H), H)
+    const_acc = np.convolve(np.abs(acc - 5.0) < 1e-6, np.ones(160), "same") >= 160
+    assert const_acc.sum() > 300
+    f = r["estimator.force_collision"][const_acc]
+    assert abs(f.mean() - (-667.0 * 5.0 / 1500.0)) < 3.0
+
+
+def test_csv_has_model_names_and_booleans_as_integers(bench, tmp_path):
+    r = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.47))
+    path = write_csv(r, tmp_path / "run.csv")
+    lines = path.read_text().splitlines()
+    assert lines[0].split(",") == list(COLUMNS)
+    col = COLUMNS.index("estimator.collision")
+    assert {line.split(",")[col] for line in lines[1:]} == {"0", "1"}
+    back = read_csv(path)
+    for name in COLUMNS:
+        np.testing.assert_array_equal(back[name], r[name])
+
+
+def test_ssp_is_schema_valid_and_runs_like_the_master(bench, tmp_path, estimator_fmu, plant_fmu):
+    from fmpy.ssp.ssd import read_ssd
+
+    from dobguard.ssp import run_ssp, scenario_from_ssp, write_ssp
+    ssp = write_ssp(tmp_path / "bench.ssp", plant_fmu, estimator_fmu)
+    ssd = read_ssd(str(ssp))  # validates against the SSP 1.0 schema
+    assert {e.name for e in ssd.system.elements} == {"plant", "estimator"}
+    assert len(ssd.system.connections) == 3
+    ref = bench.run(get_scenario("drill_7mm_x"))
+    got = run_ssp(ssp)
+    for name in COLUMNS:
+        np.testing.assert_array_equal(got[name], ref[name])
+    stop = scenario_from_ssp(ssp, "obstacle_x_stop")
+    assert stop.stop_reaction and stop.plant["impact_type"] == 7
+    with pytest.raises(ScenarioError, match="no parameter set 'nope'"):
+        scenario_from_ssp(ssp, "nope")
+
+
+@pytest.fixture(scope="module")
+def container(tmp_path_factory, estimator_fmu, plant_fmu):
+    from dobguard.container import build_container
+    return build_container(tmp_path_factory.mktemp("container") / "CollisionTestBench.fmu", plant_fmu, estimator_fmu)
+
+
+def test_container_validates_and_equals_the_master(bench, container):
+    assert validate_fmu(str(container)) == []
+    ref = bench.run(get_scenario("drill_7mm_x"))
+    res = simulate_fmu(str(container), output_interval=H)
+    assert res["time"][-1] == pytest.approx(0.55)
+    for name in COLUMNS:
+        np.testing.assert_array_equal(np.asarray(res[name], float), np.asarray(ref[name], float), err_msg=name)
+
+
+def test_container_with_the_stop_scenario_equals_the_master(bench, container):
+    sc = get_scenario("obstacle_x_stop")
+    starts = {f"plant.{k}": v for k, v in sc.plant_parameters().items() if not isinstance(v, str)}
+    res = simulate_fmu(str(container), output_interval=H, start_values=starts)
+    ref = bench.run(sc)
+    for name in ("plant.force_collision_true", "plant.position_true", "plant.stopped", "estimator.collision"):
+        np.testing.assert_array_equal(np.asarray(res[name], float), np.asarray(ref[name], float), err_msg=name)
+    assert ref["plant.stopped"][-1]
+
+
+def test_fmpy_simulate_from_the_shell(container, tmp_path):
+    out = tmp_path / "out.csv"
+    proc = subprocess.run([sys.executable, "-m", "fmpy", "simulate", str(container),
+                           "--output-file", str(out)], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    rows = out.read_text().splitlines()
+    header = [h.strip('"') for h in rows[0].split(",")]
+    last = rows[-1].split(",")
+    assert float(last[0]) == pytest.approx(0.55)
+    assert last[header.index("estimator.collision")] in ("True", "1")
+
+
+# ------------------------------------------------------------------ calibration
+def test_orthant_probabilities_against_closed_forms():
+    rho0 = np.array([1.0, 0.0, 0.0, 0.0])
+    assert orthant_probability(3.0, rho0, 3) == pytest.approx(stats.norm.sf(3.0) ** 3, rel=1e-6)
+    # method.md: AR(1) with rho_1 = exp(-g h) = 0.83: three successive > 5 sigma ~ 5e-9 per sample.
+    rho = math.exp(-1500 * H) ** np.arange(5)
+    assert orthant_probability(5.0, rho, 3) == pytest.approx(4.877e-9, rel=2e-3)  # converged value
+    assert orthant_probability(5.0, 0.83 ** np.arange(5), 3) == pytest.approx(4.97e-9, rel=2e-3)
+    # Fully correlated: as likely as one sample.
+    assert orthant_probability(2.0, np.ones(4), 3) == pytest.approx(stats.norm.sf(2.0), rel=1e-3)
+
+
+def test_count_detections_counts_runs_reaching_n():
+    x = np.zeros(40)
+    x[3:6] = 10       # run of 3 above: counts
+    x[10:12] = 10     # run of 2: does not
+    x[20:30] = -10    # run of 10 below: counts once
+    assert count_detections(x, 5, -5, 3) == 2
+    assert count_detections(x, 5, -5, 2) == 3
+
+
+def test_false_alarm_prediction_matches_counts_on_an_ar_process():
+    """A known Gaussian AR(2) process through the counting rule vs the orthant-probability prediction."""
+    rng = np.random.default_rng(5)
+    n = 2_000_000
+    from scipy.signal import lfilter
+    x = lfilter([1.0], [1.0, -1.6, 0.7], rng.normal(size=n))
+    x = (x - x.mean()) / x.std()
+    rho = np.array([np.corrcoef(x[:-k], x[k:])[0, 1] if k else 1.0 for k in range(5)])
+    for k in (2.0, 2.5, 3.0):
+        counted = count_detections(x, k, -k, 3)
+        predicted = false_alarms_per_hour(k, k, rho, 3, H) * n * H / 3600
+        assert abs(counted - predicted) < 4 * math.sqrt(predicted) + 2
+
+
+@pytest.fixture(scope="module")
+def replication(tmp_path_factory, estimator_fmu, plant_fmu):
+    from dobguard.replication import replicate
+    out = tmp_path_factory.mktemp("replication")
+    return replicate(out, seeds=range(1, 11), progress=False, plant_fmu=plant_fmu, estimator_fmu=estimator_fmu), out
+
+
+@pytest.mark.parametrize("axis,threshold", [("x", 391.8), ("z", 653.8)])
+def test_idle_thresholds_and_chi_square(replication, axis, threshold):
+    rep, out = replication
+    c = rep.calibrations[axis]
+    assert abs(c["threshold"] - threshold) < 0.10 * threshold
+    assert c["chi2_decimated"]["statistic"] < c["chi2_decimated"]["critical"]  # normal not rejected
+    assert c["chi2_all"]["dof"] > 20 and c["chi2_all"]["critical"] > 0      # reported as in Table 3
+    assert rep.idle_false_alarms[axis] == 0                                  # the figure's idle run
+    # The autocorrelation-aware prediction is checked against alarms counted at lower thresholds.
+    for check in c["check"]:
+        if check["predicted"] > 5:
+            assert abs(check["counted"] - check["predicted"]) < 4 * math.sqrt(check["predicted"]) + 2
+            assert check["counted"] > 10 * check["independent"]  # independence is far off
+    assert load_parameters(out / f"calibration_{axis}.json")["threshold"] == c["threshold"]
+
+
+def test_paper_collision_results_over_seeds(replication):
+    rep, _ = replication
+    s7, s5, s3, sz = (rep.summary(n) for n in ("drill_7mm_x", "drill_5mm_x", "drill_3mm_x", "long_drill_3mm_z"))
+    assert s7["detected"] == s7["runs"] == 10
+    mean, lo, hi = s7["latency_ms"]
+    assert abs(mean - 2.9) < 1.0 and 1.9 <= lo and hi <= 3.9        # the paper's 2.9 ms +- 1 ms
+    assert s5["detected"] >= s5["runs"] // 2                          # near the threshold: most seeds
+    assert s3["detected"] == 0
+    assert sz["detected"] == sz["runs"] and sz["detections_per_run"] == 2.0  # exceeds twice
+
+
+def test_stop_reaction_matches_braking_energy_balance(replication):
+    rep, _ = replication
+    free, stop, pred = rep.obstacle["obstacle_x"], rep.obstacle["obstacle_x_stop"], rep.obstacle["prediction"]
+    assert stop["peak_force"] < 0.92 * free["peak_force"]
+    assert stop["travel_after_contact"] < free["travel_after_contact"] - 1e-4
+    assert stop["peak_force"] == pytest.approx(pred["braking_peak_force"], rel=0.02)
+    assert stop["travel_after_contact"] == pytest.approx(pred["braking_travel"], rel=0.02)
+    assert free["peak_force"] <= pred["pushing_peak_force"]
+    assert abs(stop["final_force"]) < 100.0 < free["final_force"]  # category 1: no push after the stop
+
+
+def test_figures_are_written(replication, tmp_path):
+    from dobguard.report import figures
+    _, out = replication
+    paths = figures(out, tmp_path)
+    assert {p.name for p in paths} == {"fig4_idle.png", "fig5_histogram.png", "fig6_x_collisions.png",
+                                       "fig7_z_collision.png", "fig8_zoom_7mm.png", "obstacle_stop.png"}
+    assert all(p.stat().st_size > 10_000 for p in paths)
+
+
+# ------------------------------------------------------------------ bad input
+def test_bad_scenarios_give_clear_errors(bench, tmp_path):
+    with pytest.raises(ScenarioError, match="unknown scenario 'drill_9mm_x'"):
+        get_scenario("drill_9mm_x")
+    with pytest.raises(ScenarioError, match="unknown impact preset 'drill_9mm'"):
+        bench.run(Scenario("s", impact="drill_9mm"))
+    with pytest.raises(ScenarioError, match="unknown axis preset 'y'"):
+        bench.run(Scenario("s", axis="y"))
+    with pytest.raises(ScenarioError, match=r"inconsistent step sizes: plant sample_time 0.00025 s, "
+                                            r"estimator sample_time 0.000125 s"):
+        bench.run(Scenario("s", plant={"sample_time": 0.00025}))
+    with pytest.raises(ScenarioError, match="unknown estimator parameter\\(s\\) treshold"):
+        bench.run(Scenario("s", estimator={"treshold": 1.0}))
+    with pytest.raises(ScenarioError, match="not a positive multiple"):
+        bench.run(Scenario("s", duration=0.0001))
+    with pytest.raises(FileNotFoundError, match="FMU not found: .*missing.fmu"):
+        Bench(tmp_path / "missing.fmu")
+
+
+def test_cli_run_and_its_errors(tmp_path, capsys):
+    assert cli(["run", "drill_7mm_x", "--csv", str(tmp_path / "r.csv")]) == 0
+    out = capsys.readouterr().out
+    assert "collision detected" in out and (tmp_path / "r.csv").exists()
+    assert cli(["run", "no_such_scenario"]) == 2
+    assert "unknown scenario 'no_such_scenario'" in capsys.readouterr().err
+
+
+def test_calibrate_from_a_trace_file(tmp_path, capsys, bench):
+    r = bench.run(get_scenario("idle_x"))
+    trace = tmp_path / "trace.csv"
+    with open(trace, "w") as fh:
+        fh.write("time,current_ref,position\n")
+        for t, i, z in zip(r["time"], r["plant.current_ref"], r["plant.position"]):
+            fh.write(f"{float(t)!r},{float(i)!r},{float(z)!r}\n")
+    assert cli(["calibrate", "--trace", str(trace), "--out", str(tmp_path / "cal.json")]) == 0
+    assert "chi-square" in capsys.readouterr().out
+    assert 300 < load_parameters(tmp_path / "cal.json")["threshold"] < 500
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time,current_ref,position\n0,1,0\n0.000125,x,0\n")
+    assert cli(["calibrate", "--trace", str(bad)]) == 2
+    assert "bad.csv:3: column 'current_ref': not a number" in capsys.readouterr().err
