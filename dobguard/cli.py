@@ -63,8 +63,10 @@ def _cmd_calibrate(args) -> int:
         f = cruise_samples(r.velocity, r.force_collision, args.fraction)
         source = f"trace {args.trace}"
     else:
+        from .build import DIST, ensure_built
         from .master import Bench
         from .scenarios import PAPER_SCENARIOS
+        ensure_built(DIST)
         seeds = [int(s) for s in args.seeds.split(",")]
         segs = []
         with Bench() as bench:
@@ -108,7 +110,9 @@ def _cmd_run(args) -> int:
         from .ssp import run_ssp
         result = run_ssp(args.ssp, args.scenario, args.duration)
     else:
+        from .build import DIST, ensure_built
         sc = get_scenario(args.scenario)
+        ensure_built(DIST)
         if args.seed is not None:
             sc = sc.with_seed(args.seed)
         if args.stop:

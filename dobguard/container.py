@@ -13,7 +13,6 @@ reference 0, and outputs/initial unknowns set so the container validates.
 from __future__ import annotations
 
 import hashlib
-import shutil
 import tempfile
 import uuid
 import zipfile
@@ -25,7 +24,6 @@ from .scenarios import SAMPLE_TIME, Scenario, get_scenario
 from .ssp import CONNECTIONS
 
 DEFAULT_SCENARIO = "drill_7mm_x"
-_FIXED_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def _start_literal(var, value: Any) -> str:
@@ -151,16 +149,10 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
 
 def _repack(raw: Path, dest: Path) -> None:
     """Sorted entries, fixed timestamps: the same inputs give the same bytes."""
+    from .fmubuild import write_zip
+
     with zipfile.ZipFile(raw) as zin:
         # fmpy archives its work folder from inside it: drop the half-written self-copy.
         entries = {i.filename: zin.read(i) for i in zin.infolist()
                    if not i.is_dir() and i.filename != "Container.zip"}
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    part = dest.with_suffix(".fmu.part")
-    with zipfile.ZipFile(part, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = (0o755 if name.startswith("binaries/") else 0o644) << 16
-            z.writestr(info, entries[name])
-    shutil.move(str(part), str(dest))
+    write_zip(dest, entries, executable=("binaries/",))

@@ -53,8 +53,7 @@ _FIXED_DATE = (1980, 1, 1, 0, 0, 0)
 _GUID_NAMESPACE = uuid.UUID("6f1c1d1e-9a57-4c39-9f43-64d0b7c5a2e1")
 
 
-def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
-                            feedthrough: Mapping[str, Iterable[str]] | None = None) -> ET.Element:
+def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None]) -> ET.Element:
     """Return the patched model description tree (GUID still to be set).
 
     Parameters
@@ -63,19 +62,16 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
         pythonfmu's modelDescription.xml.
     units : mapping
         Variable name to unit string (None for Integer/Boolean).
-    feedthrough : mapping, optional
-        Output name to the input names it depends on directly; outputs not
-        listed get ``dependencies=""`` (no direct feedthrough).
+
+    Every output gets ``dependencies=""``: no output of dobguard's FMUs depends
+    directly on an input (their estimates and samples are published one step later).
     """
     root = ET.fromstring(xml_bytes)
     root.attrib.pop("generationDateAndTime", None)
-    feedthrough = feedthrough or {}
     variables = root.find("ModelVariables")
-    index_of: dict[str, int] = {}
     used_units: set[str] = set()
-    for i, sv in enumerate(variables.findall("ScalarVariable"), start=1):
+    for sv in variables.findall("ScalarVariable"):
         name = sv.get("name")
-        index_of[name] = i
         unit = units.get(name)
         real = sv.find("Real")
         if unit is not None:
@@ -100,10 +96,8 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
     structure = root.find("ModelStructure")
     outputs = structure.find("Outputs")
     if outputs is not None:
-        name_of = {i: n for n, i in index_of.items()}
         for unknown in outputs.findall("Unknown"):
-            deps = feedthrough.get(name_of[int(unknown.get("index"))], ())
-            unknown.set("dependencies", " ".join(str(index_of[d]) for d in deps))
+            unknown.set("dependencies", "")
     # Outputs computed during initialization (initial="calculated") are initial
     # unknowns; no dependencies attribute = they may depend on every start value.
     for old in structure.findall("InitialUnknowns"):
@@ -124,7 +118,6 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
 
 def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
                      units: Mapping[str, str | None],
-                     feedthrough: Mapping[str, Iterable[str]] | None = None,
                      modules: Mapping[str, Path] | None = None,
                      **options) -> Path:
     """Build a pythonfmu FMU, patch its model description and repack it reproducibly.
@@ -137,7 +130,7 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
         Package folders bundled into ``resources/``.
     dest : Path
         Output ``.fmu`` path.
-    units, feedthrough
+    units : mapping
         See :func:`patch_model_description`.
     modules : mapping, optional
         Extra top-level modules bundled into ``resources/``: name in the FMU to source file.
@@ -174,15 +167,15 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
             FmuBuilder.build_FMU(src / script.name, dest=raw, project_files=bundled, **options)
         finally:
             sys.path.remove(str(src))
-        _repack(raw, dest, units, feedthrough)
+        _repack(raw, dest, units)
     return dest
 
 
-def _repack(raw: Path, dest: Path, units, feedthrough) -> None:
+def _repack(raw: Path, dest: Path, units) -> None:
     with zipfile.ZipFile(raw) as zin:
         entries = {info.filename: zin.read(info) for info in zin.infolist()
                    if not info.is_dir() and "__pycache__" not in info.filename}
-    root = patch_model_description(entries.pop("modelDescription.xml"), units, feedthrough)
+    root = patch_model_description(entries.pop("modelDescription.xml"), units)
     # Content-derived GUID: hash of every other entry and the description without GUID.
     root.set("guid", "")
     digest = hashlib.sha256()
@@ -194,11 +187,29 @@ def _repack(raw: Path, dest: Path, units, feedthrough) -> None:
     buf = io.BytesIO()
     ET.ElementTree(root).write(buf, encoding="UTF-8", xml_declaration=True)
     entries["modelDescription.xml"] = buf.getvalue() + b"\n"
-    tmp = dest.with_suffix(".fmu.part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zout:
+    write_zip(dest, entries)
+
+
+def write_zip(dest: Path, entries: Mapping[str, bytes], executable: tuple[str, ...] = ()) -> Path:
+    """Write a reproducible archive: sorted entries, fixed timestamps and modes, atomic rename.
+
+    Parameters
+    ----------
+    dest : Path
+        Output file.
+    entries : mapping
+        Archive name to content.
+    executable : tuple of str
+        Name prefixes that get mode 0755 (shared libraries), the rest 0644.
+    """
+    dest = Path(dest)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    part = dest.with_name(dest.name + ".part")
+    with zipfile.ZipFile(part, "w", compression=zipfile.ZIP_DEFLATED) as zout:
         for name in sorted(entries):
             info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
             info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
+            info.external_attr = (0o755 if name.startswith(executable) and executable else 0o644) << 16
             zout.writestr(info, entries[name])
-    tmp.replace(dest)
+    part.replace(dest)
+    return dest

@@ -34,7 +34,6 @@ CONNECTIONS = (("plant", "current_ref", "estimator", "current_ref"),
                ("plant", "position", "estimator", "position"),
                ("estimator", "collision", "plant", "stop"))
 DEFAULT_SCENARIO = "drill_7mm_x"
-_FIXED_DATE = (1980, 1, 1, 0, 0, 0)
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -157,15 +156,8 @@ def write_ssp(path: str | Path, plant_fmu: str | Path, estimator_fmu: str | Path
     }
     for name, sc in scenarios.items():
         entries[f"resources/{name}.ssv"] = _xml_bytes(parameter_set(sc, calibration))
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with zipfile.ZipFile(path, "w", compression=zipfile.ZIP_DEFLATED) as z:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            z.writestr(info, entries[name])
-    return path
+    from .fmubuild import write_zip
+    return write_zip(Path(path), entries)
 
 
 def _parse_value(p) -> Any:
