@@ -1,3 +1,6 @@
+import os
+import sys
+
 import pytest
 
 
@@ -15,3 +18,27 @@ def plant_fmu(tmp_path_factory):
     from dobguard.build import build
 
     return build("BallScrewAxis", tmp_path_factory.mktemp("fmu_plant"))
+
+
+_exit_status = {}
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _exit_status["code"] = int(exitstatus)
+
+
+def pytest_unconfigure(config):
+    """End the process with pytest's exit status once everything is reported.
+
+    A test session loads dozens of copies of pythonfmu 0.7.0's shared library
+    (one per extracted FMU instance) into this interpreter.  Twice in about 60
+    runs the process then aborted *after* pytest's summary, while the C++
+    statics of those libraries were torn down after Python's finalization
+    ("corrupted double-linked list"); it was not reproduced in 40 scripted
+    runs.  os._exit skips that teardown; every test has run and reported, and
+    the exit status (failures, no tests collected) is pytest's own.
+    """
+    if "code" in _exit_status:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_exit_status["code"])
