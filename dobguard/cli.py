@@ -1,4 +1,4 @@
-"""``dobguard`` command line: build, replicate (the main job), calibrate, run, report, docs, demo."""
+"""``dobguard`` command line: build, replicate (the main job), calibrate, run, replay, identify, report, docs, demo."""
 
 from __future__ import annotations
 
@@ -52,16 +52,18 @@ def _cmd_replicate(args) -> int:
 def _cmd_calibrate(args) -> int:
     import numpy as np
 
-    from .calibration import calibrate, cruise_samples, write_ssv
+    from .calibration import calibrate, cruise_samples, load_parameters, write_ssv
 
-    if args.trace:
+    nominal = load_parameters(args.parameters) if args.parameters else {}
+    if args.trace or args.spec:
         from collision_estimator import CollisionEstimator
 
-        from .traces import read_trace
-        tr = read_trace(args.trace)
-        r = CollisionEstimator(preset=args.axis).run(tr["current_ref"], tr["position"])
+        from .traces import TraceSpec, read_trace
+        tr = read_trace(TraceSpec.from_toml(args.spec, **({"path": args.trace} if args.trace else {}))
+                        if args.spec else TraceSpec(args.trace))
+        r = CollisionEstimator(preset=args.axis, **nominal).run(tr["current_ref"], tr["position"])
         f = cruise_samples(r.velocity, r.force_collision, args.fraction)
-        source = f"trace {args.trace}"
+        source = f"trace {args.trace or args.spec}"
     else:
         from .build import DIST, ensure_built
         from .master import Bench
@@ -71,7 +73,7 @@ def _cmd_calibrate(args) -> int:
         segs = []
         with Bench() as bench:
             for seed in seeds:
-                res = bench.run(PAPER_SCENARIOS[f"idle_{args.axis}"].with_seed(seed))
+                res = bench.run(PAPER_SCENARIOS[f"idle_{args.axis}"].with_seed(seed), nominal)
                 segs.append(cruise_samples(res["estimator.velocity"], res["estimator.force_collision"], args.fraction))
         f = np.concatenate(segs)
         source = f"bench idle_{args.axis}, seeds {seeds}"
@@ -138,6 +140,73 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _trace_spec(args):
+    from .traces import TraceSpec
+
+    opts = {k: getattr(args, k) for k in ("time_column", "time_unit", "sample_rate", "current_column",
+                                          "current_unit", "rated_current", "position_column", "position_unit",
+                                          "counts_per_rev", "lead") if getattr(args, k) is not None}
+    if args.no_time_column:
+        opts["time_column"] = None
+    if args.spec:
+        return TraceSpec.from_toml(args.spec, **({"path": args.trace} if args.trace else {}), **opts)
+    if not args.trace:
+        raise ValueError("give a TRACE file or --spec FILE.toml")
+    return TraceSpec(path=args.trace, **opts)
+
+
+def _cmd_replay(args) -> int:
+    from .calibration import load_parameters
+    from .replay import replay
+
+    spec = _trace_spec(args)
+    params = load_parameters(args.parameters) if args.parameters else None
+    out = args.out or spec.path.with_name(spec.path.stem + "_replay.parquet" if _has_pyarrow()
+                                          else spec.path.stem + "_replay.csv")
+    res = replay(spec, out, params, preset=args.preset, use_fmu=args.fmu)
+    print(f"{spec.path}: {res.rows} samples, {res.duration:.3f} s, {'FMU' if args.fmu else 'core'} path; "
+          f"threshold {res.parameters['threshold']:.1f} N / {res.parameters['threshold_lower']:.1f} N, "
+          f"{res.parameters['consecutive']} samples")
+    for d in res.detections:
+        print(f"  detection at t = {d.time:.6f} s (row {d.row}), peak |F_col^| {d.peak_force:.1f} N")
+    if not res.detections:
+        print("  no detection")
+    print(f"  written: {res.output}")
+    if args.plot:
+        from .report import plot_replay
+        print(f"  plot: {plot_replay(res.output, res, args.plot)}")
+    return 0
+
+
+def _has_pyarrow() -> bool:
+    try:
+        import pyarrow  # noqa: F401
+        return True
+    except ImportError:
+        return False
+
+
+def _cmd_identify(args) -> int:
+    from .replay import identify
+
+    spec = _trace_spec(args)
+    idn = identify(spec, preset=args.preset, mass_stage=args.mass_stage, min_speed=args.min_speed)
+    print(f"identification from {spec.path}: {idn.samples_used} of {idn.samples} samples moving faster than "
+          f"{args.min_speed} m/s")
+    for name, unit in (("mass_total", "kg"), ("damping", "N/(m/s)"), ("coulomb", "N"), ("force_gravity", "N")):
+        ci = idn.ci95.get(name)
+        print(f"  {name:14s} {getattr(idn, name):10.4g} {unit:8s}" + (f" +- {ci:.3g} (95 %)" if ci is not None else
+                                                                     " (not identified)"))
+    print(f"  residual (the estimate of F_col) std {idn.residual_std:.1f} N, lag-1 correlation "
+          f"{idn.residual_lag1:.3f}; velocity/sign correlation {idn.velocity_sign_correlation:.3f}")
+    for w in idn.warnings:
+        print(f"  warning: {w}")
+    out = Path(args.out or spec.path.with_name(spec.path.stem + "_identified.json"))
+    idn.save(out)
+    print(f"  written: {out} (estimator start values: {', '.join(idn.parameters())})")
+    return 0
+
+
 def _cmd_report(args) -> int:
     from .report import figures
     for p in figures(args.dir, args.figures):
@@ -165,8 +234,10 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("calibrate", help="thresholds from an idle run (simulated, or a trace CSV)")
     p.add_argument("--axis", choices=["x", "z"], default="x")
     p.add_argument("--seeds", default="1,2,3,4", help="idle-run seeds (simulated idle)")
-    p.add_argument("--trace", type=Path, help="CSV with columns time [s], current_ref [A], position [m]")
+    p.add_argument("--trace", type=Path, help="trace CSV/Parquet (columns time [s], current_ref [A], position [m])")
+    p.add_argument("--spec", type=Path, help="TOML trace spec (column names and units, as for replay)")
     p.add_argument("--fraction", type=float, default=0.98, help="keep samples above this fraction of top speed")
+    p.add_argument("--parameters", type=Path, help="JSON from identify: the nominal model to calibrate with")
     p.add_argument("--k", type=float, default=5.0)
     p.add_argument("--consecutive", type=int, default=3)
     p.add_argument("--out", type=Path, default=None)
@@ -181,6 +252,33 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--csv", type=Path)
     p.add_argument("--progress", action="store_true")
     p.set_defaults(func=_cmd_run)
+    for name, helptext in (("replay", "run a logged servo trace through the estimator"),
+                           ("identify", "least-squares fit of the nominal model (Man, Dan, Can, gravity) from a trace")):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("trace", nargs="?", type=Path, help="CSV or Parquet trace")
+        p.add_argument("--spec", type=Path, help="TOML with the trace options below (keys = option names)")
+        p.add_argument("--time-column")
+        p.add_argument("--no-time-column", action="store_true", help="fixed sample rate, no time column")
+        p.add_argument("--time-unit", choices=["s", "ms"])
+        p.add_argument("--sample-rate", type=float, help="[Hz] without a time column")
+        p.add_argument("--current-column")
+        p.add_argument("--current-unit", choices=["A", "%"])
+        p.add_argument("--rated-current", type=float, help="[A] for --current-unit %%")
+        p.add_argument("--position-column")
+        p.add_argument("--position-unit", choices=["m", "mm", "counts", "rad"])
+        p.add_argument("--counts-per-rev", type=int)
+        p.add_argument("--lead", type=float, help="[m/rev]")
+        p.add_argument("--preset", choices=["x", "z"], default="x", help="nominal axis model / filter settings")
+        p.add_argument("--out", type=Path)
+        if name == "replay":
+            p.add_argument("--parameters", type=Path, help="JSON from calibrate or identify: estimator start values")
+            p.add_argument("--fmu", action="store_true", help="run CollisionEstimator.fmu instead of the core")
+            p.add_argument("--plot", type=Path, help="PNG of the trace with threshold and detections")
+            p.set_defaults(func=_cmd_replay)
+        else:
+            p.add_argument("--mass-stage", type=float, help="[kg] to turn the constant force into gravity")
+            p.add_argument("--min-speed", type=float, default=0.005, help="[m/s] slower samples are left out")
+            p.set_defaults(func=_cmd_identify)
     p = sub.add_parser("report", help="plot the figures of a replication folder")
     p.add_argument("dir", nargs="?", type=Path, default=DEFAULT_OUT)
     p.add_argument("--figures", type=Path, default=None)
@@ -195,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, FileNotFoundError, ValueError) as exc:
+    except (ScenarioError, FileNotFoundError, ValueError) as exc:  # TraceError is a ValueError
         print(f"dobguard {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

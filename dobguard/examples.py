@@ -93,3 +93,43 @@ def estimator_demo(fmu_path: str | Path | None = None, seed: int = 1, peak_force
         peak_force_true=peak_force, peak_force_estimated=float(trace["force_collision"].max()),
         idle_std=float(trace["force_collision"][idle].std()),
         max_abs_core_difference=float(np.max(np.abs(trace["force_collision"] - core.force_collision))))
+
+
+#: How the shipped example trace was generated (recorded beside it as JSON).
+EXAMPLE_TRACE = {
+    "plant": dict(reciprocate=True, start_position=0.0, end_position=0.16, dwell_time=0.02, feed_rate=50.0 / 60.0,
+                  return_feed_rate=0.25, seed=7, impact_type=6, tool_diameter=0.007, tool_overhang=0.045,
+                  tool_strength=3.5e9, contact_position=0.12, contact_side=1),
+    "duration": 3.0,
+    "columns": {"time": "ms", "current": "percent of 10 A rated", "position": "encoder counts, 2**20 per rev"},
+}
+
+
+def make_example_trace(path: str | Path) -> Path:
+    """Write the example servo trace: x axis reciprocating, a 7 mm drill hit on the first pass.
+
+    Columns as a CNC's trace tool might export them: ``t_ms`` [ms], ``iq_pct``
+    [% of 10 A], ``enc_counts`` [2**20 counts/rev, 16 mm lead].  The plant's
+    true parameters are the x preset's (Ma 227 kg, Da 667, Ca 89.3 N).
+    """
+    import json
+
+    from ballscrew_axis import BallScrewAxis
+
+    ax = BallScrewAxis(**EXAMPLE_TRACE["plant"])
+    n = int(round(EXAMPLE_TRACE["duration"] / ax.h))
+    r = ax.simulate(n)
+    path = Path(path)
+    counts = np.rint(r["position"] * ax.counts_per_meter).astype(np.int64)
+    with open(path, "w") as fh:
+        fh.write("t_ms,iq_pct,enc_counts\n")
+        for k in range(n + 1):
+            fh.write(f"{k * 0.125:.3f},{r['current_ref'][k] * 10.0:.6f},{counts[k]}\n")
+    truth = dict(EXAMPLE_TRACE, true_parameters={"mass_total": ax.mass_total, "damping": ax.p["damping"],
+                                                 "coulomb": ax.p["coulomb"], "force_gravity": ax.force_gravity})
+    path.with_suffix(".json").write_text(json.dumps(truth, indent=1))
+    (path.parent / (path.stem + ".toml")).write_text(
+        f'path = "{path.name}"\ntime_column = "t_ms"\ntime_unit = "ms"\ncurrent_column = "iq_pct"\n'
+        'current_unit = "%"\nrated_current = 10.0\nposition_column = "enc_counts"\n'
+        'position_unit = "counts"\ncounts_per_rev = 1048576\nlead = 0.016\n')
+    return path

@@ -161,3 +161,33 @@ def figures(out_dir: str | Path = DEFAULT_OUT, fig_dir: str | Path | None = None
         ax.legend(fontsize=7)
     save(fig, "obstacle_stop")
     return written
+
+
+def plot_replay(result_file: str | Path, result, png: str | Path, max_points: int = 200_000) -> Path:
+    """Plot a replay's result file: F_col^ with the thresholds and the detections (decimated)."""
+    plt = _plt()
+    path = Path(result_file)
+    if path.suffix.lower() in (".parquet", ".pq"):
+        import pyarrow.parquet as pq
+        table = pq.read_table(path, columns=["time", "force_collision"])
+        t, f = table.column("time").to_numpy(), table.column("force_collision").to_numpy()
+    else:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=(0, 4), ndmin=2)
+        t, f = data[:, 0], data[:, 1]
+    step = max(1, t.size // max_points)
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    ax.plot(t[::step], f[::step], lw=0.6, label="estimated F_col")
+    p = result.parameters
+    ax.axhline(p["threshold"], color="tab:red", ls="--", lw=1, label=f"threshold {p['threshold']:.1f} N")
+    ax.axhline(p["threshold_lower"], color="tab:red", ls=":", lw=1, label=f"lower {p['threshold_lower']:.1f} N")
+    for d in result.detections:
+        ax.axvline(d.time, color="tab:green", lw=1)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("force [N]")
+    ax.set_title(f"{path.name}: {len(result.detections)} detection(s)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    png = Path(png)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png

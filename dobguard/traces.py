@@ -1,64 +1,293 @@
-"""Reading servo traces (time [s], current_ref [A], position [m]) from CSV, with errors naming file and line."""
+"""Servo traces from a CNC's trace tool: column mapping, unit conversion, streaming, clear errors.
+
+A :class:`TraceSpec` says which columns hold time, current reference and
+position, and in which units; :func:`iter_trace` streams a CSV (or Parquet,
+where pyarrow is installed) in chunks of bounded size, converts to s, A and m,
+and checks every chunk.  Each problem is a :class:`TraceError` naming the
+file, the line (CSV; the row for Parquet) and the column; chunks yielded before
+it stay valid, so a caller writing results incrementally loses nothing.
+"""
 
 from __future__ import annotations
 
 import csv
+import io
+import itertools
 import math
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any, Iterator
 
 import numpy as np
 
-REQUIRED = ("time", "current_ref", "position")
+TIME_UNITS = {"s": 1.0, "ms": 1e-3}
+CURRENT_UNITS = ("A", "%")
+POSITION_UNITS = ("m", "mm", "counts", "rad")
+#: The machine's top feed (50 m/min); a larger position step per sample means a wrong unit.
+MAX_FEED = 50.0 / 60.0
 
 
 class TraceError(ValueError):
-    """A malformed trace file; the message names the file, line and column."""
+    """A malformed trace; the message names the file, line or row, and column."""
 
 
-def read_trace(path: str | Path, sample_time: float = 0.000125, rtol: float = 0.01) -> dict[str, np.ndarray]:
-    """Read a trace CSV with a header naming ``time``, ``current_ref`` and ``position`` (any order).
+@dataclass
+class TraceSpec:
+    """Where the signals are in a trace file and in which units.
+
+    Parameters
+    ----------
+    path : path
+        CSV or Parquet (``.parquet``) file.
+    time_column : str or None
+        Time column; None: no time column, samples at ``sample_rate``.
+    time_unit : str
+        ``"s"`` or ``"ms"``.
+    sample_rate : float or None
+        [Hz] when there is no time column.
+    current_column, current_unit : str
+        Current reference column, ``"A"`` or ``"%"`` (of ``rated_current``).
+    rated_current : float or None
+        [A] for ``"%"``.
+    position_column, position_unit : str
+        Position column, ``"m"``, ``"mm"``, ``"counts"`` (encoder counts, with
+        ``counts_per_rev`` and ``lead``) or ``"rad"`` (screw angle, with ``lead``).
+    counts_per_rev : int or None
+        Encoder counts per screw revolution (e.g. 2**20).
+    lead : float
+        Screw lead [m/rev].
+    sample_time : float
+        The estimator's sample time [s]: the trace's step must match it.
+    rate_tolerance : float
+        Relative tolerance on the step.
+    chunk_rows : int
+        Rows per chunk (memory bound).
+    """
+
+    path: Path
+    time_column: str | None = "time"
+    time_unit: str = "s"
+    sample_rate: float | None = None
+    current_column: str = "current_ref"
+    current_unit: str = "A"
+    rated_current: float | None = None
+    position_column: str = "position"
+    position_unit: str = "m"
+    counts_per_rev: int | None = None
+    lead: float = 0.016
+    sample_time: float = 0.000125
+    rate_tolerance: float = 0.01
+    chunk_rows: int = 1 << 17
+
+    def __post_init__(self) -> None:
+        self.path = Path(self.path)
+        if self.time_unit not in TIME_UNITS:
+            raise TraceError(f"time_unit must be one of {list(TIME_UNITS)}, got {self.time_unit!r}")
+        if self.current_unit not in CURRENT_UNITS:
+            raise TraceError(f"current_unit must be one of {list(CURRENT_UNITS)}, got {self.current_unit!r}")
+        if self.position_unit not in POSITION_UNITS:
+            raise TraceError(f"position_unit must be one of {list(POSITION_UNITS)}, got {self.position_unit!r}")
+        if self.current_unit == "%" and not (self.rated_current and self.rated_current > 0):
+            raise TraceError("current_unit '%' needs rated_current [A] > 0")
+        if self.position_unit == "counts" and not (self.counts_per_rev and self.counts_per_rev > 0):
+            raise TraceError("position_unit 'counts' needs counts_per_rev > 0")
+        if self.time_column is None and not (self.sample_rate and self.sample_rate > 0):
+            raise TraceError("a trace without a time column needs sample_rate [Hz] > 0")
+        if self.lead <= 0 or self.sample_time <= 0 or self.chunk_rows < 2:
+            raise TraceError("lead, sample_time must be > 0 and chunk_rows >= 2")
+
+    @classmethod
+    def from_toml(cls, toml_path: str | Path, **overrides: Any) -> "TraceSpec":
+        """Read a spec from a TOML file (keys = the field names; ``path`` relative to the file)."""
+        import tomllib
+
+        toml_path = Path(toml_path)
+        try:
+            data = tomllib.loads(toml_path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise TraceError(f"{toml_path}: {exc}") from None
+        known = {f.name for f in fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise TraceError(f"{toml_path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}")
+        data.update(overrides)
+        if "path" in data and not Path(data["path"]).is_absolute():
+            data["path"] = toml_path.parent / data["path"]
+        return cls(**data)
+
+    def columns(self) -> list[str]:
+        """The columns read, in the order (time,) current, position."""
+        cols = [self.current_column, self.position_column]
+        return ([self.time_column] if self.time_column else []) + cols
+
+
+@dataclass
+class TraceChunk:
+    """Converted samples of one chunk: time [s], current_ref [A], position [m]."""
+
+    first_row: int            # 0-based data row of the chunk's first sample
+    time: np.ndarray
+    current_ref: np.ndarray
+    position: np.ndarray
+    location: str = field(default="line", repr=False)
+
+
+def iter_trace(spec: TraceSpec) -> Iterator[TraceChunk]:
+    """Stream a trace in chunks of ``spec.chunk_rows`` converted and checked samples.
 
     Raises
     ------
     TraceError
-        Missing file or columns, a non-numeric or non-finite cell, a time that
-        does not increase, or a step that differs from ``sample_time`` by more
-        than ``rtol``.
+        At the first problem; the chunks yielded before it are valid.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise TraceError(f"trace file not found: {path}")
-    with open(path, newline="") as fh:
-        rows = csv.reader(fh)
-        header = [h.strip() for h in next(rows, [])]
-        missing = [c for c in REQUIRED if c not in header]
-        if missing:
-            raise TraceError(f"{path}:1: missing column(s) {', '.join(missing)} (header: {header})")
-        cols = [header.index(c) for c in REQUIRED]
-        data: list[tuple[float, float, float]] = []
-        for line, row in enumerate(rows, start=2):
-            if not row:
-                continue
-            if len(row) != len(header):
-                raise TraceError(f"{path}:{line}: expected {len(header)} cells, got {len(row)}")
-            values = []
-            for name, c in zip(REQUIRED, cols):
-                try:
-                    x = float(row[c])
-                except ValueError:
-                    raise TraceError(f"{path}:{line}: column '{name}': not a number: {row[c]!r}") from None
-                if not math.isfinite(x):
-                    raise TraceError(f"{path}:{line}: column '{name}': not finite: {row[c]!r}")
-                values.append(x)
-            if data:
-                dt = values[0] - data[-1][0]
-                if dt <= 0:
-                    raise TraceError(f"{path}:{line}: column 'time': {values[0]!r} does not increase")
-                if abs(dt - sample_time) > rtol * sample_time:
-                    raise TraceError(f"{path}:{line}: column 'time': step {dt!r} s differs from the sample "
-                                     f"time {sample_time!r} s")
-            data.append(tuple(values))
-    if len(data) < 2:
-        raise TraceError(f"{path}: needs at least 2 data rows, got {len(data)}")
-    arr = np.array(data)
-    return {name: arr[:, i] for i, name in enumerate(REQUIRED)}
+    if not spec.path.is_file():
+        raise TraceError(f"trace file not found: {spec.path}")
+    raw = _parquet_chunks(spec) if spec.path.suffix.lower() in (".parquet", ".pq") else _csv_chunks(spec)
+    checker = _Checker(spec)
+    for first_row, cols, where in raw:
+        yield checker.convert(first_row, cols, where)
+    if checker.rows < 2:
+        raise TraceError(f"{spec.path}: needs at least 2 data rows, got {checker.rows}")
+
+
+def read_trace(spec: TraceSpec | str | Path) -> dict[str, np.ndarray]:
+    """Whole trace in memory (for small files): ``{"time", "current_ref", "position"}``."""
+    if not isinstance(spec, TraceSpec):
+        spec = TraceSpec(path=Path(spec))
+    chunks = list(iter_trace(spec))
+    return {k: np.concatenate([getattr(c, k) for c in chunks]) for k in ("time", "current_ref", "position")}
+
+
+# ------------------------------------------------------------------ readers
+def _csv_chunks(spec: TraceSpec):
+    """(first data row, {column: float array}, location fn) per chunk of a CSV file."""
+    with open(spec.path, newline="") as fh:
+        header_line = fh.readline()
+        header = [h.strip().strip('"') for h in next(csv.reader([header_line]), [])]
+        index = _column_index(spec, header, "line 1")
+        usecols = [index[c] for c in spec.columns()]
+        row = 0
+        while True:
+            lines = list(itertools.islice(fh, spec.chunk_rows))
+            if not lines:
+                return
+            try:
+                data = np.loadtxt(lines, delimiter=",", usecols=usecols, ndmin=2, dtype=float)
+            except ValueError:
+                _locate_bad_cell(spec, lines, header, usecols, row)
+                raise  # unreachable: _locate_bad_cell raises
+            if data.shape[0] != len([ln for ln in lines if ln.strip()]):
+                _locate_bad_cell(spec, lines, header, usecols, row)
+            cols = {name: data[:, i] for i, name in enumerate(spec.columns())}
+            yield row, cols, lambda k, r0=row: f"{spec.path}:{r0 + k + 2}"
+            row += len(lines)
+
+
+def _locate_bad_cell(spec, lines, header, usecols, first_row):
+    for k, cells in enumerate(csv.reader(io.StringIO("".join(lines)))):
+        line = first_row + k + 2
+        if not cells:
+            raise TraceError(f"{spec.path}:{line}: empty line")
+        if len(cells) != len(header):
+            raise TraceError(f"{spec.path}:{line}: expected {len(header)} cells, got {len(cells)}")
+        for c in usecols:
+            try:
+                float(cells[c])
+            except ValueError:
+                raise TraceError(f"{spec.path}:{line}: column '{header[c]}': not a number: {cells[c]!r}") from None
+    raise TraceError(f"{spec.path}: unreadable rows after line {first_row + 1}")
+
+
+def _parquet_chunks(spec: TraceSpec):
+    try:
+        import pyarrow.parquet as pq
+    except ImportError:
+        raise TraceError(f"{spec.path}: reading Parquet needs pyarrow (pip install 'dobguard[parquet]')") from None
+    # pre_buffer (pyarrow's default) grows memory with the file; a bounded read buffer does not.
+    pf = pq.ParquetFile(spec.path, pre_buffer=False, buffer_size=1 << 20)
+    _column_index(spec, pf.schema_arrow.names, "schema")
+    row = 0
+    for batch in pf.iter_batches(batch_size=spec.chunk_rows, columns=spec.columns()):
+        cols = {}
+        for name in spec.columns():
+            arr = batch.column(name)
+            try:
+                cols[name] = arr.to_numpy(zero_copy_only=False).astype(float, copy=False)
+            except (TypeError, ValueError):
+                raise TraceError(f"{spec.path}: column '{name}' is not numeric ({arr.type})") from None
+        yield row, cols, lambda k, r0=row: f"{spec.path}: row {r0 + k}"
+        row += batch.num_rows
+
+
+def _column_index(spec: TraceSpec, header: list[str], where: str) -> dict[str, int]:
+    missing = [c for c in spec.columns() if c not in header]
+    if missing:
+        raise TraceError(f"{spec.path} ({where}): missing column(s) {', '.join(map(repr, missing))}; "
+                         f"the file has {', '.join(map(repr, header))} (map them with the trace options)")
+    return {name: i for i, name in enumerate(header)}
+
+
+# ------------------------------------------------------------------ checks and units
+class _Checker:
+    """Converts units and checks continuity across chunks."""
+
+    def __init__(self, spec: TraceSpec) -> None:
+        self.spec = spec
+        self.rows = 0
+        self.last_time: float | None = None
+        self.last_position: float | None = None
+        h = spec.sample_time
+        # Largest plausible position step: top feed for one sample, with margin.
+        self.max_step = 1.5 * MAX_FEED * h
+
+    def convert(self, first_row: int, cols: dict[str, np.ndarray], where) -> TraceChunk:
+        s = self.spec
+        for name, values in cols.items():
+            bad = ~np.isfinite(values)
+            if bad.any():
+                k = int(np.argmax(bad))
+                run = int(np.argmax(~bad[k:])) if (~bad[k:]).any() else int(bad[k:].size)
+                raise TraceError(f"{where(k)}: column '{name}': {float(values[k])!r} ({run} non-finite row(s) from here)")
+        n = next(iter(cols.values())).size
+        if s.time_column:
+            t = cols[s.time_column] * TIME_UNITS[s.time_unit]
+        else:
+            t = (self.rows + np.arange(n)) / s.sample_rate
+        cur = cols[s.current_column]
+        if s.current_unit == "%":
+            cur = cur * (s.rated_current / 100.0)
+        pos = cols[s.position_column]
+        if s.position_unit == "mm":
+            pos = pos / 1000.0
+        elif s.position_unit == "counts":
+            pos = pos / (s.counts_per_rev / s.lead)  # the same operation an encoder model uses
+        elif s.position_unit == "rad":
+            pos = pos * (s.lead / (2.0 * math.pi))
+        # Time: strictly increasing, at the estimator's sample time.
+        t_all = t if self.last_time is None else np.concatenate(([self.last_time], t))
+        dt = np.diff(t_all)
+        offset = 0 if self.last_time is None else -1
+        if dt.size:
+            nonpos = dt <= 0
+            if nonpos.any():
+                k = int(np.argmax(nonpos)) + 1 + offset
+                kind = "duplicated" if dt[k - 1 - offset] == 0 else "non-monotonic"
+                raise TraceError(f"{where(k)}: column '{s.time_column}': {kind} time stamp {t[k]!r}")
+            h = s.sample_time
+            off = np.abs(dt - h) > s.rate_tolerance * h
+            if off.any():
+                k = int(np.argmax(off)) + 1 + offset
+                step = float(dt[k - 1 - offset])
+                what = "gap" if step > 1.5 * h else "sample rate"
+                raise TraceError(f"{where(k)}: column '{s.time_column}': {what}: step {step!r} s, the estimator "
+                                 f"runs at {h!r} s ({1 / step:.6g} Hz vs {1 / h:.6g} Hz)")
+        p_all = pos if self.last_position is None else np.concatenate(([self.last_position], pos))
+        dp = np.abs(np.diff(p_all))
+        if dp.size and (dp > self.max_step).any():
+            k = int(np.argmax(dp > self.max_step)) + 1 + offset
+            raise TraceError(f"{where(k)}: column '{s.position_column}': position jump of {dp[k - 1 - offset]:.6g} m "
+                             f"in one sample exceeds what 50 m/min allows ({self.max_step:.3g} m): check "
+                             f"position_unit (now {s.position_unit!r})")
+        self.last_time, self.last_position = float(t[-1]), float(pos[-1])
+        self.rows += n
+        return TraceChunk(first_row, t, np.ascontiguousarray(cur), np.ascontiguousarray(pos))

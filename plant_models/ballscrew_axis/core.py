@@ -129,11 +129,12 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
                  "ripple_period", "tool_diameter", "tool_overhang", "tool_modulus", "tool_strength",
                  "coupling_stiffness", "obstacle_stiffness", "spindle_speed"):
         need(p[name] > 0, name, "must be > 0")
-    for name in ("damping", "coulomb", "stick_velocity", "coupling_damping", "ripple_amplitude",
+    for name in ("damping", "coulomb", "stick_velocity", "coupling_damping", "ripple_amplitude", "return_feed_rate",
                  "noise_force_std", "stop_deceleration", "tool_yield_travel", "second_hit_gap",
                  "obstacle_damping", "dwell_time", "move_start"):
         need(p[name] >= 0, name, "must be >= 0")
     need(p["feed_rate"] <= MAX_FEED * (1 + 1e-9), "feed_rate", f"exceeds the machine's 50 m/min ({MAX_FEED:.4f} m/s)")
+    need(p["return_feed_rate"] <= MAX_FEED * (1 + 1e-9), "return_feed_rate", "exceeds the machine's 50 m/min")
     need(p["stiction"] >= p["coulomb"], "stiction", f"must be >= coulomb ({p['coulomb']} N)")
     need(p["ripple_amplitude"] < p["coulomb"] or p["coulomb"] == 0 and p["ripple_amplitude"] == 0,
          "ripple_amplitude", "must be below coulomb (friction stays positive)")
@@ -341,9 +342,10 @@ class BallScrewAxis:
         self.table = load_profile(p["impact_table"], profile_dir) if p["impact_type"] == 5 else None
         distance = p["end_position"] - p["start_position"]
         segs = s_curve(abs(distance), p["feed_rate"], p["acceleration"], p["jerk"])
+        back = s_curve(abs(distance), p["return_feed_rate"] or p["feed_rate"], p["acceleration"], p["jerk"])
         direction = 1.0 if distance >= 0 else -1.0
         self._fwd = _Profile(segs, p["start_position"], direction)
-        self._back = _Profile(segs, p["end_position"], -direction)
+        self._back = _Profile(back, p["end_position"], -direction)
         self.counts_per_meter = (1 << p["encoder_bits"]) / p["lead"]
         self.kp_v = self.mass_total * p["velocity_bandwidth"]
         self.ki_v = self.kp_v / p["velocity_integral_time"]
@@ -384,9 +386,9 @@ class BallScrewAxis:
             return p["start_position"], 0.0, 0.0
         if not p["reciprocate"]:
             return self._fwd.at(tau)
-        half = self._fwd.duration + p["dwell_time"]
-        tau = math.fmod(tau, 2 * half)
-        return self._fwd.at(tau) if tau < half else self._back.at(tau - half)
+        out = self._fwd.duration + p["dwell_time"]
+        tau = math.fmod(tau, out + self._back.duration + p["dwell_time"])
+        return self._fwd.at(tau) if tau < out else self._back.at(tau - out)
 
     # ------------------------------------------------------------- lifecycle
     def reset(self, start_time: float = 0.0) -> None:

@@ -96,6 +96,7 @@ VARIABLES: tuple[Variable, ...] = (
     _p("move_start", 0.01, "s", "Time the move starts (the axis holds at start_position before)"),
     _p("reciprocate", False, None, "Move back and forth between start and end position forever"),
     _p("dwell_time", 0.05, "s", "Dwell at each end when reciprocating"),
+    _p("return_feed_rate", 0.0, "m/s", "Feed rate of the return move when reciprocating (0: feed_rate)"),
     _p("position_gain", 60.0, "1/s", "Position-loop gain Kv (P controller)"),
     _p("velocity_bandwidth", 700.0, "rad/s", "Velocity-loop crossover: proportional gain Ma * bandwidth"),
     _p("velocity_integral_time", 0.005, "s", "Velocity-loop integral time Ti"),
