@@ -14,7 +14,7 @@ import csv
 import io
 import itertools
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Iterator
 
@@ -129,7 +129,6 @@ class TraceChunk:
     time: np.ndarray
     current_ref: np.ndarray
     position: np.ndarray
-    location: str = field(default="line", repr=False)
 
 
 def iter_trace(spec: TraceSpec) -> Iterator[TraceChunk]:
