@@ -1,4 +1,4 @@
-"""``dobguard`` command line: build, replicate (the main job), calibrate, run, replay, identify, report, docs, demo."""
+"""``dobguard`` command line: build, replicate (the main job), calibrate, run, study, replay, identify, report, docs, demo."""
 
 from __future__ import annotations
 
@@ -208,9 +208,28 @@ def _cmd_identify(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .report import figures
-    for p in figures(args.dir, args.figures):
+    if Path(args.dir).is_file():  # a study's results file
+        from .study_report import study_report
+        paths = study_report(args.dir, args.figures)
+    else:
+        from .report import figures
+        paths = figures(args.dir, args.figures)
+    for p in paths:
         print(p)
+    return 0
+
+
+def _cmd_study(args) -> int:
+    from .studies import StudySpec, read_results, run_study
+
+    spec = StudySpec.from_toml(args.spec)
+    out = args.out or Path("dist") / "studies" / f"{spec.name}.csv"
+    print(f"study {spec.name}: {len(spec.points())} points -> {out}")
+    run_study(spec, out, scheduler=args.scheduler, workers=args.workers, serial=args.serial)
+    rows = read_results(out)
+    failed = [r for r in rows if r.get("error")]
+    print(f"{len(rows)} points in {out}; {len(failed)} failed" + (f" (first: {failed[0]['error']})" if failed else ""))
+    print(f"report: dobguard report {out}")
     return 0
 
 
@@ -279,7 +298,14 @@ def main(argv: list[str] | None = None) -> int:
             p.add_argument("--mass-stage", type=float, help="[kg] to turn the constant force into gravity")
             p.add_argument("--min-speed", type=float, default=0.005, help="[m/s] slower samples are left out")
             p.set_defaults(func=_cmd_identify)
-    p = sub.add_parser("report", help="plot the figures of a replication folder")
+    p = sub.add_parser("study", help="run (or resume) a what-if study from a TOML file, on Dask by default")
+    p.add_argument("spec", type=Path)
+    p.add_argument("--out", type=Path, help="results CSV (default dist/studies/NAME.csv); existing points are skipped")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, help="worker processes of the local cluster (default: the cores)")
+    p.add_argument("--serial", action="store_true", help="run in this process, no Dask")
+    p.set_defaults(func=_cmd_study)
+    p = sub.add_parser("report", help="plot a replication folder, or a study's results CSV with its report")
     p.add_argument("dir", nargs="?", type=Path, default=DEFAULT_OUT)
     p.add_argument("--figures", type=Path, default=None)
     p.set_defaults(func=_cmd_report)
@@ -293,7 +319,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, FileNotFoundError, ValueError) as exc:  # TraceError is a ValueError
+    except (ScenarioError, FileNotFoundError, ValueError) as exc:  # TraceError, StudyError are ValueErrors
         print(f"dobguard {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -44,7 +44,7 @@ class IdleStatistics:
     samples: int = 0
     sum: float = 0.0
     sum_sq: float = 0.0
-    lag_products: np.ndarray = field(default_factory=lambda: np.zeros(5))
+    lag_products: np.ndarray = field(default_factory=lambda: np.zeros(9))
     counts: dict = field(default_factory=dict)  # threshold factor -> detections
 
     @property
@@ -56,10 +56,10 @@ class IdleStatistics:
         return math.sqrt(max(self.sum_sq / self.samples - self.mean ** 2, 0.0))
 
     def autocorrelation(self) -> np.ndarray:
-        """rho_0..rho_4 (from the accumulated lag products, mean removed)."""
+        """rho_0..rho_8 (from the accumulated lag products, mean removed): enough for N <= 7."""
         n, m = self.samples, self.mean
         var = self.sum_sq / n - m * m
-        return np.array([(self.lag_products[k] / (n - k) - m * m) / var for k in range(5)])
+        return np.array([(self.lag_products[k] / (n - k) - m * m) / var for k in range(self.lag_products.size)])
 
     def hours(self, sample_time: float = H) -> float:
         return self.samples * sample_time / SECONDS_PER_HOUR
@@ -183,6 +183,9 @@ class FastIdle:
         pending: list[np.ndarray] = []
         mu = sigma = None
         n_req = self.est.params.consecutive
+        if n_req > stats.lag_products.size - 2:
+            raise ValueError(f"consecutive = {n_req}: the fast path keeps autocorrelations for N <= "
+                             f"{stats.lag_products.size - 2}")
         done = 0
         while done < n_total:
             n = min(chunk, n_total - done)
@@ -197,10 +200,10 @@ class FastIdle:
             stats.samples += f.size
             stats.sum += float(f.sum())
             stats.sum_sq += float(f @ f)
-            for lag in range(5):
+            for lag in range(stats.lag_products.size):
                 stats.lag_products[lag] += float(x[prev_tail.size:] @ x[prev_tail.size - lag: x.size - lag]) \
                     if lag <= prev_tail.size else float(f[lag:] @ f[:f.size - lag])
-            prev_tail = x[-(n_req + 4):]
+            prev_tail = x[-stats.lag_products.size:]
             if mu is None:
                 calib.append(f)
                 pending.append(f)

@@ -1,0 +1,443 @@
+"""What-if studies: parameter sweeps of the two-FMU bench, serially or on Dask.
+
+A study is a TOML file (or a :class:`StudySpec`): axes to sweep, as a grid or a
+random sample, and which outputs to keep.  Each point is one co-simulation of
+the two FMUs; its thresholds are mu +- k sigma from a short calibration of the
+same configuration on the fast path (:mod:`dobguard.fastpath`).  Points run in
+worker *processes* (pythonfmu FMUs share the interpreter lock and module
+cache), each loading the FMUs once.  Results are appended row by row to a tidy
+CSV; a rerun skips the points already there; a point that raises is recorded
+with its error and the study goes on.
+
+Axes (``[axes]``; a list of values, ``{start, stop, num}`` for a linear range, or
+for random studies ``{min, max}``):
+
+========================  ==========================================================
+``axis``                  ``"x"`` or ``"z"`` (plant and estimator presets)
+``feed_rate``             [m/s], at most 50 m/min
+``impact``                a plant impact preset name, or ``"none"`` (idle)
+``drill_diameter``        [m] a side-on HSS drill (tool contact, as ``drill_*mm_x``)
+``peak_force``            [N] a 3 ms half-sine pulse instead
+``k``                     threshold factor: mu +- k sigma
+``consecutive``           successive samples that declare a collision
+``cutoff``                [rad/s] estimator cutoff g
+``mass_mismatch``         relative error of the nominal Man (0.15: 15 % too high)
+``damping_mismatch``      relative error of the nominal Dan
+``coulomb_mismatch``      relative error of the nominal Can
+``noise_level``           factor on the plant's random force
+``stop_reaction``         wire the alarm to the plant's stop
+``seed``                  plant noise seed
+========================  ==========================================================
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import itertools
+import json
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+import numpy as np
+
+AXES: dict[str, type] = {
+    "axis": str, "feed_rate": float, "impact": str, "drill_diameter": float, "peak_force": float, "k": float,
+    "consecutive": int, "cutoff": float, "mass_mismatch": float, "damping_mismatch": float,
+    "coulomb_mismatch": float, "noise_level": float, "stop_reaction": bool, "seed": int,
+}
+DEFAULTS: dict[str, Any] = {"axis": "x", "feed_rate": 50.0 / 60.0, "impact": "none", "k": 5.0, "consecutive": 3,
+                            "cutoff": 1500.0, "mass_mismatch": 0.0, "damping_mismatch": 0.0,
+                            "coulomb_mismatch": 0.0, "noise_level": 1.0, "stop_reaction": False, "seed": 1}
+OUTPUTS = ("detected", "latency", "false_alarm", "detections", "peak_estimated", "peak_true", "travel_after_contact",
+           "idle_mean", "idle_std", "threshold", "threshold_lower", "false_alarms_per_hour", "wall_time")
+
+
+class StudyError(ValueError):
+    """A study specification is wrong; raised before any point runs."""
+
+
+@dataclass
+class StudySpec:
+    """A parameter sweep: axes with their values, grid or random, outputs kept."""
+
+    name: str
+    axes: dict[str, Any]
+    mode: str = "grid"
+    samples: int = 0
+    sample_seed: int = 0
+    duration: float = 0.55
+    outputs: tuple[str, ...] = OUTPUTS
+    fmu_dir: str | None = None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "StudySpec":
+        """Read and validate a study file.
+
+        Raises
+        ------
+        StudyError
+            Naming the file and the offending key.
+        """
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text())
+        except (OSError, tomllib.TOMLDecodeError) as exc:
+            raise StudyError(f"{path}: {exc}") from None
+        study = dict(data.get("study", {}))
+        unknown = set(data) - {"study", "axes"}
+        if unknown:
+            raise StudyError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}; expected [study] and [axes]")
+        allowed = {"name", "mode", "samples", "seed", "duration", "outputs", "fmu_dir"}
+        bad = set(study) - allowed
+        if bad:
+            raise StudyError(f"{path}: unknown [study] key(s) {', '.join(sorted(bad))}; known: {', '.join(sorted(allowed))}")
+        spec = cls(name=str(study.get("name", path.stem)), axes=dict(data.get("axes", {})),
+                   mode=study.get("mode", "grid"), samples=int(study.get("samples", 0)),
+                   sample_seed=int(study.get("seed", 0)), duration=float(study.get("duration", 0.55)),
+                   outputs=tuple(study.get("outputs", OUTPUTS)), fmu_dir=study.get("fmu_dir"))
+        try:
+            spec.validate()
+        except StudyError as exc:
+            raise StudyError(f"{path}: {exc}") from None
+        return spec
+
+    def validate(self) -> None:
+        """Check names, types, ranges and combinations; raise :class:`StudyError`."""
+        if self.mode not in ("grid", "random"):
+            raise StudyError(f"mode must be 'grid' or 'random', got {self.mode!r}")
+        if self.mode == "random" and self.samples < 1:
+            raise StudyError("a random study needs samples >= 1")
+        if self.duration <= 0:
+            raise StudyError(f"duration must be > 0, got {self.duration}")
+        bad_out = [o for o in self.outputs if o not in OUTPUTS]
+        if bad_out:
+            raise StudyError(f"unknown output(s) {', '.join(bad_out)}; known: {', '.join(OUTPUTS)}")
+        for name, values in self.axes.items():
+            if name not in AXES:
+                raise StudyError(f"unknown axis '{name}'; known: {', '.join(AXES)}")
+            if isinstance(values, dict):
+                keys = set(values)
+                if keys == {"min", "max"}:
+                    if self.mode != "random":
+                        raise StudyError(f"axis '{name}': {{min, max}} needs mode = 'random'")
+                    if not (values["min"] < values["max"]):
+                        raise StudyError(f"axis '{name}': empty range min {values['min']} >= max {values['max']}")
+                    continue
+                if keys != {"start", "stop", "num"}:
+                    raise StudyError(f"axis '{name}': a range is {{start, stop, num}} or {{min, max}}, got {sorted(keys)}")
+                if int(values["num"]) < 1:
+                    raise StudyError(f"axis '{name}': empty range (num = {values['num']})")
+                values = list(np.linspace(values["start"], values["stop"], int(values["num"])))
+            if not isinstance(values, list):
+                values = [values]
+            if not values:
+                raise StudyError(f"axis '{name}': empty list of values")
+            for v in values:
+                _coerce(name, v)
+        if "drill_diameter" in self.axes and "peak_force" in self.axes:
+            raise StudyError("sweep either drill_diameter or peak_force, not both")
+        if ("drill_diameter" in self.axes or "peak_force" in self.axes) and "impact" in self.axes:
+            raise StudyError("impact is set by drill_diameter/peak_force: do not sweep both")
+
+    def points(self) -> list[dict[str, Any]]:
+        """All points of the study (each a full set of axis values, with an ``id``)."""
+        self.validate()
+        if self.mode == "grid":
+            names = list(self.axes)
+            lists = [_values(self.axes[n]) for n in names]
+            raw = [dict(zip(names, combo)) for combo in itertools.product(*lists)]
+        else:
+            rng = np.random.default_rng(self.sample_seed)
+            raw = []
+            for _ in range(self.samples):
+                p = {}
+                for n, v in self.axes.items():
+                    if isinstance(v, dict) and set(v) == {"min", "max"}:
+                        x = rng.uniform(v["min"], v["max"])
+                        p[n] = int(round(x)) if AXES[n] is int else x
+                    else:
+                        vals = _values(v)
+                        p[n] = vals[int(rng.integers(len(vals)))]
+                raw.append(p)
+        out = []
+        for p in raw:
+            full = {**DEFAULTS, **{k: _coerce(k, v) for k, v in p.items()}}
+            full["id"] = point_id(full, self.duration)
+            out.append(full)
+        return out
+
+
+def _values(v) -> list:
+    if isinstance(v, dict):
+        return list(np.linspace(v["start"], v["stop"], int(v["num"])))
+    return v if isinstance(v, list) else [v]
+
+
+def _coerce(name: str, value: Any) -> Any:
+    typ = AXES[name]
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise StudyError(f"axis '{name}': {value!r} is not true/false")
+        return value
+    if typ is str:
+        if not isinstance(value, str):
+            raise StudyError(f"axis '{name}': {value!r} is not a string")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise StudyError(f"axis '{name}': {value!r} is not a number")
+    if typ is int:
+        if float(value) != int(value):
+            raise StudyError(f"axis '{name}': {value!r} is not an integer")
+        return int(value)
+    if not math.isfinite(float(value)):
+        raise StudyError(f"axis '{name}': {value!r} is not finite")
+    return float(value)
+
+
+def point_id(point: Mapping[str, Any], duration: float) -> str:
+    """Stable id of a point (its axis values and duration): what resume compares."""
+    key = json.dumps({k: point[k] for k in sorted(point) if k != "id"} | {"_duration": duration}, sort_keys=True)
+    return hashlib.sha1(key.encode()).hexdigest()[:16]
+
+
+# ------------------------------------------------------------------ one point
+_WORKER_BENCH: dict[str, Any] = {}
+
+
+def _bench(fmu_dir: str | None):
+    """The worker's bench: FMUs loaded once per process and reused."""
+    from .master import Bench
+
+    key = str(fmu_dir)
+    if key not in _WORKER_BENCH:
+        if fmu_dir:
+            _WORKER_BENCH[key] = Bench(Path(fmu_dir) / "BallScrewAxis.fmu", Path(fmu_dir) / "CollisionEstimator.fmu")
+        else:
+            _WORKER_BENCH[key] = Bench()
+    return _WORKER_BENCH[key]
+
+
+def configuration(point: Mapping[str, Any]) -> tuple[dict, dict]:
+    """Plant and estimator start values of a point (before the thresholds)."""
+    from ballscrew_axis.presets import AXES as PLANT_AXES, IMPACTS
+    from collision_estimator.variables import PRESETS
+
+    axis = point["axis"]
+    plant = dict(PLANT_AXES[axis])
+    plant.update(feed_rate=point["feed_rate"], seed=point["seed"], stop_enabled=point["stop_reaction"])
+    if "drill_diameter" in point:
+        plant.update(IMPACTS["drill_7mm_x"], tool_diameter=point["drill_diameter"])
+    elif "peak_force" in point:
+        plant.update(impact_type=1, impact_duration=0.003, impact_peak=point["peak_force"] * (
+            1 if axis == "x" else -1), impact_onset=0.4)
+    elif point["impact"] != "none":
+        plant.update(IMPACTS[point["impact"]])
+    from ballscrew_axis.variables import DEFAULTS as PLANT_DEFAULTS
+    plant["noise_force_std"] = point["noise_level"] * plant.get("noise_force_std", PLANT_DEFAULTS["noise_force_std"])
+    nominal = PRESETS[axis]
+    est = {"cutoff": point["cutoff"], "consecutive": point["consecutive"],
+           "mass_total": nominal["mass_total"] * (1 + point["mass_mismatch"]),
+           "damping": nominal["damping"] * (1 + point["damping_mismatch"]),
+           "coulomb": nominal["coulomb"] * (1 + point["coulomb_mismatch"])}
+    return plant, est
+
+
+def evaluate_point(point: Mapping[str, Any], duration: float, fmu_dir: str | None = None) -> dict[str, Any]:
+    """Run one point; never raises: an exception becomes the row's ``error``."""
+    t0 = time.perf_counter()
+    row: dict[str, Any] = dict(point)
+    try:
+        row.update(_evaluate(point, duration, fmu_dir))
+        row["error"] = ""
+    except Exception as exc:  # recorded, the study goes on
+        row["error"] = f"{type(exc).__name__}: {exc}"
+    row["wall_time"] = time.perf_counter() - t0
+    return row
+
+
+_CALIBRATION_CACHE: dict[str, tuple] = {}
+
+
+def _calibration(point, plant, est):
+    """mu, sigma, autocorrelation of the idle estimate for this configuration (fast path, 2 s)."""
+    from .fastpath import FastIdle
+
+    idle_plant = {k: v for k, v in plant.items()
+                  if not k.startswith(("impact", "tool", "contact", "second", "obstacle"))}
+    idle_plant.pop("stop_enabled", None)
+    key = json.dumps([idle_plant, est], sort_keys=True, default=float)
+    if key not in _CALIBRATION_CACHE:
+        idle_plant.update(end_position=idle_plant.get("start_position", 0.0) + (
+            1000.0 if plant.get("end_position", 0.5) >= plant.get("start_position", 0.0) else -1000.0))
+        st = FastIdle(plant=idle_plant, estimator=est, axis=point["axis"],
+                      seed=int(point["seed"])).run(2.0 / 3600.0, chunk=1 << 14)
+        _CALIBRATION_CACHE[key] = (st.mean, st.std, st.autocorrelation())
+    return _CALIBRATION_CACHE[key]
+
+
+def _evaluate(point, duration, fmu_dir):
+    from .calibration import false_alarms_per_hour
+    from .scenarios import Scenario
+
+    plant, est = configuration(point)
+    mu, sigma, rho = _calibration(point, plant, est)
+    k = point["k"]
+    est.update(threshold=mu + k * sigma, threshold_lower=mu - k * sigma)
+    if "contact_position" in plant and plant.get("impact_type") in (6, 7):
+        # Run until 0.1 s after the stage reaches the contact (slower feeds take longer).
+        v, a = point["feed_rate"], 5.0
+        t_contact = 0.01 + v / a + (abs(plant["contact_position"]) - v * v / (2 * a)) / v
+        duration = max(duration, round((t_contact + 0.1) / 0.000125) * 0.000125)
+    sc = Scenario(name=point["id"], axis=point["axis"], duration=duration, seed=point["seed"],
+                  stop_reaction=point["stop_reaction"], plant=plant, estimator=est)
+    r = _bench(fmu_dir).run(sc)
+    out = {"idle_mean": mu, "idle_std": sigma, "threshold": est["threshold"], "threshold_lower": est["threshold_lower"],
+           "false_alarms_per_hour": false_alarms_per_hour(k, k, rho, point["consecutive"], 0.000125)}
+    contact = np.flatnonzero(r["plant.contact"])
+    alarm = np.flatnonzero(r["estimator.collision"])
+    t_alarm = float(r["estimator.detection_time"][alarm[0]]) if alarm.size else math.inf
+    if contact.size:
+        k0 = int(contact[0])
+        t_c = float(r["time"][k0])
+        f = r["estimator.force_collision"]
+        hit = alarm.size and t_alarm >= t_c
+        out.update(detected=bool(hit), false_alarm=bool(alarm.size and not hit),
+                   latency=t_alarm - t_c if hit else math.nan,
+                   peak_estimated=float(np.max(np.abs(f[k0:k0 + 240]))),
+                   peak_true=float(np.max(np.abs(r["plant.force_collision_true"]))),
+                   travel_after_contact=float(np.max(np.abs(r["plant.position_true"][k0:] - r["plant.position_true"][k0]))))
+    else:  # no contact: idle, or an early false alarm stopped the axis before it
+        out.update(detected=False, false_alarm=bool(alarm.size), latency=math.nan, peak_estimated=math.nan,
+                   peak_true=0.0, travel_after_contact=math.nan)
+    from .calibration import count_detections
+    out["detections"] = count_detections(r["estimator.force_collision"][40:], est["threshold"],
+                                         est["threshold_lower"], point["consecutive"])
+    return out
+
+
+# ------------------------------------------------------------------ running
+def _columns(spec: StudySpec) -> list[str]:
+    """Every axis value of a point (swept or default), the kept outputs, the error."""
+    extra = [a for a in spec.axes if a not in DEFAULTS]
+    return ["id"] + list(DEFAULTS) + extra + list(spec.outputs) + ["error"]
+
+
+def finished_ids(results: Path) -> set[str]:
+    """Point ids already in a results file (for resume)."""
+    if not results.exists():
+        return set()
+    with open(results, newline="") as fh:
+        return {row["id"] for row in csv.DictReader(fh)}
+
+
+def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None, workers: int | None = None,
+              serial: bool = False, limit: int | None = None, progress: bool = True) -> Path:
+    """Run (or resume) a study; rows are appended to ``results`` as points finish.
+
+    Parameters
+    ----------
+    spec : StudySpec
+        The study (validated before anything runs).
+    results : path
+        Tidy CSV, one row per point; points already in it are skipped.
+    scheduler : str, optional
+        Address of an existing Dask scheduler; default: an embedded
+        ``distributed.LocalCluster`` of worker processes sized to the machine.
+    workers : int, optional
+        Worker processes of the embedded cluster (default: the cores).
+    serial : bool
+        Run in this process, no Dask (same results).
+    limit : int, optional
+        Run at most this many new points (then stop: a later call resumes).
+    progress : bool
+        tqdm progress bar (points done, rate, time left).
+    """
+    import os
+
+    from .build import DIST, ensure_built
+
+    spec.validate()
+    results = Path(results)
+    fmu_dir = spec.fmu_dir
+    if fmu_dir is None:
+        ensure_built(DIST)
+        fmu_dir = str(DIST)
+    points = spec.points()
+    done = finished_ids(results)
+    todo = [p for p in points if p["id"] not in done]
+    if limit is not None:
+        todo = todo[:limit]
+    columns = _columns(spec)
+    new_file = not results.exists()
+    results.parent.mkdir(parents=True, exist_ok=True)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+        bar = tqdm(total=len(points), initial=len(points) - len([p for p in points if p["id"] not in done]),
+                   unit="point", desc=spec.name)
+    with open(results, "a", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+        if new_file:
+            writer.writeheader()
+
+        def write(row):
+            writer.writerow({c: _cell(row.get(c)) for c in columns})
+            fh.flush()
+            if bar is not None:
+                bar.update(1)
+
+        if serial or not todo:
+            for p in todo:
+                write(evaluate_point(p, spec.duration, fmu_dir))
+        else:
+            from distributed import Client, LocalCluster, as_completed
+
+            cluster = None
+            if scheduler:
+                client = Client(scheduler)
+            else:
+                n = workers or os.cpu_count() or 1
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+                client = Client(cluster)
+            try:
+                futures = [client.submit(evaluate_point, p, spec.duration, fmu_dir, pure=False) for p in todo]
+                for fut in as_completed(futures):
+                    write(fut.result())
+            finally:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    if bar is not None:
+        bar.close()
+    return results
+
+
+def _cell(v):
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, float):
+        return repr(v)
+    return "" if v is None else v
+
+
+def read_results(path: str | Path) -> list[dict[str, Any]]:
+    """Rows of a results file with numbers parsed."""
+    rows = []
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            parsed = {}
+            for k, v in row.items():
+                if k in ("id", "error", "axis", "impact"):
+                    parsed[k] = v
+                else:
+                    try:
+                        parsed[k] = float(v) if v != "" else math.nan
+                    except ValueError:
+                        parsed[k] = v
+            rows.append(parsed)
+    return rows

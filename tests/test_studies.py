@@ -1,0 +1,115 @@
+"""What-if studies (issue 5, in part): spec validation, serial and Dask runs, resume, failures."""
+
+import math
+
+import pytest
+
+from dobguard.studies import StudyError, StudySpec, read_results, run_study
+
+SMALL = {"drill_diameter": [0.005, 0.007], "feed_rate": [0.5, 0.8333333333333334], "seed": [1]}
+
+
+def spec(axes=None, fmu_dir=None, **kw):
+    s = StudySpec(name="t", axes=dict(axes or SMALL), fmu_dir=fmu_dir, **kw)
+    s.validate()
+    return s
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(estimator_fmu, plant_fmu):
+    assert estimator_fmu.parent != plant_fmu.parent or True
+    # Both FMUs in one folder, as the study runner expects.
+    import shutil
+    folder = estimator_fmu.parent / "both"
+    folder.mkdir(exist_ok=True)
+    shutil.copy(estimator_fmu, folder / "CollisionEstimator.fmu")
+    shutil.copy(plant_fmu, folder / "BallScrewAxis.fmu")
+    return str(folder)
+
+
+def same(a, b):
+    for key in a:
+        if key == "wall_time":
+            continue
+        x, y = a[key], b[key]
+        if key == "false_alarms_per_hour":  # Genz's QMC sums differ in the last digits between processes
+            assert x == pytest.approx(y, rel=1e-9)
+        elif isinstance(x, float) and math.isnan(x):
+            assert math.isnan(y)
+        else:
+            assert x == y, key
+
+
+def test_local_cluster_equals_serial(tmp_path, fmu_dir):
+    s = spec(fmu_dir=fmu_dir)
+    run_study(s, tmp_path / "serial.csv", serial=True, progress=False)
+    run_study(s, tmp_path / "dask.csv", workers=2, progress=False)  # a real distributed.LocalCluster
+    a = {r["id"]: r for r in read_results(tmp_path / "serial.csv")}
+    b = {r["id"]: r for r in read_results(tmp_path / "dask.csv")}
+    assert a.keys() == b.keys() and len(a) == 4
+    for i in a:
+        same(a[i], b[i])
+    assert all(r["error"] == "" for r in a.values())
+    # The physics shows: the 7 mm drill is detected at both feeds.
+    assert all(r["detected"] == 1.0 for r in a.values() if r["drill_diameter"] == 0.007)
+
+
+def test_resume_neither_redoes_nor_loses_points(tmp_path, fmu_dir):
+    s = spec(fmu_dir=fmu_dir)
+    out = tmp_path / "r.csv"
+    run_study(s, out, serial=True, limit=2, progress=False)
+    first = read_results(out)
+    assert len(first) == 2
+    run_study(s, out, serial=True, progress=False)
+    rows = read_results(out)
+    assert len(rows) == 4 and len({r["id"] for r in rows}) == 4
+    for a, b in zip(first, rows[:2]):  # the first two rows are the same rows, untouched
+        assert a["id"] == b["id"] and a["wall_time"] == b["wall_time"]
+    run_study(s, out, serial=True, progress=False)  # nothing left to do
+    assert len(read_results(out)) == 4
+
+
+def test_a_failing_point_is_recorded_and_the_study_goes_on(tmp_path, fmu_dir):
+    s = spec({"drill_diameter": [0.007], "cutoff": [1500.0, 9000.0]}, fmu_dir=fmu_dir)
+    out = run_study(s, tmp_path / "f.csv", serial=True, progress=False)
+    rows = {r["cutoff"]: r for r in read_results(out)}
+    assert rows[1500.0]["error"] == "" and rows[1500.0]["detected"] == 1.0
+    assert "parameter 'cutoff'" in rows[9000.0]["error"]
+
+
+@pytest.mark.parametrize("axes,match", [
+    ({"feedrate": [0.5]}, "unknown axis 'feedrate'"),
+    ({"feed_rate": []}, "axis 'feed_rate': empty list"),
+    ({"feed_rate": {"start": 0.1, "stop": 0.5, "num": 0}}, "axis 'feed_rate': empty range"),
+    ({"seed": [1.5]}, "axis 'seed': 1.5 is not an integer"),
+    ({"k": ["five"]}, "axis 'k': 'five' is not a number"),
+    ({"stop_reaction": [1]}, "axis 'stop_reaction': 1 is not true/false"),
+    ({"feed_rate": {"min": 0.1, "max": 0.5}}, "needs mode = 'random'"),
+    ({"drill_diameter": [0.005], "peak_force": [500.0]}, "not both"),
+])
+def test_bad_specs_fail_before_any_work(axes, match):
+    with pytest.raises(StudyError, match=match):
+        spec(axes)
+
+
+def test_study_files_ship_and_validate(tmp_path):
+    from pathlib import Path
+    root = Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies"
+    small, full = StudySpec.from_toml(root / "small.toml"), StudySpec.from_toml(root / "full.toml")
+    assert len(small.points()) == 48 and len(full.points()) == 2000
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[study]\nname = 'x'\ncolour = 'red'\n[axes]\nk = [5.0]\n")
+    with pytest.raises(StudyError, match="unknown \\[study\\] key\\(s\\) colour"):
+        StudySpec.from_toml(bad)
+
+
+def test_study_report_plots_from_results(tmp_path, fmu_dir):
+    from dobguard.study_report import study_report
+    s = spec({"drill_diameter": [0.005, 0.007], "feed_rate": [0.5, 0.8333333333333334], "k": [4.0, 5.0],
+              "seed": [1]}, fmu_dir=fmu_dir)
+    out = run_study(s, tmp_path / "s.csv", serial=True, progress=False)
+    paths = study_report(out, tmp_path / "report")
+    names = {p.name for p in paths}
+    assert {"detection_probability.png", "latency_map.png", "false_alarms.png", "report.md"} <= names
+    text = (tmp_path / "report" / "report.md").read_text()
+    assert "| feed_rate | drill_diameter | k | runs | detected | mean latency [ms] |" in text
