@@ -32,7 +32,7 @@ def test_fast_path_has_the_bench_statistics(bench_idle):
     assert st.samples > 500_000
     assert st.std == pytest.approx(f.std(), rel=0.04)          # sigma within 4 %
     assert abs(st.mean - f.mean()) < 4.0                       # mean within 4 N (of -14 N)
-    np.testing.assert_allclose(st.autocorrelation()[1:], rho_bench[1:], atol=0.005)
+    np.testing.assert_allclose(st.autocorrelation()[1:5], rho_bench[1:], atol=0.005)
 
 
 def test_counted_false_alarms_match_the_prediction_not_independence():
