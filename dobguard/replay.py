@@ -174,10 +174,10 @@ def _collect(detections, open_run, chunk, out):
 
 
 def _read_all(spec: TraceSpec):
-    from .traces import TraceChunk
-    chunks = list(iter_trace(spec))
-    return TraceChunk(0, *(np.concatenate([getattr(c, k) for c in chunks])
-                           for k in ("time", "current_ref", "position")))
+    from .traces import TraceChunk, read_trace
+
+    tr = read_trace(spec)
+    return TraceChunk(0, tr["time"], tr["current_ref"], tr["position"])
 
 
 def _fmu_outputs(chunk, est, params, preset, fmu_path):
