@@ -1,7 +1,9 @@
 """Points per minute of the small study with 1 and 2 Dask workers, in one run.
 
-Target on the 2-core reference machine: 2 workers >= 1.7x of 1.  Each run starts
-its own LocalCluster (worker start-up and FMU loading included, as a user sees it).
+Target on the 2-core reference machine: 2 workers >= 1.7x of 1.  Reported twice:
+with a fresh LocalCluster per run (start-up and FMU loading included, as a user
+running one study sees it), and on an already running, warmed-up cluster (the
+``--scheduler`` path: steady-state throughput).
 
 Usage: ``python benchmarks/bench_studies.py``
 """
@@ -21,11 +23,23 @@ from dobguard.build import DIST, ensure_built  # noqa: E402
 from dobguard.studies import StudySpec, run_study  # noqa: E402
 
 
-def rate(spec: StudySpec, workers: int, tmp: Path) -> float:
-    out = tmp / f"w{workers}_{time.monotonic_ns()}.csv"
+def rate(spec: StudySpec, workers: int, tmp: Path) -> tuple[float, float]:
+    """(points/min including the cluster's start-up, points/min on the running cluster)."""
+    from distributed import LocalCluster
+
+    n = len(spec.points())
     t0 = time.perf_counter()
-    run_study(spec, out, workers=workers, progress=False)
-    return len(spec.points()) / (time.perf_counter() - t0) * 60.0
+    run_study(spec, tmp / f"a{workers}_{time.monotonic_ns()}.csv", workers=workers, progress=False)
+    total = n / (time.perf_counter() - t0) * 60.0
+    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        # Warm the workers (imports, FMUs) with one study, then time a second one.
+        run_study(spec, tmp / f"w{workers}_{time.monotonic_ns()}.csv", scheduler=cluster.scheduler_address,
+                  progress=False)
+        t0 = time.perf_counter()
+        run_study(spec, tmp / f"b{workers}_{time.monotonic_ns()}.csv", scheduler=cluster.scheduler_address,
+                  progress=False)
+        steady = n / (time.perf_counter() - t0) * 60.0
+    return total, steady
 
 
 def main() -> None:
@@ -33,11 +47,12 @@ def main() -> None:
     spec = StudySpec.from_toml(ROOT / "dobguard" / "data" / "studies" / "small.toml")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        r1, r2 = rate(spec, 1, tmp), rate(spec, 2, tmp)
-        r1b = rate(spec, 1, tmp)  # interleaved, against drift on a shared machine
-    one = max(r1, r1b)
-    print(f"small study ({len(spec.points())} points): 1 worker {one:6.1f} points/min, 2 workers {r2:6.1f} "
-          f"points/min, ratio {r2 / one:.2f} (target >= 1.7)")
+        (t1, s1), (t2, s2) = rate(spec, 1, tmp), rate(spec, 2, tmp)
+    n = len(spec.points())
+    print(f"small study ({n} points), with a fresh LocalCluster each: 1 worker {t1:6.1f} points/min, "
+          f"2 workers {t2:6.1f} points/min, ratio {t2 / t1:.2f} (target >= 1.7)")
+    print(f"same, on a running, warmed-up cluster            : 1 worker {s1:6.1f} points/min, "
+          f"2 workers {s2:6.1f} points/min, ratio {s2 / s1:.2f}")
 
 
 if __name__ == "__main__":

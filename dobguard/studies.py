@@ -261,6 +261,7 @@ def evaluate_point(point: Mapping[str, Any], duration: float, fmu_dir: str | Non
 
 
 _CALIBRATION_CACHE: dict[str, tuple] = {}
+_FALSE_ALARM_CACHE: dict[tuple, float] = {}
 
 
 def _calibration(point, plant, est):
@@ -276,16 +277,25 @@ def _calibration(point, plant, est):
             1000.0 if plant.get("end_position", 0.5) >= plant.get("start_position", 0.0) else -1000.0))
         st = FastIdle(plant=idle_plant, estimator=est, axis=point["axis"],
                       seed=int(point["seed"])).run(2.0 / 3600.0, chunk=1 << 14)
-        _CALIBRATION_CACHE[key] = (st.mean, st.std, st.autocorrelation())
+        _CALIBRATION_CACHE[key] = (st.mean, st.std, st.autocorrelation(), key)
     return _CALIBRATION_CACHE[key]
 
 
-def _evaluate(point, duration, fmu_dir):
+def _false_alarms(cal_key: str, rho: np.ndarray, k: float, n: int) -> float:
+    """Predicted false alarms per hour, cached: points of one configuration share it."""
     from .calibration import false_alarms_per_hour
+
+    key = (cal_key, k, n)
+    if key not in _FALSE_ALARM_CACHE:
+        _FALSE_ALARM_CACHE[key] = false_alarms_per_hour(k, k, rho, n, 0.000125)
+    return _FALSE_ALARM_CACHE[key]
+
+
+def _evaluate(point, duration, fmu_dir):
     from .scenarios import Scenario
 
     plant, est = configuration(point)
-    mu, sigma, rho = _calibration(point, plant, est)
+    mu, sigma, rho, cal_key = _calibration(point, plant, est)
     k = point["k"]
     est.update(threshold=mu + k * sigma, threshold_lower=mu - k * sigma)
     if "contact_position" in plant and plant.get("impact_type") in (6, 7):
@@ -297,7 +307,7 @@ def _evaluate(point, duration, fmu_dir):
                   stop_reaction=point["stop_reaction"], plant=plant, estimator=est)
     r = _bench(fmu_dir).run(sc)
     out = {"idle_mean": mu, "idle_std": sigma, "threshold": est["threshold"], "threshold_lower": est["threshold_lower"],
-           "false_alarms_per_hour": false_alarms_per_hour(k, k, rho, point["consecutive"], 0.000125)}
+           "false_alarms_per_hour": _false_alarms(cal_key, rho, k, point["consecutive"])}
     contact = np.flatnonzero(r["plant.contact"])
     alarm = np.flatnonzero(r["estimator.collision"])
     t_alarm = float(r["estimator.detection_time"][alarm[0]]) if alarm.size else math.inf
