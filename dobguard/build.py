@@ -41,12 +41,12 @@ SPECS: dict[str, FmuSpec] = {
         "CollisionEstimator", ROOT / "fmu_src" / "collision_estimator_fmu.py",
         (ROOT / "fmu_src" / "collision_estimator",), _estimator_variables,
         dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-             canHandleVariableCommunicationStepSize=False)),
+             canHandleVariableCommunicationStepSize=True)),
     "BallScrewAxis": FmuSpec(
         "BallScrewAxis", ROOT / "plant_models" / "ballscrew_axis_fmu.py",
         (ROOT / "plant_models" / "ballscrew_axis",), _plant_variables,
         dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-             canHandleVariableCommunicationStepSize=False)),
+             canHandleVariableCommunicationStepSize=True)),
 }
 
 
@@ -91,9 +91,10 @@ def build(name: str, dest_dir: Path = DIST, validate: bool = True) -> Path:
             sys.path.insert(0, str(folder))
     variables = spec.variables()
     units = {v.name: v.unit for v in variables}
+    ranges = {v.name: (getattr(v, "min", None), getattr(v, "max", None)) for v in variables}
     path = build_python_fmu(spec.script, spec.packages, Path(dest_dir) / f"{name}.fmu", units,
                             modules={"dobguard_fmi_slave.py": Path(__file__).parent / "fmi_slave_base.py"},
-                            **spec.options)
+                            ranges=ranges, **spec.options)
     if validate:
         from fmpy.validation import validate_fmu
         problems = validate_fmu(str(path))

@@ -11,6 +11,8 @@ name, this module is shared by all dobguard FMUs loaded in one host; FMUs of
 one dobguard version carry the same file.
 """
 
+import math
+
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
@@ -20,8 +22,21 @@ _CAUSALITY = {"parameter": Fmi2Causality.parameter, "input": Fmi2Causality.input
 _VARIABILITY = {"fixed": Fmi2Variability.fixed, "continuous": Fmi2Variability.continuous,
                 "discrete": Fmi2Variability.discrete}
 _INITIAL = {"exact": Fmi2Initial.exact, "calculated": Fmi2Initial.calculated}
-#: Relative tolerance on the communication step and the communication points.
+#: Relative tolerance on the communication points (hosts compute them as t0 + k*H or by summing).
 STEP_RTOL = 1e-9
+#: A sample of the grid at or after ``t + H - REMAINDER*h`` belongs to the next step, so a
+#: host's remainder step shorter than ``REMAINDER*h`` (summed time, ~1e-14 s) runs no sample.
+REMAINDER = 1e-6
+#: Most samples one communication step may run (a typo'd step of hours would hang the host).
+MAX_SAMPLES_PER_STEP = 1_000_000
+
+
+_ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
+
+
+def _bound(var, which, default):
+    value = getattr(var, which, None)
+    return default if value is None else value
 
 
 class TableSlave(Fmi2Slave):
@@ -30,6 +45,13 @@ class TableSlave(Fmi2Slave):
     Subclasses set :attr:`VARIABLES` (the table), :attr:`OUTPUT_INITIAL`
     (``"exact"`` or ``"calculated"``) and implement :meth:`make_core` and
     :meth:`core_timing`.
+
+    Sampled-data stepping (the native builds do the same arithmetic): a
+    communication step ``[t, t+H)`` runs every sample ``t0 + n*h`` of the core's
+    grid that falls in it, with the inputs held; ``t`` must be the FMU's own time
+    (the end of the previous step).  pythonfmu 0.7.0 cannot return fmi2Error:
+    every refusal is logged with status error and returns fmi2Discard, with the
+    state and outputs of the last good step kept.
     """
 
     VARIABLES = ()
@@ -38,6 +60,7 @@ class TableSlave(Fmi2Slave):
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         self._names = {"Real": {}, "Integer": {}, "Boolean": {}, "String": {}}
+        self._settable_after_init = {"Real": set(), "Integer": set(), "Boolean": set(), "String": set()}
         for var in self.VARIABLES:
             setattr(self, var.name, var.start)
             initial = _INITIAL[self.OUTPUT_INITIAL] if var.causality == "output" else None
@@ -46,10 +69,21 @@ class TableSlave(Fmi2Slave):
                                   description=var.description)
             self.register_variable(sv)
             self._names[var.type][sv.value_reference] = var.name
+            if var.causality == "input":
+                self._settable_after_init[var.type].add(sv.value_reference)
         self._parameters = tuple(v.name for v in self.VARIABLES if v.causality == "parameter")
+        self._real_inputs = tuple((v.name, _bound(v, "min", -math.inf), _bound(v, "max", math.inf), v.unit)
+                                  for v in self.VARIABLES if v.causality == "input" and v.type == "Real")
+        self._outputs = {vr for kind in self._names.values() for vr, name in kind.items()
+                         if self._causality(name) == "output"}
         self._core = None
         self._error = None
         self._start_time = 0.0
+        self._time = 0.0          # the FMU's time: the end of the last communication step
+        self._terminated = False
+
+    def _causality(self, name):
+        return next(v.causality for v in self.VARIABLES if v.name == name)
 
     # ------------------------------------------------------------ core
     def make_core(self, parameters):
@@ -57,46 +91,76 @@ class TableSlave(Fmi2Slave):
         raise NotImplementedError
 
     def core_timing(self, core):
-        """(sample time [s], time of the next sample [s]) of the core."""
+        """(sample time h [s], time of sample 0 [s], index of the next sample to run) of the core."""
         raise NotImplementedError
 
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
         self._start_time = float(start_time)
+
+    def terminate(self):
+        self._terminated = True
 
     def init_core(self):
         """Build the core at exitInitializationMode; log (never raise) a refusal.
 
         Returns True on success.  pythonfmu 0.7.0 turns an exception into
         fmi2Fatal, after which a host's reset-init-free sequence crashes it, so
-        an impossible parameter is logged with status fmi2Error and every
-        doStep is refused with the same message.
+        an impossible parameter (or any other failure) is logged with status
+        fmi2Error and every doStep is refused with the same message.
         """
         try:
             self._core = self.make_core({name: getattr(self, name) for name in self._parameters})
-        except ValueError as exc:
+        except Exception as exc:  # noqa: BLE001 - an exception here would be fmi2Fatal
             self._core = None
             self._error = f"{self.modelName} not initialized: {exc}"
             self.log(self._error, Fmi2Status.error)
             return False
         self._error = None
+        self._time = self._start_time
         return True
 
-    def check_step(self, current_time, step_size):
-        """Log and return False unless initialized and the step is one sample from the next sample time."""
+    def samples_in_step(self, current_time, step_size):
+        """Number of core samples in ``[current_time, current_time + step_size)``, or None if refused.
+
+        Refused (logged as an error): no initialized core, terminated, a
+        non-finite or negative time or step, a communication point that is
+        not the FMU's time, a step of more than :data:`MAX_SAMPLES_PER_STEP`
+        samples, or a Real input that is not finite or beyond its range.
+        """
         if self._core is None:
             self.log(self._error or "doStep called before initialization", Fmi2Status.error)
-            return False
-        sample_time, expected_time = self.core_timing(self._core)
-        if abs(step_size - sample_time) > STEP_RTOL * sample_time:
-            self.log(f"communication step {step_size!r} s at t={current_time:.9g} s differs from parameter "
-                     f"'sample_time' = {sample_time!r} s (set sample_time to the communication step)",
-                     Fmi2Status.error)
-            return False
-        if abs(current_time - expected_time) > STEP_RTOL * max(sample_time, abs(expected_time)):
-            self.log(f"communication point t={current_time:.9g} s is not the next sample time "
-                     f"{expected_time:.9g} s", Fmi2Status.error)
-            return False
-        return True
+            return None
+        if self._terminated:
+            self.log("doStep called after terminate", Fmi2Status.error)
+            return None
+        h, *grid = self.core_timing(self._core)
+        # Written as "not (ok)" so that NaN arguments are refused too.
+        if not (math.isfinite(current_time) and math.isfinite(step_size) and step_size >= 0.0):
+            self.log(f"doStep(t={current_time!r}, H={step_size!r}): time and step must be finite, "
+                     f"step >= 0", Fmi2Status.error)
+            return None
+        if not abs(current_time - self._time) <= STEP_RTOL * max(h, abs(self._time)):
+            self.log(f"communication point t={current_time:.17g} s is not the FMU's time "
+                     f"{self._time:.17g} s (the end of the previous step)", Fmi2Status.error)
+            return None
+        if step_size > MAX_SAMPLES_PER_STEP * h:
+            self.log(f"communication step {step_size!r} s would run more than {MAX_SAMPLES_PER_STEP} "
+                     f"samples of sample_time {h!r} s", Fmi2Status.error)
+            return None
+        d = self.__dict__
+        for name, lo, hi, unit in self._real_inputs:
+            value = d[name]
+            if not lo <= value <= hi:  # also refuses NaN
+                beyond = "" if value - value != 0.0 else f" {unit}, beyond its range [{lo!r}, {hi!r}] {unit},"
+                self.log(f"input '{name}' is {value!r}{beyond} at t={current_time:.9g} s", Fmi2Status.error)
+                return None
+        # Sample n of the grid is at t0 + n*h (the cores' own time_of arithmetic).
+        t0, n = grid
+        end = current_time + step_size - REMAINDER * h
+        count = 0
+        while t0 + (n + count) * h < end:
+            count += 1
+        return count
 
     # ------------------------------------------------------------ fast accessors
     def _get(self, kind, vrs):
@@ -104,17 +168,27 @@ class TableSlave(Fmi2Slave):
         try:
             return [d[names[vr]] for vr in vrs]
         except KeyError:
+            # An exception would be fmi2Fatal (and a later free crashes the host): log instead.
             bad = [vr for vr in vrs if vr not in names]
-            raise TypeError(f"valueReference(s) {bad} are not {kind} variables") from None
+            self.log(f"get{kind}: value reference(s) {bad} are not {kind} variables", Fmi2Status.error)
+            return [_ZERO[kind]] * len(vrs)
 
     def _set(self, kind, vrs, values):
         d, names = self.__dict__, self._names[kind]
-        try:
-            for vr, value in zip(vrs, values):
-                d[names[vr]] = value
-        except KeyError:
-            bad = [vr for vr in vrs if vr not in names]
-            raise TypeError(f"valueReference(s) {bad} are not {kind} variables") from None
+        # Refusals are logged, never raised (an exception is fmi2Fatal in pythonfmu 0.7.0);
+        # nothing of the call is applied.
+        initialized = self._core is not None or self._error is not None
+        allowed = self._settable_after_init[kind] if initialized else None
+        for vr in vrs:
+            if vr not in names:
+                self.log(f"set{kind}: value reference {vr} is not a {kind} variable", Fmi2Status.error)
+                return
+            if vr in self._outputs or (allowed is not None and vr not in allowed):
+                what = "an output" if vr in self._outputs else "a fixed parameter, set after initialization"
+                self.log(f"set{kind}: '{names[vr]}' is {what}; value ignored", Fmi2Status.error)
+                return
+        for vr, value in zip(vrs, values):
+            d[names[vr]] = value
 
     def get_real(self, vrs):
         return self._get("Real", vrs)
@@ -145,6 +219,8 @@ class TableSlave(Fmi2Slave):
         state = {var.name: getattr(self, var.name) for var in self.VARIABLES}
         state["__start_time"] = self._start_time
         state["__error"] = self._error
+        state["__time"] = self._time
+        state["__terminated"] = self._terminated
         state["__core"] = None if self._core is None else self._core.get_state()
         return state
 
@@ -153,6 +229,8 @@ class TableSlave(Fmi2Slave):
             setattr(self, var.name, state[var.name])
         self._start_time = state["__start_time"]
         self._error = state["__error"]
+        self._time = state["__time"]
+        self._terminated = state["__terminated"]
         if state["__core"] is None:
             self._core = None
         else:

@@ -53,7 +53,8 @@ _FIXED_DATE = (1980, 1, 1, 0, 0, 0)
 _GUID_NAMESPACE = uuid.UUID("6f1c1d1e-9a57-4c39-9f43-64d0b7c5a2e1")
 
 
-def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None]) -> ET.Element:
+def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
+                            ranges: Mapping[str, tuple] | None = None) -> ET.Element:
     """Return the patched model description tree (GUID still to be set).
 
     Parameters
@@ -62,6 +63,8 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None]) -
         pythonfmu's modelDescription.xml.
     units : mapping
         Variable name to unit string (None for Integer/Boolean).
+    ranges : mapping, optional
+        Variable name to (min, max), either None: written as FMI ``min``/``max``.
 
     Every output gets ``dependencies=""``: no output of dobguard's FMUs depends
     directly on an input (their estimates and samples are published one step later).
@@ -83,6 +86,10 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None]) -
             used_units.add(unit)
         elif real is not None:
             raise ValueError(f"Real variable '{name}' has no unit in its variable table")
+        typed = real if real is not None else sv.find("Integer")
+        for attr, value in zip(("min", "max"), (ranges or {}).get(name, (None, None))):
+            if value is not None:
+                typed.set(attr, format_number(value))
 
     for old in root.findall("UnitDefinitions"):
         root.remove(old)
@@ -116,9 +123,17 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None]) -
     return root
 
 
+def format_number(value) -> str:
+    """A number as written into a model description: shortest round-trip, integers without '.0'."""
+    if isinstance(value, int) and not isinstance(value, bool):
+        return str(value)
+    return repr(float(value))
+
+
 def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
                      units: Mapping[str, str | None],
                      modules: Mapping[str, Path] | None = None,
+                     ranges: Mapping[str, tuple] | None = None,
                      **options) -> Path:
     """Build a pythonfmu FMU, patch its model description and repack it reproducibly.
 
@@ -130,7 +145,7 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
         Package folders bundled into ``resources/``.
     dest : Path
         Output ``.fmu`` path.
-    units : mapping
+    units, ranges : mapping
         See :func:`patch_model_description`.
     modules : mapping, optional
         Extra top-level modules bundled into ``resources/``: name in the FMU to source file.
@@ -167,15 +182,15 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
             FmuBuilder.build_FMU(src / script.name, dest=raw, project_files=bundled, **options)
         finally:
             sys.path.remove(str(src))
-        _repack(raw, dest, units)
+        _repack(raw, dest, units, ranges)
     return dest
 
 
-def _repack(raw: Path, dest: Path, units) -> None:
+def _repack(raw: Path, dest: Path, units, ranges=None) -> None:
     with zipfile.ZipFile(raw) as zin:
         entries = {info.filename: zin.read(info) for info in zin.infolist()
                    if not info.is_dir() and "__pycache__" not in info.filename}
-    root = patch_model_description(entries.pop("modelDescription.xml"), units)
+    root = patch_model_description(entries.pop("modelDescription.xml"), units, ranges)
     # Content-derived GUID: hash of every other entry and the description without GUID.
     root.set("guid", "")
     digest = hashlib.sha256()

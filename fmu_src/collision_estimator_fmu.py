@@ -5,16 +5,17 @@ the shared ``dobguard_fmi_slave`` base) and every sample is
 :meth:`collision_estimator.CollisionEstimator.step`.  The module name is unique
 (pythonfmu FMUs share one interpreter and ``sys.modules``).
 
-Timing: ``doStep(t_k, h)`` reads the inputs sampled at ``t_k`` and publishes the
-estimate of that sample at ``t_k + h`` -- the one-sample computation delay of a
-sampled drive, and the reason the outputs have no direct feedthrough.
+Timing: ``doStep(t, H)`` runs every sample ``t0 + n*h`` in ``[t, t+H)`` with the
+inputs held (one sample when H = h, eight for a host's 1 ms step) and publishes
+the estimate of the last of them at ``t + H`` -- the one-sample computation
+delay of a sampled drive, and the reason the outputs have no direct feedthrough.
 
 Errors, within what pythonfmu 0.7.0 can return: an impossible parameter is
 logged at exitInitializationMode with status fmi2Error naming it, and every
 doStep then returns fmi2Discard with the same message (no exception: see the
-base).  A NaN/Inf input, a wrong step or communication point is logged as an
-error naming the variable and time, and doStep returns fmi2Discard with the
-state and the outputs of the last good step kept.
+base).  A NaN/Inf or out-of-range input, a bad step or communication point is
+logged as an error naming the variable and time, and doStep returns
+fmi2Discard with the state and the outputs of the last good step kept.
 """
 
 from pythonfmu.default_experiment import DefaultExperiment
@@ -23,6 +24,8 @@ from pythonfmu.enums import Fmi2Status
 from collision_estimator.core import CollisionEstimator as _Core
 from collision_estimator.variables import VARIABLES
 from dobguard_fmi_slave import TableSlave
+
+INT32_MAX = 2**31 - 1  # an FMI Integer; the count saturates there (2**31 detections: days of alarms)
 
 
 class CollisionEstimator(TableSlave):
@@ -41,27 +44,25 @@ class CollisionEstimator(TableSlave):
         return _Core(**parameters)
 
     def core_timing(self, core):
-        return core.params.sample_time, core.time_of(core.sample_index)
+        return core.params.sample_time, core.start_time, core.sample_index
 
     def exit_initialization_mode(self):
         if self.init_core():
             self._core.reset(start_time=self._start_time)
 
     def do_step(self, current_time, step_size):
-        if not self.check_step(current_time, step_size):
+        count = self.samples_in_step(current_time, step_size)
+        if count is None:
             return False
-        core = self._core
-        current_ref, position = self.current_ref, self.position
-        # NaN != NaN; x - x is NaN for +-Inf: one comparison catches both.
-        if current_ref - current_ref != 0.0:
-            self.log(f"input 'current_ref' is {current_ref!r} at t={current_time:.9g} s", Fmi2Status.error)
-            return False
-        if position - position != 0.0:
-            self.log(f"input 'position' is {position!r} at t={current_time:.9g} s", Fmi2Status.error)
-            return False
-        (self.force_disturbance, self.force_collision, self.velocity,
-         self.collision) = core.step(current_ref, position, self.acknowledge)
-        self.exceeding = core.exceeding
-        self.detection_time = core.detection_time
-        self.detection_count = core.detection_count
+        core, step = self._core, self._core.step
+        current_ref, position, acknowledge = self.current_ref, self.position, self.acknowledge
+        out = None
+        for _ in range(count):
+            out = step(current_ref, position, acknowledge)
+        if out is not None:
+            self.force_disturbance, self.force_collision, self.velocity, self.collision = out
+            self.exceeding = core.exceeding
+            self.detection_time = core.detection_time
+            self.detection_count = min(core.detection_count, INT32_MAX)
+        self._time = current_time + step_size
         return True

@@ -6,14 +6,16 @@ Thin: the variables come from ``ballscrew_axis.variables`` (via the shared
 FMUs share one interpreter and ``sys.modules``).
 
 Timing: after initialization the outputs hold sample 0 (the axis at rest at
-``start_position``, the drive holding it).  ``doStep(t_k, h)`` takes the ``stop``
-input of t_k, integrates the axis over [t_k, t_k + h] with ``current_ref[k]``
-held, reads the encoder at t_k+1 and computes ``current_ref[k+1]``: the outputs
-after the step are sample k+1.  No output depends directly on ``stop``.
+``start_position``, the drive holding it).  Each sample k of a communication
+step ``[t, t+H)`` takes the ``stop`` input (held over the step), integrates the
+axis over [t_k, t_k + h] with ``current_ref[k]`` held, reads the encoder at
+t_k+1 and computes ``current_ref[k+1]``: after ``doStep(t_k, h)`` the outputs
+are sample k+1, after a step of 8h sample k+8.  No output depends directly on
+``stop``.
 
 Errors: a bad parameter or a missing/malformed ``impact_table`` file is logged
 at exitInitializationMode with status fmi2Error naming it, and every doStep then
-returns fmi2Discard (no exception: see the base); a wrong step or
+returns fmi2Discard (no exception: see the base); a bad step or
 communication point is logged and refused with fmi2Discard.
 """
 
@@ -42,7 +44,7 @@ class BallScrewAxis(TableSlave):
         return _Core(profile_dir=self.resources, **parameters)
 
     def core_timing(self, core):
-        return core.h, core.time
+        return core.h, core.start_time, core.n
 
     def exit_initialization_mode(self):
         if self.init_core():
@@ -55,8 +57,13 @@ class BallScrewAxis(TableSlave):
             d[name] = getattr(core, name)
 
     def do_step(self, current_time, step_size):
-        if not self.check_step(current_time, step_size):
+        count = self.samples_in_step(current_time, step_size)
+        if count is None:
             return False
-        self._core.step(self.stop)
-        self._publish()
+        step, stop = self._core.step, self.stop
+        for _ in range(count):
+            step(stop)
+        if count:
+            self._publish()
+        self._time = current_time + step_size
         return True

@@ -56,7 +56,7 @@ def test_model_description_units_descriptions_structure(estimator_fmu):
     assert all(u.get("dependencies") == "" for u in outputs)  # no direct feedthrough
     cs = root.find("CoSimulation")
     assert cs.get("canGetAndSetFMUstate") == "true" and cs.get("canSerializeFMUstate") == "true"
-    assert cs.get("canHandleVariableCommunicationStepSize") == "false"
+    assert cs.get("canHandleVariableCommunicationStepSize") == "true"
     assert float(root.find("DefaultExperiment").get("stepSize")) == H
     assert "CPython 3.11" in root.get("description")
     md = read_model_description(str(estimator_fmu))
@@ -196,14 +196,17 @@ def test_bad_parameters_rejected_at_initialization_by_name(fmu, params, name):
     assert run_estimator_fmu(fmu, cur, pos).size == 100
 
 
-def test_communication_step_other_than_sample_time_is_refused(fmu):
+def test_communication_points_other_than_the_fmu_time_are_refused(fmu):
     fmu.initialize()
     fmu.set({"current_ref": 0.0, "position": 0.0})
-    status = fmu.raw_do_step(fmu.c, 0.0, 1e-3, 1)
-    assert status == 2
-    assert any("communication step 0.001 s" in m and "'sample_time'" in m for m in fmu.messages)
-    status = fmu.raw_do_step(fmu.c, 0.5, H, 1)  # not the next sample time
-    assert status == 2 and any("not the next sample time" in m for m in fmu.messages)
+    assert fmu.raw_do_step(fmu.c, 0.0, 1e-3, 1) == 0  # 8 samples
+    status = fmu.raw_do_step(fmu.c, 0.5, H, 1)  # not the FMU's time (1 ms)
+    assert status == 2 and any("t=0.5 s is not the FMU's time 0.001" in m for m in fmu.messages)
+    for t, step in ((float("nan"), H), (1e-3, float("nan")), (1e-3, -H), (1e-3, float("inf"))):
+        assert fmu.raw_do_step(fmu.c, t, step, 1) == 2
+        assert "time and step must be finite" in fmu.messages[-1]
+    assert fmu.raw_do_step(fmu.c, 1e-3, 1e7 * H, 1) == 2
+    assert "more than 1000000 samples" in fmu.messages[-1]
 
 
 def test_fmpy_simulate_fmu_runs_to_stop_time(estimator_fmu):

@@ -137,10 +137,27 @@ def test_bad_parameters_named(plant, params, name):
         plant.initialize(params)
 
 
-def test_wrong_step_refused(plant):
-    plant.initialize()
-    assert plant.raw_do_step(plant.c, 0.0, 2 * H, 1) == 2
-    assert "differs from parameter 'sample_time'" in plant.messages[-1]
+def test_steps_of_several_samples_equal_single_samples(plant):
+    """A host's 1 ms step runs 8 samples; a summed-time remainder (~1e-14 s) runs none."""
+    params = dict(IMPACTS["drill_7mm_x"])
+    n = 1600
+    ref = run_plant_fmu(plant, n, params)
+    plant.initialize(params)
+    vr = plant.vr_array(["position", "current_ref"])
+    buf = (ctypes.c_double * 2)()
+    t, rows = 0.0, []
+    for k in range(n // 8):
+        assert plant.raw_do_step(plant.c, t, 8 * H, 1) == 0, plant.messages
+        t += 8 * H  # summed, as OMSimulator does
+        plant.raw_get_real(plant.c, vr, 2, buf)
+        rows.append(tuple(buf))
+    np.testing.assert_array_equal(np.array(rows), np.c_[ref["position"], ref["current_ref"]][8::8])
+    assert plant.raw_do_step(plant.c, t, 2.45e-14, 1) == 0
+    plant.raw_get_real(plant.c, vr, 2, buf)
+    assert tuple(buf) == rows[-1]
+    assert plant.raw_do_step(plant.c, t + 2.45e-14, 0.5 * H, 1) == 0  # half a step: sample 1600
+    plant.raw_get_real(plant.c, vr, 2, buf)
+    assert tuple(buf) != rows[-1]
 
 
 def test_both_fmus_in_one_process(plant, estimator_fmu):

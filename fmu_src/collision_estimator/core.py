@@ -138,6 +138,7 @@ class EstimatorParameters:
                 if not math.isfinite(value):
                     raise ParameterError(f"parameter '{var.name}' must be finite, got {value!r}")
                 clean[var.name] = value
+            check_range(var, clean[var.name])
         p = cls(**clean)
         p._check()
         return p
@@ -578,6 +579,19 @@ class CollisionEstimator:
         """
         for cur, pos in chunks:
             yield self.run(cur, pos)
+
+
+def check_range(var, value) -> None:
+    """Raise :class:`ParameterError` if ``value`` is outside the declared range of ``var``.
+
+    The ranges of the variable table are wide enough for any machine and keep
+    every coefficient and intermediate of the estimate finite (a mass of
+    1e308 kg would make ``cutoff * mass_total`` overflow to inf).
+    """
+    if var.min is not None and value < var.min:
+        raise ParameterError(f"parameter '{var.name}' must be >= {var.min!r}, got {value!r}")
+    if var.max is not None and value > var.max:
+        raise ParameterError(f"parameter '{var.name}' must be <= {var.max!r}, got {value!r}")
 
 
 def _run_lengths(cond: "np.ndarray", carried: int, idx: "np.ndarray") -> "np.ndarray":

@@ -39,6 +39,11 @@ class Variable:
         One line for the model description and the docs.
     piecewise_constant : bool
         A Real that changes only at discrete instants (FMI variability discrete).
+    min, max : float or None
+        Declared range (FMI ``min``/``max``, inclusive).  Every build refuses
+        a parameter outside it at initialization and an input outside it at
+        the step, naming the variable.  The bounds are far beyond any machine
+        and keep every intermediate of the estimate finite.
     """
 
     name: str
@@ -48,6 +53,8 @@ class Variable:
     unit: str | None
     description: str
     piecewise_constant: bool = False
+    min: float | None = None
+    max: float | None = None
 
     @property
     def variability(self) -> str:
@@ -68,14 +75,16 @@ TORQUE_CONSTANT_ASSUMED = 0.8
 VARIABLES: tuple[Variable, ...] = (
     # --- inputs -----------------------------------------------------------
     Variable("current_ref", "Real", "input", 0.0, "A",
-             "Drive current reference (q-axis, torque-producing), sampled at the step start"),
+             "Drive current reference (q-axis, torque-producing), held over the communication step",
+             min=-1e6, max=1e6),
     Variable("position", "Real", "input", 0.0, "m",
-             "Stage position from the encoder, sampled at the step start"),
+             "Stage position from the encoder, held over the communication step",
+             min=-1000.0, max=1000.0),
     Variable("acknowledge", "Boolean", "input", False, None,
              "While true: clears the latched collision alarm and the exceedance counters"),
     # --- outputs ----------------------------------------------------------
     Variable("force_disturbance", "Real", "output", 0.0, "N",
-             "Estimated load force F_l^ (eq. 9), of the sample at the step start"),
+             "Estimated load force F_l^ (eq. 9) of the last sample of the communication step"),
     Variable("force_collision", "Real", "output", 0.0, "N",
              "Estimated collision force F_col^ = F_l^ - Mzn*g - (Dan*v^ + Can*sgn(v^))"),
     Variable("velocity", "Real", "output", 0.0, "m/s",
@@ -91,33 +100,47 @@ VARIABLES: tuple[Variable, ...] = (
              "Number of detections (exceedance runs reaching `consecutive`) since the start"),
     # --- parameters (defaults: the paper's x axis, Tables 1-3) ------------
     Variable("torque_constant", "Real", "parameter", TORQUE_CONSTANT_ASSUMED, "N.m/A",
-             "Nominal motor torque constant Ktzn (ASSUMED 0.8: not given in the paper; set it from the motor data sheet)"),
+             "Nominal motor torque constant Ktzn (ASSUMED 0.8: not given in the paper; set it from the motor data sheet)",
+             max=1000.0),
     Variable("lead", "Real", "parameter", 0.016, "m",
-             "Ball-screw lead l per revolution (paper: 16 mm)"),
+             "Ball-screw lead l per revolution (paper: 16 mm)",
+             min=0.0001, max=1.0),
     Variable("mass_total", "Real", "parameter", 227.0, "kg",
-             "Nominal total mass of the moving parts Man, screw inertia reflected (paper x: 227, z: 380)"),
+             "Nominal total mass of the moving parts Man, screw inertia reflected (paper x: 227, z: 380)",
+             max=1e6),
     Variable("mass_stage", "Real", "parameter", 55.0, "kg",
-             "Nominal stage mass Mzn, used for the gravity force (paper x: 55, z: 175)"),
+             "Nominal stage mass Mzn, used for the gravity force (paper x: 55, z: 175)",
+             max=1e6),
     Variable("damping", "Real", "parameter", 667.0, "N/(m/s)",
-             "Nominal viscous friction Dan (paper x: 667, z: 1968)"),
+             "Nominal viscous friction Dan (paper x: 667, z: 1968)",
+             max=1e9),
     Variable("coulomb", "Real", "parameter", 104.0, "N",
-             "Nominal Coulomb friction Can (paper x: 104, z: 240)"),
+             "Nominal Coulomb friction Can (paper x: 104, z: 240)",
+             max=1e7),
     Variable("gravity", "Real", "parameter", 0.0, "m/s2",
-             "Gravitational acceleration acting towards -position (0 horizontal; 9.80665 vertical with +position up)"),
+             "Gravitational acceleration acting towards -position (0 horizontal; 9.80665 vertical with +position up)",
+             min=-100.0, max=100.0),
     Variable("cutoff", "Real", "parameter", 1500.0, "rad/s",
-             "Cutoff g of the pseudo-derivative and of both low-pass filters (paper: 1500)"),
+             "Cutoff g of the pseudo-derivative and of both low-pass filters (paper: 1500)",
+             max=1e6),
     Variable("threshold", "Real", "parameter", 391.8, "N",
-             "Upper collision threshold, mu + 5 sigma of an idle run (paper x: 391.8, z: 653.8)"),
+             "Upper collision threshold, mu + 5 sigma of an idle run (paper x: 391.8, z: 653.8)",
+             min=-1e9, max=1e9),
     Variable("threshold_lower", "Real", "parameter", -421.2, "N",
-             "Lower threshold, mu - 5 sigma (paper x: -421.2), for collisions while feeding in -position"),
+             "Lower threshold, mu - 5 sigma (paper x: -421.2), for collisions while feeding in -position",
+             min=-1e9, max=1e9),
     Variable("consecutive", "Integer", "parameter", 3, None,
-             "Successive samples beyond a threshold that declare a collision (paper: 3)"),
+             "Successive samples beyond a threshold that declare a collision (paper: 3)",
+             max=1_000_000),
     Variable("sample_time", "Real", "parameter", 0.000125, "s",
-             "Sample time h the filters are discretized at; must equal the communication step (paper: 0.125 ms)"),
+             "Sample time h of the filters; a communication step runs every sample t0 + n*h inside it (paper: 0.125 ms)",
+             min=1e-09, max=1.0),
     Variable("settle_time", "Real", "parameter", 0.005, "s",
-             "Detection is off for this long after the start: the filters settle from the first sample"),
+             "Detection is off for this long after the start: the filters settle from the first sample",
+             max=1e6),
     Variable("velocity_deadband", "Real", "parameter", 0.0, "m/s",
-             "Half-width of a linear zone replacing sgn(v^) in the Coulomb term; 0 gives the paper's sign function"),
+             "Half-width of a linear zone replacing sgn(v^) in the Coulomb term; 0 gives the paper's sign function",
+             max=1000.0),
 )
 
 BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
