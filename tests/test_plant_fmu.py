@@ -1,6 +1,7 @@
 """BallScrewAxis.fmu through FMPy: model description, equality with the core, state,
 profiles, errors, and the two FMUs together in one process."""
 
+import ctypes
 import xml.etree.ElementTree as ET
 import zipfile
 
