@@ -147,8 +147,38 @@ def ensure_built(dest_dir: Path = DIST) -> bool:
     return False
 
 
+def build_natives(dest_dir: Path = DIST, names=None, only_stale: bool = False) -> list[Path]:
+    """Build the native FMI 2.0 and 3.0 FMUs (``dest_dir/native/``, ``dest_dir/fmi3/``).
+
+    Parameters
+    ----------
+    dest_dir : Path
+        The dist folder.
+    names : iterable of str, optional
+        Native models to build (default: all of :data:`dobguard.nativebuild.MODELS`).
+    only_stale : bool
+        Skip FMUs already built from the present sources.
+
+    Raises
+    ------
+    dobguard.nativebuild.NativeBuildError
+        No C compiler, or it failed.
+    """
+    from .nativebuild import MODELS, build_native
+    from .nativebuild import is_current as native_is_current
+
+    built = []
+    for name in names if names is not None else MODELS:
+        for version in (2, 3):
+            if not (only_stale and native_is_current(name, version, dest_dir)):
+                built.append(build_native(name, version, dest_dir))
+    return built
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: build the named FMUs (default all, and the bench SSP and container)."""
+    from .nativebuild import MODELS, NativeBuildError
+
     parser = argparse.ArgumentParser(description="Build and validate the dobguard FMUs and the bench.")
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default all: {', '.join(SPECS)}, "
                                                  "then CollisionTestBench.ssp and .fmu)")
@@ -157,6 +187,13 @@ def main(argv: list[str] | None = None) -> int:
     for name in args.names or list(SPECS):
         path = build(name, args.dest)
         print(f"built and validated: {path}")
+    natives = [n for n in (args.names or list(MODELS)) if n in MODELS]
+    try:
+        for path in build_natives(args.dest, natives):
+            print(f"built and validated: {path} (native)")
+    except NativeBuildError as exc:
+        print(f"native FMUs not built: {exc}", file=sys.stderr)
+        return 1
     if not args.names:
         ssp, container = build_bench(args.dest)
         print(f"written: {ssp}")

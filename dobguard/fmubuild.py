@@ -93,12 +93,7 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
 
     for old in root.findall("UnitDefinitions"):
         root.remove(old)
-    unit_defs = ET.Element("UnitDefinitions")
-    for unit in sorted(used_units):
-        u = ET.SubElement(unit_defs, "Unit", name=unit)
-        ET.SubElement(u, "BaseUnit", {k: (repr(v) if k == "factor" else str(v))
-                                      for k, v in BASE_UNITS[unit].items()})
-    root.append(unit_defs)
+    root.append(unit_definitions(used_units))
 
     structure = root.find("ModelStructure")
     outputs = structure.find("Outputs")
@@ -121,6 +116,18 @@ def patch_model_description(xml_bytes: bytes, units: Mapping[str, str | None],
         root.remove(child)
     root.extend(children)
     return root
+
+
+def unit_definitions(units) -> ET.Element:
+    """``UnitDefinitions`` for the given unit names (sorted), from :data:`BASE_UNITS` (FMI 2 and 3 alike)."""
+    unit_defs = ET.Element("UnitDefinitions")
+    for unit in sorted(units):
+        if unit not in BASE_UNITS:
+            raise ValueError(f"unit '{unit}' has no entry in BASE_UNITS")
+        u = ET.SubElement(unit_defs, "Unit", name=unit)
+        ET.SubElement(u, "BaseUnit", {k: (repr(v) if k == "factor" else str(v))
+                                      for k, v in BASE_UNITS[unit].items()})
+    return unit_defs
 
 
 def format_number(value) -> str:

@@ -10,6 +10,8 @@ report them.
 from __future__ import annotations
 
 import ctypes
+import itertools
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -39,15 +41,53 @@ class _Var:
     start: Any
 
 
+#: Messages of native FMI 2 instances, by component-environment key (see _native_logger).
+_NATIVE_LOGS: dict[int, list] = {}
+_NATIVE_LOGGER = None
+_next_key = itertools.count(1)
+
+
+def _native_logger():
+    """The one process-wide FMI 2 logger of native FMUs, behind FMPy's logger proxy.
+
+    A native FMI 2 FMU passes its message as an argument to a ``"%s"`` format
+    (never as the format).  ctypes cannot take variadic callbacks, so FMPy's C
+    proxy formats and forwards; it keeps a single global target, so every
+    native instance shares this one callback and messages are routed by the
+    component environment, a key of :data:`_NATIVE_LOGS`.
+    """
+    global _NATIVE_LOGGER
+    if _NATIVE_LOGGER is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        def _log(env, name, status, category, message):
+            target = _NATIVE_LOGS.get(env or 0)
+            if target is not None:
+                target.append(f"[{FMI2_STATUS[status] if status < 6 else status}] "
+                              f"{message.decode('utf-8', 'replace')}")
+
+        _NATIVE_LOGGER = fmi2CallbackLoggerTYPE(_log)
+    return _NATIVE_LOGGER
+
+
 class FmuInstance:
-    """An FMI 2.0 co-simulation FMU, extracted and instantiated once.
+    """A co-simulation FMU (FMI 2.0 or 3.0; pythonfmu or native), extracted and instantiated once.
 
     Parameters
     ----------
     path : str or Path
         The ``.fmu`` file.
     instance_name : str
-        Instance name passed to ``fmi2Instantiate``.
+        Instance name passed to the FMU's instantiate function.
+
+    Attributes
+    ----------
+    fmi_version : int
+        2 or 3.
+    native : bool
+        Built by dobguard's native generator (C), as opposed to pythonfmu.
+    bool_type : ctypes type
+        Element type of Boolean value arrays for the raw calls (int in FMI 2, bool in FMI 3).
 
     Raises
     ------
@@ -57,39 +97,94 @@ class FmuInstance:
 
     def __init__(self, path: str | Path, instance_name: str = "instance") -> None:
         from fmpy import extract, read_model_description
-        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
 
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"FMU not found: {path} (build it with `python build_fmu.py`)")
         self.path = path
         self.model_description = md = read_model_description(str(path))
+        self.fmi_version = int(md.fmiVersion.split(".")[0])
+        self.native = (md.generationTool or "").startswith("dobguard.nativegen")
         self.variables = {v.name: _Var(v.name, v.valueReference, v.type, v.causality, v.start)
                           for v in md.modelVariables}
         self._unzip = extract(str(path))
         self.messages: list[str] = []
+        self._key = None
+        if self.fmi_version == 3:
+            self._instantiate3(md, instance_name)
+        else:
+            self._instantiate2(md, instance_name)
+        self._fresh = True
 
-        def _log(env, name, status, category, message):
-            self.messages.append(f"[{FMI2_STATUS[status] if status < 6 else status}] "
-                                 f"{message.decode('utf-8', 'replace')}")
+    def _instantiate2(self, md, instance_name):
+        from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
 
         self._callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(_log)  # keep a reference: C holds the pointer
-        self._callbacks.logger = self._logger
+        if self.native:
+            from fmpy.logging import addLoggerProxy
+
+            self._key = next(_next_key)
+            _NATIVE_LOGS[self._key] = self.messages
+            self._callbacks.logger = _native_logger()
+            self._callbacks.componentEnvironment = self._key
+            addLoggerProxy(ctypes.byref(self._callbacks))
+        else:
+            # pythonfmu passes its message as the format: no proxy, which would format it again.
+            def _log(env, name, status, category, message):
+                self.messages.append(f"[{FMI2_STATUS[status] if status < 6 else status}] "
+                                     f"{message.decode('utf-8', 'replace')}")
+
+            self._logger = fmi2CallbackLoggerTYPE(_log)  # keep a reference: C holds the pointer
+            self._callbacks.logger = self._logger
         self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
         self._callbacks.freeMemory = defaultCallbacks.freeMemory
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._unzip,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
         self.fmu.instantiate(callbacks=self._callbacks, loggingOn=True)
-        self._fresh = True
         f = self.fmu._functions
         self.c = self.fmu.component
+        self.bool_type = ctypes.c_int
         self.raw_do_step = f["fmi2DoStep"]
         self.raw_set_real = f["fmi2SetReal"]
         self.raw_get_real = f["fmi2GetReal"]
         self.raw_set_boolean = f["fmi2SetBoolean"]
         self.raw_get_boolean = f["fmi2GetBoolean"]
         self.raw_get_integer = f["fmi2GetInteger"]
+
+    def _instantiate3(self, md, instance_name):
+        from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
+
+        def _log(env, status, category, message):
+            self.messages.append(f"[{FMI2_STATUS[status] if status < 6 else status}] "
+                                 f"{message.decode('utf-8', 'replace')}")
+
+        self._logger = fmi3LogMessageCallback(_log)
+        self.fmu = FMU3Slave(guid=md.guid, unzipDirectory=self._unzip,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance_name)
+        f = self.fmu._functions
+        resources = os.path.join(self._unzip, "resources") + os.path.sep
+        self.c = f["fmi3InstantiateCoSimulation"](
+            instance_name.encode(), md.guid.encode(), resources.encode(), False, True, False, False,
+            None, 0, None, self._logger, fmi3IntermediateUpdateCallback())
+        if not self.c:
+            raise FmuError("fmi3InstantiateCoSimulation", 3, self.messages)
+        self.fmu.component = self.c
+        self.bool_type = ctypes.c_bool
+        do_step, set_real, get_real = f["fmi3DoStep"], f["fmi3SetFloat64"], f["fmi3GetFloat64"]
+        set_bool, get_bool, get_int = f["fmi3SetBoolean"], f["fmi3GetBoolean"], f["fmi3GetInt32"]
+        flags = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double())
+        refs = tuple(ctypes.byref(x) for x in flags)
+        # The FMI 2 raw signatures, so one loop drives either version.
+        self.raw_do_step = lambda c, t, h, no_set: do_step(c, t, h, no_set, *refs)
+        self.raw_set_real = lambda c, vr, n, v: set_real(c, vr, n, v, n)
+        self.raw_get_real = lambda c, vr, n, v: get_real(c, vr, n, v, n)
+        self.raw_set_boolean = lambda c, vr, n, v: set_bool(c, vr, n, v, n)
+        self.raw_get_boolean = lambda c, vr, n, v: get_bool(c, vr, n, v, n)
+        self.raw_get_integer = lambda c, vr, n, v: get_int(c, vr, n, v, n)
+
+    def bool_array(self, n: int) -> ctypes.Array:
+        """A Boolean value buffer of ``n`` elements for the raw calls."""
+        return (self.bool_type * n)()
 
     # ----------------------------------------------------------- lifecycle
     def initialize(self, start_values: Mapping[str, Any] | None = None, start_time: float = 0.0,
@@ -112,8 +207,11 @@ class FmuInstance:
             if not self._fresh:
                 self.fmu.reset()
             self._fresh = False
-            self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
-            self.fmu.enterInitializationMode()
+            if self.fmi_version == 3:
+                self.fmu.enterInitializationMode(startTime=start_time, stopTime=stop_time)
+            else:
+                self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
+                self.fmu.enterInitializationMode()
             self.set(start_values)
             self.fmu.exitInitializationMode()
         except Exception as exc:  # FMICallException: re-raise with the FMU's own words
@@ -161,12 +259,18 @@ class FmuInstance:
         """Free the instance and remove the extracted files."""
         import shutil
 
-        # fmi2FreeInstance only, no dlclose (FMPy's freeInstance does both):
+        # Free the instance only, no dlclose (FMPy's freeInstance does both):
         # the pythonfmu runtime's code shares the host's interpreter, so the
         # library stays loaded until the process exits.
         if self.c is not None:
-            self.fmu.fmi2FreeInstance(self.c)
+            if self.fmi_version == 3:
+                self.fmu.fmi3FreeInstance(self.c)
+            else:
+                self.fmu.fmi2FreeInstance(self.c)
             self.c = None
+        if self._key is not None:
+            _NATIVE_LOGS.pop(self._key, None)
+            self._key = None
         shutil.rmtree(self._unzip, ignore_errors=True)
 
     def __enter__(self) -> "FmuInstance":
@@ -229,9 +333,9 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
     vr_bool = fmu.vr_array(ESTIMATOR_OUTPUTS_BOOL)
     vr_int = fmu.vr_array(["detection_count"])
     buf_in = (ctypes.c_double * 2)()
-    buf_ack = (ctypes.c_int * 1)()
+    buf_ack = fmu.bool_array(1)
     buf_real = (ctypes.c_double * len(ESTIMATOR_OUTPUTS_REAL))()
-    buf_bool = (ctypes.c_int * len(ESTIMATOR_OUTPUTS_BOOL))()
+    buf_bool = fmu.bool_array(len(ESTIMATOR_OUTPUTS_BOOL))
     buf_int = (ctypes.c_int * 1)()
     c = fmu.c
     do_step, set_real, get_real = fmu.raw_do_step, fmu.raw_set_real, fmu.raw_get_real
@@ -251,7 +355,7 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
         if status > 1:
             out = out[:k]
             _fill_rows(out, rows)
-            err = FmuError("fmi2DoStep", status, fmu.messages, t)
+            err = FmuError(f"fmi{fmu.fmi_version}DoStep", status, fmu.messages, t)
             err.partial = out
             raise err
         get_real(c, vr_real, 4, buf_real)
@@ -307,8 +411,8 @@ def run_plant_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None
     vr_real, vr_bool = fmu.vr_array(PLANT_OUTPUTS_REAL), fmu.vr_array(PLANT_OUTPUTS_BOOL)
     vr_stop = fmu.vr_array(["stop"])
     buf_real = (ctypes.c_double * len(PLANT_OUTPUTS_REAL))()
-    buf_bool = (ctypes.c_int * len(PLANT_OUTPUTS_BOOL))()
-    buf_stop = (ctypes.c_int * 1)()
+    buf_bool = fmu.bool_array(len(PLANT_OUTPUTS_BOOL))
+    buf_stop = fmu.bool_array(1)
     c, do_step = fmu.c, fmu.raw_do_step
     get_real, get_bool, set_bool = fmu.raw_get_real, fmu.raw_get_boolean, fmu.raw_set_boolean
     stop_l = None if stop is None else np.asarray(stop, dtype=bool).tolist()
@@ -328,7 +432,7 @@ def run_plant_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None
         status = do_step(c, t, h, 1)
         if status > 1:
             out = np.array(rows, dtype=dtype)
-            err = FmuError("fmi2DoStep", status, fmu.messages, t)
+            err = FmuError(f"fmi{fmu.fmi_version}DoStep", status, fmu.messages, t)
             err.partial = out
             raise err
         read(start_time + (k + 1) * h)

@@ -1,0 +1,546 @@
+/* dobguard's FMI layer: instance, state machine, variable access, grid stepping,
+ * logging and FMU states (see fmu_core.h).  Version-independent. */
+#include "fmu_core.h"
+
+#include <string.h>
+
+static const char *const PHASE_NAME[PH_COUNT] = {"Instantiated", "Initialization Mode", "Step Mode",
+                                                  "Terminated", "Error"};
+static const char *const TYPE_NAME[2][3] = {{"Real", "Integer", "Boolean"}, {"Float64", "Int32", "Boolean"}};
+#define N_VARS (sizeof(VAR_INFO) / sizeof(VAR_INFO[0]))
+#define TYPE_OF(I, t) TYPE_NAME[(I)->fmi_version == 3][t]
+
+/* Calls allowed per phase (fmu_core.h; the table of the design note, section 4). */
+#define MASK_SET (PHASES(PH_INSTANTIATED) | PHASES(PH_INITIALIZATION) | PHASES(PH_STEP))
+#define MASK_GET2 (PHASES(PH_INITIALIZATION) | PHASES(PH_STEP) | PHASES(PH_TERMINATED) | PHASES(PH_ERROR))
+#define MASK_GET3 (MASK_GET2 | PHASES(PH_INSTANTIATED))
+
+/* FNV-1a, 64 bit: the state checksum and the token hash. */
+static uint64_t fnv1a(const void *data, size_t n)
+{
+    const unsigned char *p = (const unsigned char *)data;
+    uint64_t h = 0xcbf29ce484222325u;
+    size_t i;
+    for (i = 0; i < n; ++i) {
+        h ^= p[i];
+        h *= 0x100000001b3u;
+    }
+    return h;
+}
+
+static uint64_t token_hash(int fmi_version)
+{
+    const char *token = fmi_version == 2 ? MODEL_TOKEN_FMI2 : MODEL_TOKEN_FMI3;
+    return fnv1a(token, strlen(token));
+}
+
+/* Double every '#' (the escape character of both standards) and hand the text to
+ * the version's emitter, which passes it to the host as an argument. */
+static void fc_emit(const Instance *I, Status status, const char *category, const char *raw)
+{
+    char text[2 * MESSAGE_LENGTH];
+    size_t j = 0;
+    if (!I->emit || !I->host_logger) return;
+    for (; *raw != '\0' && j + 2 < sizeof text; ++raw) {
+        text[j++] = *raw;
+        if (*raw == '#') text[j++] = '#';
+    }
+    text[j] = '\0';
+    I->emit(I, status, category, text);
+}
+
+/* Informational messages: only with logging on and the category enabled. */
+static void fc_info(const Instance *I, const char *fmt, ...)
+{
+    char text[MESSAGE_LENGTH];
+    va_list ap;
+    if (!(I->logging_on && I->log_events)) return;
+    va_start(ap, fmt);
+    vsnprintf(text, sizeof text, fmt, ap);
+    va_end(ap);
+    fc_emit(I, ST_OK, "logEvents", text);
+}
+
+/* Log "<function>: <reason>" as an error (always, when the host gave a logger),
+ * move to the Error phase, return ST_ERROR. */
+static Status fc_fail(Instance *I, const char *func, const char *fmt, ...)
+{
+    char line[MESSAGE_LENGTH];
+    int k = snprintf(line, sizeof line, "%s: ", func);
+    va_list ap;
+    if (k < 0 || (size_t)k >= sizeof line) k = 0;
+    va_start(ap, fmt);
+    vsnprintf(line + k, sizeof line - (size_t)k, fmt, ap);
+    va_end(ap);
+    I->cur.phase = PH_ERROR;
+    fc_emit(I, ST_ERROR, "logStatusError", line);
+    return ST_ERROR;
+}
+
+/* 1 if the call is allowed in the current phase, else log, move to Error, 0. */
+static int fc_allowed(Instance *I, const char *func, unsigned mask)
+{
+    if (mask & PHASES(I->cur.phase)) return 1;
+    fc_fail(I, func, "not allowed in state %s", PHASE_NAME[I->cur.phase]);
+    return 0;
+}
+
+static Status fc_unsupported(Instance *I, const char *func)
+{
+    return fc_fail(I, func, "not supported by this FMU (co-simulation only, no event mode, "
+                            "clocks, derivatives or configuration mode)");
+}
+
+/* The run state after instantiation or reset: defaults, Instantiated, zeroed
+ * padding (so equal states serialize to equal bytes). */
+static void fc_reset_snapshot(Instance *I)
+{
+    memset(&I->cur, 0, sizeof I->cur);
+    I->cur.magic = SNAPSHOT_MAGIC;
+    I->cur.layout = SNAPSHOT_LAYOUT;
+    I->cur.size = (uint32_t)sizeof(Snapshot);
+    I->cur.fmi_version = (uint32_t)I->fmi_version;
+    I->cur.token_hash = token_hash(I->fmi_version);
+    I->cur.phase = PH_INSTANTIATED;
+    model_vars_defaults(&I->cur.vars);
+}
+
+/* fmuResourceLocation (FMI 2: a file URI) to a path: file:///p, file:/p and
+ * file://localhost/p, percent-decoded.  Anything else gives "". */
+static DOB_UNUSED void fc_path_from_uri(const char *uri, char *out, size_t n)
+{
+    const char *p = NULL;
+    size_t j = 0;
+    out[0] = '\0';
+    if (!uri) return;
+    if (strncmp(uri, "file://localhost/", 17) == 0) p = uri + 16;
+    else if (strncmp(uri, "file:///", 8) == 0) p = uri + 7;
+    else if (strncmp(uri, "file:/", 6) == 0) p = uri + 5;
+    if (!p) return;
+    for (; *p != '\0' && j + 1 < n; ++p) {
+        if (p[0] == '%' && p[1] != '\0' && p[2] != '\0') {
+            char hex[3] = {p[1], p[2], '\0'};
+            char *end;
+            long c = strtol(hex, &end, 16);
+            if (*end == '\0' && c > 0) {
+                out[j++] = (char)c;
+                p += 2;
+                continue;
+            }
+        }
+        out[j++] = *p;
+    }
+    out[j] = '\0';
+}
+
+/* A new instance, or NULL (logged through a temporary instance) for a wrong token. */
+static Instance *fc_instantiate(int fmi_version, const char *func, const char *name, const char *token,
+                                const char *resource_dir, int logging_on, EmitFn emit,
+                                void (*host_logger)(void), void *host_env)
+{
+    const char *expected = fmi_version == 2 ? MODEL_TOKEN_FMI2 : MODEL_TOKEN_FMI3;
+    Instance *I = (Instance *)calloc(1, sizeof(Instance));
+    if (!I) return NULL;
+    I->fmi_version = fmi_version;
+    snprintf(I->name, sizeof I->name, "%s", name ? name : "");
+    snprintf(I->resource_dir, sizeof I->resource_dir, "%s", resource_dir ? resource_dir : "");
+    I->logging_on = logging_on != 0;
+    I->log_events = 1;
+    I->emit = emit;
+    I->host_logger = host_logger;
+    I->host_env = host_env;
+    fc_reset_snapshot(I);
+    if (!token || strcmp(token, expected) != 0) {
+        fc_fail(I, func, "instantiation token %s is not this FMU's %s (another build of %s?)",
+                token ? token : "(null)", expected, MODEL_NAME);
+        free(I);
+        return NULL;
+    }
+    fc_info(I, "%s: instantiated %s (native, FMI %d)", func, MODEL_NAME, fmi_version);
+    return I;
+}
+
+static void fc_free_instance(Instance *I)
+{
+    StateNode *s = I->states;
+    while (s) {
+        StateNode *next = s->next;
+        free(s);
+        s = next;
+    }
+    free(I);
+}
+
+static Status fc_set_debug_logging(Instance *I, const char *func, int on, size_t n, const char *const *categories)
+{
+    size_t i;
+    int events = 0;
+    if (n > 0 && !categories) return fc_fail(I, func, "categories is NULL with nCategories = %lu", (unsigned long)n);
+    for (i = 0; i < n; ++i) {
+        if (categories[i] && strcmp(categories[i], "logEvents") == 0) events = 1;
+        else if (!categories[i] || strcmp(categories[i], "logStatusError") != 0)
+            return fc_fail(I, func, "unknown log category '%s' (known: logEvents, logStatusError)",
+                           categories[i] ? categories[i] : "(null)");
+    }
+    I->logging_on = on != 0;
+    I->log_events = n == 0 ? 1 : events;
+    return ST_OK;
+}
+
+static Status fc_setup_experiment(Instance *I, const char *func, double start, int stop_defined, double stop)
+{
+    if (!fc_allowed(I, func, PHASES(PH_INSTANTIATED))) return ST_ERROR;
+    if (!(start - start == 0.0)) {
+        char a[32];
+        return fc_fail(I, func, "start time %s is not finite", dob_repr(start, a));
+    }
+    if (stop_defined && !(stop >= start)) {
+        char a[32], b[32];
+        return fc_fail(I, func, "stop time %s is before the start time %s", dob_repr(stop, a), dob_repr(start, b));
+    }
+    I->cur.start_time = start;
+    I->cur.stop_time_defined = stop_defined != 0;
+    I->cur.stop_time = stop;
+    return ST_OK;
+}
+
+static Status fc_enter_initialization(Instance *I, const char *func)
+{
+    if (!fc_allowed(I, func, PHASES(PH_INSTANTIATED))) return ST_ERROR;
+    I->cur.phase = PH_INITIALIZATION;
+    return ST_OK;
+}
+
+/* The parameters' declared ranges in table order (EstimatorParameters.from_values),
+ * then the model's own checks and derivations. */
+static Status fc_exit_initialization(Instance *I, const char *func)
+{
+    char msg[MESSAGE_LENGTH], a[32], b[32];
+    size_t i;
+    if (!fc_allowed(I, func, PHASES(PH_INITIALIZATION))) return ST_ERROR;
+    msg[0] = '\0';
+    for (i = 0; i < N_VARS && msg[0] == '\0'; ++i) {
+        const VarInfo *var = &VAR_INFO[i];
+        const char *base = (const char *)&I->cur.vars + var->offset;
+        double value;
+        if (var->causality != CA_PARAMETER || var->type == VT_BOOLEAN) continue;
+        if (var->type == VT_REAL) {
+            memcpy(&value, base, sizeof value);
+            if (!(value - value == 0.0)) {
+                snprintf(msg, sizeof msg, "parameter '%s' must be finite, got %s", var->name, dob_repr(value, a));
+                break;
+            }
+        } else {
+            int32_t iv;
+            memcpy(&iv, base, sizeof iv);
+            value = iv;
+        }
+        if (var->has_min && value < var->min)
+            snprintf(msg, sizeof msg, "parameter '%s' must be >= %s, got %s", var->name,
+                     var->type == VT_REAL ? dob_repr(var->min, a) : (snprintf(a, 32, "%.0f", var->min), a),
+                     var->type == VT_REAL ? dob_repr(value, b) : (snprintf(b, 32, "%.0f", value), b));
+        else if (var->has_max && value > var->max)
+            snprintf(msg, sizeof msg, "parameter '%s' must be <= %s, got %s", var->name,
+                     var->type == VT_REAL ? dob_repr(var->max, a) : (snprintf(a, 32, "%.0f", var->max), a),
+                     var->type == VT_REAL ? dob_repr(value, b) : (snprintf(b, 32, "%.0f", value), b));
+    }
+    if (msg[0] == '\0' && model_init(&I->cur.ms, &I->cur.vars, I->cur.start_time, I->resource_dir, msg, sizeof msg)
+        && msg[0] == '\0')
+        snprintf(msg, sizeof msg, "the model refused its parameters");
+    if (msg[0] != '\0') return fc_fail(I, func, "%s not initialized: %s", MODEL_NAME, msg);
+    I->cur.time = I->cur.start_time;
+    I->cur.phase = PH_STEP;
+    {
+        double h, t0;
+        int64_t n;
+        model_timing(&I->cur.ms, &h, &t0, &n);
+        fc_info(I, "%s: initialized, sample time %s s from t = %s s", func, dob_repr(h, a), dob_repr(t0, b));
+    }
+    return ST_OK;
+}
+
+static Status fc_terminate(Instance *I, const char *func)
+{
+    if (!fc_allowed(I, func, PHASES(PH_STEP))) return ST_ERROR;
+    I->cur.phase = PH_TERMINATED;
+    return ST_OK;
+}
+
+static Status fc_reset(Instance *I)
+{
+    fc_reset_snapshot(I);
+    return ST_OK;
+}
+
+/* The value of one variable for get (set = 0) or set (set = 1), or NULL after
+ * logging why not.  FMI 3's `time` is read-only. */
+static void *fc_variable(Instance *I, const char *func, unsigned vr, VarType type, int set)
+{
+    const VarInfo *var;
+    if (vr == VR_TIME && I->fmi_version == 3 && type == VT_REAL && !set) return &I->cur.time;
+    if (vr >= N_VARS) {
+        if (vr == VR_TIME && I->fmi_version == 3)
+            fc_fail(I, func, "'time' is the independent variable: %s", set ? "it cannot be set" : "it is a Float64");
+        else
+            fc_fail(I, func, "value reference %u is not a variable of %s", vr, MODEL_NAME);
+        return NULL;
+    }
+    var = &VAR_INFO[vr];
+    if (var->type != type) {
+        fc_fail(I, func, "'%s' (value reference %u) is a %s, not a %s", var->name, vr,
+                TYPE_OF(I, var->type), TYPE_OF(I, type));
+        return NULL;
+    }
+    if (set && var->causality == CA_OUTPUT) {
+        fc_fail(I, func, "'%s' is an output: it cannot be set", var->name);
+        return NULL;
+    }
+    if (set && var->causality == CA_PARAMETER && I->cur.phase != PH_INSTANTIATED &&
+        I->cur.phase != PH_INITIALIZATION) {
+        fc_fail(I, func, "'%s' is a fixed parameter: it cannot be set after initialization", var->name);
+        return NULL;
+    }
+    return (char *)&I->cur.vars + var->offset;
+}
+
+/* Checks every reference before it writes any, so a refused call changes nothing. */
+static int fc_prepare(Instance *I, const char *func, const unsigned vr[], size_t n, const void *values,
+                      VarType type, int set)
+{
+    size_t i;
+    if (!fc_allowed(I, func, set ? MASK_SET : (I->fmi_version == 3 ? MASK_GET3 : MASK_GET2))) return 0;
+    if (n > 0 && (!vr || !values)) {
+        fc_fail(I, func, "NULL %s array for %lu variables", !vr ? "valueReferences" : "values", (unsigned long)n);
+        return 0;
+    }
+    for (i = 0; i < n; ++i)
+        if (!fc_variable(I, func, vr[i], type, set)) return 0;
+    return 1;
+}
+
+static Status fc_get_real(Instance *I, const char *func, const unsigned vr[], size_t n, double values[])
+{
+    size_t i;
+    if (!fc_prepare(I, func, vr, n, values, VT_REAL, 0)) return ST_ERROR;
+    for (i = 0; i < n; ++i) memcpy(&values[i], fc_variable(I, func, vr[i], VT_REAL, 0), sizeof(double));
+    return ST_OK;
+}
+
+static Status fc_set_real(Instance *I, const char *func, const unsigned vr[], size_t n, const double values[])
+{
+    size_t i;
+    if (!fc_prepare(I, func, vr, n, values, VT_REAL, 1)) return ST_ERROR;
+    for (i = 0; i < n; ++i) memcpy(fc_variable(I, func, vr[i], VT_REAL, 1), &values[i], sizeof(double));
+    return ST_OK;
+}
+
+static Status fc_get_integer(Instance *I, const char *func, const unsigned vr[], size_t n, int32_t values[])
+{
+    size_t i;
+    if (!fc_prepare(I, func, vr, n, values, VT_INTEGER, 0)) return ST_ERROR;
+    for (i = 0; i < n; ++i) memcpy(&values[i], fc_variable(I, func, vr[i], VT_INTEGER, 0), sizeof(int32_t));
+    return ST_OK;
+}
+
+static Status fc_set_integer(Instance *I, const char *func, const unsigned vr[], size_t n, const int32_t values[])
+{
+    size_t i;
+    if (!fc_prepare(I, func, vr, n, values, VT_INTEGER, 1)) return ST_ERROR;
+    for (i = 0; i < n; ++i) memcpy(fc_variable(I, func, vr[i], VT_INTEGER, 1), &values[i], sizeof(int32_t));
+    return ST_OK;
+}
+
+/* Booleans are int in FMI 2 and bool in FMI 3: the glue passes one flag array of
+ * either kind through these two accessors. */
+static Status fc_get_boolean(Instance *I, const char *func, const unsigned vr[], size_t n, void *values,
+                             void (*put)(void *values, size_t i, int value))
+{
+    size_t i;
+    int32_t b;
+    if (!fc_prepare(I, func, vr, n, values, VT_BOOLEAN, 0)) return ST_ERROR;
+    for (i = 0; i < n; ++i) {
+        memcpy(&b, fc_variable(I, func, vr[i], VT_BOOLEAN, 0), sizeof b);
+        put(values, i, b != 0);
+    }
+    return ST_OK;
+}
+
+static Status fc_set_boolean(Instance *I, const char *func, const unsigned vr[], size_t n, const void *values,
+                             int (*take)(const void *values, size_t i))
+{
+    size_t i;
+    int32_t b;
+    if (!fc_prepare(I, func, vr, n, values, VT_BOOLEAN, 1)) return ST_ERROR;
+    for (i = 0; i < n; ++i) {
+        b = take(values, i) != 0;
+        memcpy(fc_variable(I, func, vr[i], VT_BOOLEAN, 1), &b, sizeof b);
+    }
+    return ST_OK;
+}
+
+/* Types the FMU has no variables of (FMI 2 String, FMI 3 Float32, Int8, ..., Binary, Clock):
+ * nothing to get or set; any reference is an error naming it. */
+static Status fc_no_such_type(Instance *I, const char *func, const unsigned vr[], size_t n, const char *type,
+                              int set)
+{
+    if (!fc_allowed(I, func, set ? MASK_SET : (I->fmi_version == 3 ? MASK_GET3 : MASK_GET2))) return ST_ERROR;
+    if (n == 0) return ST_OK;
+    if (!vr) return fc_fail(I, func, "NULL valueReferences array for %lu variables", (unsigned long)n);
+    if (vr[0] < N_VARS)
+        return fc_fail(I, func, "'%s' (value reference %u) is a %s, not a %s", VAR_INFO[vr[0]].name, vr[0],
+                       TYPE_OF(I, VAR_INFO[vr[0]].type), type);
+    return fc_fail(I, func, "value reference %u is not a variable of %s (it has no %s variables)", vr[0],
+                   MODEL_NAME, type);
+}
+
+/* Sampled-data stepping: [t, t+H) runs every grid sample t0 + n*h inside it with
+ * the inputs held; t must be the FMU's time (the end of the previous step).  The
+ * pythonfmu base (fmi_slave_base.samples_in_step) does the same arithmetic. */
+static Status fc_do_step(Instance *I, const char *func, double t, double H)
+{
+    char a[32], b[32];
+    double h, t0, end, tol;
+    int64_t n, count = 0, k;
+    size_t i;
+    Snapshot *c = &I->cur;
+    if (!fc_allowed(I, func, PHASES(PH_STEP))) return ST_ERROR;
+    model_timing(&c->ms, &h, &t0, &n);
+    /* written as !(ok) so that NaN arguments are refused too */
+    if (!(t - t == 0.0 && H - H == 0.0 && H >= 0.0))
+        return fc_fail(I, func, "doStep(t=%s, H=%s): time and step must be finite, step >= 0", dob_repr(t, a),
+                       dob_repr(H, b));
+    tol = STEP_RTOL * (h > fabs(c->time) ? h : fabs(c->time));
+    if (!(fabs(t - c->time) <= tol))
+        return fc_fail(I, func, "communication point t=%.17g s is not the FMU's time %.17g s (the end of the "
+                                "previous step)", t, c->time);
+    if (H > MAX_SAMPLES_PER_STEP * h)
+        return fc_fail(I, func, "communication step %s s would run more than %.0f samples of sample_time %s s",
+                       dob_repr(H, a), MAX_SAMPLES_PER_STEP, dob_repr(h, b));
+    for (i = 0; i < N_VARS; ++i) {
+        const VarInfo *var = &VAR_INFO[i];
+        double value;
+        if (var->causality != CA_INPUT || var->type != VT_REAL) continue;
+        memcpy(&value, (const char *)&c->vars + var->offset, sizeof value);
+        if (!(value - value == 0.0))
+            return fc_fail(I, func, "input '%s' is %s at t=%.9g s", var->name, dob_repr(value, a), t);
+        if ((var->has_min && value < var->min) || (var->has_max && value > var->max)) {
+            char lo[32], hi[32];
+            return fc_fail(I, func, "input '%s' is %s %s, beyond its range [%s, %s] %s, at t=%.9g s", var->name,
+                           dob_repr(value, a), var->unit, dob_repr(var->min, lo), dob_repr(var->max, hi), var->unit,
+                           t);
+        }
+    }
+    end = t + H - REMAINDER * h;
+    while (t0 + (double)(n + count) * h < end) ++count;
+    for (k = 0; k < count; ++k) model_step(&c->ms, &c->vars);
+    c->time = t + H;
+    return ST_OK;
+}
+
+/* ---------------------------------------------------------------- FMU states */
+
+/* The registered node of a state pointer, or NULL: pointers are only compared,
+ * never dereferenced, so a freed or foreign pointer is refused safely. */
+static StateNode *fc_find_state(const Instance *I, const void *state)
+{
+    StateNode *s;
+    for (s = I->states; s; s = s->next)
+        if ((const void *)&s->snap == state) return s;
+    return NULL;
+}
+
+/* Copy src into *state: the live state *state names, or a new one. */
+static Status fc_store(Instance *I, const char *func, void **state, const Snapshot *src)
+{
+    StateNode *node;
+    if (!state) return fc_fail(I, func, "FMUstate pointer is NULL");
+    if (*state) {
+        node = fc_find_state(I, *state);
+        if (!node) return fc_fail(I, func, "*FMUstate %p is not a live state of this instance", *state);
+    } else {
+        if (I->n_states >= MAX_STATES)
+            return fc_fail(I, func, "%u FMU states are held already: free some", MAX_STATES);
+        node = (StateNode *)malloc(sizeof(StateNode));
+        if (!node) return fc_fail(I, func, "out of memory for an FMU state");
+        node->next = I->states;
+        I->states = node;
+        I->n_states += 1;
+    }
+    memcpy(&node->snap, src, sizeof(Snapshot));
+    *state = &node->snap;
+    return ST_OK;
+}
+
+static Status fc_get_state(Instance *I, const char *func, void **state)
+{
+    return fc_store(I, func, state, &I->cur);
+}
+
+static Status fc_set_state(Instance *I, const char *func, const void *state)
+{
+    StateNode *node = fc_find_state(I, state);
+    if (!node) return fc_fail(I, func, "FMUstate %p is not a live state of this instance (freed, or another's?)", state);
+    memcpy(&I->cur, &node->snap, sizeof(Snapshot));
+    return ST_OK;
+}
+
+static Status fc_free_state(Instance *I, const char *func, void **state)
+{
+    StateNode **link;
+    if (!state) return fc_fail(I, func, "FMUstate pointer is NULL");
+    if (!*state) return ST_OK; /* nothing to free */
+    for (link = &I->states; *link; link = &(*link)->next) {
+        if ((void *)&(*link)->snap == *state) {
+            StateNode *node = *link;
+            *link = node->next;
+            free(node);
+            I->n_states -= 1;
+            *state = NULL;
+            return ST_OK;
+        }
+    }
+    return fc_fail(I, func, "FMUstate %p is not a live state of this instance (freed twice?)", *state);
+}
+
+static Status fc_serialized_size(Instance *I, const char *func, const void *state, size_t *size)
+{
+    if (!fc_find_state(I, state)) return fc_fail(I, func, "FMUstate %p is not a live state of this instance", state);
+    if (!size) return fc_fail(I, func, "size pointer is NULL");
+    *size = sizeof(Snapshot);
+    return ST_OK;
+}
+
+static Status fc_serialize(Instance *I, const char *func, const void *state, unsigned char *bytes, size_t size)
+{
+    StateNode *node = fc_find_state(I, state);
+    Snapshot copy;
+    if (!node) return fc_fail(I, func, "FMUstate %p is not a live state of this instance", state);
+    if (!bytes || size < sizeof(Snapshot))
+        return fc_fail(I, func, "buffer of %lu bytes for a state of %lu", (unsigned long)size,
+                       (unsigned long)sizeof(Snapshot));
+    memcpy(&copy, &node->snap, sizeof copy);
+    copy.checksum = fnv1a(&copy, offsetof(Snapshot, checksum));
+    memcpy(bytes, &copy, sizeof copy);
+    return ST_OK;
+}
+
+static Status fc_deserialize(Instance *I, const char *func, const unsigned char *bytes, size_t size, void **state)
+{
+    Snapshot copy;
+    const char *why = NULL;
+    if (!state) return fc_fail(I, func, "FMUstate pointer is NULL");
+    if (!bytes) return fc_fail(I, func, "serializedState is NULL");
+    if (size != sizeof(Snapshot))
+        return fc_fail(I, func, "serialized state has %lu bytes, this build's has %lu", (unsigned long)size,
+                       (unsigned long)sizeof(Snapshot));
+    memcpy(&copy, bytes, sizeof copy);
+    if (copy.magic != SNAPSHOT_MAGIC) why = "not a dobguard state (magic)";
+    else if (copy.layout != SNAPSHOT_LAYOUT || copy.size != sizeof(Snapshot)) why = "state layout version differs";
+    else if (copy.fmi_version != (uint32_t)I->fmi_version) why = "state of the other FMI version";
+    else if (copy.token_hash != token_hash(I->fmi_version)) why = "state of another build or model (token)";
+    else if (copy.checksum != fnv1a(&copy, offsetof(Snapshot, checksum))) why = "checksum mismatch (corrupted)";
+    else if (copy.phase < 0 || copy.phase >= PH_COUNT) why = "invalid phase";
+    if (why) return fc_fail(I, func, "serialized state refused: %s", why);
+    copy.checksum = 0; /* live states carry none, as fc_get_state's copies */
+    return fc_store(I, func, state, &copy);
+}
