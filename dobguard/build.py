@@ -57,7 +57,8 @@ def source_digest(name: str) -> str:
     spec = SPECS[name]
     files = [spec.script, Path(__file__).parent / "fmi_slave_base.py", Path(__file__).parent / "fmubuild.py"]
     for pkg in spec.packages:
-        files += sorted(f for f in Path(pkg).rglob("*") if f.is_file() and "__pycache__" not in f.parts)
+        files += sorted(f for f in Path(pkg).rglob("*") if f.is_file() and "__pycache__" not in f.parts
+                        and f.suffix not in (".c", ".h"))
     digest = hashlib.sha256()
     for f in files:
         digest.update(str(f.relative_to(ROOT)).encode() + b"\0" + f.read_bytes() + b"\0")

@@ -178,7 +178,8 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
         bundled = []
         for pkg in packages:
             target = src / Path(pkg).name
-            shutil.copytree(pkg, target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+            # The C twin beside the core belongs to the native build only.
+            shutil.copytree(pkg, target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.c", "*.h"))
             bundled.append(target)
         for mod_name, source in (modules or {}).items():
             shutil.copy2(source, src / mod_name)
