@@ -204,7 +204,7 @@ class FmuInstance:
             raise KeyError(f"{self.path.name} has no variable(s) {', '.join(unknown)}")
         self.messages.clear()
         try:
-            if not self._fresh:
+            if not self._fresh or self.native:  # a native reset is cheap and legal in any state
                 self.fmu.reset()
             self._fresh = False
             if self.fmi_version == 3:

@@ -20,6 +20,18 @@ def plant_fmu(tmp_path_factory):
     return build("BallScrewAxis", tmp_path_factory.mktemp("fmu_plant"))
 
 
+@pytest.fixture(scope="session")
+def native_estimator(tmp_path_factory):
+    """The native CollisionEstimator FMUs, {2: FMI 2.0 path, 3: FMI 3.0 path}, built from the working tree."""
+    from dobguard.nativebuild import NativeBuildError, build_native
+
+    dest = tmp_path_factory.mktemp("native")
+    try:
+        return {v: build_native("CollisionEstimator", v, dest) for v in (2, 3)}
+    except NativeBuildError as exc:  # no C compiler on this machine: a clear skip
+        pytest.skip(str(exc))
+
+
 _exit_status = {}
 
 

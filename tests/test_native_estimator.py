@@ -1,0 +1,470 @@
+"""The native (C) CollisionEstimator, FMI 2.0 and 3.0: model description, bit-equality with the
+Python core on the paper scenarios' plant traces, sampled-data stepping, the standard's error
+semantics and states, a host without Python (the project's C driver), valgrind, and a fuzz test
+of the FMI layer under AddressSanitizer."""
+
+import ctypes
+import os
+import shutil
+import subprocess
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import simulate_fmu
+from fmpy.validation import validate_fmu
+
+from collision_estimator import VARIABLES, CollisionEstimator
+from dobguard.fmurun import FmuError, FmuInstance, run_estimator_fmu
+from dobguard.nativebuild import SANITIZE, build_native, compiler, fmi_headers
+from dobguard.scenarios import PAPER_SCENARIOS
+
+H = 1.25e-4
+VERSIONS = (2, 3)
+DRIVER = Path(__file__).parent / "native" / "driver.c"
+OUT_REAL = ("force_disturbance", "force_collision", "velocity", "collision", "exceeding", "detection_time",
+            "detection_count")
+
+
+def core_outputs(cur, pos, ack=None, start_time=0.0, **params):
+    """The oracle: CollisionEstimator.step per sample, every output, as a float array."""
+    core = CollisionEstimator(**params)
+    core.reset(start_time)
+    ack = np.zeros(len(cur), bool) if ack is None else ack
+    rows = [core.step(c, p, a) + (core.exceeding, core.detection_time, core.detection_count)
+            for c, p, a in zip(np.asarray(cur).tolist(), np.asarray(pos).tolist(), ack.tolist())]
+    return np.array(rows, dtype=float)
+
+
+def fmu_outputs(out):
+    return np.c_[[out[k].astype(float) for k in OUT_REAL]].T
+
+
+def collision_case(n=4000, seed=0):
+    rng = np.random.default_rng(seed)
+    cur = rng.normal(0.0, 0.4, n)
+    cur[2000:2012] += 6.0
+    return cur, 0.2 + np.cumsum(rng.normal(0, 2e-6, n))
+
+
+def plant_trace(name, seed):
+    """(current_ref, position) of a paper scenario from the Python plant core, open loop."""
+    from ballscrew_axis import BallScrewAxis
+
+    sc = PAPER_SCENARIOS[name].with_seed(seed)
+    plant = BallScrewAxis(**sc.plant_parameters())
+    plant.reset()
+    cur, pos = np.empty(sc.steps()), np.empty(sc.steps())
+    for k in range(sc.steps()):
+        cur[k], pos[k] = plant.current_ref, plant.position
+        plant.step(False)
+    return sc, cur, pos
+
+
+@pytest.fixture(params=VERSIONS, ids=("fmi2", "fmi3"))
+def version(request):
+    return request.param
+
+
+@pytest.fixture()
+def fmu(native_estimator, version):
+    inst = FmuInstance(native_estimator[version], f"native{version}")
+    yield inst
+    inst.close()
+
+
+# ------------------------------------------------------------ model description
+def test_validate_fmu_has_no_problems(native_estimator, version):
+    assert validate_fmu(str(native_estimator[version])) == []
+
+
+def test_model_description_declares_a_production_fmu(native_estimator, version):
+    with zipfile.ZipFile(native_estimator[version]) as z:
+        names = set(z.namelist())
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    cs = root.find("CoSimulation")
+    assert cs.get("needsExecutionTool") == "false"
+    assert cs.get("canHandleVariableCommunicationStepSize") == "true"
+    assert cs.get("canGetAndSetFMUstate" if version == 2 else "canGetAndSetFMUState") == "true"
+    assert cs.get("canSerializeFMUstate" if version == 2 else "canSerializeFMUState") == "true"
+    assert "Runtime: none" in root.get("description")
+    # The same variable names, references and start values as the pythonfmu build (the table order).
+    if version == 2:
+        svs = root.find("ModelVariables").findall("ScalarVariable")
+        typed = [sv[0] for sv in svs]
+    else:
+        svs = typed = [e for e in root.find("ModelVariables") if e.get("name") != "time"]
+        time = root.find("ModelVariables")[0]
+        assert (time.get("name"), time.get("causality"), time.get("valueReference")) == ("time", "independent", "1000000")
+    assert [(sv.get("name"), int(sv.get("valueReference"))) for sv in svs] == [(v.name, i) for i, v in enumerate(VARIABLES)]
+    for sv, t, var in zip(svs, typed, VARIABLES):
+        assert sv.get("description") == var.description
+        assert t.get("unit") == var.unit
+        for attr in ("min", "max"):
+            bound = getattr(var, attr)
+            assert t.get(attr) == (None if bound is None else str(bound if var.type == "Integer" else float(bound)))
+        assert t.get("start") is not None  # outputs are initial="exact"
+    platform = "linux64" if version == 2 else "x86_64-linux"
+    assert f"binaries/{platform}/CollisionEstimator.so" in names
+    assert {"sources/all.c", "sources/core.c", "sources/fmu_core.c", "sources/variables.h"} <= names
+    assert ("sources/buildDescription.xml" in names) == (version == 3)
+    assert not any("fmi2Functions" in n or "fmi3Functions" in n for n in names)  # never ship the headers
+
+
+def test_build_is_reproducible(native_estimator, version, tmp_path):
+    again = build_native("CollisionEstimator", version, tmp_path, validate=False)
+    assert again.read_bytes() == native_estimator[version].read_bytes()
+
+
+def test_binary_needs_no_python(native_estimator, version, tmp_path):
+    with zipfile.ZipFile(native_estimator[version]) as z:
+        lib = next(n for n in z.namelist() if n.endswith(".so"))
+        z.extract(lib, tmp_path)
+    nm = subprocess.run(["nm", "-D", "--undefined-only", str(tmp_path / lib)], capture_output=True, text=True)
+    assert nm.returncode == 0
+    undefined = [line.split()[-1] for line in nm.stdout.splitlines()]
+    assert undefined and not [s for s in undefined if s.startswith(("Py", "_Py"))]
+    assert {s.split("@")[0] for s in undefined if not s.startswith(("_", "__"))} <= {
+        "calloc", "ceil", "free", "malloc", "snprintf", "strcmp", "strncmp", "strtod", "strtol", "vsnprintf"}
+
+
+# ----------------------------------------------------------------- equality
+@pytest.mark.parametrize("name", list(PAPER_SCENARIOS))
+def test_bit_equal_to_the_core_on_paper_scenario_traces(fmu, name):
+    for seed in (1, 2, 3):
+        sc, cur, pos = plant_trace(name, seed)
+        params = sc.estimator_parameters()
+        ref = core_outputs(cur, pos, **params)
+        out = run_estimator_fmu(fmu, cur, pos, parameters=params)
+        got = fmu_outputs(out)
+        assert got.tobytes() == ref.tobytes(), f"{name} seed {seed}"
+        # the same detection sample as the core's
+        assert np.array_equal(np.flatnonzero(np.diff(got[:, 6])), np.flatnonzero(np.diff(ref[:, 6])))
+
+
+def test_acknowledge_and_parameters_reach_the_model(fmu):
+    cur, pos = collision_case()
+    ack = np.zeros(cur.size, bool)
+    ack[3000] = True
+    params = dict(mass_total=300.0, damping=900.0, coulomb=150.0, cutoff=1200.0, threshold=250.0, consecutive=4,
+                  sample_time=2.5e-4, gravity=1.0, mass_stage=80.0, settle_time=0.0013, velocity_deadband=1e-3)
+    out = run_estimator_fmu(fmu, cur, pos, ack, parameters=params, start_time=1.5)
+    assert fmu_outputs(out).tobytes() == core_outputs(cur, pos, ack, start_time=1.5, **params).tobytes()
+    assert out["collision"][2100] and not out["collision"][3000]
+
+
+def test_two_interleaved_instances_keep_their_own_state_and_messages(native_estimator, version):
+    cur, pos = collision_case()
+    a = FmuInstance(native_estimator[version], "a")
+    b = FmuInstance(native_estimator[version], "b")
+    try:
+        a.initialize()
+        b.initialize({"mass_total": 250.0, "threshold": 300.0})
+        vr_in, vr_out = a.vr_array(["current_ref", "position"]), a.vr_array(["force_collision"])
+        buf, out = (ctypes.c_double * 2)(), (ctypes.c_double * 1)()
+        rows = {a: [], b: []}
+        for k in range(cur.size):
+            for inst, sign in ((a, 1.0), (b, -1.0)):
+                buf[0], buf[1] = sign * cur[k], pos[k]
+                inst.raw_set_real(inst.c, vr_in, 2, buf)
+                assert inst.raw_do_step(inst.c, k * H, H, 1) == 0
+                inst.raw_get_real(inst.c, vr_out, 1, out)
+                rows[inst].append(out[0])
+        assert np.array(rows[a]).tobytes() == core_outputs(cur, pos)[:, 1].tobytes()
+        assert np.array(rows[b]).tobytes() == core_outputs(-cur, pos, mass_total=250.0, threshold=300.0)[:, 1].tobytes()
+        # an error of b reaches b's logger only (FMPy's proxy has one global target)
+        a.messages.clear()
+        b.messages.clear()
+        assert b.raw_do_step(b.c, 0.0, H, 1) == 3
+        assert b.messages and not a.messages
+    finally:
+        a.close()
+        b.close()
+
+
+# ---------------------------------------------------------------- stepping
+def _held_steps(inst, cur, pos, steps, t0=0.0):
+    """doStep with the given step sizes, inputs changing only at communication points."""
+    vr_in, vr_out = inst.vr_array(["current_ref", "position"]), inst.vr_array(["force_collision", "velocity"])
+    buf, out = (ctypes.c_double * 2)(), (ctypes.c_double * 2)()
+    t, rows = t0, []
+    for k, step in enumerate(steps):
+        buf[0], buf[1] = cur[k], pos[k]
+        inst.raw_set_real(inst.c, vr_in, 2, buf)
+        assert inst.raw_do_step(inst.c, t, step, 1) == 0, inst.messages
+        t += step  # summed, as OMSimulator and fmusim do
+        inst.raw_get_real(inst.c, vr_out, 2, out)
+        rows.append(tuple(out))
+    return np.array(rows), t
+
+
+@pytest.mark.parametrize("samples", [8, 3])
+def test_a_step_of_several_samples_runs_them_with_inputs_held(fmu, samples):
+    cur, pos = collision_case(n=400)
+    fmu.initialize(start_time=0.25)
+    got, _ = _held_steps(fmu, cur, pos, [samples * H] * cur.size, t0=0.25)
+    held = core_outputs(np.repeat(cur, samples), np.repeat(pos, samples), start_time=0.25)
+    assert got.tobytes() == held[samples - 1::samples, [1, 2]].tobytes()
+
+
+def test_a_hosts_1ms_step_remainders_and_fractional_steps(fmu):
+    cur, pos = collision_case(n=100)
+    fmu.initialize()
+    got, t = _held_steps(fmu, cur, pos, [1e-3] * cur.size)  # a host's 1 ms = 8 samples
+    assert got.tobytes() == core_outputs(np.repeat(cur, 8), np.repeat(pos, 8))[7::8, [1, 2]].tobytes()
+    # a summed-time remainder runs no sample; half steps run one sample every other step
+    vr = fmu.vr_array(["force_collision"])
+    out = (ctypes.c_double * 1)()
+    before = (fmu.raw_get_real(fmu.c, vr, 1, out), out[0])[1]
+    assert fmu.raw_do_step(fmu.c, t, 2.45e-14, 1) == 0
+    assert (fmu.raw_get_real(fmu.c, vr, 1, out), out[0])[1] == before
+    t += 2.45e-14
+    assert fmu.raw_do_step(fmu.c, t, 0.5 * H, 1) == 0  # [t, t + h/2) holds sample 800
+    assert (fmu.raw_get_real(fmu.c, vr, 1, out), out[0])[1] != before
+    value = out[0]
+    assert fmu.raw_do_step(fmu.c, t + 0.5 * H, 0.5 * H, 1) == 0  # no sample in [t + h/2, t + h)
+    assert (fmu.raw_get_real(fmu.c, vr, 1, out), out[0])[1] == value
+
+
+def test_fmpy_simulate_with_its_defaults_runs_the_whole_experiment(native_estimator, version):
+    res = simulate_fmu(str(native_estimator[version]), output=["force_collision", "collision"])
+    assert res["time"][-1] == pytest.approx(0.1) and len(res) > 100
+    res = simulate_fmu(str(native_estimator[version]), stop_time=0.7, output_interval=1e-3,
+                       output=["force_collision"])
+    assert res["time"][-1] == pytest.approx(0.7) and len(res) == 701
+
+
+# ----------------------------------------------------------- error semantics
+@pytest.mark.parametrize("params,name", [
+    ({"mass_total": -1.0}, "mass_total"), ({"mass_total": 1e308}, "mass_total"),
+    ({"torque_constant": 1e308}, "torque_constant"), ({"lead": 0.0}, "lead"), ({"cutoff": float("nan")}, "cutoff"),
+    ({"consecutive": 0}, "consecutive"), ({"cutoff": 20000.0}, "cutoff"), ({"mass_stage": 500.0}, "mass_stage"),
+    ({"threshold_lower": 500.0}, "threshold_lower"), ({"sample_time": float("inf")}, "sample_time"),
+])
+def test_bad_parameters_are_an_error_at_initialization_naming_them(fmu, version, params, name):
+    with pytest.raises(FmuError) as info:
+        fmu.initialize(params)
+    assert info.value.function == f"fmi{version}ExitInitializationMode" and info.value.status == 3
+    assert f"CollisionEstimator not initialized: parameter '{name}'" in str(info.value)
+    # the same first message as the Python core
+    with pytest.raises(ValueError) as py:
+        CollisionEstimator(**params)
+    assert str(py.value).split(",")[0] in str(info.value)
+    assert fmu.raw_do_step(fmu.c, 0.0, H, 1) == 3  # the instance is in the Error state
+    assert "not allowed in state Error" in fmu.messages[-1]
+    fmu.initialize()  # reset recovers it
+    cur, pos = collision_case(n=100)
+    assert run_estimator_fmu(fmu, cur, pos).size == 100
+
+
+@pytest.mark.parametrize("name,value,what", [
+    ("current_ref", np.nan, "is nan"), ("position", np.inf, "is inf"), ("position", -np.inf, "is -inf"),
+    ("current_ref", 2e6, "is 2000000.0 A, beyond its range [-1000000.0, 1000000.0] A,"),
+    ("position", -1.5e3, "is -1500.0 m, beyond its range [-1000.0, 1000.0] m,"),
+])
+def test_bad_inputs_are_an_error_and_nothing_computed_is_lost(fmu, version, name, value, what):
+    cur, pos = collision_case(n=1000)
+    (cur if name == "current_ref" else pos)[700] = value
+    with pytest.raises(FmuError) as info:
+        run_estimator_fmu(fmu, cur, pos)
+    assert info.value.status == 3
+    assert f"fmi{version}DoStep: input '{name}' {what} at t=0.0875 s" in str(info.value)
+    ref = core_outputs(cur[:700], pos[:700])
+    assert fmu_outputs(info.value.partial).tobytes() == ref.tobytes()
+    assert fmu.get(["force_collision"])["force_collision"] == ref[-1, 1]  # outputs of the last good step
+    cur[700] = pos[700] = 0.2
+    assert run_estimator_fmu(fmu, cur, pos).size == 1000
+
+
+def _raw(inst, name2, name3):
+    return inst.fmu._functions[name2 if inst.fmi_version == 2 else name3]
+
+
+def test_illegal_calls_are_errors_naming_the_variable(fmu, version):
+    set_real = fmu.raw_set_real
+    vr = lambda n: fmu.vr_array([n])  # noqa: E731
+    one = (ctypes.c_double * 1)(1.0)
+    # doStep before initialization
+    assert fmu.raw_do_step(fmu.c, 0.0, H, 1) == 3 and "not allowed in state Instantiated" in fmu.messages[-1]
+    fmu.initialize()
+    cases = [
+        (lambda: set_real(fmu.c, vr("mass_total"), 1, one), "'mass_total' is a fixed parameter"),
+        (lambda: set_real(fmu.c, vr("force_collision"), 1, one), "'force_collision' is an output"),
+        (lambda: set_real(fmu.c, (ctypes.c_uint * 1)(99), 1, one), "value reference 99 is not a variable"),
+        (lambda: set_real(fmu.c, vr("acknowledge"), 1, one), "'acknowledge' (value reference 2) is a Boolean"),
+        (lambda: fmu.raw_do_step(fmu.c, 0.5, H, 1), "t=0.5 s is not the FMU's time 0 s"),
+        (lambda: fmu.raw_do_step(fmu.c, 0.0, float("nan"), 1), "time and step must be finite"),
+        (lambda: fmu.raw_do_step(fmu.c, 0.0, 1e7 * H, 1), "more than 1000000 samples"),
+    ]
+    for call, message in cases:
+        fmu.initialize()
+        assert call() == 3, message
+        assert message in fmu.messages[-1]
+    # after terminate
+    fmu.initialize()
+    assert _raw(fmu, "fmi2Terminate", "fmi3Terminate")(fmu.c) == 0
+    assert fmu.raw_do_step(fmu.c, 0.0, H, 1) == 3 and "not allowed in state Terminated" in fmu.messages[-1]
+
+
+def test_a_wrong_token_is_refused_at_instantiation(fmu, version):
+    wrong = b"{00000000-0000-0000-0000-000000000000}"
+    f = fmu.fmu._functions
+    if version == 2:
+        c = f["fmi2Instantiate"](b"x", 1, wrong, b"", ctypes.byref(fmu._callbacks), False, True)
+    else:
+        from fmpy.fmi3 import fmi3IntermediateUpdateCallback
+
+        c = f["fmi3InstantiateCoSimulation"](b"x", wrong, b"", False, True, False, False, None, 0, None,
+                                             fmu._logger, fmi3IntermediateUpdateCallback())
+    assert not c
+    assert f"instantiation token {wrong.decode()} is not this FMU's" in fmu.messages[-1]
+
+
+def test_log_messages_are_passed_as_arguments_not_formats(native_estimator, version):
+    """A '%s%n' in a message (here, an unknown log category) reaches the host intact."""
+    inst = FmuInstance(native_estimator[version], "fmt")
+    try:
+        cats = (ctypes.c_char_p * 1)(b"%s%n%s#")
+        f = _raw(inst, "fmi2SetDebugLogging", "fmi3SetDebugLogging")
+        assert f(inst.c, 1, 1, cats) == 3
+        assert "unknown log category '%s%n%s##'" in inst.messages[-1]  # '#' doubled: the standards' escape
+    finally:
+        inst.close()
+
+
+# -------------------------------------------------------------------- states
+def _steps(inst, cur, pos, k0):
+    vr_in, vr_out = inst.vr_array(["current_ref", "position"]), inst.vr_array(
+        ["force_disturbance", "force_collision", "velocity", "detection_time"])
+    vr_b, vr_i = inst.vr_array(["collision", "exceeding"]), inst.vr_array(["detection_count"])
+    bi, bo, bb, bn = (ctypes.c_double * 2)(), (ctypes.c_double * 4)(), inst.bool_array(2), (ctypes.c_int * 1)()
+    rows = []
+    for k in range(cur.size):
+        bi[0], bi[1] = cur[k], pos[k]
+        inst.raw_set_real(inst.c, vr_in, 2, bi)
+        assert inst.raw_do_step(inst.c, (k0 + k) * H, H, 1) == 0
+        inst.raw_get_real(inst.c, vr_out, 4, bo)
+        inst.raw_get_boolean(inst.c, vr_b, 2, bb)
+        inst.raw_get_integer(inst.c, vr_i, 1, bn)
+        rows.append((*bo, *bb, bn[0]))
+    return np.array(rows, dtype=float)
+
+
+def test_states_restore_every_output_in_this_and_another_instance(fmu, native_estimator, version):
+    cur, pos = collision_case()
+    k_snap = int(CollisionEstimator().run(cur, pos).detections[0]) - 1  # inside the exceedance run
+    fmu.initialize()
+    _steps(fmu, cur[:k_snap], pos[:k_snap], 0)
+    get_state = fmu.fmu.getFMUstate if version == 2 else fmu.fmu.getFMUState
+    set_state = fmu.fmu.setFMUstate if version == 2 else fmu.fmu.setFMUState
+    serialize = fmu.fmu.serializeFMUstate if version == 2 else fmu.fmu.serializeFMUState
+    state = get_state()
+    blob = serialize(state)
+    rest = _steps(fmu, cur[k_snap:], pos[k_snap:], k_snap)
+    assert rest[:, 4].any()
+    set_state(state)
+    assert _steps(fmu, cur[k_snap:], pos[k_snap:], k_snap).tobytes() == rest.tobytes()
+    other = FmuInstance(native_estimator[version], "other")
+    try:
+        other.initialize()
+        deser = other.fmu.deSerializeFMUstate if version == 2 else other.fmu.deserializeFMUState
+        (other.fmu.setFMUstate if version == 2 else other.fmu.setFMUState)(deser(blob))
+        assert _steps(other, cur[k_snap:], pos[k_snap:], k_snap).tobytes() == rest.tobytes()
+        # a flipped bit and a short blob are refused, naming why
+        raw_deser = _raw(other, "fmi2DeSerializeFMUstate", "fmi3DeserializeFMUState")
+        out = ctypes.c_void_p()
+        bad = bytearray(blob)
+        bad[100] ^= 4
+        for data, why in ((bytes(bad), "checksum mismatch"), (blob[:-3], "bytes, this build's has")):
+            buf = (raw_deser.argtypes[1]._type_ * len(data)).from_buffer_copy(data)
+            other.initialize()
+            assert raw_deser(other.c, buf, len(data), ctypes.byref(out)) == 3
+            assert why in other.messages[-1]
+    finally:
+        other.close()
+    # free NULLs the pointer; a second free of the old pointer is an error, not a crash
+    free = _raw(fmu, "fmi2FreeFMUstate", "fmi3FreeFMUState")
+    ptr = ctypes.c_void_p(state.value if hasattr(state, "value") else state)
+    old = ctypes.c_void_p(ptr.value)
+    assert free(fmu.c, ctypes.byref(ptr)) == 0 and ptr.value is None
+    assert free(fmu.c, ctypes.byref(old)) == 3 and "not a live state" in fmu.messages[-1]
+
+
+# ----------------------------------------------- the project's C host: no Python
+def _compile_driver(fmu_path, dest, sanitize=False):
+    src = dest / "src"
+    with zipfile.ZipFile(fmu_path) as z:
+        z.extractall(src)
+    exe = dest / "driver"
+    flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"] if sanitize else ["-g"]
+    subprocess.run([compiler(), "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", *flags,
+                    f"-I{src / 'sources'}", f"-I{fmi_headers()}", str(DRIVER), "-o", str(exe), "-ldl", "-lm"],
+                   check=True, capture_output=True)
+    lib = next((src / "binaries").rglob("*.so"))
+    return exe, lib
+
+
+def _clean_env():
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "LD_PRELOAD"))}
+    env.pop("ASAN_OPTIONS", None)
+    return env
+
+
+def test_a_c_host_without_python_reproduces_the_core(native_estimator, version, tmp_path):
+    exe, lib = _compile_driver(native_estimator[version], tmp_path)
+    ldd = subprocess.run(["ldd", str(exe)], capture_output=True, text=True).stdout
+    assert "python" not in ldd.lower()
+    sc, cur, pos = plant_trace("drill_7mm_x", 1)
+    (tmp_path / "in.bin").write_bytes(np.c_[cur, pos].tobytes())
+    run = subprocess.run([str(exe), "trace", str(lib), str(version), str(tmp_path / "in.bin"),
+                          str(tmp_path / "out.bin")], capture_output=True, text=True, env=_clean_env(), timeout=60)
+    assert run.returncode == 0, run.stderr
+    got = np.frombuffer((tmp_path / "out.bin").read_bytes()).reshape(-1, 7)
+    ref = core_outputs(cur, pos)
+    assert got.tobytes() == ref.tobytes()
+    assert got[:, 3].any()  # the drill is detected, at the core's sample
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_valgrind_finds_no_invalid_access_and_no_leak(native_estimator, tmp_path):
+    exe, lib = _compile_driver(native_estimator[2], tmp_path)
+    cur, pos = collision_case(n=2000)
+    (tmp_path / "in.bin").write_bytes(np.c_[cur, pos].tobytes())
+    for args in (["trace", str(lib), "2", str(tmp_path / "in.bin"), str(tmp_path / "out.bin")],
+                 ["fuzz", str(lib), "2", "5", "20", "200"]):
+        run = subprocess.run(["valgrind", "-q", "--error-exitcode=9", "--leak-check=full",
+                              "--errors-for-leak-kinds=definite,indirect", str(exe), *args],
+                             capture_output=True, text=True, env=_clean_env(), timeout=300)
+        assert run.returncode == 0, run.stderr[-3000:]
+
+
+FUZZ_SEEDS = int(os.environ.get("DOBGUARD_FUZZ_SEEDS", "4"))
+
+
+@pytest.fixture(scope="module")
+def asan_drivers(tmp_path_factory):
+    out = {}
+    for version in VERSIONS:
+        dest = tmp_path_factory.mktemp(f"asan{version}")
+        fmu = build_native("CollisionEstimator", version, dest, validate=False, extra_flags=SANITIZE,
+                           dest=dest / "CollisionEstimator.fmu")
+        out[version] = _compile_driver(fmu, dest, sanitize=True)
+    return out
+
+
+@pytest.mark.parametrize("seed", range(1, FUZZ_SEEDS + 1))
+def test_fuzz_the_fmi_layer_under_address_sanitizer(asan_drivers, version, seed):
+    """500 random call sequences of 200 calls per seed, each batch in its own process: no crash,
+    no hang, no sanitizer report, no leak, no non-finite output after OK, every status as the
+    oracle of the standard's state machine expects (the driver checks and names the call)."""
+    exe, lib = asan_drivers[version]
+    nm = subprocess.run(["nm", "-D", str(lib)], capture_output=True, text=True).stdout
+    assert "__asan" in nm  # really the instrumented build
+    run = subprocess.run([str(exe), "fuzz", str(lib), str(version), str(seed), "500", "200"],
+                         capture_output=True, text=True, env=_clean_env(), timeout=120)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "all as the oracle expected" in run.stdout
+    calls = int(run.stdout.split(" sequences, ")[1].split(" calls")[0])
+    assert calls > 90_000
