@@ -108,14 +108,14 @@ def fmu_path(name: str, fmi_version: int, dest_dir: Path) -> Path:
     return Path(dest_dir) / FOLDER[fmi_version] / f"{name}.fmu"
 
 
-def build_native(name: str, fmi_version: int, dest_dir: Path, validate: bool = True,
+def build_native(name: str | NativeModel, fmi_version: int, dest_dir: Path, validate: bool = True,
                  extra_flags: tuple = (), dest: Path | None = None) -> Path:
     """Build one native FMU (binary + sources), validate it and stamp its source digest.
 
     Parameters
     ----------
-    name : str
-        A key of :data:`MODELS`.
+    name : str or NativeModel
+        A key of :data:`MODELS`, or a model description of another component.
     fmi_version : int
         2 or 3.
     dest_dir : Path
@@ -132,7 +132,8 @@ def build_native(name: str, fmi_version: int, dest_dir: Path, validate: bool = T
     Path
         The ``.fmu``.
     """
-    model = MODELS[name]()
+    model = name if isinstance(name, NativeModel) else MODELS[name]()
+    name = model.name
     src = sources(model, fmi_version)
     dest = Path(dest) if dest is not None else fmu_path(name, fmi_version, dest_dir)
     with tempfile.TemporaryDirectory(prefix="dobguard_native_") as tmp:

@@ -177,12 +177,12 @@ def test_non_finite_input_names_input_and_sample_and_keeps_state():
 
 @pytest.mark.parametrize("name,value,match", [
     ("mass_total", 0.0, "'mass_total' must be > 0"),
-    ("lead", -0.016, "'lead' must be > 0"),
+    ("lead", -0.016, "'lead' must be >= 0.0001"),
     ("cutoff", 0.0, "'cutoff' must be > 0"),
     ("cutoff", 9000.0, "'cutoff' = 9000.0 rad/s is too high"),
     ("consecutive", 0, "'consecutive' must be >= 1"),
     ("consecutive", 2.5, "'consecutive' must be an integer"),
-    ("sample_time", 0.0, "'sample_time' must be > 0"),
+    ("sample_time", 0.0, "'sample_time' must be >= 1e-09"),
     ("mass_stage", 300.0, "'mass_stage' .* exceeds 'mass_total'"),
     ("threshold_lower", 500.0, "'threshold_lower' .* must be below 'threshold'"),
     ("damping", float("nan"), "'damping' must be finite"),

@@ -240,3 +240,45 @@ def test_demo_detects_the_synthetic_collision(estimator_fmu):
     assert 0.0 < r.latency < 3e-3
     assert 0.85 * 81.3 < r.idle_std < 1.15 * 81.3
     assert not r.trace["collision"][r.trace["time"] < r.contact_time].any()
+
+
+def test_sets_that_the_standard_forbids_are_refused_and_logged(fmu):
+    """pythonfmu cannot return fmi2Error from a set: the value is ignored and an error logged,
+    so a saved state never carries a parameter value the running core ignores."""
+    fmu.initialize({"threshold": 250.0})
+    fmu.set({"threshold": 999.0})
+    assert "'threshold' is a fixed parameter, set after initialization; value ignored" in fmu.messages[-1]
+    fmu.set({"force_collision": 5.0})
+    assert "'force_collision' is an output; value ignored" in fmu.messages[-1]
+    assert fmu.get(["threshold", "force_collision"]) == {"threshold": 250.0, "force_collision": 0.0}
+    state = fmu.fmu.getFMUstate()
+    cur, pos = collision_case(n=2500)
+    rows = _steps(fmu, cur, pos, 0)
+    fmu.fmu.setFMUstate(state)
+    assert fmu.get(["threshold"]) == {"threshold": 250.0}
+    np.testing.assert_array_equal(_steps(fmu, cur, pos, 0), rows)
+    ref = CollisionEstimator(threshold=250.0).run(cur, pos)
+    np.testing.assert_array_equal(rows[:, 2], ref.collision)
+
+
+def test_steps_after_terminate_are_refused(fmu):
+    fmu.initialize()
+    fmu.terminate()
+    assert fmu.raw_do_step(fmu.c, 0.0, H, 1) == 2
+    assert "doStep called after terminate" in fmu.messages[-1]
+
+
+def test_a_step_of_several_samples_equals_the_core_with_held_inputs(fmu):
+    cur, pos = collision_case(n=300)
+    fmu.initialize()
+    vr_in, vr_out = fmu.vr_array(["current_ref", "position"]), fmu.vr_array(["force_collision"])
+    buf, out = (ctypes.c_double * 2)(), (ctypes.c_double * 1)()
+    got = []
+    for k in range(cur.size):
+        buf[0], buf[1] = cur[k], pos[k]
+        fmu.raw_set_real(fmu.c, vr_in, 2, buf)
+        assert fmu.raw_do_step(fmu.c, k * 1e-3, 1e-3, 1) == 0
+        fmu.raw_get_real(fmu.c, vr_out, 1, out)
+        got.append(out[0])
+    ref = CollisionEstimator().run(np.repeat(cur, 8), np.repeat(pos, 8)).force_collision[7::8]
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)

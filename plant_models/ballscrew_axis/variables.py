@@ -143,7 +143,7 @@ VARIABLES: tuple[Variable, ...] = (
     _p("cutting_start", 0.2, "s", "Start time of the cutting load"),
     _p("cutting_end", 0.4, "s", "End time of the cutting load"),
     # --- integration ----------------------------------------------------------
-    _p("sample_time", 0.000125, "s", "Drive sample time h = communication step (paper: 0.125 ms)"),
+    _p("sample_time", 0.000125, "s", "Drive sample time h; a communication step runs every sample t0 + n*h inside it (paper: 0.125 ms)"),
     _p("substeps", 4, None, "Integration substeps per sample (semi-implicit Euler; see the convergence test)"),
 )
 
