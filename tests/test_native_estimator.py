@@ -392,6 +392,30 @@ def test_states_restore_every_output_in_this_and_another_instance(fmu, native_es
     assert free(fmu.c, ctypes.byref(old)) == 3 and "not a live state" in fmu.messages[-1]
 
 
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake is not installed")
+def test_the_source_fmu_builds_with_fmpys_cmake_route_and_stays_bit_equal(native_estimator, version, tmp_path):
+    """What a Windows or macOS user does: the binary removed, FMPy's build_platform_binary compiles sources/."""
+    from fmpy import extract
+    from fmpy.build import build_platform_binary
+
+    from dobguard.fmubuild import write_zip
+
+    unzipped = Path(extract(str(native_estimator[version]), unzipdir=str(tmp_path / "src")))
+    shutil.rmtree(unzipped / "binaries")
+    (tmp_path / "build").mkdir()
+    build_platform_binary(str(unzipped), build_dir=str(tmp_path / "build"),
+                          cmake_options={"CMAKE_C_FLAGS:STRING": "-ffp-contract=off"})
+    files = {str(p.relative_to(unzipped)): p.read_bytes() for p in unzipped.rglob("*") if p.is_file()}
+    assert any(name.startswith("binaries/") for name in files)
+    rebuilt = write_zip(tmp_path / "CollisionEstimator.fmu", files, executable=("binaries/",))
+    cur, pos = collision_case()
+    inst = FmuInstance(rebuilt, "cmake")
+    try:
+        assert fmu_outputs(run_estimator_fmu(inst, cur, pos)).tobytes() == core_outputs(cur, pos).tobytes()
+    finally:
+        inst.close()
+
+
 # ----------------------------------------------- the project's C host: no Python
 def _compile_driver(fmu_path, dest, sanitize=False):
     src = dest / "src"
