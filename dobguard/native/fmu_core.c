@@ -211,6 +211,14 @@ static Status fc_enter_initialization(Instance *I, const char *func)
     return ST_OK;
 }
 
+/* A value as the Python core's messages write it: Reals as repr(), Integers without ".0". */
+static const char *fc_value_text(VarType type, double value, char buf[32])
+{
+    if (type == VT_REAL) return dob_repr(value, buf);
+    snprintf(buf, 32, "%.0f", value);
+    return buf;
+}
+
 /* The parameters' declared ranges in table order (EstimatorParameters.from_values),
  * then the model's own checks and derivations. */
 static Status fc_exit_initialization(Instance *I, const char *func)
@@ -237,12 +245,10 @@ static Status fc_exit_initialization(Instance *I, const char *func)
         }
         if (var->has_min && value < var->min)
             snprintf(msg, sizeof msg, "parameter '%s' must be >= %s, got %s", var->name,
-                     var->type == VT_REAL ? dob_repr(var->min, a) : (snprintf(a, 32, "%.0f", var->min), a),
-                     var->type == VT_REAL ? dob_repr(value, b) : (snprintf(b, 32, "%.0f", value), b));
+                     fc_value_text(var->type, var->min, a), fc_value_text(var->type, value, b));
         else if (var->has_max && value > var->max)
             snprintf(msg, sizeof msg, "parameter '%s' must be <= %s, got %s", var->name,
-                     var->type == VT_REAL ? dob_repr(var->max, a) : (snprintf(a, 32, "%.0f", var->max), a),
-                     var->type == VT_REAL ? dob_repr(value, b) : (snprintf(b, 32, "%.0f", value), b));
+                     fc_value_text(var->type, var->max, a), fc_value_text(var->type, value, b));
     }
     if (msg[0] == '\0' && model_init(&I->cur.ms, &I->cur.vars, I->cur.start_time, I->resource_dir, msg, sizeof msg)
         && msg[0] == '\0')

@@ -33,25 +33,6 @@
 #define DOB_UNUSED __attribute__((unused))
 #else
 #define DOB_UNUSED
-/* x as Python's repr() writes it for the values messages name: integers below
- * 1e16 as "2000.0", others as the shortest "%g" text that reads back as x. */
-static DOB_UNUSED const char *dob_repr(double x, char buf[32])
-{
-    int p;
-    if (x != x) return "nan";
-    if (x > 1.7976931348623157e308) return "inf";
-    if (x < -1.7976931348623157e308) return "-inf";
-    if (x == floor(x) && fabs(x) < 1e16) {
-        snprintf(buf, 32, "%.1f", x);
-        return buf;
-    }
-    for (p = 1; p <= 17; ++p) {
-        snprintf(buf, 32, "%.*g", p, x);
-        if (strtod(buf, NULL) == x) break;
-    }
-    return buf;
-}
-
 #endif
 
 typedef enum { VT_REAL = 0, VT_INTEGER = 1, VT_BOOLEAN = 2 } VarType;
