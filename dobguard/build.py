@@ -148,7 +148,7 @@ def ensure_built(dest_dir: Path = DIST) -> bool:
     return False
 
 
-def build_natives(dest_dir: Path = DIST, names=None, only_stale: bool = False) -> list[Path]:
+def build_natives(dest_dir: Path = DIST, names=None) -> list[Path]:
     """Build the native FMI 2.0 and 3.0 FMUs (``dest_dir/native/``, ``dest_dir/fmi3/``).
 
     Parameters
@@ -157,8 +157,6 @@ def build_natives(dest_dir: Path = DIST, names=None, only_stale: bool = False) -
         The dist folder.
     names : iterable of str, optional
         Native models to build (default: all of :data:`dobguard.nativebuild.MODELS`).
-    only_stale : bool
-        Skip FMUs already built from the present sources.
 
     Raises
     ------
@@ -166,14 +164,9 @@ def build_natives(dest_dir: Path = DIST, names=None, only_stale: bool = False) -
         No C compiler, or it failed.
     """
     from .nativebuild import MODELS, build_native
-    from .nativebuild import is_current as native_is_current
 
-    built = []
-    for name in names if names is not None else MODELS:
-        for version in (2, 3):
-            if not (only_stale and native_is_current(name, version, dest_dir)):
-                built.append(build_native(name, version, dest_dir))
-    return built
+    return [build_native(name, version, dest_dir)
+            for name in (names if names is not None else MODELS) for version in (2, 3)]
 
 
 def main(argv: list[str] | None = None) -> int:

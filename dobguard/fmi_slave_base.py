@@ -61,6 +61,7 @@ class TableSlave(Fmi2Slave):
         super().__init__(**kwargs)
         self._names = {"Real": {}, "Integer": {}, "Boolean": {}, "String": {}}
         self._settable_after_init = {"Real": set(), "Integer": set(), "Boolean": set(), "String": set()}
+        self._outputs = set()
         for var in self.VARIABLES:
             setattr(self, var.name, var.start)
             initial = _INITIAL[self.OUTPUT_INITIAL] if var.causality == "output" else None
@@ -71,19 +72,16 @@ class TableSlave(Fmi2Slave):
             self._names[var.type][sv.value_reference] = var.name
             if var.causality == "input":
                 self._settable_after_init[var.type].add(sv.value_reference)
+            elif var.causality == "output":
+                self._outputs.add(sv.value_reference)
         self._parameters = tuple(v.name for v in self.VARIABLES if v.causality == "parameter")
         self._real_inputs = tuple((v.name, _bound(v, "min", -math.inf), _bound(v, "max", math.inf), v.unit)
                                   for v in self.VARIABLES if v.causality == "input" and v.type == "Real")
-        self._outputs = {vr for kind in self._names.values() for vr, name in kind.items()
-                         if self._causality(name) == "output"}
         self._core = None
         self._error = None
         self._start_time = 0.0
         self._time = 0.0          # the FMU's time: the end of the last communication step
         self._terminated = False
-
-    def _causality(self, name):
-        return next(v.causality for v in self.VARIABLES if v.name == name)
 
     # ------------------------------------------------------------ core
     def make_core(self, parameters):
