@@ -63,8 +63,25 @@ def estimator_model() -> NativeModel:
         (0.0, 0.1, 0.000125), output_initial="exact")
 
 
-#: Native models by name (the plant joins in its own issue).
-MODELS = {"CollisionEstimator": estimator_model}
+def plant_model() -> NativeModel:
+    """The BallScrewAxis plant as a native FMU (its impact profiles under ``resources/profiles``)."""
+    from ballscrew_axis.core import PROFILES_DIR
+    from ballscrew_axis.variables import VARIABLES
+
+    return NativeModel(
+        "BallScrewAxis", VARIABLES, ROOT / "plant_models" / "ballscrew_axis",
+        "Servo-driven ball-screw feed axis (cascade P/PI drive, current lag, Karnopp friction, 20-bit "
+        "encoder, seeded noise, impact and cutting-force profiles) after Koike et al., Procedia CIRP 14, "
+        "2014. Native C build, bit-equal to the Python core (its noise generator included). Runtime: none "
+        "(C99, libc and libm only). A communication step [t, t+H) runs every sample t0 + n*sample_time "
+        "inside it with the stop input held; a bare impact_table file name is looked up in the FMU's "
+        "resources/ and resources/profiles/.",
+        (0.0, 0.7, 0.000125), output_initial="calculated",
+        resource_dirs=(("profiles", Path(PROFILES_DIR)),))
+
+
+#: Native models by name.
+MODELS = {"CollisionEstimator": estimator_model, "BallScrewAxis": plant_model}
 
 
 @dataclass(frozen=True)
@@ -143,6 +160,7 @@ def build_native(name: str | NativeModel, fmi_version: int, dest_dir: Path, vali
         entries = {"modelDescription.xml": model_description(model, fmi_version),
                    f"binaries/{PLATFORM[fmi_version]}/{name}.so": lib.read_bytes()}
         entries.update({f"sources/{n}": data for n, data in src.files.items()})
+        entries.update({f"resources/{n}": path.read_bytes() for n, path in model.resource_files().items()})
         write_zip(dest, entries, executable=("binaries/",))
     if validate:
         from fmpy.validation import validate_fmu

@@ -373,13 +373,17 @@ def test_missing_profile_is_a_clear_error():
 
 
 @pytest.mark.parametrize("params,match", [
-    ({"mass_stage": 0.0}, "'mass_stage' = 0.0 must be > 0"),
-    ({"lead": -1.0}, "'lead' = -1.0 must be > 0"),
+    ({"mass_stage": 0.0}, "'mass_stage' must be >= 0.001, got 0.0"),
+    ({"lead": -1.0}, "'lead' must be >= 0.0001, got -1.0"),
+    ({"spindle_speed": 0.0}, "'spindle_speed' = 0.0 must be > 0"),
+    ({"jerk": 1e300}, "'jerk' must be <= 10000000.0, got 1e\\+300"),
+    ({"return_feed_rate": 1e-300}, "'return_feed_rate' = 1e-300 must be 0 .the feed rate. or >= 1e-06"),
     ({"feed_rate": 1.0}, "'feed_rate' = 1.0 exceeds the machine's 50 m/min"),
     ({"stiction": 50.0}, "'stiction' = 50.0 must be >= coulomb"),
     ({"damping": float("inf")}, "'damping' must be finite"),
     ({"impact_type": 9}, "'impact_type' = 9 must be one of"),
-    ({"encoder_bits": 4}, "'encoder_bits' = 4 must be within 8..32"),
+    ({"encoder_bits": 4}, "'encoder_bits' must be >= 8, got 4"),
+    ({"end_position": 1e-300}, "too short for the jerk limit"),
     ({"two_mass": True, "substeps": 1, "coupling_stiffness": 1e10}, "'substeps' = 1 too few for the coupling"),
     ({"gravity": 9.81, "mass_stage": 2000.0, "screw_inertia": 1e-3}, "'current_limit' = 30.0 cannot hold"),
     ({"impact_type": 5}, "'impact_table' = '' must name a CSV file"),

@@ -110,9 +110,8 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[])
 {
-    (void)value;
     CHECK(c);
-    return (fmi2Status)fc_no_such_type(INST(c), "fmi2GetString", vr, nvr, "String", 0);
+    return (fmi2Status)fc_get_string(INST(c), "fmi2GetString", vr, nvr, value);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[])
@@ -135,9 +134,8 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
 
 fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[])
 {
-    (void)value;
     CHECK(c);
-    return (fmi2Status)fc_no_such_type(INST(c), "fmi2SetString", vr, nvr, "String", 1);
+    return (fmi2Status)fc_set_string(INST(c), "fmi2SetString", vr, nvr, value);
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate)

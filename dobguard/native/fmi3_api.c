@@ -180,6 +180,22 @@ fmi3Status fmi3SetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t 
     return (fmi3Status)fc_set_boolean(INST(c), "fmi3SetBoolean", vr, nvr, values, take_bool3);
 }
 
+fmi3Status fmi3GetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, fmi3String values[],
+                         size_t nValues)
+{
+    CHECK(c);
+    if (!counts_match(INST(c), "fmi3GetString", nvr, nValues)) return fmi3Error;
+    return (fmi3Status)fc_get_string(INST(c), "fmi3GetString", vr, nvr, values);
+}
+
+fmi3Status fmi3SetString(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, const fmi3String values[],
+                         size_t nValues)
+{
+    CHECK(c);
+    if (!counts_match(INST(c), "fmi3SetString", nvr, nValues)) return fmi3Error;
+    return (fmi3Status)fc_set_string(INST(c), "fmi3SetString", vr, nvr, values);
+}
+
 /* Types without variables in this FMU: any reference is an error naming it. */
 #define NO_SUCH_GET(T, CT) \
     fmi3Status fmi3Get##T(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, CT values[], size_t nValues) \
@@ -204,7 +220,6 @@ NO_SUCH_GET(UInt16, fmi3UInt16)
 NO_SUCH_GET(UInt32, fmi3UInt32)
 NO_SUCH_GET(Int64, fmi3Int64)
 NO_SUCH_GET(UInt64, fmi3UInt64)
-NO_SUCH_GET(String, fmi3String)
 NO_SUCH_SET(Float32, fmi3Float32)
 NO_SUCH_SET(Int8, fmi3Int8)
 NO_SUCH_SET(UInt8, fmi3UInt8)
@@ -213,7 +228,6 @@ NO_SUCH_SET(UInt16, fmi3UInt16)
 NO_SUCH_SET(UInt32, fmi3UInt32)
 NO_SUCH_SET(Int64, fmi3Int64)
 NO_SUCH_SET(UInt64, fmi3UInt64)
-NO_SUCH_SET(String, fmi3String)
 
 fmi3Status fmi3GetBinary(fmi3Instance c, const fmi3ValueReference vr[], size_t nvr, size_t valueSizes[],
                          fmi3Binary values[], size_t nValues)

@@ -6,7 +6,8 @@
 
 static const char *const PHASE_NAME[PH_COUNT] = {"Instantiated", "Initialization Mode", "Step Mode",
                                                   "Terminated", "Error"};
-static const char *const TYPE_NAME[2][3] = {{"Real", "Integer", "Boolean"}, {"Float64", "Int32", "Boolean"}};
+static const char *const TYPE_NAME[2][4] = {{"Real", "Integer", "Boolean", "String"},
+                                            {"Float64", "Int32", "Boolean", "String"}};
 #define N_VARS (sizeof(VAR_INFO) / sizeof(VAR_INFO[0]))
 #define TYPE_OF(I, t) TYPE_NAME[(I)->fmi_version == 3][t]
 
@@ -231,7 +232,7 @@ static Status fc_exit_initialization(Instance *I, const char *func)
         const VarInfo *var = &VAR_INFO[i];
         const char *base = (const char *)&I->cur.vars + var->offset;
         double value;
-        if (var->causality != CA_PARAMETER || var->type == VT_BOOLEAN) continue;
+        if (var->causality != CA_PARAMETER || var->type == VT_BOOLEAN || var->type == VT_STRING) continue;
         if (var->type == VT_REAL) {
             memcpy(&value, base, sizeof value);
             if (!(value - value == 0.0)) {
@@ -384,9 +385,34 @@ static Status fc_set_boolean(Instance *I, const char *func, const unsigned vr[],
     return ST_OK;
 }
 
-/* Types the FMU has no variables of (FMI 2 String, FMI 3 Float32, Int8, ..., Binary, Clock):
+/* Strings: a get returns pointers into the instance (valid until its next call
+ * that sets them, as both standards allow); a set copies, refusing a NULL or a
+ * value longer than the variable's buffer before it writes any. */
+static Status fc_get_string(Instance *I, const char *func, const unsigned vr[], size_t n, const char *values[])
+{
+    size_t i;
+    if (!fc_prepare(I, func, vr, n, values, VT_STRING, 0)) return ST_ERROR;
+    for (i = 0; i < n; ++i) values[i] = (const char *)fc_variable(I, func, vr[i], VT_STRING, 0);
+    return ST_OK;
+}
+
+static Status fc_set_string(Instance *I, const char *func, const unsigned vr[], size_t n, const char *const values[])
+{
+    size_t i;
+    if (!fc_prepare(I, func, vr, n, values, VT_STRING, 1)) return ST_ERROR;
+    for (i = 0; i < n; ++i) {
+        if (!values[i]) return fc_fail(I, func, "'%s': the value is NULL", VAR_INFO[vr[i]].name);
+        if (strlen(values[i]) >= DOB_STRING_LENGTH)
+            return fc_fail(I, func, "'%s': %lu bytes, longer than the %d this FMU holds", VAR_INFO[vr[i]].name,
+                           (unsigned long)strlen(values[i]), DOB_STRING_LENGTH - 1);
+    }
+    for (i = 0; i < n; ++i) memcpy(fc_variable(I, func, vr[i], VT_STRING, 1), values[i], strlen(values[i]) + 1);
+    return ST_OK;
+}
+
+/* Types the FMU has no variables of (FMI 3 Float32, Int8, ..., Binary, Clock):
  * nothing to get or set; any reference is an error naming it. */
-static Status fc_no_such_type(Instance *I, const char *func, const unsigned vr[], size_t n, const char *type,
+static DOB_UNUSED Status fc_no_such_type(Instance *I, const char *func, const unsigned vr[], size_t n, const char *type,
                               int set)
 {
     if (!fc_allowed(I, func, set ? MASK_SET : (I->fmi_version == 3 ? MASK_GET3 : MASK_GET2))) return ST_ERROR;

@@ -28,6 +28,7 @@
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
+#include <string.h>
 
 #if defined(__GNUC__) || defined(__clang__)
 #define DOB_UNUSED __attribute__((unused))
@@ -35,7 +36,9 @@
 #define DOB_UNUSED
 #endif
 
-typedef enum { VT_REAL = 0, VT_INTEGER = 1, VT_BOOLEAN = 2 } VarType;
+typedef enum { VT_REAL = 0, VT_INTEGER = 1, VT_BOOLEAN = 2, VT_STRING = 3 } VarType;
+/* Bytes of a String variable in ModelVars, its terminating NUL included (a longer value is refused). */
+#define DOB_STRING_LENGTH 1024
 typedef enum { CA_PARAMETER = 0, CA_INPUT = 1, CA_OUTPUT = 2 } VarCausality;
 
 /* One row of the generated variable table; the value reference is the index. */
@@ -44,7 +47,7 @@ typedef struct {
     const char *unit;       /* "" where the table gives none */
     VarType type;
     VarCausality causality;
-    size_t offset;          /* of the value in ModelVars: double, or int32_t for Integer/Boolean */
+    size_t offset;          /* of the value in ModelVars: double, int32_t (Integer, Boolean) or char[] */
     int has_min, has_max;   /* declared range, inclusive */
     double min, max;
 } VarInfo;

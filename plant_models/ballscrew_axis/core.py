@@ -70,6 +70,8 @@ from typing import Any
 from .variables import DEFAULTS, IMPACT_TYPES, PARAMETERS
 
 MAX_FEED = 50.0 / 60.0  # m/s, the paper's machine
+#: Most data rows of an impact table (the native build keeps the table in its FMU state).
+MAX_TABLE_ROWS = 4096
 PROFILES_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "profiles")
 
 
@@ -110,10 +112,12 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
             if not math.isfinite(x):
                 raise ParameterError(f"parameter '{var.name}' must be finite, got {x!r}")
             p[var.name] = x
+            check_range(var, x)
         elif var.type == "Integer":
             if isinstance(raw, bool) or not float(raw).is_integer():
                 raise ParameterError(f"parameter '{var.name}' must be an integer, got {raw!r}")
             p[var.name] = int(raw)
+            check_range(var, p[var.name])
         elif var.type == "Boolean":
             p[var.name] = bool(raw)
         else:
@@ -135,17 +139,16 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
         need(p[name] >= 0, name, "must be >= 0")
     need(p["feed_rate"] <= MAX_FEED * (1 + 1e-9), "feed_rate", f"exceeds the machine's 50 m/min ({MAX_FEED:.4f} m/s)")
     need(p["return_feed_rate"] <= MAX_FEED * (1 + 1e-9), "return_feed_rate", "exceeds the machine's 50 m/min")
+    need(p["return_feed_rate"] == 0.0 or p["return_feed_rate"] >= 1e-6, "return_feed_rate",
+         "must be 0 (the feed rate) or >= 1e-06 m/s")
     need(p["stiction"] >= p["coulomb"], "stiction", f"must be >= coulomb ({p['coulomb']} N)")
     need(p["ripple_amplitude"] < p["coulomb"] or p["coulomb"] == 0 and p["ripple_amplitude"] == 0,
          "ripple_amplitude", "must be below coulomb (friction stays positive)")
     need(0.0 <= p["feedforward"] <= 1.0, "feedforward", "must be within 0..1")
-    need(8 <= p["encoder_bits"] <= 32, "encoder_bits", "must be within 8..32")
-    need(1 <= p["substeps"] <= 1000, "substeps", "must be within 1..1000")
     need(p["impact_type"] in IMPACT_TYPES.values(), "impact_type", f"must be one of {IMPACT_TYPES}")
     need(p["contact_side"] in (-1, 1), "contact_side", "must be +1 or -1")
     need(p["tool_loading"] in (0, 1), "tool_loading", "must be 0 (bending) or 1 (axial)")
     need(p["stop_category"] in (1, 2), "stop_category", "must be 1 (torque off) or 2 (hold position)")
-    need(p["teeth"] >= 1, "teeth", "must be >= 1")
     need(p["noise_bandwidth"] < 0.5 / p["sample_time"], "noise_bandwidth", "must be below the Nyquist frequency")
     need(p["impact_type"] not in (1, 2, 3) or p["impact_duration"] > 0, "impact_duration", "must be > 0")
     need(p["impact_type"] != 3 or 0 < 2 * p["impact_rise"] <= p["impact_duration"], "impact_rise",
@@ -165,6 +168,18 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
         w = math.sqrt(p["obstacle_stiffness"] / m)
         need(w * dt < 0.5, "substeps", f"too few for the obstacle contact {w:.4g} rad/s (omega*dt must stay < 0.5)")
     return p
+
+
+def check_range(var, value) -> None:
+    """Raise :class:`ParameterError` if ``value`` is outside the declared range of ``var``.
+
+    The ranges are far beyond any machine; they keep every derived constant,
+    the trajectory and the tool formulas finite (the C twin checks the same).
+    """
+    if var.min is not None and value < var.min:
+        raise ParameterError(f"parameter '{var.name}' must be >= {var.min!r}, got {value!r}")
+    if var.max is not None and value > var.max:
+        raise ParameterError(f"parameter '{var.name}' must be <= {var.max!r}, got {value!r}")
 
 
 def tool_properties(diameter: float, overhang: float, modulus: float, strength: float,
@@ -229,6 +244,8 @@ def load_profile(spec: str, base_dir: str | None = None) -> tuple[list[float], l
                 raise ProfileError(f"{path}:{line}: non-finite value in {row!r}")
             if times and t <= times[-1]:
                 raise ProfileError(f"{path}:{line}: time {t!r} does not increase (previous {times[-1]!r})")
+            if len(times) == MAX_TABLE_ROWS:
+                raise ProfileError(f"{path}:{line}: more than {MAX_TABLE_ROWS} data rows")
             times.append(t)
             forces.append(f)
     if len(times) < 2:
@@ -267,6 +284,9 @@ def s_curve(distance: float, v_max: float, a_max: float, j_max: float) -> list[t
             else:
                 lo = mid
         v = lo
+        if v <= 0.0:
+            raise ParameterError(f"a move of {distance!r} m is too short for the jerk limit {j_max!r} m/s3 "
+                                 "(parameters 'end_position', 'jerk')")
     tj, ta = accel_phase(v)
     cruise = (distance - v * accel_time(v)) / v
     return [(tj, j_max), (ta, 0.0), (tj, -j_max), (max(cruise, 0.0), 0.0),
