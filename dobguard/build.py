@@ -112,10 +112,75 @@ def is_current(name: str, dest_dir: Path = DIST) -> bool:
     return path.exists() and stamp.exists() and stamp.read_text().strip() == source_digest(name)
 
 
-def build_bench(dest_dir: Path = DIST) -> tuple[Path, Path]:
+#: Builds of the two FMUs: C on the shared FMI layer (FMI 2.0 or 3.0), or pythonfmu.
+BUILDS = ("native", "fmi3", "python")
+_NATIVE_VERSION = {"native": 2, "fmi3": 3}
+
+
+def default_build() -> str:
+    """``"native"`` where a C compiler is found (the native FMUs are built), else ``"python"``."""
+    from .nativebuild import NativeBuildError, compiler
+
+    try:
+        compiler()
+    except NativeBuildError:
+        return "python"
+    return "native"
+
+
+def fmu_paths(build: str, dest_dir: Path = DIST) -> tuple[Path, Path]:
+    """(plant, estimator) FMU paths of ``build`` under ``dest_dir``.
+
+    Raises
+    ------
+    ValueError
+        An unknown build name.
+    """
+    from .nativebuild import fmu_path
+
+    dest_dir = Path(dest_dir)
+    if build == "python":
+        return dest_dir / "BallScrewAxis.fmu", dest_dir / "CollisionEstimator.fmu"
+    if build not in _NATIVE_VERSION:
+        raise ValueError(f"unknown build {build!r}; known: {', '.join(BUILDS)}")
+    v = _NATIVE_VERSION[build]
+    return fmu_path("BallScrewAxis", v, dest_dir), fmu_path("CollisionEstimator", v, dest_dir)
+
+
+def _ensure_components(build_name: str, dest_dir: Path) -> bool:
+    """Build the stale or missing FMUs of one build; True if any was built."""
+    from .nativebuild import build_native
+    from .nativebuild import is_current as native_current
+
+    if build_name == "python":
+        stale = [name for name in SPECS if not is_current(name, dest_dir)]
+        for name in stale:
+            build(name, dest_dir)
+        return bool(stale)
+    v = _NATIVE_VERSION[build_name]
+    stale = [name for name in ("BallScrewAxis", "CollisionEstimator") if not native_current(name, v, dest_dir)]
+    for name in stale:
+        build_native(name, v, dest_dir)
+    return bool(stale)
+
+
+def _bench_stamp(plant: Path, est: Path) -> str:
+    import hashlib
+
+    return hashlib.sha256(plant.read_bytes() + b"\0" + est.read_bytes()).hexdigest()
+
+
+def build_bench(dest_dir: Path = DIST, build_name: str | None = None) -> tuple[Path, Path]:
     """Write ``CollisionTestBench.ssp`` and the container ``CollisionTestBench.fmu`` (validated).
 
-    Uses (and builds if missing) the two component FMUs in ``dest_dir``.
+    Parameters
+    ----------
+    dest_dir : Path
+        The dist folder.
+    build_name : str, optional
+        Which build of the FMUs they pack (default :func:`default_build`: the
+        native FMI 2.0 FMUs where a C compiler is found, so a tool without
+        Python runs them); built here if missing.
     """
     from fmpy.validation import validate_fmu
 
@@ -123,29 +188,40 @@ def build_bench(dest_dir: Path = DIST) -> tuple[Path, Path]:
     from .ssp import write_ssp
 
     dest_dir = Path(dest_dir)
-    plant, est = dest_dir / "BallScrewAxis.fmu", dest_dir / "CollisionEstimator.fmu"
-    for name, path in (("BallScrewAxis", plant), ("CollisionEstimator", est)):
-        if not path.exists():
-            build(name, dest_dir)
+    build_name = build_name or default_build()
+    if build_name == "fmi3":
+        raise ValueError("the SSP and the container pack FMI 2.0 FMUs: use build 'native' or 'python'")
+    _ensure_components(build_name, dest_dir)
+    plant, est = fmu_paths(build_name, dest_dir)
     ssp = write_ssp(dest_dir / "CollisionTestBench.ssp", plant, est)
     container = build_container(dest_dir / "CollisionTestBench.fmu", plant, est)
     problems = validate_fmu(str(container))
     if problems:
         raise RuntimeError(f"{container} fails fmpy validation:\n" + "\n".join(problems))
+    stamp = f"{build_name} {_bench_stamp(plant, est)}\n"
+    for path in (ssp, container):
+        path.with_suffix(path.suffix + ".sources").write_text(stamp)
     return ssp, container
 
 
-def ensure_built(dest_dir: Path = DIST) -> bool:
-    """Build what is missing or out of date in ``dest_dir`` (FMUs, SSP, container); True if it built."""
+def ensure_built(dest_dir: Path = DIST, build_name: str | None = None) -> bool:
+    """Build what is missing or out of date in ``dest_dir``; True if it built anything.
+
+    The FMUs of ``build_name`` (default :func:`default_build`), and the SSP and
+    container from the default build.
+    """
     dest_dir = Path(dest_dir)
-    stale = [name for name in SPECS if not is_current(name, dest_dir)]
-    for name in stale:
-        build(name, dest_dir)
-    if stale or not ((dest_dir / "CollisionTestBench.ssp").exists()
-                     and (dest_dir / "CollisionTestBench.fmu").exists()):
-        build_bench(dest_dir)
+    bench_build = default_build()
+    built = _ensure_components(build_name or bench_build, dest_dir)
+    if build_name and build_name != bench_build:
+        built = _ensure_components(bench_build, dest_dir) or built
+    plant, est = fmu_paths(bench_build, dest_dir)
+    want = f"{bench_build} {_bench_stamp(plant, est)}"
+    marks = [dest_dir / f"CollisionTestBench.{ext}.sources" for ext in ("ssp", "fmu")]
+    if not all(m.exists() and m.read_text().strip() == want for m in marks):
+        build_bench(dest_dir, bench_build)
         return True
-    return False
+    return built
 
 
 def build_natives(dest_dir: Path = DIST, names=None) -> list[Path]:
@@ -189,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"native FMUs not built: {exc}", file=sys.stderr)
         return 1
     if not args.names:
-        ssp, container = build_bench(args.dest)
+        ssp, container = build_bench(args.dest, "native")
         print(f"written: {ssp}")
         print(f"built and validated: {container}")
     return 0

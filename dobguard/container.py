@@ -116,10 +116,14 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
                               endElement=components[b][0], endConnectors=[connector(b, bc)])
                    for a, ac, b, bc in CONNECTIONS]
 
+    platforms = common_platforms(plant_fmu, estimator_fmu)
+    native = all(not _is_pythonfmu(f) for f in (plant_fmu, estimator_fmu))
+    runtime = ("Native components: no Python needed." if native
+               else "pythonfmu components: the host must provide CPython 3.11.")
     md = ModelDescription(fmiVersion="2.0", modelName="CollisionTestBench",
                           description=("Container of BallScrewAxis.fmu and CollisionEstimator.fmu "
                                        f"(fmpy.container_fmu), fixed step {SAMPLE_TIME} s; start values: "
-                                       f"scenario {scenario.name}. Needs the host to provide CPython 3.11."),
+                                       f"scenario {scenario.name}. Platforms: {', '.join(platforms)}. {runtime}"),
                           generationTool="dobguard", variableNamingConvention="structured")
     md.coSimulation = CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=SAMPLE_TIME)
     md.defaultExperiment = DefaultExperiment(startTime="0.0", stopTime=repr(scenario.duration),
@@ -143,16 +147,44 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
         work.mkdir()
         raw = Path(tmp) / "raw.fmu"
         create_container_fmu(config, work, raw)
-        _repack(raw, path)
+        _repack(raw, path, platforms)
     return path
 
 
-def _repack(raw: Path, dest: Path) -> None:
-    """Sorted entries, fixed timestamps: the same inputs give the same bytes."""
+def _is_pythonfmu(fmu: Path) -> bool:
+    with zipfile.ZipFile(fmu) as z:
+        return any(n.startswith("resources/pythonfmu") or n.endswith("slavemodule.py") for n in z.namelist()) \
+            or b"pythonfmu" in z.read("modelDescription.xml")
+
+
+def common_platforms(*fmus: Path) -> list[str]:
+    """Binary platforms every one of ``fmus`` has (sources do not count: the container ships no compiler).
+
+    Raises
+    ------
+    ValueError
+        The FMUs share no binary platform.
+    """
+    from fmpy import supported_platforms
+
+    sets = [set(supported_platforms(str(f))) - {"c-code"} for f in fmus]
+    common = sorted(set.intersection(*sets))
+    if not common:
+        raise ValueError("the component FMUs share no binary platform: "
+                         + "; ".join(f"{Path(f).name}: {sorted(s)}" for f, s in zip(fmus, sets)))
+    return common
+
+
+def _repack(raw: Path, dest: Path, platforms: list[str]) -> None:
+    """Only the platforms all components have; sorted entries, fixed timestamps (same inputs, same bytes)."""
     from .fmubuild import write_zip
+
+    def wanted(name: str) -> bool:
+        parts = name.split("/")
+        return not (parts[0] == "binaries" and len(parts) > 2 and parts[1] not in platforms)
 
     with zipfile.ZipFile(raw) as zin:
         # fmpy archives its work folder from inside it: drop the half-written self-copy.
         entries = {i.filename: zin.read(i) for i in zin.infolist()
-                   if not i.is_dir() and i.filename != "Container.zip"}
+                   if not i.is_dir() and i.filename != "Container.zip" and wanted(i.filename)}
     write_zip(dest, entries, executable=("binaries/",))

@@ -34,7 +34,8 @@ from __future__ import annotations
 import csv
 import ctypes
 from pathlib import Path
-from typing import Any, Mapping
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -56,6 +57,8 @@ DTYPE = np.dtype([("time", float)] + [(f"plant.{n}", float) for n in PLANT_REAL]
                  + [(f"estimator.{n}", bool) for n in EST_BOOL])
 
 DEFAULT_DIST = Path(__file__).resolve().parent.parent / "dist"
+#: Rows gathered before they go to the result file or the kept columns (bounds the loop's memory).
+CHUNK_ROWS = 1 << 14
 
 
 class Bench:
@@ -64,14 +67,28 @@ class Bench:
     Parameters
     ----------
     plant_fmu, estimator_fmu : path, optional
-        The FMUs (default: ``dist/``).  Missing files raise FileNotFoundError
-        naming the path.
+        The FMUs; where not given, those of ``build`` in ``dist/``.  Missing
+        files raise FileNotFoundError naming the path.
+    build : str, optional
+        Which build of both FMUs (see :data:`dobguard.build.BUILDS`): ``"native"``
+        (C, FMI 2.0), ``"fmi3"`` (C, FMI 3.0) or ``"python"`` (pythonfmu); default
+        :func:`dobguard.build.default_build` -- native where a C compiler built it.
+        Results are bit-identical between builds.
     """
 
-    def __init__(self, plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None) -> None:
-        self.plant = FmuInstance(plant_fmu or DEFAULT_DIST / "BallScrewAxis.fmu", "plant")
+    def __init__(self, plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None,
+                 build: str | None = None) -> None:
+        from .build import default_build, fmu_paths
+
+        if plant_fmu is None or estimator_fmu is None:
+            self.build = build or default_build()
+            default_plant, default_est = fmu_paths(self.build, DEFAULT_DIST)
+            plant_fmu, estimator_fmu = plant_fmu or default_plant, estimator_fmu or default_est
+        else:
+            self.build = build
+        self.plant = FmuInstance(plant_fmu, "plant")
         try:
-            self.estimator = FmuInstance(estimator_fmu or DEFAULT_DIST / "CollisionEstimator.fmu", "estimator")
+            self.estimator = FmuInstance(estimator_fmu, "estimator")
         except Exception:
             self.plant.close()
             raise
@@ -91,8 +108,12 @@ class Bench:
         self.close()
 
     def run(self, scenario: Scenario, calibration: Mapping[str, Any] | None = None,
-            start_time: float = 0.0, progress: bool = False) -> np.ndarray:
+            start_time: float = 0.0, progress: bool = False, out: str | Path | None = None,
+            columns: Sequence[str] | None = None) -> np.ndarray | "RunSummary":
         """Run one scenario; returns the structured result (:data:`DTYPE`, n + 1 rows).
+
+        Memory stays bounded for a run of any length with ``out`` (rows streamed
+        to the file :data:`CHUNK_ROWS` at a time) or ``columns`` (only those kept).
 
         Parameters
         ----------
@@ -105,42 +126,56 @@ class Bench:
             t0 [s].
         progress : bool
             Show a progress bar (tqdm).
+        out : path, optional
+            Stream every row to this ``.csv`` or ``.parquet`` file (Parquet needs
+            pyarrow) and return a :class:`RunSummary` instead of the rows.
+        columns : sequence of str, optional
+            Keep only these columns (of :data:`COLUMNS`; ``time`` always) in the
+            returned array.
 
         Raises
         ------
         ScenarioError
-            Inconsistent step sizes, unknown parameters, a bad duration.
+            Inconsistent step sizes, unknown parameters, a bad duration, unknown columns.
         FmuError
             An FMU refused initialization or a step; ``exc.partial`` holds the
-            rows computed before.
+            rows computed before (the kept columns; with ``out``, the last chunk,
+            the rows before it being in the file).
         """
         h = scenario.sample_time()
         n = scenario.steps()
+        keep = _kept_columns(columns)
         plant_start = scenario.plant_parameters()
         est_start = scenario.estimator_parameters(calibration)
         stop_time = start_time + n * h
-        self.plant.initialize(plant_start, start_time, stop_time)
-        self.estimator.initialize(est_start, start_time, stop_time)
-        return self._loop(n, h, start_time, scenario.stop_reaction, progress)
+        sink = _Sink(out, keep)
+        try:
+            self.plant.initialize(plant_start, start_time, stop_time)
+            self.estimator.initialize(est_start, start_time, stop_time)
+            self._loop(n, h, start_time, scenario.stop_reaction, progress, sink)
+        finally:
+            sink.close()
+        return sink.summary(scenario.name) if out is not None else sink.result()
 
-    def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool) -> np.ndarray:
+    def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink") -> None:
         p, e = self.plant, self.estimator
         vr_pr, vr_pb, vr_stop, vr_ein, vr_er = self._vr
         n_pr, n_pb, n_er = len(PLANT_REAL), len(PLANT_BOOL), len(EST_REAL)
-        pr, pb = (ctypes.c_double * n_pr)(), (ctypes.c_int * n_pb)()
+        pr, pb = (ctypes.c_double * n_pr)(), p.bool_array(n_pb)
         er = (ctypes.c_double * n_er)()
-        stop_buf = (ctypes.c_int * 1)()
+        stop_buf = p.bool_array(1)
         pc, ec = p.c, e.c
         p_step, e_step = p.raw_do_step, e.raw_do_step
         p_get_r, p_get_b, p_set_b = p.raw_get_real, p.raw_get_boolean, p.raw_set_boolean
         e_set_r, e_get_r = e.raw_set_real, e.raw_get_real
+        p_name, e_name = f"fmi{p.fmi_version}DoStep (plant)", f"fmi{e.fmi_version}DoStep (estimator)"
         bar = None
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
-        rows = []
+        rows: list = []
         append = rows.append
-        stop_state = 0
+        stop_state = False
         k = 0
         try:
             while True:
@@ -158,45 +193,203 @@ class Bench:
                     p_set_b(pc, vr_stop, 1, stop_buf)
                 status = p_step(pc, t, h, 1)
                 if status > 1:
-                    raise FmuError("fmi2DoStep (plant)", status, p.messages, t)
+                    raise FmuError(p_name, status, p.messages, t)
                 status = e_step(ec, t, h, 1)
                 if status > 1:
-                    raise FmuError("fmi2DoStep (estimator)", status, e.messages, t)
+                    raise FmuError(e_name, status, e.messages, t)
                 k += 1
-                if bar is not None and k % 8000 == 0:
-                    bar.update(8000)
+                if len(rows) == CHUNK_ROWS:
+                    sink.put(rows)
+                    rows.clear()
+                    if bar is not None:
+                        bar.update(CHUNK_ROWS)
         except FmuError as err:
-            err.partial = np.array(rows, dtype=DTYPE)
+            err.partial = sink.chunk(rows)
             raise
         finally:
             if bar is not None:
                 bar.close()
-        return np.array(rows, dtype=DTYPE)
+        sink.put(rows)
+
+
+def _kept_columns(columns: Sequence[str] | None) -> tuple[str, ...]:
+    if columns is None:
+        return DTYPE.names
+    unknown = [c for c in columns if c not in DTYPE.names]
+    if unknown:
+        raise ScenarioError(f"unknown result column(s) {', '.join(unknown)}; known: {', '.join(COLUMNS)}")
+    return ("time",) + tuple(c for c in DTYPE.names if c in columns and c != "time")
+
+
+@dataclass
+class RunSummary:
+    """What a streamed run leaves in memory: its size, file and the events scoring needs.
+
+    Attributes
+    ----------
+    scenario : str
+    path : Path
+        The result file.
+    rows : int
+        Rows written (n + 1).
+    end_time : float
+        Time of the last row [s].
+    first_contact_time : float or None
+        Time of the first row with ``plant.contact`` [s].
+    peak_force_collision_true : float
+        Largest ``|plant.force_collision_true|`` [N].
+    detection_time : float or None
+        ``estimator.detection_time`` of the first row with ``estimator.collision`` [s].
+    """
+
+    scenario: str
+    path: Path
+    rows: int = 0
+    end_time: float = float("nan")
+    first_contact_time: float | None = None
+    peak_force_collision_true: float = 0.0
+    detection_time: float | None = None
+
+    def update(self, chunk: np.ndarray) -> None:
+        """Fold one chunk of full rows in."""
+        if chunk.size == 0:
+            return
+        self.rows += chunk.size
+        self.end_time = float(chunk["time"][-1])
+        if self.first_contact_time is None and chunk["plant.contact"].any():
+            self.first_contact_time = float(chunk["time"][np.argmax(chunk["plant.contact"])])
+        self.peak_force_collision_true = max(self.peak_force_collision_true,
+                                             float(np.abs(chunk["plant.force_collision_true"]).max()))
+        if self.detection_time is None and chunk["estimator.collision"].any():
+            self.detection_time = float(chunk["estimator.detection_time"][np.argmax(chunk["estimator.collision"])])
+
+
+class _Sink:
+    """Where the loop's rows go: a result file (streamed) and/or the kept columns."""
+
+    def __init__(self, out: str | Path | None, keep: tuple[str, ...]) -> None:
+        self.keep = keep
+        self.path = None if out is None else Path(out)
+        self.parts: list[np.ndarray] = []
+        self.writer = None
+        self.track = RunSummary("", self.path) if self.path is not None else None
+        if self.path is not None:
+            self.writer = ResultWriter(self.path)
+
+    def chunk(self, rows: list) -> np.ndarray:
+        full = np.array(rows, dtype=DTYPE)
+        return full if self.keep == DTYPE.names else _select(full, self.keep)
+
+    def put(self, rows: list) -> None:
+        if not rows:
+            return
+        full = np.array(rows, dtype=DTYPE)
+        if self.writer is not None:
+            self.writer.write(full)
+            self.track.update(full)
+        else:
+            self.parts.append(full if self.keep == DTYPE.names else _select(full, self.keep))
+
+    def close(self) -> None:
+        if self.writer is not None:
+            self.writer.close()
+
+    def result(self) -> np.ndarray:
+        dtype = DTYPE if self.keep == DTYPE.names else _select(np.zeros(0, DTYPE), self.keep).dtype
+        return np.concatenate(self.parts) if self.parts else np.zeros(0, dtype)
+
+    def summary(self, scenario: str) -> RunSummary:
+        self.track.scenario = scenario
+        return self.track
+
+
+def _select(full: np.ndarray, keep: tuple[str, ...]) -> np.ndarray:
+    out = np.empty(full.size, dtype=[(k, full.dtype[k]) for k in keep])
+    for k in keep:
+        out[k] = full[k]
+    return out
+
+
+class ResultWriter:
+    """Streams bench rows to a ``.csv`` or ``.parquet`` file, a chunk at a time.
+
+    CSV: header = column names, Booleans as 0/1, every float in its shortest
+    round-trip text (pyarrow's writer where installed, else the csv module).
+    Parquet: one row group per chunk, no dictionary encoding.
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.kind = "parquet" if self.path.suffix.lower() in (".parquet", ".pq") else "csv"
+        try:
+            import pyarrow  # noqa: F401
+            self.arrow = True
+        except ImportError:
+            if self.kind == "parquet":
+                raise ImportError("writing Parquet needs pyarrow (pip install pyarrow), or write .csv") from None
+            self.arrow = False
+        self._writer = None
+        self._fh = None
+
+    def write(self, chunk: np.ndarray) -> None:
+        """Append one structured chunk (:data:`DTYPE`)."""
+        if self.arrow:
+            import pyarrow as pa
+
+            table = pa.table({n: (chunk[n].astype(np.int8) if self.kind == "csv" and chunk.dtype[n] == bool
+                                  else chunk[n]) for n in chunk.dtype.names})
+            if self._writer is None:
+                if self.kind == "parquet":
+                    import pyarrow.parquet as pq
+                    self._writer = pq.ParquetWriter(self.path, table.schema, use_dictionary=False)
+                else:
+                    import pyarrow.csv as pacsv
+                    # The header as the csv module writes it (pyarrow would quote the names).
+                    self._fh = open(self.path, "wb")
+                    self._fh.write((",".join(table.column_names) + "\r\n").encode())
+                    self._writer = pacsv.CSVWriter(self._fh, table.schema, write_options=pacsv.WriteOptions(
+                        include_header=False, quoting_style="none"))
+            self._writer.write_table(table)
+            return
+        if self._fh is None:
+            self._fh = open(self.path, "w", newline="")
+            self._csv = csv.writer(self._fh)
+            self._csv.writerow(chunk.dtype.names)
+        cols = [chunk[n].astype(int).tolist() if chunk.dtype[n] == bool else chunk[n].tolist()
+                for n in chunk.dtype.names]
+        self._csv.writerows(zip(*cols))
+
+    def close(self) -> None:
+        """Finish the file."""
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
 
 
 def run_scenario(scenario: Scenario, calibration: Mapping[str, Any] | None = None,
-                 plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None) -> np.ndarray:
+                 plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None,
+                 build: str | None = None) -> np.ndarray:
     """Convenience: build a :class:`Bench`, run one scenario, free it."""
-    with Bench(plant_fmu, estimator_fmu) as bench:
+    with Bench(plant_fmu, estimator_fmu, build) as bench:
         return bench.run(scenario, calibration)
 
 
 def write_csv(result: np.ndarray, path: str | Path) -> Path:
-    """Write a bench result as CSV: header = column names, Booleans as 0/1, full precision."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    names = result.dtype.names
-    with open(path, "w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(names)
-        cols = [result[name].astype(int) if result[name].dtype == bool else result[name] for name in names]
-        for row in zip(*cols):
-            w.writerow([repr(float(v)) if isinstance(v, (float, np.floating)) else int(v) for v in row])
-    return path
+    """Write a bench result as CSV: header = column names, Booleans as 0/1, shortest round-trip floats."""
+    writer = ResultWriter(Path(path).with_suffix(".csv") if Path(path).suffix.lower() != ".csv" else path)
+    try:
+        writer.write(result)
+    finally:
+        writer.close()
+    return writer.path
 
 
 def read_csv(path: str | Path) -> np.ndarray:
-    """Read a CSV written by :func:`write_csv` back into a structured array."""
+    """Read a CSV written by :func:`write_csv` (or streamed by :meth:`Bench.run`) into a structured array."""
     with open(path, newline="") as fh:
         header = next(csv.reader(fh))
     if tuple(header) != DTYPE.names:
@@ -208,4 +401,21 @@ def read_csv(path: str | Path) -> np.ndarray:
     return out
 
 
-__all__ = ["Bench", "COLUMNS", "DTYPE", "ScenarioError", "read_csv", "run_scenario", "write_csv"]
+def read_result(path: str | Path) -> np.ndarray:
+    """Read a bench result file, ``.csv`` or ``.parquet``, into a structured array (:data:`DTYPE`)."""
+    path = Path(path)
+    if path.suffix.lower() not in (".parquet", ".pq"):
+        return read_csv(path)
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(path, pre_buffer=False)
+    if tuple(table.column_names) != DTYPE.names:
+        raise ValueError(f"{path}: columns do not match the bench columns")
+    out = np.zeros(table.num_rows, dtype=DTYPE)
+    for name in DTYPE.names:
+        out[name] = table.column(name).to_numpy()
+    return out
+
+
+__all__ = ["Bench", "COLUMNS", "DTYPE", "ResultWriter", "RunSummary", "ScenarioError", "read_csv", "read_result",
+           "run_scenario", "write_csv"]

@@ -26,7 +26,9 @@ from .scenarios import PAPER_SCENARIOS, SAMPLE_TIME, Scenario, ScenarioError
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
       "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues"}
-for _prefix, _uri in NS.items():
+#: OMSimulator's namespace: its annotations carry the fixed step it runs the system with.
+OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/schema/oms.xsd"
+for _prefix, _uri in {**NS, "oms": OMS_NS}.items():
     ET.register_namespace(_prefix, _uri)
 
 #: Connections of the bench (start component, connector, end component, connector).
@@ -110,6 +112,13 @@ def system_structure(duration: float, default_ssv: str) -> ET.Element:
     for a, ac, b, bc in CONNECTIONS:
         ET.SubElement(connections, _q("ssd", "Connection"),
                       {"startElement": a, "startConnector": ac, "endElement": b, "endConnector": bc})
+    # The step where OMSimulator reads it (the system's "org.openmodelica" annotation, after
+    # its connections): without it OMSimulator runs at its default 1 ms.
+    sys_ann = ET.SubElement(ET.SubElement(system, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
+                            {"type": "org.openmodelica"})
+    info = ET.SubElement(ET.SubElement(sys_ann, f"{{{OMS_NS}}}Annotations"), f"{{{OMS_NS}}}SimulationInformation")
+    ET.SubElement(info, f"{{{OMS_NS}}}FixedStepMaster", {"description": "oms-ma", "stepSize": repr(SAMPLE_TIME),
+                                                         "absoluteTolerance": "0.0001", "relativeTolerance": "0.0001"})
     unit_el = ET.SubElement(root, _q("ssd", "Units"))
     for unit in sorted(units):
         u = ET.SubElement(unit_el, _q("ssc", "Unit"), {"name": unit})
@@ -119,6 +128,9 @@ def system_structure(duration: float, default_ssv: str) -> ET.Element:
     ann = ET.SubElement(exp, _q("ssd", "Annotations"))
     a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.dobguard.bench"})
     ET.SubElement(a, "FixedStep", {"stepSize": repr(SAMPLE_TIME)})
+    a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.openmodelica"})
+    ET.SubElement(ET.SubElement(a, f"{{{OMS_NS}}}Annotations"), f"{{{OMS_NS}}}SimulationInformation",
+                  {"resultFile": "CollisionTestBench_res.csv", "loggingInterval": "0.0", "bufferSize": "10"})
     return root
 
 
