@@ -117,10 +117,19 @@ BUILDS = ("native", "fmi3", "python")
 _NATIVE_VERSION = {"native": 2, "fmi3": 3}
 
 
-def default_build() -> str:
-    """``"native"`` where a C compiler is found (the native FMUs are built), else ``"python"``."""
+def default_build(dest_dir: Path | None = None) -> str:
+    """The build used where none is asked for: the native one where it is built.
+
+    ``"native"`` if ``dest_dir`` (default ``dist/``) holds both native FMI 2.0
+    FMUs; else ``"python"`` if it holds both pythonfmu FMUs; else ``"native"``
+    if a C compiler is found (so :func:`ensure_built` builds them), else ``"python"``.
+    """
     from .nativebuild import NativeBuildError, compiler
 
+    dest_dir = Path(dest_dir) if dest_dir is not None else DIST
+    for name in ("native", "python"):
+        if all(p.exists() for p in fmu_paths(name, dest_dir)):
+            return name
     try:
         compiler()
     except NativeBuildError:
@@ -188,7 +197,7 @@ def build_bench(dest_dir: Path = DIST, build_name: str | None = None) -> tuple[P
     from .ssp import write_ssp
 
     dest_dir = Path(dest_dir)
-    build_name = build_name or default_build()
+    build_name = build_name or default_build(dest_dir)
     if build_name == "fmi3":
         raise ValueError("the SSP and the container pack FMI 2.0 FMUs: use build 'native' or 'python'")
     _ensure_components(build_name, dest_dir)
@@ -210,8 +219,14 @@ def ensure_built(dest_dir: Path = DIST, build_name: str | None = None) -> bool:
     The FMUs of ``build_name`` (default :func:`default_build`), and the SSP and
     container from the default build.
     """
+    from .nativebuild import NativeBuildError, compiler
+
     dest_dir = Path(dest_dir)
-    bench_build = default_build()
+    try:  # the SSP and container carry the native FMUs wherever they can be built
+        compiler()
+        bench_build = "native"
+    except NativeBuildError:
+        bench_build = "python"
     built = _ensure_components(build_name or bench_build, dest_dir)
     if build_name and build_name != bench_build:
         built = _ensure_components(bench_build, dest_dir) or built

@@ -39,7 +39,7 @@ def _cmd_replicate(args) -> int:
     from .replication import replicate, table
     from .report import figures
 
-    rep = replicate(args.out, seeds=range(1, args.seeds + 1))
+    rep = replicate(args.out, seeds=range(1, args.seeds + 1), build=args.build)
     print()
     print(table(rep))
     print(f"\nbench time {rep.wall_time:.1f} s; results in {args.out}")
@@ -68,10 +68,10 @@ def _cmd_calibrate(args) -> int:
         from .build import DIST, ensure_built
         from .master import Bench
         from .scenarios import PAPER_SCENARIOS
-        ensure_built(DIST)
+        ensure_built(DIST, args.build)
         seeds = [int(s) for s in args.seeds.split(",")]
         segs = []
-        with Bench() as bench:
+        with Bench(build=args.build) as bench:
             for seed in seeds:
                 res = bench.run(PAPER_SCENARIOS[f"idle_{args.axis}"].with_seed(seed), nominal)
                 segs.append(cruise_samples(res["estimator.velocity"], res["estimator.force_collision"], args.fraction))
@@ -114,14 +114,28 @@ def _cmd_run(args) -> int:
     else:
         from .build import DIST, ensure_built
         sc = get_scenario(args.scenario)
-        ensure_built(DIST)
+        ensure_built(DIST, args.build)
         if args.seed is not None:
             sc = sc.with_seed(args.seed)
         if args.stop:
             sc = replace(sc, stop_reaction=True)
         if args.duration:
             sc = replace(sc, duration=args.duration)
-        with Bench() as bench:
+        with Bench(build=args.build) as bench:
+            if args.out:  # streamed: memory stays bounded for any duration
+                s = bench.run(sc, calibration, progress=args.progress, out=args.out)
+                print(f"{args.scenario} ({bench.build} build): {s.rows - 1} steps to t = {s.end_time:.4f} s")
+                if s.first_contact_time is not None:
+                    print(f"  first contact at {s.first_contact_time:.6f} s, peak true force "
+                          f"{s.peak_force_collision_true:.1f} N")
+                if s.detection_time is not None:
+                    lat = (f", {1e3 * (s.detection_time - s.first_contact_time):.3f} ms after contact"
+                           if s.first_contact_time is not None else "")
+                    print(f"  collision detected at {s.detection_time:.6f} s{lat}")
+                else:
+                    print("  no collision detected")
+                print(f"  written: {s.path}")
+                return 0
             result = bench.run(sc, calibration, progress=args.progress)
     alarm = np.flatnonzero(result["estimator.collision"])
     contact = np.flatnonzero(result["plant.contact"])
@@ -225,12 +239,23 @@ def _cmd_study(args) -> int:
     spec = StudySpec.from_toml(args.spec)
     out = args.out or Path("dist") / "studies" / f"{spec.name}.csv"
     print(f"study {spec.name}: {len(spec.points())} points -> {out}")
+    if args.build:
+        from dataclasses import replace
+        spec = replace(spec, build=args.build)
     run_study(spec, out, scheduler=args.scheduler, workers=args.workers, serial=args.serial)
     rows = read_results(out)
     failed = [r for r in rows if r.get("error")]
     print(f"{len(rows)} points in {out}; {len(failed)} failed" + (f" (first: {failed[0]['error']})" if failed else ""))
     print(f"report: dobguard report {out}")
     return 0
+
+
+def _add_build(p) -> None:
+    from .build import BUILDS
+
+    p.add_argument("--build", choices=BUILDS, default=None,
+                   help="FMU build: native (C, FMI 2.0), fmi3 (C, FMI 3.0) or python (pythonfmu); "
+                        "default: native where it is built or a C compiler is found")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -246,11 +271,13 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(func=_cmd_build)
     p = sub.add_parser("replicate", help="the main job: the paper replication (build if needed, calibrate, "
                                          "collision tests, table, figures)")
+    _add_build(p)
     p.add_argument("--seeds", type=int, default=10, help="noise seeds per collision test (default 10)")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT)
     p.add_argument("--figures", type=Path, default=None, help="also write the figures here")
     p.set_defaults(func=_cmd_replicate)
     p = sub.add_parser("calibrate", help="thresholds from an idle run (simulated, or a trace CSV)")
+    _add_build(p)
     p.add_argument("--axis", choices=["x", "z"], default="x")
     p.add_argument("--seeds", default="1,2,3,4", help="idle-run seeds (simulated idle)")
     p.add_argument("--trace", type=Path, help="trace CSV/Parquet (columns time [s], current_ref [A], position [m])")
@@ -262,13 +289,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, default=None)
     p.set_defaults(func=_cmd_calibrate)
     p = sub.add_parser("run", help="run one scenario on the bench (or an SSP) and write CSV")
+    _add_build(p)
     p.add_argument("scenario", help=f"one of {', '.join(PAPER_SCENARIOS)}")
     p.add_argument("--seed", type=int)
     p.add_argument("--stop", action="store_true", help="wire the alarm to the plant's stop input")
     p.add_argument("--duration", type=float)
     p.add_argument("--calibration", type=Path, help="calibration JSON: estimator start values")
     p.add_argument("--ssp", type=Path, help="run this SSP's bench (its parameter set named SCENARIO)")
-    p.add_argument("--csv", type=Path)
+    p.add_argument("--csv", type=Path, help="write the result rows as CSV (kept in memory: short runs)")
+    p.add_argument("--out", type=Path, help="stream the rows to this .csv or .parquet (bounded memory, any duration)")
     p.add_argument("--progress", action="store_true")
     p.set_defaults(func=_cmd_run)
     for name, helptext in (("replay", "run a logged servo trace through the estimator"),
@@ -299,6 +328,7 @@ def main(argv: list[str] | None = None) -> int:
             p.add_argument("--min-speed", type=float, default=0.005, help="[m/s] slower samples are left out")
             p.set_defaults(func=_cmd_identify)
     p = sub.add_parser("study", help="run (or resume) a what-if study from a TOML file, on Dask by default")
+    _add_build(p)
     p.add_argument("spec", type=Path)
     p.add_argument("--out", type=Path, help="results CSV (default dist/studies/NAME.csv); existing points are skipped")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (default: a LocalCluster)")

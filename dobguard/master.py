@@ -81,7 +81,7 @@ class Bench:
         from .build import default_build, fmu_paths
 
         if plant_fmu is None or estimator_fmu is None:
-            self.build = build or default_build()
+            self.build = build or default_build(DEFAULT_DIST)
             default_plant, default_est = fmu_paths(self.build, DEFAULT_DIST)
             plant_fmu, estimator_fmu = plant_fmu or default_plant, estimator_fmu or default_est
         else:

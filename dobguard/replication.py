@@ -131,7 +131,8 @@ def obstacle_prediction(scenario: Scenario, free_run: np.ndarray, brake_index: i
 
 
 def replicate(out_dir: str | Path = DEFAULT_OUT, seeds: Iterable[int] = range(1, 11), progress: bool = True,
-              plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None) -> Replication:
+              plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None,
+              build: str | None = None) -> Replication:
     """Run the whole replication and write its files; returns the numbers.
 
     Parameters
@@ -143,19 +144,23 @@ def replicate(out_dir: str | Path = DEFAULT_OUT, seeds: Iterable[int] = range(1,
     progress : bool
         Print a line per step.
     plant_fmu, estimator_fmu : path, optional
-        The FMUs (default ``dist/``, built if missing).
+        The FMUs (default: those of ``build`` in ``dist/``, built if missing).
+    build : str, optional
+        ``"native"``, ``"fmi3"`` or ``"python"`` (default: native where a C
+        compiler is found); every build gives the same numbers.
     """
     from .build import DIST, ensure_built
 
     if plant_fmu is None and estimator_fmu is None:
-        ensure_built(DIST)
+        ensure_built(DIST, build)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     seeds = list(seeds)
     t_start = time.perf_counter()
     traces: dict[str, np.ndarray] = {}
     say = print if progress else (lambda *a, **k: None)
-    with Bench(plant_fmu, estimator_fmu) as bench:
+    with Bench(plant_fmu, estimator_fmu, build) as bench:
+        say(f"bench: {bench.plant.path.name} and {bench.estimator.path.name} ({bench.build or 'given'} build)")
         calibrations: dict[str, Calibration] = {}
         idle_alarms = {}
         for axis in ("x", "z"):

@@ -73,6 +73,7 @@ class StudySpec:
     duration: float = 0.55
     outputs: tuple[str, ...] = OUTPUTS
     fmu_dir: str | None = None
+    build: str | None = None
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "StudySpec":
@@ -92,14 +93,15 @@ class StudySpec:
         unknown = set(data) - {"study", "axes"}
         if unknown:
             raise StudyError(f"{path}: unknown section(s) {', '.join(sorted(unknown))}; expected [study] and [axes]")
-        allowed = {"name", "mode", "samples", "seed", "duration", "outputs", "fmu_dir"}
+        allowed = {"name", "mode", "samples", "seed", "duration", "outputs", "fmu_dir", "build"}
         bad = set(study) - allowed
         if bad:
             raise StudyError(f"{path}: unknown [study] key(s) {', '.join(sorted(bad))}; known: {', '.join(sorted(allowed))}")
         spec = cls(name=str(study.get("name", path.stem)), axes=dict(data.get("axes", {})),
                    mode=study.get("mode", "grid"), samples=int(study.get("samples", 0)),
                    sample_seed=int(study.get("seed", 0)), duration=float(study.get("duration", 0.55)),
-                   outputs=tuple(study.get("outputs", OUTPUTS)), fmu_dir=study.get("fmu_dir"))
+                   outputs=tuple(study.get("outputs", OUTPUTS)), fmu_dir=study.get("fmu_dir"),
+                   build=study.get("build"))
         try:
             spec.validate()
         except StudyError as exc:
@@ -209,16 +211,16 @@ def point_id(point: Mapping[str, Any], duration: float) -> str:
 _WORKER_BENCH: dict[str, Any] = {}
 
 
-def _bench(fmu_dir: str | None):
-    """The worker's bench: FMUs loaded once per process and reused."""
-    from .master import Bench
+def _bench(fmu_dir: str | None, build: str | None = None):
+    """The worker's bench: FMUs of ``build`` in ``fmu_dir`` loaded once per process and reused."""
+    from .build import default_build, fmu_paths
+    from .master import DEFAULT_DIST, Bench
 
-    key = str(fmu_dir)
+    folder = Path(fmu_dir) if fmu_dir else DEFAULT_DIST
+    build = build or default_build(folder)
+    key = f"{folder}|{build}"
     if key not in _WORKER_BENCH:
-        if fmu_dir:
-            _WORKER_BENCH[key] = Bench(Path(fmu_dir) / "BallScrewAxis.fmu", Path(fmu_dir) / "CollisionEstimator.fmu")
-        else:
-            _WORKER_BENCH[key] = Bench()
+        _WORKER_BENCH[key] = Bench(*fmu_paths(build, folder), build=build)
     return _WORKER_BENCH[key]
 
 
@@ -247,12 +249,13 @@ def configuration(point: Mapping[str, Any]) -> tuple[dict, dict]:
     return plant, est
 
 
-def evaluate_point(point: Mapping[str, Any], duration: float, fmu_dir: str | None = None) -> dict[str, Any]:
+def evaluate_point(point: Mapping[str, Any], duration: float, fmu_dir: str | None = None,
+                   build: str | None = None) -> dict[str, Any]:
     """Run one point; never raises: an exception becomes the row's ``error``."""
     t0 = time.perf_counter()
     row: dict[str, Any] = dict(point)
     try:
-        row.update(_evaluate(point, duration, fmu_dir))
+        row.update(_evaluate(point, duration, fmu_dir, build))
         row["error"] = ""
     except Exception as exc:  # recorded, the study goes on
         row["error"] = f"{type(exc).__name__}: {exc}"
@@ -291,7 +294,7 @@ def _false_alarms(cal_key: str, rho: np.ndarray, k: float, n: int) -> float:
     return _FALSE_ALARM_CACHE[key]
 
 
-def _evaluate(point, duration, fmu_dir):
+def _evaluate(point, duration, fmu_dir, build=None):
     from .scenarios import Scenario
 
     plant, est = configuration(point)
@@ -305,7 +308,7 @@ def _evaluate(point, duration, fmu_dir):
         duration = max(duration, round((t_contact + 0.1) / 0.000125) * 0.000125)
     sc = Scenario(name=point["id"], axis=point["axis"], duration=duration, seed=point["seed"],
                   stop_reaction=point["stop_reaction"], plant=plant, estimator=est)
-    r = _bench(fmu_dir).run(sc)
+    r = _bench(fmu_dir, build).run(sc)
     out = {"idle_mean": mu, "idle_std": sigma, "threshold": est["threshold"], "threshold_lower": est["threshold_lower"],
            "false_alarms_per_hour": _false_alarms(cal_key, rho, k, point["consecutive"])}
     contact = np.flatnonzero(r["plant.contact"])
@@ -369,13 +372,16 @@ def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None
     """
     import os
 
-    from .build import DIST, ensure_built
+    from .build import BUILDS, DIST, ensure_built
 
     spec.validate()
     results = Path(results)
     fmu_dir = spec.fmu_dir
+    build = spec.build
+    if build is not None and build not in BUILDS:
+        raise StudyError(f"build {build!r} is not one of {', '.join(BUILDS)}")
     if fmu_dir is None:
-        ensure_built(DIST)
+        ensure_built(DIST, build)
         fmu_dir = str(DIST)
     points = spec.points()
     done = finished_ids(results)
@@ -403,7 +409,7 @@ def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None
 
         if serial or not todo:
             for p in todo:
-                write(evaluate_point(p, spec.duration, fmu_dir))
+                write(evaluate_point(p, spec.duration, fmu_dir, build))
         else:
             from distributed import Client, LocalCluster, as_completed
 
@@ -415,7 +421,7 @@ def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None
                 cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
                 client = Client(cluster)
             try:
-                futures = [client.submit(evaluate_point, p, spec.duration, fmu_dir, pure=False) for p in todo]
+                futures = [client.submit(evaluate_point, p, spec.duration, fmu_dir, build, pure=False) for p in todo]
                 for fut in as_completed(futures):
                     write(fut.result())
             finally:
