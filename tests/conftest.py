@@ -32,6 +32,18 @@ def native_estimator(tmp_path_factory):
         pytest.skip(str(exc))
 
 
+@pytest.fixture(scope="session")
+def native_plant(tmp_path_factory):
+    """The native BallScrewAxis FMUs, {2: FMI 2.0 path, 3: FMI 3.0 path}, built from the working tree."""
+    from dobguard.nativebuild import NativeBuildError, build_native
+
+    dest = tmp_path_factory.mktemp("native_plant")
+    try:
+        return {v: build_native("BallScrewAxis", v, dest) for v in (2, 3)}
+    except NativeBuildError as exc:  # no C compiler on this machine: a clear skip
+        pytest.skip(str(exc))
+
+
 _exit_status = {}
 
 
