@@ -6,5 +6,5 @@ themselves cost in a host loop, so the estimator's figure can be read as a ratio
 
 from collision_estimator.variables import VARIABLES as _ESTIMATOR
 
-#: The estimator's table with its parameters reduced to the sample time.
-VARIABLES = tuple(v for v in _ESTIMATOR if v.causality != "parameter" or v.name == "sample_time")
+#: The estimator's whole table (a host sets the same start values), of which only the sample time is used.
+VARIABLES = _ESTIMATOR

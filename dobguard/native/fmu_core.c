@@ -310,6 +310,13 @@ static void *fc_variable(Instance *I, const char *func, unsigned vr, VarType typ
     return (char *)&I->cur.vars + var->offset;
 }
 
+/* The value of a reference fc_prepare has accepted (no checks: the second pass). */
+static void *fc_address(Instance *I, unsigned vr)
+{
+    if (vr >= N_VARS) return &I->cur.time; /* FMI 3's `time`, the one reference beyond the table */
+    return (char *)&I->cur.vars + VAR_INFO[vr].offset;
+}
+
 /* Checks every reference before it writes any, so a refused call changes nothing. */
 static int fc_prepare(Instance *I, const char *func, const unsigned vr[], size_t n, const void *values,
                       VarType type, int set)
@@ -329,7 +336,7 @@ static Status fc_get_real(Instance *I, const char *func, const unsigned vr[], si
 {
     size_t i;
     if (!fc_prepare(I, func, vr, n, values, VT_REAL, 0)) return ST_ERROR;
-    for (i = 0; i < n; ++i) memcpy(&values[i], fc_variable(I, func, vr[i], VT_REAL, 0), sizeof(double));
+    for (i = 0; i < n; ++i) memcpy(&values[i], fc_address(I, vr[i]), sizeof(double));
     return ST_OK;
 }
 
@@ -337,7 +344,7 @@ static Status fc_set_real(Instance *I, const char *func, const unsigned vr[], si
 {
     size_t i;
     if (!fc_prepare(I, func, vr, n, values, VT_REAL, 1)) return ST_ERROR;
-    for (i = 0; i < n; ++i) memcpy(fc_variable(I, func, vr[i], VT_REAL, 1), &values[i], sizeof(double));
+    for (i = 0; i < n; ++i) memcpy(fc_address(I, vr[i]), &values[i], sizeof(double));
     return ST_OK;
 }
 
@@ -345,7 +352,7 @@ static Status fc_get_integer(Instance *I, const char *func, const unsigned vr[],
 {
     size_t i;
     if (!fc_prepare(I, func, vr, n, values, VT_INTEGER, 0)) return ST_ERROR;
-    for (i = 0; i < n; ++i) memcpy(&values[i], fc_variable(I, func, vr[i], VT_INTEGER, 0), sizeof(int32_t));
+    for (i = 0; i < n; ++i) memcpy(&values[i], fc_address(I, vr[i]), sizeof(int32_t));
     return ST_OK;
 }
 
@@ -353,7 +360,7 @@ static Status fc_set_integer(Instance *I, const char *func, const unsigned vr[],
 {
     size_t i;
     if (!fc_prepare(I, func, vr, n, values, VT_INTEGER, 1)) return ST_ERROR;
-    for (i = 0; i < n; ++i) memcpy(fc_variable(I, func, vr[i], VT_INTEGER, 1), &values[i], sizeof(int32_t));
+    for (i = 0; i < n; ++i) memcpy(fc_address(I, vr[i]), &values[i], sizeof(int32_t));
     return ST_OK;
 }
 
@@ -366,7 +373,7 @@ static Status fc_get_boolean(Instance *I, const char *func, const unsigned vr[],
     int32_t b;
     if (!fc_prepare(I, func, vr, n, values, VT_BOOLEAN, 0)) return ST_ERROR;
     for (i = 0; i < n; ++i) {
-        memcpy(&b, fc_variable(I, func, vr[i], VT_BOOLEAN, 0), sizeof b);
+        memcpy(&b, fc_address(I, vr[i]), sizeof b);
         put(values, i, b != 0);
     }
     return ST_OK;
@@ -380,7 +387,7 @@ static Status fc_set_boolean(Instance *I, const char *func, const unsigned vr[],
     if (!fc_prepare(I, func, vr, n, values, VT_BOOLEAN, 1)) return ST_ERROR;
     for (i = 0; i < n; ++i) {
         b = take(values, i) != 0;
-        memcpy(fc_variable(I, func, vr[i], VT_BOOLEAN, 1), &b, sizeof b);
+        memcpy(fc_address(I, vr[i]), &b, sizeof b);
     }
     return ST_OK;
 }
@@ -392,7 +399,7 @@ static Status fc_get_string(Instance *I, const char *func, const unsigned vr[], 
 {
     size_t i;
     if (!fc_prepare(I, func, vr, n, values, VT_STRING, 0)) return ST_ERROR;
-    for (i = 0; i < n; ++i) values[i] = (const char *)fc_variable(I, func, vr[i], VT_STRING, 0);
+    for (i = 0; i < n; ++i) values[i] = (const char *)fc_address(I, vr[i]);
     return ST_OK;
 }
 
@@ -406,7 +413,7 @@ static Status fc_set_string(Instance *I, const char *func, const unsigned vr[], 
             return fc_fail(I, func, "'%s': %lu bytes, longer than the %d this FMU holds", VAR_INFO[vr[i]].name,
                            (unsigned long)strlen(values[i]), DOB_STRING_LENGTH - 1);
     }
-    for (i = 0; i < n; ++i) memcpy(fc_variable(I, func, vr[i], VT_STRING, 1), values[i], strlen(values[i]) + 1);
+    for (i = 0; i < n; ++i) memcpy(fc_address(I, vr[i]), values[i], strlen(values[i]) + 1);
     return ST_OK;
 }
 
@@ -448,10 +455,9 @@ static Status fc_do_step(Instance *I, const char *func, double t, double H)
     if (H > MAX_SAMPLES_PER_STEP * h)
         return fc_fail(I, func, "communication step %s s would run more than %.0f samples of sample_time %s s",
                        dob_repr(H, a), MAX_SAMPLES_PER_STEP, dob_repr(h, b));
-    for (i = 0; i < N_VARS; ++i) {
-        const VarInfo *var = &VAR_INFO[i];
+    for (i = 0; REAL_INPUTS[i] != END_OF_LIST; ++i) {
+        const VarInfo *var = &VAR_INFO[REAL_INPUTS[i]];
         double value;
-        if (var->causality != CA_INPUT || var->type != VT_REAL) continue;
         memcpy(&value, (const char *)&c->vars + var->offset, sizeof value);
         if (!(value - value == 0.0))
             return fc_fail(I, func, "input '%s' is %s at t=%.9g s", var->name, dob_repr(value, a), t);

@@ -37,6 +37,8 @@
 #endif
 
 typedef enum { VT_REAL = 0, VT_INTEGER = 1, VT_BOOLEAN = 2, VT_STRING = 3 } VarType;
+/* Ends the generated lists of value references. */
+#define END_OF_LIST 0xffffffffu
 /* Bytes of a String variable in ModelVars, its terminating NUL included (a longer value is refused). */
 #define DOB_STRING_LENGTH 1024
 typedef enum { CA_PARAMETER = 0, CA_INPUT = 1, CA_OUTPUT = 2 } VarCausality;
