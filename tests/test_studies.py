@@ -113,3 +113,22 @@ def test_study_report_plots_from_results(tmp_path, fmu_dir):
     assert {"detection_probability.png", "latency_map.png", "false_alarms.png", "report.md"} <= names
     text = (tmp_path / "report" / "report.md").read_text()
     assert "| feed_rate | drill_diameter | k | runs | detected | mean latency [ms] |" in text
+
+
+def test_a_study_on_the_native_build_equals_the_pythonfmu_one(tmp_path, fmu_dir, native_plant, native_estimator):
+    """`build` in the study: the FMUs of that build in the study's folder; the same rows either way."""
+    import shutil
+    from pathlib import Path
+
+    (Path(fmu_dir) / "native").mkdir(exist_ok=True)
+    shutil.copy(native_plant[2], Path(fmu_dir) / "native" / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], Path(fmu_dir) / "native" / "CollisionEstimator.fmu")
+    rows = {}
+    for build in ("python", "native"):
+        run_study(spec(fmu_dir=fmu_dir, build=build), tmp_path / f"{build}.csv", serial=True, progress=False)
+        rows[build] = {r["id"]: r for r in read_results(tmp_path / f"{build}.csv")}
+    assert rows["python"].keys() == rows["native"].keys() and len(rows["native"]) == 4
+    for i in rows["python"]:
+        same(rows["python"][i], rows["native"][i])
+    with pytest.raises(StudyError, match="build 'c' is not one of native, fmi3, python"):
+        run_study(spec(fmu_dir=fmu_dir, build="c"), tmp_path / "x.csv", serial=True, progress=False)

@@ -9,9 +9,4 @@ typedef struct {
     int64_t n;
 } ModelState;
 
-static int model_init(ModelState *s, ModelVars *v, double start_time, const char *resource_dir,
-                      char *msg, size_t n);
-static void model_step(ModelState *s, ModelVars *v);
-static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n);
-
 #endif

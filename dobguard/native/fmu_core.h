@@ -13,6 +13,12 @@
 
 #include <stdarg.h>
 
+/* What the layer calls in the model (model.h; core.h defines ModelState). */
+static int model_init(ModelState *s, ModelVars *v, double start_time, const char *resource_dir,
+                      char *msg, size_t n);
+static void model_step(ModelState *s, ModelVars *v);
+static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n);
+
 /* Statuses, numbered as fmi2Status and fmi3Status. */
 typedef enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 } Status;
 

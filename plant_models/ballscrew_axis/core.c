@@ -361,6 +361,25 @@ static int same_word(const char *a, const char *b, size_t n)
     return 1;
 }
 
+/* Digits with single underscores between them (Python's digitpart), copied without the
+ * underscores; sets *any if a digit was read; 0 for a misplaced underscore. */
+static int digit_part(const char **sp, const char *e, char *buf, size_t *j, int *any)
+{
+    const char *s = *sp;
+    int prev_digit = 0;
+    for (; s < e && (isdigit((unsigned char)*s) || *s == '_'); ++s) {
+        if (*s == '_') {
+            if (!prev_digit || s + 1 >= e || !isdigit((unsigned char)s[1])) return 0;
+            prev_digit = 0;
+            continue;
+        }
+        buf[(*j)++] = *s;
+        *any = prev_digit = 1;
+    }
+    *sp = s;
+    return 1;
+}
+
 /* float(text) as Python parses a decimal string: surrounding whitespace, a sign,
  * digits with single underscores between them, an optional fraction and
  * exponent, or inf / infinity / nan.  Returns 0 for text float() refuses.  The
@@ -371,7 +390,7 @@ static int py_float(const char *text, double *out)
     char buf[CSV_FIELD];
     const char *s = text, *e;
     size_t j = 0, len;
-    int digits = 0, prev_digit = 0;
+    int digits = 0;
     char point = '.';
     const struct lconv *lc = localeconv();
     char *end;
@@ -396,45 +415,18 @@ static int py_float(const char *text, double *out)
     }
     if (*s == '+' || *s == '-') buf[j++] = *s++;
     /* digitpart ["." [digitpart]] | "." digitpart, then [eE][+-]digitpart */
-    for (; s < e && (isdigit((unsigned char)*s) || *s == '_'); ++s) {
-        if (*s == '_') {
-            if (!prev_digit || s + 1 >= e || !isdigit((unsigned char)s[1])) return 0;
-            prev_digit = 0;
-            continue;
-        }
-        buf[j++] = *s;
-        digits = prev_digit = 1;
-    }
+    if (!digit_part(&s, e, buf, &j, &digits)) return 0;
     if (s < e && *s == '.') {
         buf[j++] = point;
         ++s;
-        prev_digit = 0;
-        for (; s < e && (isdigit((unsigned char)*s) || *s == '_'); ++s) {
-            if (*s == '_') {
-                if (!prev_digit || s + 1 >= e || !isdigit((unsigned char)s[1])) return 0;
-                prev_digit = 0;
-                continue;
-            }
-            buf[j++] = *s;
-            digits = prev_digit = 1;
-        }
+        if (!digit_part(&s, e, buf, &j, &digits)) return 0;
     }
     if (!digits) return 0;
     if (s < e && (*s == 'e' || *s == 'E')) {
         int exp_digits = 0;
         buf[j++] = *s++;
         if (s < e && (*s == '+' || *s == '-')) buf[j++] = *s++;
-        prev_digit = 0;
-        for (; s < e && (isdigit((unsigned char)*s) || *s == '_'); ++s) {
-            if (*s == '_') {
-                if (!prev_digit || s + 1 >= e || !isdigit((unsigned char)s[1])) return 0;
-                prev_digit = 0;
-                continue;
-            }
-            buf[j++] = *s;
-            exp_digits = prev_digit = 1;
-        }
-        if (!exp_digits) return 0;
+        if (!digit_part(&s, e, buf, &j, &exp_digits) || !exp_digits) return 0;
     }
     if (s != e) return 0;
     buf[j] = '\0';
