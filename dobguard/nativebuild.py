@@ -20,7 +20,6 @@ from pathlib import Path
 from .fmubuild import write_zip
 from .nativegen import NativeModel, build_description, model_description, unity_source, variables_header
 
-ROOT = Path(__file__).resolve().parent.parent
 #: Output folder of each FMI version's native build, under the dist folder.
 FOLDER = {2: "native", 3: "fmi3"}
 PLATFORM = {2: "linux64", 3: "x86_64-linux"}
@@ -52,10 +51,11 @@ def compiler() -> str:
 
 def estimator_model() -> NativeModel:
     """The CollisionEstimator as a native FMU."""
+    import collision_estimator
     from collision_estimator.variables import VARIABLES
 
     return NativeModel(
-        "CollisionEstimator", VARIABLES, ROOT / "fmu_src" / "collision_estimator",
+        "CollisionEstimator", VARIABLES, Path(collision_estimator.__file__).resolve().parent,
         "Disturbance-observer tool-collision estimator for a ball-screw feed axis (Koike et al., Procedia "
         "CIRP 14, 2014). Native C build, bit-equal to the Python core. Runtime: none (C99, libc and libm "
         "only). Any communication step works: a step [t, t+H) runs every sample t0 + n*sample_time inside "
@@ -65,11 +65,12 @@ def estimator_model() -> NativeModel:
 
 def plant_model() -> NativeModel:
     """The BallScrewAxis plant as a native FMU (its impact profiles under ``resources/profiles``)."""
+    import ballscrew_axis
     from ballscrew_axis.core import PROFILES_DIR
     from ballscrew_axis.variables import VARIABLES
 
     return NativeModel(
-        "BallScrewAxis", VARIABLES, ROOT / "plant_models" / "ballscrew_axis",
+        "BallScrewAxis", VARIABLES, Path(ballscrew_axis.__file__).resolve().parent,
         "Servo-driven ball-screw feed axis (cascade P/PI drive, current lag, Karnopp friction, 20-bit "
         "encoder, seeded noise, impact and cutting-force profiles) after Koike et al., Procedia CIRP 14, "
         "2014. Native C build, bit-equal to the Python core (its noise generator included). Runtime: none "
