@@ -298,14 +298,51 @@ for t in tables:
         run_plant_fmu(inst, 50, dict(impact_type=5, impact_table=t))
     except Exception as exc:
         assert "not initialized" in str(exc), exc
+# The layer's String calls with random values, lengths around the bound, NULLs and bad references,
+# then states of a run with its table: get, serialize, corrupt, deserialize, set, free.
+import ctypes, random
+f = inst.fmu._functions
+rng = random.Random(3)
+vr_table = inst.variables["impact_table"].vr
+for k in range(3000):
+    inst.fmu.reset()
+    n = rng.choice([0, 1, 255, 1022, 1023, 1024, 1025, 4000])
+    value = bytes(rng.randrange(1, 256) for _ in range(n))
+    vrs = (ctypes.c_uint * 2)(vr_table, rng.choice([vr_table, 0, 5, 99999]))
+    vals = (ctypes.c_char_p * 2)(value, None if rng.random() < 0.1 else b"x.csv")
+    status = f["fmi2SetString"](inst.c, vrs, rng.choice([0, 1, 2]), vals)
+    assert status in (0, 3), status
+    out = (ctypes.c_char_p * 2)()
+    status = f["fmi2GetString"](inst.c, vrs, rng.choice([1, 2]), out)
+    assert status in (0, 3), status
+inst.fmu.reset()
+params = dict(impact_type=5, impact_table="double_hit.csv", impact_onset=0.001)
+run_plant_fmu(inst, 20, params)
+for k in range(200):
+    state = inst.fmu.getFMUstate()
+    blob = bytearray(inst.fmu.serializeFMUstate(state))
+    if k % 2:
+        blob[rng.randrange(len(blob))] ^= 1 << rng.randrange(8)
+    buf = (ctypes.c_char * len(blob)).from_buffer_copy(bytes(blob))
+    other = ctypes.c_void_p()
+    truncated = k % 3 == 2
+    status = f["fmi2DeSerializeFMUstate"](inst.c, buf, len(blob) - truncated, ctypes.byref(other))
+    assert status == (3 if k % 2 or truncated else 0), (k, status)  # a flipped bit or a short blob: refused
+    if status == 0:
+        assert f["fmi2SetFMUstate"](inst.c, other) == 0
+        f["fmi2FreeFMUstate"](inst.c, ctypes.byref(other))
+    inst.fmu.reset()
+    run_plant_fmu(inst, 5, params)
+    inst.fmu.freeFMUstate(state)
 inst.close()
 print("asan run done")
 """
 
 
 def test_the_plant_core_and_its_table_reader_under_address_sanitizer(tmp_path):
-    """The instrumented plant in a Python host (libasan preloaded): scenarios, and every table above
-    plus random bytes, long lines and cells."""
+    """The instrumented plant in a Python host (libasan preloaded): scenarios; every table above plus
+    random bytes, long lines and cells; 3000 random String sets and gets around the 1023-byte bound
+    with NULLs and bad references; 200 state round trips with the table, half of them corrupted."""
     libasan = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
     if not os.path.isfile(libasan):
         pytest.skip("libasan is not installed")
