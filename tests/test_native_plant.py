@@ -348,6 +348,10 @@ def test_the_plant_core_and_its_table_reader_under_address_sanitizer(tmp_path):
         pytest.skip("libasan is not installed")
     fmu = build_native("BallScrewAxis", 2, tmp_path, validate=False, extra_flags=SANITIZE,
                        dest=tmp_path / "BallScrewAxis.fmu")
+    with zipfile.ZipFile(fmu) as z:
+        lib = next(n for n in z.namelist() if n.endswith(".so"))
+        z.extract(lib, tmp_path / "x")
+    assert "__asan" in subprocess.run(["nm", "-D", str(tmp_path / "x" / lib)], capture_output=True, text=True).stdout
     rng = np.random.default_rng(5)
     files = []
     extra = [rng.integers(0, 256, 3000, dtype=np.uint8).tobytes(), b"time,force\n" + b"1" * 9000 + b",1\n",
