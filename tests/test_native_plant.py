@@ -165,6 +165,18 @@ def test_a_hosts_1ms_step_runs_8_samples(fmu):
         assert np.array(buf).tobytes() == ref[8 * (k + 1), 1:1 + len(PLANT_OUTPUTS_REAL)].tobytes(), k
 
 
+def test_fmpy_simulate_with_its_defaults_runs_the_default_experiment(native_plant, version):
+    """`fmpy simulate BallScrewAxis.fmu`: FMPy's 1 ms output interval, 8 samples a step, the core's rows."""
+    from fmpy import simulate_fmu
+
+    res = simulate_fmu(str(native_plant[version]))
+    ref = core_rows(5600)
+    assert res["time"][-1] == pytest.approx(0.7)
+    k = np.rint(res["time"] / H).astype(int)
+    for name in ("position", "current_ref", "velocity_true"):
+        assert np.array_equal(res[name], ref[k, 1 + OUTPUTS.index(name)]), name
+
+
 # ------------------------------------------------------------------ errors
 @pytest.mark.parametrize("params", [
     {"mass_stage": 0.0}, {"jerk": float("nan")}, {"spindle_speed": 0.0}, {"stiction": 50.0},
