@@ -6,24 +6,50 @@ Run from a source checkout: ``python build_fmu.py`` or ``dobguard build``.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-ROOT = Path(__file__).resolve().parent.parent
-DIST = ROOT / "dist"
+#: Where the FMUs, the bench files and the results go: ``$DOBGUARD_DIST``, else ``dist/`` in the
+#: folder the process started in (a checkout's root, or any folder a user works in).
+DIST = Path(os.environ.get("DOBGUARD_DIST") or Path.cwd() / "dist").resolve()
+
+
+def _package_dir(package: str) -> Path:
+    """Folder of an importable package (the source tree's or the installed one)."""
+    import importlib
+
+    return Path(importlib.import_module(package).__file__).resolve().parent
 
 
 @dataclass(frozen=True)
 class FmuSpec:
-    """What to build: wrapper script, bundled packages, variable table."""
+    """What to build: the core package (its ``fmu_wrapper.py`` is the FMU's module), variable table.
+
+    The wrapper lives beside its core (``fmu_src/collision_estimator/fmu_wrapper.py``), so
+    a wheel carries it; inside the FMU it is the top-level module ``module``, a name
+    unique to the FMU (pythonfmu FMUs share the host's ``sys.modules``).
+    """
 
     name: str
-    script: Path
-    packages: tuple[Path, ...]
+    package: str
+    module: str
     variables: Callable[[], tuple]
     options: dict
+
+    @property
+    def package_dir(self) -> Path:
+        return _package_dir(self.package)
+
+    @property
+    def script(self) -> Path:
+        return self.package_dir / "fmu_wrapper.py"
+
+    @property
+    def packages(self) -> tuple[Path, ...]:
+        return (self.package_dir,)
 
 
 def _estimator_variables():
@@ -36,17 +62,11 @@ def _plant_variables():
     return VARIABLES
 
 
+_OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True)
 SPECS: dict[str, FmuSpec] = {
-    "CollisionEstimator": FmuSpec(
-        "CollisionEstimator", ROOT / "fmu_src" / "collision_estimator_fmu.py",
-        (ROOT / "fmu_src" / "collision_estimator",), _estimator_variables,
-        dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-             canHandleVariableCommunicationStepSize=True)),
-    "BallScrewAxis": FmuSpec(
-        "BallScrewAxis", ROOT / "plant_models" / "ballscrew_axis_fmu.py",
-        (ROOT / "plant_models" / "ballscrew_axis",), _plant_variables,
-        dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True,
-             canHandleVariableCommunicationStepSize=True)),
+    "CollisionEstimator": FmuSpec("CollisionEstimator", "collision_estimator", "collision_estimator_fmu",
+                                  _estimator_variables, _OPTIONS),
+    "BallScrewAxis": FmuSpec("BallScrewAxis", "ballscrew_axis", "ballscrew_axis_fmu", _plant_variables, _OPTIONS),
 }
 
 
@@ -55,13 +75,14 @@ def source_digest(name: str) -> str:
     import hashlib
 
     spec = SPECS[name]
-    files = [spec.script, Path(__file__).parent / "fmi_slave_base.py", Path(__file__).parent / "fmubuild.py"]
+    here = Path(__file__).parent
+    files = [(f"dobguard/{n}", here / n) for n in ("fmi_slave_base.py", "fmubuild.py")]
     for pkg in spec.packages:
-        files += sorted(f for f in Path(pkg).rglob("*") if f.is_file() and "__pycache__" not in f.parts
-                        and f.suffix not in (".c", ".h"))
-    digest = hashlib.sha256()
-    for f in files:
-        digest.update(str(f.relative_to(ROOT)).encode() + b"\0" + f.read_bytes() + b"\0")
+        files += [(str(f.relative_to(pkg.parent)), f) for f in sorted(Path(pkg).rglob("*"))
+                  if f.is_file() and "__pycache__" not in f.parts and f.suffix not in (".c", ".h", ".pyc")]
+    digest = hashlib.sha256(spec.module.encode() + b"\0")
+    for rel, f in files:
+        digest.update(rel.encode() + b"\0" + f.read_bytes() + b"\0")
     return digest.hexdigest()
 
 
@@ -87,15 +108,12 @@ def build(name: str, dest_dir: Path = DIST, validate: bool = True) -> Path:
     if name not in SPECS:
         raise KeyError(f"unknown FMU '{name}'; known: {', '.join(SPECS)}")
     spec = SPECS[name]
-    for folder in {p.parent for p in spec.packages}:
-        if str(folder) not in sys.path:
-            sys.path.insert(0, str(folder))
     variables = spec.variables()
     units = {v.name: v.unit for v in variables}
     ranges = {v.name: (getattr(v, "min", None), getattr(v, "max", None)) for v in variables}
     path = build_python_fmu(spec.script, spec.packages, Path(dest_dir) / f"{name}.fmu", units,
                             modules={"dobguard_fmi_slave.py": Path(__file__).parent / "fmi_slave_base.py"},
-                            ranges=ranges, **spec.options)
+                            ranges=ranges, module_name=spec.module, **spec.options)
     if validate:
         from fmpy.validation import validate_fmu
         problems = validate_fmu(str(path))

@@ -237,7 +237,8 @@ def _cmd_study(args) -> int:
     from .studies import StudySpec, read_results, run_study
 
     spec = StudySpec.from_toml(args.spec)
-    out = args.out or Path("dist") / "studies" / f"{spec.name}.csv"
+    from .build import DIST
+    out = args.out or DIST / "studies" / f"{spec.name}.csv"
     print(f"study {spec.name}: {len(spec.points())} points -> {out}")
     if args.build:
         from dataclasses import replace
@@ -260,10 +261,12 @@ def _add_build(p) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dobguard`` console script."""
+    from . import __version__
     from .replication import DEFAULT_OUT
     from .scenarios import PAPER_SCENARIOS, ScenarioError
 
     parser = argparse.ArgumentParser(prog="dobguard", description=__doc__)
+    parser.add_argument("--version", action="version", version=f"dobguard {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("build", help="build and validate the FMUs, the SSP and the container into dist/")
     p.add_argument("names", nargs="*", default=[])

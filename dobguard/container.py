@@ -119,7 +119,7 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
     platforms = common_platforms(plant_fmu, estimator_fmu)
     native = all(not _is_pythonfmu(f) for f in (plant_fmu, estimator_fmu))
     runtime = ("Native components: no Python needed." if native
-               else "pythonfmu components: the host must provide CPython 3.11.")
+               else "pythonfmu components: the host process must already run CPython 3.11 or later.")
     md = ModelDescription(fmiVersion="2.0", modelName="CollisionTestBench",
                           description=("Container of BallScrewAxis.fmu and CollisionEstimator.fmu "
                                        f"(fmpy.container_fmu), fixed step {SAMPLE_TIME} s; start values: "

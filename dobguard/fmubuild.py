@@ -141,6 +141,7 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
                      units: Mapping[str, str | None],
                      modules: Mapping[str, Path] | None = None,
                      ranges: Mapping[str, tuple] | None = None,
+                     module_name: str | None = None,
                      **options) -> Path:
     """Build a pythonfmu FMU, patch its model description and repack it reproducibly.
 
@@ -156,6 +157,9 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
         See :func:`patch_model_description`.
     modules : mapping, optional
         Extra top-level modules bundled into ``resources/``: name in the FMU to source file.
+    module_name : str, optional
+        The wrapper's module name inside the FMU (default: the script's stem); a
+        package's own ``fmu_wrapper.py`` is left out of the bundled package.
     **options
         CoSimulation capability flags passed to pythonfmu (e.g.
         ``canGetAndSetFMUstate=True``).
@@ -174,12 +178,14 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
         # Copy sources so no __pycache__ or editor files from the tree get in.
         src = Path(tmp) / "src"
         src.mkdir()
-        shutil.copy2(script, src / script.name)
+        main = src / f"{module_name or script.stem}.py"
+        shutil.copy2(script, main)
         bundled = []
         for pkg in packages:
             target = src / Path(pkg).name
-            # The C twin beside the core belongs to the native build only.
-            shutil.copytree(pkg, target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.c", "*.h"))
+            # The C twin beside the core belongs to the native build only; the wrapper is `main`.
+            shutil.copytree(pkg, target, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "*.c", "*.h",
+                                                                       "fmu_wrapper.py"))
             bundled.append(target)
         for mod_name, source in (modules or {}).items():
             shutil.copy2(source, src / mod_name)
@@ -187,7 +193,7 @@ def build_python_fmu(script: Path, packages: Iterable[Path], dest: Path,
         raw = Path(tmp) / "raw.fmu"
         sys.path.insert(0, str(src))
         try:
-            FmuBuilder.build_FMU(src / script.name, dest=raw, project_files=bundled, **options)
+            FmuBuilder.build_FMU(main, dest=raw, project_files=bundled, **options)
         finally:
             sys.path.remove(str(src))
         _repack(raw, dest, units, ranges)

@@ -39,6 +39,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from .build import DIST
 from .fmurun import FmuError, FmuInstance
 from .scenarios import Scenario, ScenarioError
 
@@ -56,7 +57,8 @@ DTYPE = np.dtype([("time", float)] + [(f"plant.{n}", float) for n in PLANT_REAL]
                  + [(f"estimator.{n}", float) for n in EST_REAL]
                  + [(f"estimator.{n}", bool) for n in EST_BOOL])
 
-DEFAULT_DIST = Path(__file__).resolve().parent.parent / "dist"
+#: dist/ of the folder the process started in, or $DOBGUARD_DIST (dobguard.build.DIST).
+DEFAULT_DIST = DIST
 #: Rows gathered before they go to the result file or the kept columns (bounds the loop's memory).
 CHUNK_ROWS = 1 << 14
 

@@ -19,10 +19,11 @@ from typing import Any, Iterable
 import numpy as np
 
 from .calibration import Calibration, calibrate, count_detections, cruise_samples, write_ssv
+from .build import DIST
 from .master import Bench
 from .scenarios import PAPER_SCENARIOS, Scenario
 
-DEFAULT_OUT = Path(__file__).resolve().parent.parent / "dist" / "replication"
+DEFAULT_OUT = DIST / "replication"
 #: The paper's values (section 3, Tables 2-3).
 PAPER = {
     "idle_x": {"mean": -14.7, "std": 81.3, "threshold": 391.8, "dof": 90, "chi2": 108.4, "critical": 113.1},

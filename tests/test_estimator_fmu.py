@@ -58,7 +58,7 @@ def test_model_description_units_descriptions_structure(estimator_fmu):
     assert cs.get("canGetAndSetFMUstate") == "true" and cs.get("canSerializeFMUstate") == "true"
     assert cs.get("canHandleVariableCommunicationStepSize") == "true"
     assert float(root.find("DefaultExperiment").get("stepSize")) == H
-    assert "CPython 3.11" in root.get("description")
+    assert "CPython 3.11 or later" in root.get("description")
     md = read_model_description(str(estimator_fmu))
     assert {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}["threshold"] == "391.8"
 

@@ -1,7 +1,8 @@
 """Disturbance-observer tool-collision estimator (dobguard's estimator core).
 
-Plain Python, no FMI: the FMU wrapper ``collision_estimator_fmu.py`` and the
-offline tools both call :class:`CollisionEstimator`.
+Plain Python, no FMI: the FMU wrapper ``fmu_wrapper.py`` (module
+``collision_estimator_fmu`` inside the FMU) and the offline tools both call
+:class:`CollisionEstimator`.
 """
 
 from .core import (CollisionEstimator, Coefficients, EstimatorParameters, EstimatorResult,

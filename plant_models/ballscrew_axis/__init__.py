@@ -1,7 +1,7 @@
 """Servo-driven ball-screw feed axis plant (dobguard's plant core).
 
-Plain Python, no FMI: the FMU wrapper ``ballscrew_axis_fmu.py`` and the offline
-tools both call :class:`BallScrewAxis`.
+Plain Python, no FMI: the FMU wrapper ``fmu_wrapper.py`` (module
+``ballscrew_axis_fmu`` inside the FMU) and the offline tools both call :class:`BallScrewAxis`.
 """
 
 from .core import BallScrewAxis, ParameterError, ProfileError, load_profile, s_curve, tool_properties

@@ -1,7 +1,7 @@
 r"""Servo-driven ball-screw feed axis: mechanics, friction, drive, encoder, noise, impacts.
 
-No FMI here: the FMU wrapper ``ballscrew_axis_fmu.py`` and the offline tools call
-:class:`BallScrewAxis`.  Per-sample code uses plain floats and ``math``.
+No FMI here: the FMU wrapper ``fmu_wrapper.py`` (module ``ballscrew_axis_fmu`` inside the FMU)
+and the offline tools call :class:`BallScrewAxis`.  Per-sample code uses plain floats and ``math``.
 
 Physics (eq. 8 of Koike et al. 2014, +position = direction of positive current)
 ---------------------------------------------------------------------------------

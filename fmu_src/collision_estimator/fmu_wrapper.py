@@ -2,8 +2,9 @@
 
 Thin on purpose: the variables come from ``collision_estimator.variables`` (via
 the shared ``dobguard_fmi_slave`` base) and every sample is
-:meth:`collision_estimator.CollisionEstimator.step`.  The module name is unique
-(pythonfmu FMUs share one interpreter and ``sys.modules``).
+:meth:`collision_estimator.CollisionEstimator.step`.  Inside the FMU this file
+is the module ``collision_estimator_fmu``, a unique name (pythonfmu FMUs share one
+interpreter and ``sys.modules``); importing it needs pythonfmu.
 
 Timing: ``doStep(t, H)`` runs every sample ``t0 + n*h`` in ``[t, t+H)`` with the
 inputs held (one sample when H = h, eight for a host's 1 ms step) and publishes
@@ -35,9 +36,10 @@ class CollisionEstimator(TableSlave):
     OUTPUT_INITIAL = "exact"  # before the first step the outputs are their start values
     author = "dobguard"
     description = ("Disturbance-observer tool-collision estimator for a ball-screw feed axis "
-                   "(Koike et al., Procedia CIRP 14, 2014). Runtime: pythonfmu 0.7.0 - the host "
-                   "process must provide CPython 3.11 (libpython3.11); the model itself uses only "
-                   "the Python standard library.")
+                   "(Koike et al., Procedia CIRP 14, 2014). Runtime: pythonfmu 0.7.0 - loads only into a "
+                   "host process that already runs CPython 3.11 or later (tested 3.11-3.13: the binary takes "
+                   "its Py* symbols from the host); the model itself uses only the Python standard library. "
+                   "Hosts without Python: use the native build.")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=0.000125)
 
     def make_core(self, parameters):

@@ -2,8 +2,9 @@
 
 Thin: the variables come from ``ballscrew_axis.variables`` (via the shared
 ``dobguard_fmi_slave`` base) and every sample is
-:meth:`ballscrew_axis.BallScrewAxis.step`.  The module name is unique (pythonfmu
-FMUs share one interpreter and ``sys.modules``).
+:meth:`ballscrew_axis.BallScrewAxis.step`.  Inside the FMU this file is
+the module ``ballscrew_axis_fmu``, a unique name (pythonfmu FMUs share one interpreter
+and ``sys.modules``); importing it needs pythonfmu.
 
 Timing: after initialization the outputs hold sample 0 (the axis at rest at
 ``start_position``, the drive holding it).  Each sample k of a communication
@@ -36,8 +37,10 @@ class BallScrewAxis(TableSlave):
     author = "dobguard"
     description = ("Servo-driven ball-screw feed axis (cascade P/PI drive, current lag, Karnopp friction, "
                    "20-bit encoder, seeded noise, impact and cutting-force profiles) after Koike et al., "
-                   "Procedia CIRP 14, 2014. Runtime: pythonfmu 0.7.0 - the host process must provide "
-                   "CPython 3.11 (libpython3.11); the model uses only the Python standard library.")
+                   "Procedia CIRP 14, 2014. Runtime: pythonfmu 0.7.0 - loads only into a host "
+                   "process that already runs CPython 3.11 or later (tested 3.11-3.13: the binary takes its Py* "
+                   "symbols from the host); the model uses only the Python standard library. Hosts without "
+                   "Python: use the native build.")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.7, step_size=0.000125)
 
     def make_core(self, parameters):
