@@ -1,0 +1,69 @@
+"""The wheel and the sdist are complete: every file the commands need, every file of the project."""
+
+import subprocess
+import sys
+import tarfile
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+#: The installed packages and where they live in the checkout.
+PACKAGES = {"dobguard": ROOT / "dobguard", "collision_estimator": ROOT / "fmu_src" / "collision_estimator",
+            "ballscrew_axis": ROOT / "plant_models" / "ballscrew_axis"}
+
+
+def _tracked():
+    proc = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True)
+    if proc.returncode != 0:
+        pytest.skip("not a git checkout")
+    return [n for n in proc.stdout.splitlines() if (ROOT / n).is_file()]
+
+
+@pytest.fixture(scope="module")
+def sdist(tmp_path_factory):
+    pytest.importorskip("setuptools")
+    out = tmp_path_factory.mktemp("sdist")
+    proc = subprocess.run([sys.executable, "-c", f"from setuptools import build_meta as b; print(b.build_sdist({str(out)!r}))"],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return out / proc.stdout.split()[-1]
+
+
+@pytest.fixture(scope="module")
+def wheel_from_sdist(sdist, tmp_path_factory):
+    """The wheel pip builds from the sdist (what an index user gets; setuptools from the registry)."""
+    out = tmp_path_factory.mktemp("wheel")
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--quiet", "--no-deps",
+                           "--wheel-dir", str(out), str(sdist)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    return next(out.glob("dobguard-*.whl"))
+
+
+def test_the_sdist_holds_every_tracked_file(sdist):
+    with tarfile.open(sdist) as tar:
+        names = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
+    missing = [n for n in _tracked() if n not in names and n not in (".gitignore",)]
+    assert not missing, missing
+
+
+def test_the_wheel_holds_every_file_of_the_packages(wheel_from_sdist):
+    with zipfile.ZipFile(wheel_from_sdist) as z:
+        names = set(z.namelist())
+        meta = z.read(next(n for n in names if n.endswith("METADATA"))).decode()
+        entry = z.read(next(n for n in names if n.endswith("entry_points.txt"))).decode()
+    tracked = set(_tracked())
+    for package, folder in PACKAGES.items():
+        rel = folder.relative_to(ROOT)
+        for f in folder.rglob("*"):
+            if f.is_file() and str(f.relative_to(ROOT)) in tracked:
+                assert f"{package}/{f.relative_to(folder)}" in names, f
+    # the FMU wrappers, the C twins and the FMI layer, by name
+    for needed in ("collision_estimator/fmu_wrapper.py", "ballscrew_axis/fmu_wrapper.py", "ballscrew_axis/core.c",
+                   "dobguard/native/fmu_core.c", "ballscrew_axis/profiles/double_hit.csv"):
+        assert needed in names
+    from dobguard import __version__
+
+    assert f"Version: {__version__}" in meta and "Requires-Python: >=3.11" in meta
+    assert "dobguard = dobguard.cli:main" in entry
