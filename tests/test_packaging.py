@@ -23,10 +23,17 @@ def _tracked():
 
 @pytest.fixture(scope="module")
 def sdist(tmp_path_factory):
+    """The sdist of a clean copy of the tracked files (no build left-overs such as an old SOURCES.txt)."""
+    import shutil
+
     pytest.importorskip("setuptools")
+    tree = tmp_path_factory.mktemp("tree")
+    for name in _tracked():
+        (tree / name).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / name, tree / name)
     out = tmp_path_factory.mktemp("sdist")
     proc = subprocess.run([sys.executable, "-c", f"from setuptools import build_meta as b; print(b.build_sdist({str(out)!r}))"],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300)
+                          cwd=tree, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return out / proc.stdout.split()[-1]
 
