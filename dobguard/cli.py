@@ -251,6 +251,20 @@ def _cmd_study(args) -> int:
     return 0
 
 
+def shipped(path: Path) -> Path:
+    """``path`` as given where it exists, else a ``dobguard/...`` path inside the installed package.
+
+    The README's examples name the files that ship with dobguard by their place in the
+    source tree (``dobguard/data/example_trace_x.toml``); from any other folder, or with
+    the package installed from a wheel, they resolve to the package's own copy.
+    """
+    path = Path(path)
+    if path.exists() or not path.parts or path.parts[0] != "dobguard" or path.is_absolute():
+        return path
+    candidate = Path(__file__).resolve().parent.joinpath(*path.parts[1:])
+    return candidate if candidate.exists() else path
+
+
 def _add_build(p) -> None:
     from .build import BUILDS
 
@@ -350,6 +364,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--peak-force", type=float, default=1500.0)
     p.set_defaults(func=_cmd_demo)
     args = parser.parse_args(argv)
+    for name in ("spec", "trace"):  # the README's dobguard/data/... examples work from any folder
+        if getattr(args, name, None) is not None:
+            setattr(args, name, shipped(getattr(args, name)))
     try:
         return args.func(args)
     except (ScenarioError, FileNotFoundError, ValueError) as exc:  # TraceError, StudyError are ValueErrors

@@ -74,3 +74,17 @@ def test_the_wheel_holds_every_file_of_the_packages(wheel_from_sdist):
 
     assert f"Version: {__version__}" in meta and "Requires-Python: >=3.11" in meta
     assert "dobguard = dobguard.cli:main" in entry
+
+
+def test_the_readmes_shipped_examples_resolve_from_any_folder(tmp_path, monkeypatch, capsys):
+    """`dobguard replay --spec dobguard/data/example_trace_x.toml` from a folder without that path."""
+    from dobguard.cli import main as cli
+    from dobguard.cli import shipped
+
+    monkeypatch.chdir(tmp_path)
+    assert shipped(Path("dobguard/data/example_trace_x.toml")).is_file()
+    assert shipped(Path("dobguard/data/no_such.toml")) == Path("dobguard/data/no_such.toml")
+    assert cli(["replay", "--spec", "dobguard/data/example_trace_x.toml", "--out", str(tmp_path / "r.csv")]) == 0
+    assert "detection at t = 0.250375 s" in capsys.readouterr().out
+    assert cli(["replay", "--spec", "dobguard/data/no_such.toml"]) == 2
+    assert "no_such.toml" in capsys.readouterr().err
