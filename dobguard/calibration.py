@@ -179,13 +179,22 @@ def load_parameters(path: str | Path) -> dict[str, Any]:
 
     Raises
     ------
+    FileNotFoundError
+        Naming the file, if there is none.
     ValueError
-        Naming the file, if it is not a calibration file.
+        Naming the file, if it is not a calibration file (no ``parameters`` object
+        of numbers).
     """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: no such file (a JSON from dobguard calibrate or identify)")
     try:
-        params = json.loads(Path(path).read_text())["parameters"]
+        params = json.loads(path.read_text())["parameters"]
+        if not isinstance(params, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                   for v in params.values()):
+            raise TypeError("'parameters' must map names to numbers")
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{path}: not a dobguard calibration file ({exc})") from None
+        raise ValueError(f"{path}: not a dobguard calibration file ({exc!r})") from None
     return dict(params)
 
 

@@ -56,6 +56,8 @@ def _cmd_calibrate(args) -> int:
 
     nominal = load_parameters(args.parameters) if args.parameters else {}
     if args.trace or args.spec:
+        nominal.update(_gains(args))
+    if args.trace or args.spec:
         from collision_estimator import CollisionEstimator
 
         from .traces import TraceSpec, read_trace
@@ -78,7 +80,8 @@ def _cmd_calibrate(args) -> int:
         f = np.concatenate(segs)
         source = f"bench idle_{args.axis}, seeds {seeds}"
     cal = calibrate(f, k=args.k, consecutive=args.consecutive, axis=args.axis)
-    out = Path(args.out or f"dist/calibration_{args.axis}.json")
+    from .build import DIST
+    out = Path(args.out or DIST / f"calibration_{args.axis}.json")
     cal.save(out)
     write_ssv(cal, out.with_suffix(".ssv"))
     print(f"calibration of the {args.axis} axis from {source}: {cal.samples} samples at high-speed feed")
@@ -174,9 +177,11 @@ def _cmd_replay(args) -> int:
     from .replay import replay
 
     spec = _trace_spec(args)
-    params = load_parameters(args.parameters) if args.parameters else None
-    out = args.out or spec.path.with_name(spec.path.stem + "_replay.parquet" if _has_pyarrow()
-                                          else spec.path.stem + "_replay.csv")
+    params = load_parameters(args.parameters) if args.parameters else {}
+    params.update(_gains(args))
+    from .build import DIST
+    # Default results go under the working folder's dist/, never beside a shipped example.
+    out = args.out or DIST / (spec.path.stem + ("_replay.parquet" if _has_pyarrow() else "_replay.csv"))
     res = replay(spec, out, params, preset=args.preset, use_fmu=args.fmu)
     print(f"{spec.path}: {res.rows} samples, {res.duration:.3f} s, {'FMU' if args.fmu else 'core'} path; "
           f"threshold {res.parameters['threshold']:.1f} N / {res.parameters['threshold_lower']:.1f} N, "
@@ -192,6 +197,11 @@ def _cmd_replay(args) -> int:
     return 0
 
 
+def _gains(args) -> dict:
+    """--torque-constant and --lead: how the estimator turns the trace's current into force."""
+    return {k: v for k, v in (("torque_constant", args.torque_constant), ("lead", args.lead)) if v is not None}
+
+
 def _has_pyarrow() -> bool:
     try:
         import pyarrow  # noqa: F401
@@ -204,7 +214,8 @@ def _cmd_identify(args) -> int:
     from .replay import identify
 
     spec = _trace_spec(args)
-    idn = identify(spec, preset=args.preset, mass_stage=args.mass_stage, min_speed=args.min_speed)
+    idn = identify(spec, preset=args.preset, mass_stage=args.mass_stage, min_speed=args.min_speed,
+                   torque_constant=args.torque_constant, lead=args.lead)
     print(f"identification from {spec.path}: {idn.samples_used} of {idn.samples} samples moving faster than "
           f"{args.min_speed} m/s")
     for name, unit in (("mass_total", "kg"), ("damping", "N/(m/s)"), ("coulomb", "N"), ("force_gravity", "N")):
@@ -215,7 +226,8 @@ def _cmd_identify(args) -> int:
           f"{idn.residual_lag1:.3f}; velocity/sign correlation {idn.velocity_sign_correlation:.3f}")
     for w in idn.warnings:
         print(f"  warning: {w}")
-    out = Path(args.out or spec.path.with_name(spec.path.stem + "_identified.json"))
+    from .build import DIST
+    out = Path(args.out or DIST / (spec.path.stem + "_identified.json"))
     idn.save(out)
     print(f"  written: {out} (estimator start values: {', '.join(idn.parameters())})")
     return 0
@@ -299,6 +311,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", default="1,2,3,4", help="idle-run seeds (simulated idle)")
     p.add_argument("--trace", type=Path, help="trace CSV/Parquet (columns time [s], current_ref [A], position [m])")
     p.add_argument("--spec", type=Path, help="TOML trace spec (column names and units, as for replay)")
+    p.add_argument("--torque-constant", type=float,
+                   help="[N.m/A] the motor's Kt from its data sheet (with --trace/--spec; default 0.8, assumed)")
+    p.add_argument("--lead", type=float, help="[m/rev] screw lead (with --trace/--spec; default 0.016)")
     p.add_argument("--fraction", type=float, default=0.98, help="keep samples above this fraction of top speed")
     p.add_argument("--parameters", type=Path, help="JSON from identify: the nominal model to calibrate with")
     p.add_argument("--k", type=float, default=5.0)
@@ -332,7 +347,10 @@ def main(argv: list[str] | None = None) -> int:
         p.add_argument("--position-column")
         p.add_argument("--position-unit", choices=["m", "mm", "counts", "rad"])
         p.add_argument("--counts-per-rev", type=int)
-        p.add_argument("--lead", type=float, help="[m/rev]")
+        p.add_argument("--lead", type=float, help="[m/rev] screw lead: position conversion and the estimator "
+                                                  "(default 0.016)")
+        p.add_argument("--torque-constant", type=float,
+                       help="[N.m/A] the motor's Kt from its data sheet: current to force (default 0.8, assumed)")
         p.add_argument("--preset", choices=["x", "z"], default="x", help="nominal axis model / filter settings")
         p.add_argument("--out", type=Path)
         if name == "replay":

@@ -59,12 +59,19 @@ class ReplayResult:
 
 
 class _Writer:
-    """Incremental result writer: Parquet (pyarrow) or CSV, by the file suffix."""
+    """Incremental result writer: Parquet (pyarrow) or CSV, by the file suffix.
+
+    The file is created with the first chunk: a trace refused before any sample
+    (missing, bad header) leaves no empty result behind.
+    """
 
     def __init__(self, path: Path | None) -> None:
         self.path, self._pq, self._fh = path, None, None
-        if path is None:
-            return
+        if path is not None and path.suffix.lower() in (".parquet", ".pq"):
+            import pyarrow  # noqa: F401  (missing pyarrow is said before any work)
+
+    def _open(self) -> None:
+        path = self.path
         path.parent.mkdir(parents=True, exist_ok=True)
         if path.suffix.lower() in (".parquet", ".pq"):
             import pyarrow as pa
@@ -78,6 +85,8 @@ class _Writer:
             self._fh.write(",".join(OUTPUT_COLUMNS) + "\n")
 
     def write(self, cols: dict[str, np.ndarray]) -> None:
+        if self.path is not None and self._pq is None and self._fh is None:
+            self._open()
         if self._pq is not None:
             self._pq.write_table(self._pa.table({c: cols[c] for c in OUTPUT_COLUMNS}))
         elif self._fh is not None:
@@ -218,12 +227,16 @@ class Identification:
     residual_lag1: float
     mass_stage: float
     velocity_sign_correlation: float
+    torque_constant: float = 0.8
+    lead: float = 0.016
     warnings: list[str] = field(default_factory=list)
 
     def parameters(self) -> dict[str, float]:
-        """Estimator start values (``gravity`` = ``force_gravity / mass_stage``)."""
+        """Estimator start values (``gravity`` = ``force_gravity / mass_stage``), with the torque
+        constant and lead the fit assumed: the masses and forces scale with ``torque_constant / lead``."""
         return {"mass_total": self.mass_total, "damping": self.damping, "coulomb": self.coulomb,
-                "mass_stage": self.mass_stage, "gravity": self.force_gravity / self.mass_stage}
+                "mass_stage": self.mass_stage, "gravity": self.force_gravity / self.mass_stage,
+                "torque_constant": self.torque_constant, "lead": self.lead}
 
     def save(self, path: str | Path) -> Path:
         """JSON ``{"parameters": {...}, "identification": {...}}`` (read by ``load_parameters``)."""
@@ -277,7 +290,7 @@ class _Regressors:
 
 
 def identify(spec: TraceSpec, preset: str = "x", mass_stage: float | None = None, min_speed: float = 0.005,
-             settle: float = 0.01) -> Identification:
+             settle: float = 0.01, torque_constant: float | None = None, lead: float | None = None) -> Identification:
     """Least-squares fit of Man, Dan, Can and the constant (gravity) force from a trace.
 
     Two passes over the file (normal equations, then the residual), bounded memory.
@@ -296,6 +309,11 @@ def identify(spec: TraceSpec, preset: str = "x", mass_stage: float | None = None
         Samples with |v^| below this [m/s] are left out (sgn is ill-defined there).
     settle : float
         Time [s] left out at the start (filter priming).
+    torque_constant, lead : float, optional
+        The motor's torque constant [N.m/A] and the screw lead [m] that turn the
+        current into force (default: the preset's, Kt = 0.8 N.m/A ASSUMED): the fit is
+        of force = 2 pi Kt / l * current, so the identified masses and forces scale with
+        them; they are recorded in the result.
     """
     from collision_estimator import CollisionEstimator
     from collision_estimator.variables import PRESETS
@@ -305,9 +323,12 @@ def identify(spec: TraceSpec, preset: str = "x", mass_stage: float | None = None
     n_total = n_used = 0
     signs = set()
     skip = int(round(settle / spec.sample_time))
+    gains = {"sample_time": spec.sample_time}
+    gains.update({k: v for k, v in (("torque_constant", torque_constant), ("lead", lead)) if v is not None})
+    used = CollisionEstimator(preset=preset, **gains).params
 
     def passes():
-        regress = _Regressors(CollisionEstimator(preset=preset, sample_time=spec.sample_time))
+        regress = _Regressors(CollisionEstimator(preset=preset, **gains))
         row = 0
         for chunk in iter_trace(spec):
             y, x, v_hat = regress(chunk)
@@ -369,4 +390,5 @@ def identify(spec: TraceSpec, preset: str = "x", mass_stage: float | None = None
     return Identification(mass_total=float(beta[0]), damping=float(beta[1]), coulomb=float(beta[2]),
                           force_gravity=float(beta[3]), ci95=ci, residual_std=math.sqrt(sigma2),
                           samples=n_total, samples_used=n_used, residual_lag1=r1, mass_stage=float(ms),
-                          velocity_sign_correlation=float(corr_vs), warnings=warnings)
+                          velocity_sign_correlation=float(corr_vs), torque_constant=float(used.torque_constant),
+                          lead=float(used.lead), warnings=warnings)

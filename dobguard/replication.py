@@ -150,13 +150,15 @@ def replicate(out_dir: str | Path = DEFAULT_OUT, seeds: Iterable[int] = range(1,
         ``"native"``, ``"fmi3"`` or ``"python"`` (default: native where a C
         compiler is found); every build gives the same numbers.
     """
-    from .build import DIST, ensure_built
+    from .build import ensure_built
 
+    seeds = list(seeds)
+    if not seeds:  # before any work: the report needs every collision test
+        raise ValueError("replicate needs at least one noise seed (--seeds N with N >= 1)")
     if plant_fmu is None and estimator_fmu is None:
         ensure_built(DIST, build)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    seeds = list(seeds)
     t_start = time.perf_counter()
     traces: dict[str, np.ndarray] = {}
     say = print if progress else (lambda *a, **k: None)

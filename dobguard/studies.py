@@ -97,9 +97,17 @@ class StudySpec:
         bad = set(study) - allowed
         if bad:
             raise StudyError(f"{path}: unknown [study] key(s) {', '.join(sorted(bad))}; known: {', '.join(sorted(allowed))}")
+        def number(key, default, integer=False):
+            value = study.get(key, default)
+            ok = isinstance(value, int) if integer else isinstance(value, (int, float))
+            if isinstance(value, bool) or not ok:
+                what = "an integer" if integer else "a number"
+                raise StudyError(f"{path}: [study] {key} must be {what}, got {value!r}")
+            return value
+
         spec = cls(name=str(study.get("name", path.stem)), axes=dict(data.get("axes", {})),
-                   mode=study.get("mode", "grid"), samples=int(study.get("samples", 0)),
-                   sample_seed=int(study.get("seed", 0)), duration=float(study.get("duration", 0.55)),
+                   mode=study.get("mode", "grid"), samples=number("samples", 0, True),
+                   sample_seed=number("seed", 0, True), duration=float(number("duration", 0.55)),
                    outputs=tuple(study.get("outputs", OUTPUTS)), fmu_dir=study.get("fmu_dir"),
                    build=study.get("build"))
         try:
@@ -136,7 +144,8 @@ class StudySpec:
                     raise StudyError(f"axis '{name}': empty range (num = {values['num']})")
                 values = list(np.linspace(values["start"], values["stop"], int(values["num"])))
             if not isinstance(values, list):
-                values = [values]
+                raise StudyError(f"axis '{name}': give a list of values ([{values!r}] for one) or a range "
+                                 f"{{start, stop, num}}, got {values!r}")
             if not values:
                 raise StudyError(f"axis '{name}': empty list of values")
             for v in values:

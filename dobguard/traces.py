@@ -81,6 +81,7 @@ class TraceSpec:
 
     def __post_init__(self) -> None:
         self.path = Path(self.path)
+        self._check_types()
         if self.time_unit not in TIME_UNITS:
             raise TraceError(f"time_unit must be one of {list(TIME_UNITS)}, got {self.time_unit!r}")
         if self.current_unit not in CURRENT_UNITS:
@@ -95,6 +96,29 @@ class TraceSpec:
             raise TraceError("a trace without a time column needs sample_rate [Hz] > 0")
         if self.lead <= 0 or self.sample_time <= 0 or self.chunk_rows < 2:
             raise TraceError("lead, sample_time must be > 0 and chunk_rows >= 2")
+
+    def _check_types(self) -> None:
+        """Each option of the type it must have (a TOML ``lead = "0.016"`` is refused by name)."""
+        for name in ("sample_rate", "rated_current", "lead", "sample_time", "rate_tolerance"):
+            value = getattr(self, name)
+            if value is None and name in ("sample_rate", "rated_current"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise TraceError(f"{name} must be a finite number, got {value!r}")
+        for name in ("counts_per_rev", "chunk_rows"):
+            value = getattr(self, name)
+            if value is None and name == "counts_per_rev":
+                continue
+            if isinstance(value, float) and value.is_integer():
+                value = int(value)
+                setattr(self, name, value)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise TraceError(f"{name} must be an integer, got {value!r}")
+        for name in ("time_column", "time_unit", "current_column", "current_unit", "position_column",
+                     "position_unit"):
+            value = getattr(self, name)
+            if not isinstance(value, str) and not (value is None and name == "time_column"):
+                raise TraceError(f"{name} must be a string, got {value!r}")
 
     @classmethod
     def from_toml(cls, toml_path: str | Path, **overrides: Any) -> "TraceSpec":
@@ -111,9 +135,14 @@ class TraceSpec:
         if unknown:
             raise TraceError(f"{toml_path}: unknown key(s) {', '.join(sorted(unknown))}; known: {', '.join(sorted(known))}")
         data.update(overrides)
-        if "path" in data and not Path(data["path"]).is_absolute():
+        if "path" not in data:
+            raise TraceError(f"{toml_path}: no 'path' of the trace file (give it in the file or as TRACE)")
+        if isinstance(data["path"], str) and not Path(data["path"]).is_absolute():
             data["path"] = toml_path.parent / data["path"]
-        return cls(**data)
+        try:
+            return cls(**data)
+        except (TraceError, TypeError) as exc:
+            raise TraceError(f"{toml_path}: {exc}") from None
 
     def columns(self) -> list[str]:
         """The columns read, in the order (time,) current, position."""

@@ -1,0 +1,127 @@
+"""The mistakes a new user made (issue 12), each reproduced: a clear message naming the file, key or
+value, exit status 2, nothing partial left behind, no result written inside the package."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from dobguard.cli import main as cli
+
+DATA = Path(__file__).resolve().parent.parent / "dobguard" / "data"
+
+
+@pytest.fixture()
+def dist(tmp_path, monkeypatch):
+    """The working folder's dist/ (dobguard.build.DIST) moved to a temporary folder."""
+    out = tmp_path / "dist"
+    monkeypatch.setattr("dobguard.build.DIST", out)
+    monkeypatch.chdir(tmp_path)
+    return out
+
+
+def _spec(tmp_path, **keys):
+    body = {"path": str(DATA / "example_trace_x.csv"), **keys}
+    text = "\n".join(f"{k} = {json.dumps(v)}" for k, v in body.items())
+    path = tmp_path / "spec.toml"
+    path.write_text(text + "\n")
+    return path
+
+
+@pytest.mark.parametrize("keys,message", [
+    ({"lead": "0.016"}, "lead must be a finite number, got '0.016'"),
+    ({"current_unit": "%", "rated_current": "10"}, "rated_current must be a finite number, got '10'"),
+    ({"position_unit": "counts", "counts_per_rev": 1048576.5}, "counts_per_rev must be an integer, got 1048576.5"),
+    ({"time_unit": "us"}, "time_unit must be one of ['s', 'ms'], got 'us'"),
+    ({"position_unit": "inch"}, "position_unit must be one of"),
+])
+def test_a_bad_trace_spec_value_names_the_file_and_the_key(tmp_path, dist, capsys, keys, message):
+    spec = _spec(tmp_path, **keys)
+    assert cli(["replay", "--spec", str(spec)]) == 2
+    err = capsys.readouterr().err
+    assert f"{spec}: {message}" in err and "Traceback" not in err
+    assert not dist.exists()  # nothing written
+
+
+def test_replicate_without_seeds_is_refused_before_any_work(dist, capsys):
+    assert cli(["replicate", "--seeds", "0", "--out", str(dist / "rep")]) == 2
+    assert "at least one noise seed" in capsys.readouterr().err
+    assert not dist.exists()
+
+
+@pytest.mark.parametrize("out", [None, "ghost_out.parquet"])
+def test_a_missing_trace_leaves_no_empty_result(tmp_path, dist, capsys, out):
+    args = ["replay", str(tmp_path / "ghost.csv")] + (["--out", str(tmp_path / out)] if out else [])
+    assert cli(args) == 2
+    assert "ghost.csv" in capsys.readouterr().err
+    assert not list(tmp_path.rglob("ghost_*")) and not dist.exists()
+
+
+@pytest.mark.parametrize("command", [["run", "drill_7mm_x", "--calibration"], ["replay", str(DATA / "example_trace_x.csv"),
+                                                                          "--parameters"]])
+def test_a_missing_parameter_file_is_said_to_be_missing(tmp_path, dist, capsys, command):
+    assert cli(command + [str(tmp_path / "nope.json")]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'nope.json'}: no such file" in err and "not a dobguard calibration file" not in err
+
+
+def test_a_file_that_is_not_a_calibration_says_so(tmp_path, dist, capsys):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"parameters": {"threshold": "400"}}')
+    assert cli(["run", "drill_7mm_x", "--calibration", str(bad)]) == 2
+    assert f"{bad}: not a dobguard calibration file" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("study,message", [
+    ('[study]\nduration = "0.55"\n[axes]\nseed = [1]\n', '[study] duration must be a number, got \'0.55\''),
+    ('[study]\nsamples = 2.5\nmode = "random"\n[axes]\nseed = [1]\n', "[study] samples must be an integer"),
+    ("[axes]\nseed = 1\n", "axis 'seed': give a list of values ([1] for one)"),
+])
+def test_a_bad_study_file_names_the_file_and_the_key(tmp_path, dist, capsys, study, message):
+    path = tmp_path / "s.toml"
+    path.write_text(study)
+    assert cli(["study", str(path), "--serial"]) == 2
+    assert f"{path}: " in (err := capsys.readouterr().err) and message in err
+    assert not dist.exists()
+
+
+def test_default_results_go_under_the_working_folders_dist_never_beside_shipped_data(dist, capsys):
+    before = set(DATA.iterdir())
+    assert cli(["replay", "--spec", str(DATA / "example_trace_x.toml")]) == 0
+    assert cli(["identify", "--spec", str(DATA / "example_trace_x.toml")]) == 0
+    assert set(DATA.iterdir()) == before
+    written = {p.name for p in dist.iterdir()}
+    assert {"example_trace_x_identified.json"} <= written and any(n.startswith("example_trace_x_replay") for n in written)
+
+
+def test_identify_takes_the_motors_torque_constant_and_records_it(tmp_path, dist, capsys):
+    """The fit is of force = 2 pi Kt / l * current: Kt = 1.0 instead of the assumed 0.8 scales every
+    identified force and mass by 1.25, and the written parameter set says which Kt it belongs to."""
+    spec = str(DATA / "example_trace_x.toml")
+    out = {}
+    for kt in (None, 1.0):
+        path = tmp_path / f"id{kt}.json"
+        assert cli(["identify", "--spec", spec, "--out", str(path)] + (["--torque-constant", str(kt)] if kt else [])) == 0
+        out[kt] = json.loads(path.read_text())["parameters"]
+    assert out[None]["torque_constant"] == 0.8 and out[1.0]["torque_constant"] == 1.0
+    for name in ("mass_total", "damping", "coulomb"):
+        assert out[1.0][name] / out[None][name] == pytest.approx(1.25, rel=1e-9), name
+    # replay with that file uses its Kt: the estimate is the identified model's, not the assumed one's
+    assert cli(["replay", "--spec", spec, "--parameters", str(tmp_path / "id1.0.json"), "--out",
+                str(tmp_path / "r.csv")]) == 0
+
+
+def test_fmpy_simulate_of_the_pythonfmu_plant_with_its_defaults_runs_the_whole_experiment(plant_fmu):
+    """`fmpy simulate dist/BallScrewAxis.fmu` once stopped at t = 0 and exited 0; now it runs the
+    default experiment (0.7 s; FMPy's 1 ms steps run 8 samples each)."""
+    from fmpy import simulate_fmu
+
+    from ballscrew_axis import BallScrewAxis
+
+    res = simulate_fmu(str(plant_fmu))
+    assert res["time"][-1] == pytest.approx(0.7)
+    core = BallScrewAxis().simulate(5600)
+    k = np.rint(res["time"] / 0.000125).astype(int)
+    assert np.array_equal(res["position"], core["position"][k])  # every 1 ms row is the core's sample
+    assert res["position"][-1] > 0.48  # most of the 0.5 m move is done
