@@ -1,4 +1,5 @@
-"""``dobguard`` command line: build, replicate (the main job), calibrate, run, study, replay, identify, report, docs, demo."""
+"""The ``dobguard`` command line: build, replicate (the main job), calibrate, run, study, replay, identify,
+report, docs, demo."""
 
 from __future__ import annotations
 
@@ -285,30 +286,35 @@ def _add_build(p) -> None:
                         "default: native where it is built or a C compiler is found")
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``dobguard`` console script."""
+def build_parser() -> argparse.ArgumentParser:
+    """The ``dobguard`` argument parser: every subcommand and its options."""
     from . import __version__
     from .replication import DEFAULT_OUT
-    from .scenarios import PAPER_SCENARIOS, ScenarioError
+    from .scenarios import PAPER_SCENARIOS
 
-    parser = argparse.ArgumentParser(prog="dobguard", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="dobguard", description="Sensorless tool-collision detection for machine-tool feed axes: build the "
+        "FMUs, replicate the paper, calibrate, run the bench, replay and identify servo traces, run studies.",
+        epilog="Results go under ./dist/ (or $DOBGUARD_DIST) unless --out says otherwise.")
     parser.add_argument("--version", action="version", version=f"dobguard {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
     p = sub.add_parser("build", help="build and validate the FMUs, the SSP and the container into dist/")
-    p.add_argument("names", nargs="*", default=[])
-    p.add_argument("--dest", default=None)
+    p.add_argument("names", nargs="*", default=[],
+                   help="FMUs to build: CollisionEstimator, BallScrewAxis (default: all builds, the SSP and container)")
+    p.add_argument("--dest", default=None, help="output folder (default: ./dist)")
     p.set_defaults(func=_cmd_build)
     p = sub.add_parser("replicate", help="the main job: the paper replication (build if needed, calibrate, "
                                          "collision tests, table, figures)")
     _add_build(p)
     p.add_argument("--seeds", type=int, default=10, help="noise seeds per collision test (default 10)")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT)
+    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+                   help="results folder: table, calibrations, traces, figures (default: ./dist/replication)")
     p.add_argument("--figures", type=Path, default=None, help="also write the figures here")
     p.set_defaults(func=_cmd_replicate)
     p = sub.add_parser("calibrate", help="thresholds from an idle run (simulated, or a trace CSV)")
     _add_build(p)
-    p.add_argument("--axis", choices=["x", "z"], default="x")
-    p.add_argument("--seeds", default="1,2,3,4", help="idle-run seeds (simulated idle)")
+    p.add_argument("--axis", choices=["x", "z"], default="x", help="axis preset (default x)")
+    p.add_argument("--seeds", default="1,2,3,4", help="idle-run seeds, comma-separated (simulated idle)")
     p.add_argument("--trace", type=Path, help="trace CSV/Parquet (columns time [s], current_ref [A], position [m])")
     p.add_argument("--spec", type=Path, help="TOML trace spec (column names and units, as for replay)")
     p.add_argument("--torque-constant", type=float,
@@ -316,43 +322,47 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--lead", type=float, help="[m/rev] screw lead (with --trace/--spec; default 0.016)")
     p.add_argument("--fraction", type=float, default=0.98, help="keep samples above this fraction of top speed")
     p.add_argument("--parameters", type=Path, help="JSON from identify: the nominal model to calibrate with")
-    p.add_argument("--k", type=float, default=5.0)
-    p.add_argument("--consecutive", type=int, default=3)
-    p.add_argument("--out", type=Path, default=None)
+    p.add_argument("--k", type=float, default=5.0, help="thresholds at mu +- k sigma (default 5, the paper's)")
+    p.add_argument("--consecutive", type=int, default=3, help="successive samples beyond a threshold (default 3)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="calibration JSON (default ./dist/calibration_AXIS.json; an .ssv is written beside it)")
     p.set_defaults(func=_cmd_calibrate)
     p = sub.add_parser("run", help="run one scenario on the bench (or an SSP) and write CSV")
     _add_build(p)
     p.add_argument("scenario", help=f"one of {', '.join(PAPER_SCENARIOS)}")
-    p.add_argument("--seed", type=int)
+    p.add_argument("--seed", type=int, help="noise seed of the plant (default: the scenario's)")
     p.add_argument("--stop", action="store_true", help="wire the alarm to the plant's stop input")
-    p.add_argument("--duration", type=float)
+    p.add_argument("--duration", type=float, help="[s] run length, a multiple of 0.125 ms (default: the scenario's)")
     p.add_argument("--calibration", type=Path, help="calibration JSON: estimator start values")
     p.add_argument("--ssp", type=Path, help="run this SSP's bench (its parameter set named SCENARIO)")
     p.add_argument("--csv", type=Path, help="write the result rows as CSV (kept in memory: short runs)")
     p.add_argument("--out", type=Path, help="stream the rows to this .csv or .parquet (bounded memory, any duration)")
-    p.add_argument("--progress", action="store_true")
+    p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.set_defaults(func=_cmd_run)
     for name, helptext in (("replay", "run a logged servo trace through the estimator"),
                            ("identify", "least-squares fit of the nominal model (Man, Dan, Can, gravity) from a trace")):
         p = sub.add_parser(name, help=helptext)
         p.add_argument("trace", nargs="?", type=Path, help="CSV or Parquet trace")
         p.add_argument("--spec", type=Path, help="TOML with the trace options below (keys = option names)")
-        p.add_argument("--time-column")
+        p.add_argument("--time-column", help="time column (default: time)")
         p.add_argument("--no-time-column", action="store_true", help="fixed sample rate, no time column")
-        p.add_argument("--time-unit", choices=["s", "ms"])
+        p.add_argument("--time-unit", choices=["s", "ms"], help="unit of the time column (default s)")
         p.add_argument("--sample-rate", type=float, help="[Hz] without a time column")
-        p.add_argument("--current-column")
-        p.add_argument("--current-unit", choices=["A", "%"])
+        p.add_argument("--current-column", help="current reference column (default: current_ref)")
+        p.add_argument("--current-unit", choices=["A", "%"], help="unit of the current (default A; %% needs "
+                                                                  "--rated-current)")
         p.add_argument("--rated-current", type=float, help="[A] for --current-unit %%")
-        p.add_argument("--position-column")
-        p.add_argument("--position-unit", choices=["m", "mm", "counts", "rad"])
-        p.add_argument("--counts-per-rev", type=int)
+        p.add_argument("--position-column", help="encoder position column (default: position)")
+        p.add_argument("--position-unit", choices=["m", "mm", "counts", "rad"],
+                       help="unit of the position (default m; counts need --counts-per-rev, counts and rad --lead)")
+        p.add_argument("--counts-per-rev", type=int, help="encoder counts per screw revolution (e.g. 1048576)")
         p.add_argument("--lead", type=float, help="[m/rev] screw lead: position conversion and the estimator "
                                                   "(default 0.016)")
         p.add_argument("--torque-constant", type=float,
                        help="[N.m/A] the motor's Kt from its data sheet: current to force (default 0.8, assumed)")
         p.add_argument("--preset", choices=["x", "z"], default="x", help="nominal axis model / filter settings")
-        p.add_argument("--out", type=Path)
+        p.add_argument("--out", type=Path, help="result file (default ./dist/TRACE_replay.parquet or "
+                                                "TRACE_identified.json)")
         if name == "replay":
             p.add_argument("--parameters", type=Path, help="JSON from calibrate or identify: estimator start values")
             p.add_argument("--fmu", action="store_true", help="run CollisionEstimator.fmu instead of the core")
@@ -364,24 +374,33 @@ def main(argv: list[str] | None = None) -> int:
             p.set_defaults(func=_cmd_identify)
     p = sub.add_parser("study", help="run (or resume) a what-if study from a TOML file, on Dask by default")
     _add_build(p)
-    p.add_argument("spec", type=Path)
-    p.add_argument("--out", type=Path, help="results CSV (default dist/studies/NAME.csv); existing points are skipped")
+    p.add_argument("spec", type=Path, help="study TOML ([study] and [axes]; examples in dobguard/data/studies/)")
+    p.add_argument("--out", type=Path, help="results CSV (default ./dist/studies/NAME.csv); existing points are skipped")
     p.add_argument("--scheduler", help="address of an existing Dask scheduler (default: a LocalCluster)")
     p.add_argument("--workers", type=int, help="worker processes of the local cluster (default: the cores)")
     p.add_argument("--serial", action="store_true", help="run in this process, no Dask")
     p.set_defaults(func=_cmd_study)
     p = sub.add_parser("report", help="plot a replication folder, or a study's results CSV with its report")
-    p.add_argument("dir", nargs="?", type=Path, default=DEFAULT_OUT)
-    p.add_argument("--figures", type=Path, default=None)
+    p.add_argument("dir", nargs="?", type=Path, default=DEFAULT_OUT,
+                   help="a replication folder (default ./dist/replication) or a study's results CSV")
+    p.add_argument("--figures", type=Path, default=None, help="where the figures go (default: beside the results)")
     p.set_defaults(func=_cmd_report)
     p = sub.add_parser("docs", help="print a component's variable table (Markdown)")
-    p.add_argument("component", nargs="?", choices=["estimator", "plant"], default="estimator")
+    p.add_argument("component", nargs="?", choices=["estimator", "plant"], default="estimator",
+                   help="whose table (default estimator)")
     p.set_defaults(func=_cmd_docs)
     p = sub.add_parser("demo", help="the estimator FMU alone on synthetic signals")
-    p.add_argument("--seed", type=int, default=1)
-    p.add_argument("--peak-force", type=float, default=1500.0)
+    p.add_argument("--seed", type=int, default=1, help="noise seed of the synthetic signals (default 1)")
+    p.add_argument("--peak-force", type=float, default=1500.0, help="[N] peak of the 3 ms half-sine impact")
     p.set_defaults(func=_cmd_demo)
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``dobguard`` console script."""
+    from .scenarios import ScenarioError
+
+    args = build_parser().parse_args(argv)
     for name in ("spec", "trace"):  # the README's dobguard/data/... examples work from any folder
         if getattr(args, name, None) is not None:
             setattr(args, name, shipped(getattr(args, name)))

@@ -125,3 +125,17 @@ def test_fmpy_simulate_of_the_pythonfmu_plant_with_its_defaults_runs_the_whole_e
     k = np.rint(res["time"] / 0.000125).astype(int)
     assert np.array_equal(res["position"], core["position"][k])  # every 1 ms row is the core's sample
     assert res["position"][-1] > 0.48  # most of the 0.5 m move is done
+
+
+def test_every_option_of_every_command_has_help_text():
+    """`dobguard CMD --help` explains each option; the program description is plain text."""
+    import argparse
+
+    from dobguard.cli import build_parser
+
+    parser = build_parser()
+    assert "``" not in (parser.description or "")
+    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    missing = [f"{name} {'/'.join(a.option_strings) or a.dest}" for name, p in sub.choices.items()
+               for a in p._actions if not isinstance(a, argparse._HelpAction) and not a.help]
+    assert not missing, missing
