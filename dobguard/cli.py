@@ -37,15 +37,16 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_replicate(args) -> int:
-    from .replication import replicate, table
+    from .replication import default_out, replicate, table
     from .report import figures
 
-    rep = replicate(args.out, seeds=range(1, args.seeds + 1), build=args.build)
+    out = args.out or default_out()
+    rep = replicate(out, seeds=range(1, args.seeds + 1), build=args.build)
     print()
     print(table(rep))
-    print(f"\nbench time {rep.wall_time:.1f} s; results in {args.out}")
+    print(f"\nbench time {rep.wall_time:.1f} s; results in {out}")
     for fig_dir in [None] + ([args.figures] if args.figures else []):
-        paths = figures(args.out, fig_dir)
+        paths = figures(out, fig_dir)
     print(f"figures: {', '.join(str(p) for p in paths)}")
     return 0
 
@@ -57,13 +58,11 @@ def _cmd_calibrate(args) -> int:
 
     nominal = load_parameters(args.parameters) if args.parameters else {}
     if args.trace or args.spec:
-        nominal.update(_gains(args))
-    if args.trace or args.spec:
         from collision_estimator import CollisionEstimator
 
-        from .traces import TraceSpec, read_trace
-        tr = read_trace(TraceSpec.from_toml(args.spec, **({"path": args.trace} if args.trace else {}))
-                        if args.spec else TraceSpec(args.trace))
+        from .traces import read_trace
+        nominal.update(_gains(args))
+        tr = read_trace(_trace_spec(args))
         r = CollisionEstimator(preset=args.axis, **nominal).run(tr["current_ref"], tr["position"])
         f = cruise_samples(r.velocity, r.force_collision, args.fraction)
         source = f"trace {args.trace or args.spec}"
@@ -235,6 +234,10 @@ def _cmd_identify(args) -> int:
 
 
 def _cmd_report(args) -> int:
+    from .replication import default_out
+
+    if args.dir is None:
+        args.dir = default_out()
     if Path(args.dir).is_file():  # a study's results file
         from .study_report import study_report
         paths = study_report(args.dir, args.figures)
@@ -278,6 +281,29 @@ def shipped(path: Path) -> Path:
     return candidate if candidate.exists() else path
 
 
+def _add_trace_options(p) -> None:
+    """Where the signals are in a trace and in which units (replay, identify, calibrate --trace)."""
+    p.add_argument("--spec", type=Path, help="TOML with the trace options below (keys = option names with _)")
+    p.add_argument("--time-column", help="time column (default: time)")
+    p.add_argument("--no-time-column", action="store_true", help="fixed sample rate, no time column")
+    p.add_argument("--time-unit", choices=["s", "ms"], help="unit of the time column (default s)")
+    p.add_argument("--sample-rate", type=float, help="[Hz] without a time column")
+    p.add_argument("--current-column", help="current reference column (default: current_ref; a bench result's "
+                                            "plant.current_ref is found by itself)")
+    p.add_argument("--current-unit", choices=["A", "%"], help="unit of the current (default A; %% needs "
+                                                              "--rated-current)")
+    p.add_argument("--rated-current", type=float, help="[A] for --current-unit %%")
+    p.add_argument("--position-column", help="encoder position column (default: position; a bench result's "
+                                             "plant.position is found by itself)")
+    p.add_argument("--position-unit", choices=["m", "mm", "counts", "rad"],
+                   help="unit of the position (default m; counts need --counts-per-rev, counts and rad --lead)")
+    p.add_argument("--counts-per-rev", type=int, help="encoder counts per screw revolution (e.g. 1048576)")
+    p.add_argument("--lead", type=float, help="[m/rev] screw lead: position conversion and the estimator "
+                                              "(default 0.016)")
+    p.add_argument("--torque-constant", type=float,
+                   help="[N.m/A] the motor's Kt from its data sheet: current to force (default 0.8, assumed)")
+
+
 def _add_build(p) -> None:
     from .build import BUILDS
 
@@ -289,7 +315,6 @@ def _add_build(p) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``dobguard`` argument parser: every subcommand and its options."""
     from . import __version__
-    from .replication import DEFAULT_OUT
     from .scenarios import PAPER_SCENARIOS
 
     parser = argparse.ArgumentParser(
@@ -307,7 +332,7 @@ def build_parser() -> argparse.ArgumentParser:
                                          "collision tests, table, figures)")
     _add_build(p)
     p.add_argument("--seeds", type=int, default=10, help="noise seeds per collision test (default 10)")
-    p.add_argument("--out", type=Path, default=DEFAULT_OUT,
+    p.add_argument("--out", type=Path, default=None,
                    help="results folder: table, calibrations, traces, figures (default: ./dist/replication)")
     p.add_argument("--figures", type=Path, default=None, help="also write the figures here")
     p.set_defaults(func=_cmd_replicate)
@@ -315,11 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_build(p)
     p.add_argument("--axis", choices=["x", "z"], default="x", help="axis preset (default x)")
     p.add_argument("--seeds", default="1,2,3,4", help="idle-run seeds, comma-separated (simulated idle)")
-    p.add_argument("--trace", type=Path, help="trace CSV/Parquet (columns time [s], current_ref [A], position [m])")
-    p.add_argument("--spec", type=Path, help="TOML trace spec (column names and units, as for replay)")
-    p.add_argument("--torque-constant", type=float,
-                   help="[N.m/A] the motor's Kt from its data sheet (with --trace/--spec; default 0.8, assumed)")
-    p.add_argument("--lead", type=float, help="[m/rev] screw lead (with --trace/--spec; default 0.016)")
+    p.add_argument("--trace", type=Path, help="idle trace, CSV or Parquet: a servo trace, or a bench result of "
+                                              "dobguard run --out (instead of simulated idle runs)")
+    _add_trace_options(p)
     p.add_argument("--fraction", type=float, default=0.98, help="keep samples above this fraction of top speed")
     p.add_argument("--parameters", type=Path, help="JSON from identify: the nominal model to calibrate with")
     p.add_argument("--k", type=float, default=5.0, help="thresholds at mu +- k sigma (default 5, the paper's)")
@@ -342,24 +365,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, helptext in (("replay", "run a logged servo trace through the estimator"),
                            ("identify", "least-squares fit of the nominal model (Man, Dan, Can, gravity) from a trace")):
         p = sub.add_parser(name, help=helptext)
-        p.add_argument("trace", nargs="?", type=Path, help="CSV or Parquet trace")
-        p.add_argument("--spec", type=Path, help="TOML with the trace options below (keys = option names)")
-        p.add_argument("--time-column", help="time column (default: time)")
-        p.add_argument("--no-time-column", action="store_true", help="fixed sample rate, no time column")
-        p.add_argument("--time-unit", choices=["s", "ms"], help="unit of the time column (default s)")
-        p.add_argument("--sample-rate", type=float, help="[Hz] without a time column")
-        p.add_argument("--current-column", help="current reference column (default: current_ref)")
-        p.add_argument("--current-unit", choices=["A", "%"], help="unit of the current (default A; %% needs "
-                                                                  "--rated-current)")
-        p.add_argument("--rated-current", type=float, help="[A] for --current-unit %%")
-        p.add_argument("--position-column", help="encoder position column (default: position)")
-        p.add_argument("--position-unit", choices=["m", "mm", "counts", "rad"],
-                       help="unit of the position (default m; counts need --counts-per-rev, counts and rad --lead)")
-        p.add_argument("--counts-per-rev", type=int, help="encoder counts per screw revolution (e.g. 1048576)")
-        p.add_argument("--lead", type=float, help="[m/rev] screw lead: position conversion and the estimator "
-                                                  "(default 0.016)")
-        p.add_argument("--torque-constant", type=float,
-                       help="[N.m/A] the motor's Kt from its data sheet: current to force (default 0.8, assumed)")
+        p.add_argument("trace", nargs="?", type=Path, help="CSV or Parquet trace (or a bench result of dobguard run)")
+        _add_trace_options(p)
         p.add_argument("--preset", choices=["x", "z"], default="x", help="nominal axis model / filter settings")
         p.add_argument("--out", type=Path, help="result file (default ./dist/TRACE_replay.parquet or "
                                                 "TRACE_identified.json)")
@@ -381,7 +388,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--serial", action="store_true", help="run in this process, no Dask")
     p.set_defaults(func=_cmd_study)
     p = sub.add_parser("report", help="plot a replication folder, or a study's results CSV with its report")
-    p.add_argument("dir", nargs="?", type=Path, default=DEFAULT_OUT,
+    p.add_argument("dir", nargs="?", type=Path, default=None,
                    help="a replication folder (default ./dist/replication) or a study's results CSV")
     p.add_argument("--figures", type=Path, default=None, help="where the figures go (default: beside the results)")
     p.set_defaults(func=_cmd_report)

@@ -39,7 +39,6 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .build import DIST
 from .fmurun import FmuError, FmuInstance
 from .scenarios import Scenario, ScenarioError
 
@@ -57,8 +56,6 @@ DTYPE = np.dtype([("time", float)] + [(f"plant.{n}", float) for n in PLANT_REAL]
                  + [(f"estimator.{n}", float) for n in EST_REAL]
                  + [(f"estimator.{n}", bool) for n in EST_BOOL])
 
-#: dist/ of the folder the process started in, or $DOBGUARD_DIST (dobguard.build.DIST).
-DEFAULT_DIST = DIST
 #: Rows gathered before they go to the result file or the kept columns (bounds the loop's memory).
 CHUNK_ROWS = 1 << 14
 
@@ -80,11 +77,11 @@ class Bench:
 
     def __init__(self, plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None,
                  build: str | None = None) -> None:
-        from .build import default_build, fmu_paths
+        from .build import DIST, default_build, fmu_paths
 
         if plant_fmu is None or estimator_fmu is None:
-            self.build = build or default_build(DEFAULT_DIST)
-            default_plant, default_est = fmu_paths(self.build, DEFAULT_DIST)
+            self.build = build or default_build(DIST)
+            default_plant, default_est = fmu_paths(self.build, DIST)
             plant_fmu, estimator_fmu = plant_fmu or default_plant, estimator_fmu or default_est
         else:
             self.build = build

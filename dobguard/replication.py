@@ -19,11 +19,14 @@ from typing import Any, Iterable
 import numpy as np
 
 from .calibration import Calibration, calibrate, count_detections, cruise_samples, write_ssv
-from .build import DIST
 from .master import Bench
 from .scenarios import PAPER_SCENARIOS, Scenario
 
-DEFAULT_OUT = DIST / "replication"
+def default_out() -> Path:
+    """``replication/`` under the working folder's dist/ (:data:`dobguard.build.DIST`)."""
+    from .build import DIST
+
+    return DIST / "replication"
 #: The paper's values (section 3, Tables 2-3).
 PAPER = {
     "idle_x": {"mean": -14.7, "std": 81.3, "threshold": 391.8, "dof": 90, "chi2": 108.4, "critical": 113.1},
@@ -131,15 +134,15 @@ def obstacle_prediction(scenario: Scenario, free_run: np.ndarray, brake_index: i
     return out
 
 
-def replicate(out_dir: str | Path = DEFAULT_OUT, seeds: Iterable[int] = range(1, 11), progress: bool = True,
+def replicate(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 11), progress: bool = True,
               plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None,
               build: str | None = None) -> Replication:
     """Run the whole replication and write its files; returns the numbers.
 
     Parameters
     ----------
-    out_dir : path
-        Result folder.
+    out_dir : path, optional
+        Result folder (default :func:`default_out`).
     seeds : iterable of int
         Noise seeds of the collision scenarios (the spread is reported over them).
     progress : bool
@@ -150,14 +153,14 @@ def replicate(out_dir: str | Path = DEFAULT_OUT, seeds: Iterable[int] = range(1,
         ``"native"``, ``"fmi3"`` or ``"python"`` (default: native where a C
         compiler is found); every build gives the same numbers.
     """
-    from .build import ensure_built
+    from .build import DIST, ensure_built
 
     seeds = list(seeds)
     if not seeds:  # before any work: the report needs every collision test
         raise ValueError("replicate needs at least one noise seed (--seeds N with N >= 1)")
     if plant_fmu is None and estimator_fmu is None:
         ensure_built(DIST, build)
-    out = Path(out_dir)
+    out = Path(out_dir) if out_dir is not None else default_out()
     out.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
     traces: dict[str, np.ndarray] = {}
@@ -214,9 +217,9 @@ def replicate(out_dir: str | Path = DEFAULT_OUT, seeds: Iterable[int] = range(1,
     return rep
 
 
-def load(out_dir: str | Path = DEFAULT_OUT) -> tuple[Replication, dict[str, np.ndarray]]:
-    """Read a replication folder written by :func:`replicate`."""
-    out = Path(out_dir)
+def load(out_dir: str | Path | None = None) -> tuple[Replication, dict[str, np.ndarray]]:
+    """Read a replication folder written by :func:`replicate` (default :func:`default_out`)."""
+    out = Path(out_dir) if out_dir is not None else default_out()
     data = json.loads((out / "replication.json").read_text())
     rep = Replication(**data)
     with np.load(out / "traces.npz") as z:

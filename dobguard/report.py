@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .replication import DEFAULT_OUT, load
+from .replication import default_out, load
 
 H = 0.000125
 
@@ -31,19 +31,20 @@ def _thresholds(ax, cal, label=True):
                label=f"mu - 5 sigma = {cal['threshold_lower']:.1f} N" if label else None)
 
 
-def figures(out_dir: str | Path = DEFAULT_OUT, fig_dir: str | Path | None = None) -> list[Path]:
+def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None) -> list[Path]:
     """Write the replication figures; returns their paths.
 
     Parameters
     ----------
-    out_dir : path
-        A folder written by :func:`dobguard.replication.replicate`.
+    out_dir : path, optional
+        A folder written by :func:`dobguard.replication.replicate` (default: ``./dist/replication``).
     fig_dir : path, optional
         Where to write the PNGs (default ``out_dir/figures``).
     """
     from scipy import stats
 
     plt = _plt()
+    out_dir = Path(out_dir) if out_dir is not None else default_out()
     rep, traces = load(out_dir)
     fig_dir = Path(fig_dir) if fig_dir else Path(out_dir) / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)

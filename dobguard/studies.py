@@ -223,9 +223,10 @@ _WORKER_BENCH: dict[str, Any] = {}
 def _bench(fmu_dir: str | None, build: str | None = None):
     """The worker's bench: FMUs of ``build`` in ``fmu_dir`` loaded once per process and reused."""
     from .build import default_build, fmu_paths
-    from .master import DEFAULT_DIST, Bench
+    from .build import DIST
+    from .master import Bench
 
-    folder = Path(fmu_dir) if fmu_dir else DEFAULT_DIST
+    folder = Path(fmu_dir) if fmu_dir else DIST
     build = build or default_build(folder)
     key = f"{folder}|{build}"
     if key not in _WORKER_BENCH:

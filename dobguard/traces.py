@@ -247,11 +247,21 @@ def _parquet_chunks(spec: TraceSpec):
         row += batch.num_rows
 
 
+#: The columns of a bench result (``dobguard run --out``), read as a trace as it is.
+BENCH_COLUMNS = {"current_column": "plant.current_ref", "position_column": "plant.position"}
+
+
 def _column_index(spec: TraceSpec, header: list[str], where: str) -> dict[str, int]:
     missing = [c for c in spec.columns() if c not in header]
+    defaults = spec.current_column == "current_ref" and spec.position_column == "position"
+    if missing and defaults and all(c in header for c in BENCH_COLUMNS.values()):
+        for key, column in BENCH_COLUMNS.items():  # a bench result: its plant's signals are the trace
+            setattr(spec, key, column)
+        missing = [c for c in spec.columns() if c not in header]
     if missing:
         raise TraceError(f"{spec.path} ({where}): missing column(s) {', '.join(map(repr, missing))}; "
-                         f"the file has {', '.join(map(repr, header))} (map them with the trace options)")
+                         f"the file has {', '.join(map(repr, header))} (map them with --time-column, "
+                         f"--current-column, --position-column, or those keys of a --spec TOML)")
     return {name: i for i, name in enumerate(header)}
 
 

@@ -139,3 +139,26 @@ def test_every_option_of_every_command_has_help_text():
     missing = [f"{name} {'/'.join(a.option_strings) or a.dest}" for name, p in sub.choices.items()
                for a in p._actions if not isinstance(a, argparse._HelpAction) and not a.help]
     assert not missing, missing
+
+
+def test_calibrate_reads_a_bench_result_as_its_idle_trace(tmp_path, dist, capsys):
+    """The README's `dobguard run idle_x --out idle.csv`, then `dobguard calibrate --trace idle.csv`:
+    the bench's plant.current_ref / plant.position are the trace; the same thresholds as the core gives."""
+    from collision_estimator import CollisionEstimator
+
+    from dobguard.calibration import calibrate, cruise_samples
+    from dobguard.master import read_result
+
+    idle = tmp_path / "idle.csv"
+    assert cli(["run", "idle_x", "--out", str(idle)]) == 0
+    assert cli(["calibrate", "--trace", str(idle), "--out", str(tmp_path / "cal.json")]) == 0
+    got = json.loads((tmp_path / "cal.json").read_text())["parameters"]
+    r = read_result(idle)
+    est = CollisionEstimator(preset="x").run(r["plant.current_ref"], r["plant.position"])
+    ref = calibrate(cruise_samples(est.velocity, est.force_collision, 0.98), axis="x")
+    assert got["threshold"] == pytest.approx(ref.threshold, rel=1e-12)
+    # a file with neither layout names the options that map it
+    other = tmp_path / "other.csv"
+    other.write_text("t,i,x\n0,0,0\n0.000125,0,0\n")
+    assert cli(["calibrate", "--trace", str(other)]) == 2
+    assert "--current-column" in capsys.readouterr().err
