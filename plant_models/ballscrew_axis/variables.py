@@ -134,7 +134,7 @@ VARIABLES: tuple[Variable, ...] = (
     _p("tool_strength", 3.0e9, "Pa", "Bending strength of the tool (HSS: 2.5-3.5 GPa)", min=1000.0, max=100000000000.0),
     _p("tool_loading", 0, None, "0: bending (tool side-on, cantilever); 1: axial (buckling)"),
     _p("tool_yield_travel", 0.002, "m",
-       "Axial loading: travel at the buckling load before the buckled tool breaks (calibrated, see README)", min=0.0, max=10.0),
+       "Axial loading: travel at the buckling load before the buckled tool breaks (calibrated, see docs/fmus.md)", min=0.0, max=10.0),
     _p("second_hit_gap", 0.0, "m", "Travel after the break until the broken tool hits again (0: no second hit)", min=0.0, max=10.0),
     _p("obstacle_stiffness", 5e7, "N/m", "Contact stiffness of a rigid obstacle (holder against fixture, type 7)", min=0.0, max=1000000000000.0),
     _p("obstacle_damping", 2000.0, "N/(m/s)", "Contact damping of the rigid obstacle (type 7)", min=0.0, max=1000000000.0),
