@@ -14,6 +14,33 @@ import numpy as np
 from .replication import default_out, load
 
 H = 0.000125
+#: The PNG text key holding the digest of what a figure was drawn from (see :func:`inputs_digest`).
+DIGEST_KEY = "dobguard-inputs"
+
+
+def inputs_digest(rep, traces: dict) -> str:
+    """SHA-256 of what the replication figures are drawn from: this module's code, the numbers
+    (without the wall time) and every trace array.  Written into each PNG, so a test can tell
+    a stale figure from a current one."""
+    import dataclasses
+    import hashlib
+    import json
+
+    numbers = {k: v for k, v in dataclasses.asdict(rep).items() if k != "wall_time"}
+    h = hashlib.sha256(Path(__file__).read_bytes())
+    h.update(json.dumps(numbers, sort_keys=True, default=float).encode())
+    for name in sorted(traces):
+        arr = np.ascontiguousarray(traces[name])
+        h.update(name.encode() + repr(arr.dtype.descr).encode() + arr.tobytes())
+    return h.hexdigest()
+
+
+def figure_digest(png: str | Path) -> str | None:
+    """The inputs digest a figure was written with (None for a PNG without one)."""
+    from PIL import Image
+
+    with Image.open(png) as im:
+        return im.text.get(DIGEST_KEY) if hasattr(im, "text") else None
 
 
 def _plt():
@@ -50,11 +77,12 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
     fig_dir.mkdir(parents=True, exist_ok=True)
     cal = rep.calibrations
     written = []
+    digest = inputs_digest(rep, traces)
 
     def save(fig, name):
         path = fig_dir / f"{name}.png"
         fig.tight_layout()
-        fig.savefig(path, dpi=110)
+        fig.savefig(path, dpi=110, metadata={DIGEST_KEY: digest, "Software": "dobguard.report"})
         plt.close(fig)
         written.append(path)
 
@@ -101,7 +129,9 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
         ax.plot(t, r["plant.force_collision_true"], lw=0.8, color="tab:orange", label="true impact force")
         _thresholds(ax, cal["x"], label=name == "drill_7mm_x")
         s = rep.summary(name)
-        ax.set_title(f"{label}: detected in {s['detected']}/{s['runs']} seeds", fontsize=9)
+        shown = "detected" if r["estimator.collision"].any() else "not detected"
+        ax.set_title(f"{label}: detected in {s['detected']}/{s['runs']} seeds; shown: seed {rep.seeds[0]} "
+                     f"({shown})", fontsize=9)
         ax.set_ylabel("force [N]")
         ax.set_xlim(-40, 40)
         ax.legend(loc="upper left", fontsize=7)
@@ -138,7 +168,7 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
         ax.axvline(0, color="k", lw=0.8)
         ax.axvline(t_det, color="tab:green", lw=1.2, label=f"detection, {t_det:.3f} ms after contact")
     ax.set_xlim(-2, 8)
-    ax.set_ylim(-400, 1500)
+    ax.set_ylim(1.15 * cal["x"]["threshold_lower"], 1500)  # both thresholds in view, as in the legend
     ax.set_xlabel("time after first contact [ms]")
     ax.set_ylabel("force [N]")
     ax.set_title("7 mm drill, x axis: detection (paper: 2.9 ms)", fontsize=9)
@@ -160,6 +190,14 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
     for ax in axes:
         ax.set_xlim(-2, 25)
         ax.legend(fontsize=7)
+    # y limits from what is in the time window (autoscaling would span the whole 300 mm approach)
+    in_view = []
+    for name in ("obstacle_x", "obstacle_x_stop"):
+        r = traces[name]
+        t = (r["time"] - r["time"][np.flatnonzero(r["plant.contact"])[0]]) * 1e3
+        in_view.append((r["plant.position_true"][(t >= -2) & (t <= 25)] - 0.3) * 1e3)
+    lo, hi = min(v.min() for v in in_view), max(v.max() for v in in_view)
+    axes[1].set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
     save(fig, "obstacle_stop")
     return written
 
@@ -181,8 +219,9 @@ def plot_replay(result_file: str | Path, result, png: str | Path, max_points: in
     p = result.parameters
     ax.axhline(p["threshold"], color="tab:red", ls="--", lw=1, label=f"threshold {p['threshold']:.1f} N")
     ax.axhline(p["threshold_lower"], color="tab:red", ls=":", lw=1, label=f"lower {p['threshold_lower']:.1f} N")
-    for d in result.detections:
-        ax.axvline(d.time, color="tab:green", lw=1)
+    for i, d in enumerate(result.detections):
+        ax.axvline(d.time, color="tab:green", lw=1,
+                   label=f"detection ({len(result.detections)})" if i == 0 else None)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("force [N]")
     ax.set_title(f"{path.name}: {len(result.detections)} detection(s)", fontsize=9)

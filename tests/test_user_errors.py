@@ -162,3 +162,20 @@ def test_calibrate_reads_a_bench_result_as_its_idle_trace(tmp_path, dist, capsys
     other.write_text("t,i,x\n0,0,0\n0.000125,0,0\n")
     assert cli(["calibrate", "--trace", str(other)]) == 2
     assert "--current-column" in capsys.readouterr().err
+
+
+def test_the_committed_figures_are_current(tmp_path, native_plant, native_estimator):
+    """docs/figures come from `dobguard replicate --figures docs/figures`: each PNG carries the digest
+    of the numbers and traces it was drawn from and of the plotting code; a fresh replication must give
+    the same digest (else: regenerate them with that command)."""
+    from dobguard.replication import load, replicate
+    from dobguard.report import figure_digest, inputs_digest
+
+    replicate(tmp_path / "rep", seeds=range(1, 11), progress=False, plant_fmu=native_plant[2],
+              estimator_fmu=native_estimator[2])
+    digest = inputs_digest(*load(tmp_path / "rep"))
+    figures = Path(__file__).resolve().parent.parent / "docs" / "figures"
+    for name in ("fig4_idle", "fig5_histogram", "fig6_x_collisions", "fig7_z_collision", "fig8_zoom_7mm",
+                 "obstacle_stop"):
+        assert figure_digest(figures / f"{name}.png") == digest, (
+            f"docs/figures/{name}.png is stale: run `dobguard replicate --figures docs/figures`")
