@@ -76,6 +76,18 @@ def main() -> None:
         print(f"CSV -> Parquet, {rows / 1e6:.0f} M rows     : {rate / 1e6:5.2f} M rows/s")
         rate, rows, _ = timed(TraceSpec(tmp / "t.csv", rate_tolerance=0.05), tmp / "o.csv")
         print(f"CSV -> CSV, {rows / 1e6:.0f} M rows         : {rate / 1e6:5.2f} M rows/s")
+        # The CSV readers alone, in one run: pyarrow's streaming reader (used where installed) vs numpy's.
+        from dobguard import traces
+        spec = TraceSpec(tmp / "t.csv", rate_tolerance=0.05)
+        best = {}
+        for _ in range(3):
+            for label, chunks in (("pyarrow", lambda: traces._csv_chunks(spec)),
+                                  ("numpy.loadtxt", lambda: traces._csv_chunks_numpy(spec, 0))):
+                t0 = time.perf_counter()
+                n = sum(next(iter(c.values())).size for _, c, _ in chunks())
+                best[label] = max(best.get(label, 0.0), n / (time.perf_counter() - t0))
+        print(f"CSV reading alone, 1 M rows: pyarrow {best['pyarrow'] / 1e6:.2f} M rows/s, numpy.loadtxt "
+              f"{best['numpy.loadtxt'] / 1e6:.2f} M rows/s (ratio {best['pyarrow'] / best['numpy.loadtxt']:.1f})")
         # Generated in a child process: ru_maxrss is a lifetime peak.
         import subprocess
         subprocess.run([sys.executable, "-c", f"import sys; sys.path[:0] = {[str(ROOT / 'benchmarks'), str(ROOT)]!r}; "

@@ -170,8 +170,16 @@ class FastIdle:
 
         The thresholds are set from the first ``10 * chunk`` samples' mean and
         std (a calibration), then applied to all of the run with the
-        estimator's own rule (``consecutive`` successive samples).
+        estimator's own rule (``consecutive`` successive samples).  BLAS runs
+        single-threaded meanwhile: its threads only slow the chunk's dot products
+        down (1.7x under load on 2 cores), and leave the cores to Dask workers.
         """
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._run(hours, threshold_factors, chunk, settle)
+
+    def _run(self, hours, threshold_factors, chunk, settle) -> IdleStatistics:
         from .calibration import count_detections
 
         n_total = int(round(hours * SECONDS_PER_HOUR / self.plant.h))

@@ -188,13 +188,69 @@ def read_trace(spec: TraceSpec | str | Path) -> dict[str, np.ndarray]:
 
 # ------------------------------------------------------------------ readers
 def _csv_chunks(spec: TraceSpec):
-    """(first data row, {column: float array}, location fn) per chunk of a CSV file."""
+    """(first data row, {column: float array}, location fn) per chunk of a CSV file.
+
+    pyarrow's streaming CSV reader where it is installed (twice numpy's speed); at
+    the first block it cannot convert, numpy's reader takes over from that block's
+    first row, so the message names the line, column and cell exactly.
+    """
+    try:
+        import pyarrow as pa
+        import pyarrow.csv as pacsv
+    except ImportError:
+        yield from _csv_chunks_numpy(spec, 0)
+        return
+    with open(spec.path, newline="") as fh:
+        header = [h.strip().strip('"') for h in next(csv.reader([fh.readline()]), [])]
+    _column_index(spec, header, "line 1")  # same check and message as the numpy reader
+    names = spec.columns()
+    n = spec.chunk_rows
+    row = 0  # data rows yielded: whole chunks of n, as the numpy reader yields them
+    pending: dict[str, list] = {name: [] for name in names}
+    held = 0
+    try:
+        reader = pacsv.open_csv(
+            spec.path, read_options=pacsv.ReadOptions(block_size=max(1 << 16, min(48 * n, 1 << 22)),
+                                                      use_threads=False),
+            parse_options=pacsv.ParseOptions(ignore_empty_lines=False),
+            # no null values: an empty or "NA" cell is an error with its line, not a silent NaN
+            convert_options=pacsv.ConvertOptions(include_columns=names, column_types={c: pa.float64() for c in names},
+                                                 null_values=[], strings_can_be_null=False,
+                                                 quoted_strings_can_be_null=False))
+        for batch in reader:
+            for name in names:
+                pending[name].append(batch.column(name).to_numpy(zero_copy_only=False))
+            held += batch.num_rows
+            while held >= n:
+                yield from _emit(spec, pending, names, n, row)
+                row += n
+                held -= n
+        if held:
+            yield from _emit(spec, pending, names, held, row)
+    except pa.ArrowInvalid:
+        yield from _csv_chunks_numpy(spec, row)
+
+
+def _emit(spec, pending, names, n, row):
+    """The first ``n`` pending rows as one chunk (the rest stays pending)."""
+    cols = {}
+    for name in names:
+        arr = np.concatenate(pending[name]) if len(pending[name]) > 1 else pending[name][0]
+        cols[name], rest = arr[:n], arr[n:]
+        pending[name] = [rest] if rest.size else []
+    yield row, cols, lambda k, r0=row: f"{spec.path}:{r0 + k + 2}"
+
+
+def _csv_chunks_numpy(spec: TraceSpec, start_row: int):
+    """The numpy reader from data row ``start_row`` on (the rows before were read already)."""
     with open(spec.path, newline="") as fh:
         header_line = fh.readline()
         header = [h.strip().strip('"') for h in next(csv.reader([header_line]), [])]
         index = _column_index(spec, header, "line 1")
         usecols = [index[c] for c in spec.columns()]
-        row = 0
+        for _ in itertools.islice(fh, start_row):
+            pass
+        row = start_row
         while True:
             lines = list(itertools.islice(fh, spec.chunk_rows))
             if not lines:
