@@ -151,10 +151,13 @@ class Calibration:
     histogram_counts: list[int] = field(repr=False)
     histogram_edges: list[float] = field(repr=False)
     check: list[dict] = field(default_factory=list)
+    #: The nominal model the estimates came from (e.g. an identified set, the motor's Kt): the
+    #: thresholds are forces of that model, so they travel with it as start values.
+    model: dict = field(default_factory=dict)
 
     def parameters(self) -> dict[str, Any]:
-        """Estimator start values: the thresholds and the consecutive count."""
-        return {"threshold": self.threshold, "threshold_lower": self.threshold_lower,
+        """Estimator start values: the nominal model used (if any), the thresholds, the consecutive count."""
+        return {**self.model, "threshold": self.threshold, "threshold_lower": self.threshold_lower,
                 "consecutive": self.consecutive}
 
     def save(self, path: str | Path) -> Path:
@@ -264,16 +267,21 @@ def write_ssv(calibration: Calibration, path: str | Path) -> Path:
     """The calibration's start values as an SSP parameter set (``estimator.threshold`` ...)."""
     import xml.etree.ElementTree as ET
 
+    from collision_estimator.variables import VARIABLES
+
     from .ssp import NS
 
+    table = {v.name: v for v in VARIABLES}
     root = ET.Element(f"{{{NS['ssv']}}}ParameterSet", {"version": "1.0", "name": f"calibration_{calibration.axis}"})
     params = ET.SubElement(root, f"{{{NS['ssv']}}}Parameters")
     for name, value in calibration.parameters().items():
         p = ET.SubElement(params, f"{{{NS['ssv']}}}Parameter", {"name": f"estimator.{name}"})
-        if isinstance(value, int):
-            ET.SubElement(p, f"{{{NS['ssv']}}}Integer", {"value": str(value)})
+        var = table[name]
+        if var.type == "Integer":
+            ET.SubElement(p, f"{{{NS['ssv']}}}Integer", {"value": str(int(value))})
         else:
-            ET.SubElement(p, f"{{{NS['ssv']}}}Real", {"value": repr(float(value)), "unit": "N"})
+            ET.SubElement(p, f"{{{NS['ssv']}}}Real", {"value": repr(float(value)), **({"unit": var.unit} if var.unit
+                                                                                     else {})})
     ET.indent(root)
     path = Path(path)
     ET.ElementTree(root).write(path, encoding="UTF-8", xml_declaration=True)

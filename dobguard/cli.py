@@ -80,6 +80,7 @@ def _cmd_calibrate(args) -> int:
         f = np.concatenate(segs)
         source = f"bench idle_{args.axis}, seeds {seeds}"
     cal = calibrate(f, k=args.k, consecutive=args.consecutive, axis=args.axis)
+    cal.model = dict(nominal)  # the thresholds are forces of this model: they travel together
     from .build import DIST
     out = Path(args.out or DIST / f"calibration_{args.axis}.json")
     cal.save(out)
@@ -97,7 +98,7 @@ def _cmd_calibrate(args) -> int:
     for ch in cal.check:
         print(f"    check at mu +- {ch['k']:g} sigma: counted {ch['counted']}, predicted {ch['predicted']:.1f}, "
               f"independence would predict {ch['independent']:.3g}")
-    print(f"  written: {out} and {out.with_suffix('.ssv')} (start values threshold, threshold_lower, consecutive)")
+    print(f"  written: {out} and {out.with_suffix('.ssv')} (start values {', '.join(cal.parameters())})")
     return 0
 
 

@@ -179,3 +179,19 @@ def test_the_committed_figures_are_current(tmp_path, native_plant, native_estima
                  "obstacle_stop"):
         assert figure_digest(figures / f"{name}.png") == digest, (
             f"docs/figures/{name}.png is stale: run `dobguard replicate --figures docs/figures`")
+
+
+def test_a_calibration_from_a_trace_carries_the_model_its_thresholds_belong_to(tmp_path, dist):
+    """Thresholds are forces of the nominal model that produced the estimates (here Kt = 1.0):
+    the written parameter set (JSON and SSV) carries that model with them, units from the table."""
+    import xml.etree.ElementTree as ET
+
+    idle = tmp_path / "idle.parquet"
+    assert cli(["run", "idle_x", "--out", str(idle)]) == 0
+    assert cli(["calibrate", "--trace", str(idle), "--torque-constant", "1.0", "--out", str(tmp_path / "c.json")]) == 0
+    params = json.loads((tmp_path / "c.json").read_text())["parameters"]
+    assert params["torque_constant"] == 1.0 and {"threshold", "threshold_lower", "consecutive"} <= set(params)
+    units = {p.get("name"): (child.tag.split("}")[1], child.get("unit"))
+             for p in ET.parse(tmp_path / "c.ssv").getroot().findall(".//{*}Parameter") for child in p}
+    assert units["estimator.torque_constant"] == ("Real", "N.m/A")
+    assert units["estimator.threshold"] == ("Real", "N") and units["estimator.consecutive"] == ("Integer", None)
