@@ -182,7 +182,9 @@ def test_idle_thresholds_and_chi_square(replication, axis, threshold):
     c = rep.calibrations[axis]
     assert abs(c["threshold"] - threshold) < 0.10 * threshold
     assert c["chi2_decimated"]["statistic"] < c["chi2_decimated"]["critical"]  # normal not rejected
-    assert c["chi2_all"]["dof"] > 20 and c["chi2_all"]["critical"] > 0      # reported as in Table 3
+    for key in ("chi2_all", "chi2_decimated"):  # reported as in Table 3: the 5 % critical value of its dof
+        assert c[key]["critical"] == pytest.approx(stats.chi2.ppf(0.95, c[key]["dof"]), rel=1e-9, abs=0)
+    assert c["chi2_all"]["dof"] > 20
     assert rep.idle_false_alarms[axis] == 0                                  # the figure's idle run
     # The autocorrelation-aware prediction is checked against alarms counted at lower thresholds.
     for check in c["check"]:

@@ -12,7 +12,8 @@ from fmpy.validation import validate_fmu
 from ballscrew_axis import IMPACTS, VARIABLES, BallScrewAxis, load_profile
 from collision_estimator import CollisionEstimator
 from dobguard.build import build
-from dobguard.fmurun import FmuError, FmuInstance, run_estimator_fmu, run_plant_fmu
+from dobguard.fmurun import (PLANT_OUTPUTS_BOOL, PLANT_OUTPUTS_REAL, FmuError, FmuInstance, run_estimator_fmu,
+                             run_plant_fmu)
 
 H = 1.25e-4
 
@@ -71,38 +72,35 @@ def test_initial_outputs_hold_the_axis(plant):
 
 
 def test_state_save_restore_mid_contact(plant, plant_fmu):
-    import ctypes
-
+    """Every output (Reals and Booleans) after a restore equals the uninterrupted run, in this
+    instance and in a fresh one that deserializes the state."""
     params = dict(IMPACTS["drill_7mm_x"])
     plant.initialize(params)
-    vr = plant.vr_array(["current_ref", "force_collision_true", "position"])
-    buf = (ctypes.c_double * 3)()
 
-    def steps(k0, n):
+    def steps(inst, k0, n):
+        vr_r, vr_b = inst.vr_array(PLANT_OUTPUTS_REAL), inst.vr_array(PLANT_OUTPUTS_BOOL)
+        buf_r, buf_b = (ctypes.c_double * len(PLANT_OUTPUTS_REAL))(), inst.bool_array(len(PLANT_OUTPUTS_BOOL))
         rows = []
         for k in range(k0, k0 + n):
-            plant.check(plant.raw_do_step(plant.c, k * H, H, 1), "fmi2DoStep")
-            plant.raw_get_real(plant.c, vr, 3, buf)
-            rows.append(tuple(buf))
+            inst.check(inst.raw_do_step(inst.c, k * H, H, 1), "fmi2DoStep")
+            inst.raw_get_real(inst.c, vr_r, len(PLANT_OUTPUTS_REAL), buf_r)
+            inst.raw_get_boolean(inst.c, vr_b, len(PLANT_OUTPUTS_BOOL), buf_b)
+            rows.append((*buf_r, *[float(b) for b in buf_b]))
         return np.array(rows)
     k_snap = int(0.46 / H)
-    steps(0, k_snap)
+    steps(plant, 0, k_snap)
     assert plant.get(["contact"])["contact"]
     state = plant.fmu.getFMUstate()
     blob = plant.fmu.serializeFMUstate(state)
-    rest = steps(k_snap, 300)
+    rest = steps(plant, k_snap, 300)
+    assert rest[:, len(PLANT_OUTPUTS_REAL) + PLANT_OUTPUTS_BOOL.index("tool_broken")].any()  # the break is in it
     plant.fmu.setFMUstate(state)
-    np.testing.assert_array_equal(steps(k_snap, 300), rest)
+    assert steps(plant, k_snap, 300).tobytes() == rest.tobytes()
     other = FmuInstance(plant_fmu, "other")
     try:
         other.initialize(params)
         other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(blob))
-        rows = []
-        for k in range(k_snap, k_snap + 300):
-            other.check(other.raw_do_step(other.c, k * H, H, 1), "fmi2DoStep")
-            other.raw_get_real(other.c, vr, 3, buf)
-            rows.append(tuple(buf))
-        np.testing.assert_array_equal(np.array(rows), rest)
+        assert steps(other, k_snap, 300).tobytes() == rest.tobytes()
     finally:
         other.close()
 

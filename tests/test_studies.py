@@ -17,7 +17,6 @@ def spec(axes=None, fmu_dir=None, **kw):
 
 @pytest.fixture(scope="module")
 def fmu_dir(estimator_fmu, plant_fmu):
-    assert estimator_fmu.parent != plant_fmu.parent or True
     # Both FMUs in one folder, as the study runner expects.
     import shutil
     folder = estimator_fmu.parent / "both"
