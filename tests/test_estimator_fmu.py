@@ -159,7 +159,8 @@ def test_two_instances_in_one_process_do_not_interfere(estimator_fmu):
         b.close()
 
 
-@pytest.mark.parametrize("name,value", [("current_ref", np.nan), ("position", np.inf), ("position", -np.inf)])
+@pytest.mark.parametrize("name,value", [("current_ref", np.nan), ("current_ref", np.inf), ("current_ref", -np.inf),
+                                        ("position", np.inf), ("position", -np.inf)])
 def test_non_finite_input_is_an_fmi_error_naming_variable_and_time(fmu, name, value):
     cur, pos = collision_case(n=1000)
     (cur if name == "current_ref" else pos)[700] = value

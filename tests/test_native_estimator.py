@@ -261,7 +261,8 @@ def test_bad_parameters_are_an_error_at_initialization_naming_them(fmu, version,
 
 
 @pytest.mark.parametrize("name,value,what", [
-    ("current_ref", np.nan, "is nan"), ("position", np.inf, "is inf"), ("position", -np.inf, "is -inf"),
+    ("current_ref", np.nan, "is nan"), ("current_ref", np.inf, "is inf"), ("current_ref", -np.inf, "is -inf"),
+    ("position", np.inf, "is inf"), ("position", -np.inf, "is -inf"),
     ("current_ref", 2e6, "is 2000000.0 A, beyond its range [-1000000.0, 1000000.0] A,"),
     ("position", -1.5e3, "is -1500.0 m, beyond its range [-1000.0, 1000.0] m,"),
 ])
