@@ -20,28 +20,27 @@ def plant_fmu(tmp_path_factory):
     return build("BallScrewAxis", tmp_path_factory.mktemp("fmu_plant"))
 
 
+def _native_builds(tmp_path_factory, name):
+    """Both native builds of ``name`` from the working tree: {2: FMI 2.0 path, 3: FMI 3.0 path}."""
+    from dobguard.nativebuild import NativeBuildError, build_native
+
+    dest = tmp_path_factory.mktemp(f"native_{name}")
+    try:
+        return {v: build_native(name, v, dest) for v in (2, 3)}
+    except NativeBuildError as exc:  # no C compiler on this machine: a clear skip
+        pytest.skip(str(exc))
+
+
 @pytest.fixture(scope="session")
 def native_estimator(tmp_path_factory):
     """The native CollisionEstimator FMUs, {2: FMI 2.0 path, 3: FMI 3.0 path}, built from the working tree."""
-    from dobguard.nativebuild import NativeBuildError, build_native
-
-    dest = tmp_path_factory.mktemp("native")
-    try:
-        return {v: build_native("CollisionEstimator", v, dest) for v in (2, 3)}
-    except NativeBuildError as exc:  # no C compiler on this machine: a clear skip
-        pytest.skip(str(exc))
+    return _native_builds(tmp_path_factory, "CollisionEstimator")
 
 
 @pytest.fixture(scope="session")
 def native_plant(tmp_path_factory):
     """The native BallScrewAxis FMUs, {2: FMI 2.0 path, 3: FMI 3.0 path}, built from the working tree."""
-    from dobguard.nativebuild import NativeBuildError, build_native
-
-    dest = tmp_path_factory.mktemp("native_plant")
-    try:
-        return {v: build_native("BallScrewAxis", v, dest) for v in (2, 3)}
-    except NativeBuildError as exc:  # no C compiler on this machine: a clear skip
-        pytest.skip(str(exc))
+    return _native_builds(tmp_path_factory, "BallScrewAxis")
 
 
 _exit_status = {}
