@@ -90,14 +90,35 @@ def autocorrelation(values: np.ndarray, max_lag: int) -> np.ndarray:
     return np.array([1.0] + [float(np.dot(x[:-k], x[k:])) / var for k in range(1, max_lag + 1)])
 
 
-def orthant_probability(u: float, rho: Sequence[float], m: int) -> float:
-    """P(X_1 > u, ..., X_m > u) for a standard Gaussian process with autocorrelation ``rho``."""
-    from scipy import stats
+def correlation_matrix(rho: Sequence[float], m: int) -> np.ndarray:
+    """The m x m correlation matrix of m successive samples, Toeplitz in ``rho``, made valid.
+
+    An autocorrelation estimated from a finite record need not give a positive
+    semidefinite Toeplitz matrix (rho_1 close to 1 and a noisy rho_2 ... are enough).
+    Then its eigenvalues are clipped at a small positive floor and the result is
+    rescaled to a unit diagonal -- a congruence, so it stays positive definite: the
+    closest valid matrix of the same eigenvectors.  A valid matrix is returned unchanged.
+    """
     from scipy.linalg import toeplitz
+
+    cov = toeplitz(np.asarray(rho[:m], dtype=float))
+    w, v = np.linalg.eigh(cov)
+    if w.min() >= -1e-12 * max(1.0, float(w.max())):  # valid (singular allowed): unchanged
+        return cov
+    fixed = (v * np.maximum(w, 1e-10 * m)) @ v.T
+    d = np.sqrt(np.diag(fixed))
+    fixed = fixed / np.outer(d, d)
+    return (fixed + fixed.T) / 2
+
+
+def orthant_probability(u: float, rho: Sequence[float], m: int) -> float:
+    """P(X_1 > u, ..., X_m > u) for a standard Gaussian process with autocorrelation ``rho``
+    (its correlation matrix made valid by :func:`correlation_matrix` where the estimate is not)."""
+    from scipy import stats
 
     if m == 1:
         return float(stats.norm.sf(u))
-    cov = toeplitz(np.asarray(rho[:m], dtype=float))
+    cov = correlation_matrix(rho, m)
     # Genz's algorithm, relative accuracy ~1e-4 even for probabilities of 1e-12.
     return float(stats.multivariate_normal.cdf(-u * np.ones(m), mean=np.zeros(m), cov=cov, allow_singular=True,
                                                abseps=1e-300,

@@ -168,3 +168,28 @@ def test_the_study_false_alarm_column_follows_k(tmp_path, estimator_fmu, plant_f
     for r in rows:
         assert r["false_alarms_per_hour"] == pytest.approx(false_alarms_per_hour(r["k"], r["k"], rho, 3, H),
                                                            rel=1e-6, abs=0)
+
+
+def test_an_estimated_autocorrelation_that_is_not_positive_definite_still_predicts():
+    """Issue 14: 4 of 2000 study points failed with scipy's 'The input matrix must be symmetric
+    positive semidefinite' -- a Toeplitz matrix of estimated autocorrelations need not be valid.
+    The prediction now uses the nearest valid correlation matrix of the same eigenvectors."""
+    from scipy.linalg import toeplitz
+
+    from dobguard.calibration import correlation_matrix, orthant_probability
+
+    rho = np.array([1.0, 0.999, 0.99, 0.9999, 0.98, 0.97])
+    assert np.linalg.eigvalsh(toeplitz(rho[:4])).min() < -1e-3  # what scipy refused
+    with pytest.raises(ValueError, match="positive semidefinite"):
+        stats.multivariate_normal.cdf(-3 * np.ones(4), mean=np.zeros(4), cov=toeplitz(rho[:4]), allow_singular=True)
+    c = correlation_matrix(rho, 4)
+    assert np.allclose(np.diag(c), 1.0, rtol=0, atol=1e-12) and np.linalg.eigvalsh(c).min() > 0
+    assert np.abs(c - toeplitz(rho[:4])).max() < 0.02  # close to the estimate
+    p = orthant_probability(3.0, rho, 4)
+    assert 0.0 < p <= stats.norm.sf(3.0)
+    for n in (2, 3, 4, 5):
+        assert false_alarms_per_hour(3.0, 3.0, rho, n, H) > 0.0
+    # a valid matrix, even a singular one, is used unchanged
+    valid = 0.9 ** np.arange(6)
+    assert np.array_equal(correlation_matrix(valid, 5), toeplitz(valid[:5]))
+    assert np.array_equal(correlation_matrix(np.ones(6), 4), np.ones((4, 4)))

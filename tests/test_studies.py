@@ -131,3 +131,30 @@ def test_a_study_on_the_native_build_equals_the_pythonfmu_one(tmp_path, fmu_dir,
         same(rows["python"][i], rows["native"][i])
     with pytest.raises(StudyError, match="build 'c' is not one of native, fmi3, python"):
         run_study(spec(fmu_dir=fmu_dir, build="c"), tmp_path / "x.csv", serial=True, progress=False)
+
+
+def test_the_corners_of_every_factor_range_fail_no_point(tmp_path, native_plant, native_estimator):
+    """Issue 14: no study point may fail on a numerical corner of our own code.  Eight corners of
+    the full study's factor ranges (each factor at its minimum or maximum, mixed so every factor
+    takes both ends), evaluated on the native bench: zero errors, every row complete."""
+    import shutil
+    import tomllib
+    from pathlib import Path
+
+    from dobguard.studies import DEFAULTS, evaluate_point, point_id
+
+    axes = tomllib.loads((Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies" / "full.toml")
+                         .read_text())["axes"]
+    ends = {name: ((v["min"], v["max"]) if isinstance(v, dict) else (min(v), max(v))) for name, v in axes.items()}
+    folder = tmp_path / "fmus"
+    (folder / "native").mkdir(parents=True)
+    shutil.copy(native_plant[2], folder / "native" / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], folder / "native" / "CollisionEstimator.fmu")
+    names = sorted(ends)
+    for r in range(8):
+        point = {**DEFAULTS, **{n: ends[n][(r >> (i % 3)) & 1] for i, n in enumerate(names)}}
+        point["consecutive"], point["seed"] = int(point["consecutive"]), int(point["seed"])
+        point["id"] = point_id(point, 0.55)
+        row = evaluate_point(point, 0.55, str(folder), "native")
+        assert row["error"] == "", (point, row["error"])
+        assert math.isfinite(row["false_alarms_per_hour"]) and row["false_alarms_per_hour"] >= 0
