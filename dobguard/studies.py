@@ -53,6 +53,9 @@ AXES: dict[str, type] = {
 DEFAULTS: dict[str, Any] = {"axis": "x", "feed_rate": 50.0 / 60.0, "impact": "none", "k": 5.0, "consecutive": 3,
                             "cutoff": 1500.0, "mass_mismatch": 0.0, "damping_mismatch": 0.0,
                             "coulomb_mismatch": 0.0, "noise_level": 1.0, "stop_reaction": False, "seed": 1}
+#: Designs of a study: the full grid of listed levels, or ``samples`` points drawn at random,
+#: by Latin hypercube or scrambled Sobol' sequence (ranges ``{min, max}`` or lists of levels).
+MODES = ("grid", "random", "lhs", "sobol")
 OUTPUTS = ("detected", "latency", "false_alarm", "detections", "peak_estimated", "peak_true", "travel_after_contact",
            "idle_mean", "idle_std", "threshold", "threshold_lower", "false_alarms_per_hour", "wall_time")
 
@@ -118,10 +121,10 @@ class StudySpec:
 
     def validate(self) -> None:
         """Check names, types, ranges and combinations; raise :class:`StudyError`."""
-        if self.mode not in ("grid", "random"):
-            raise StudyError(f"mode must be 'grid' or 'random', got {self.mode!r}")
-        if self.mode == "random" and self.samples < 1:
-            raise StudyError("a random study needs samples >= 1")
+        if self.mode not in MODES:
+            raise StudyError(f"mode must be one of {', '.join(map(repr, MODES))}, got {self.mode!r}")
+        if self.mode != "grid" and self.samples < 1:
+            raise StudyError(f"a {self.mode} study needs samples >= 1")
         if self.duration <= 0:
             raise StudyError(f"duration must be > 0, got {self.duration}")
         bad_out = [o for o in self.outputs if o not in OUTPUTS]
@@ -133,8 +136,9 @@ class StudySpec:
             if isinstance(values, dict):
                 keys = set(values)
                 if keys == {"min", "max"}:
-                    if self.mode != "random":
-                        raise StudyError(f"axis '{name}': {{min, max}} needs mode = 'random'")
+                    if self.mode == "grid":
+                        raise StudyError(f"axis '{name}': {{min, max}} needs a sampled mode "
+                                         f"(random, lhs or sobol), not grid")
                     if not (values["min"] < values["max"]):
                         raise StudyError(f"axis '{name}': empty range min {values['min']} >= max {values['max']}")
                     continue
@@ -155,6 +159,28 @@ class StudySpec:
         if ("drill_diameter" in self.axes or "peak_force" in self.axes) and "impact" in self.axes:
             raise StudyError("impact is set by drill_diameter/peak_force: do not sweep both")
 
+    def _space_filling(self) -> list[dict[str, Any]]:
+        """A Latin hypercube or scrambled Sobol' design (``scipy.stats.qmc``) over the axes.
+
+        Each axis is one dimension of the unit cube: a ``{min, max}`` range is scaled
+        linearly, a list of levels is cut into equal parts (so every level gets its
+        share).  Latin hypercube: every one of ``samples`` equal bins of each axis holds
+        exactly one point.  Sobol': balanced in every dimension for a power-of-2 sample
+        count (others are allowed, with scipy's warning about the balance).
+        """
+        import warnings
+
+        from scipy.stats import qmc
+
+        names = list(self.axes)
+        if self.mode == "lhs":
+            u = qmc.LatinHypercube(d=len(names), seed=self.sample_seed).random(self.samples)
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)  # balance needs a power of 2; said in the docs
+                u = qmc.Sobol(d=len(names), scramble=True, seed=self.sample_seed).random(self.samples)
+        return [{n: _from_unit(n, self.axes[n], float(row[i])) for i, n in enumerate(names)} for row in u]
+
     def points(self) -> list[dict[str, Any]]:
         """All points of the study (each a full set of axis values, with an ``id``)."""
         self.validate()
@@ -162,6 +188,8 @@ class StudySpec:
             names = list(self.axes)
             lists = [_values(self.axes[n]) for n in names]
             raw = [dict(zip(names, combo)) for combo in itertools.product(*lists)]
+        elif self.mode in ("lhs", "sobol"):
+            raw = self._space_filling()
         else:
             rng = np.random.default_rng(self.sample_seed)
             raw = []
@@ -181,6 +209,15 @@ class StudySpec:
             full["id"] = point_id(full, self.duration)
             out.append(full)
         return out
+
+
+def _from_unit(name: str, spec: Any, u: float) -> Any:
+    """The value of axis ``name`` at the unit coordinate ``u`` in [0, 1): a range scaled, a list indexed."""
+    if isinstance(spec, dict) and set(spec) == {"min", "max"}:
+        x = spec["min"] + u * (spec["max"] - spec["min"])
+        return int(round(x)) if AXES[name] is int else x
+    vals = _values(spec)
+    return vals[min(int(u * len(vals)), len(vals) - 1)]
 
 
 def _values(v) -> list:

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import pytest
 
 from dobguard.studies import StudyError, StudySpec, read_results, run_study
@@ -83,7 +84,7 @@ def test_a_failing_point_is_recorded_and_the_study_goes_on(tmp_path, fmu_dir):
     ({"seed": [1.5]}, "axis 'seed': 1.5 is not an integer"),
     ({"k": ["five"]}, "axis 'k': 'five' is not a number"),
     ({"stop_reaction": [1]}, "axis 'stop_reaction': 1 is not true/false"),
-    ({"feed_rate": {"min": 0.1, "max": 0.5}}, "needs mode = 'random'"),
+    ({"feed_rate": {"min": 0.1, "max": 0.5}}, "needs a sampled mode"),
     ({"drill_diameter": [0.005], "peak_force": [500.0]}, "not both"),
 ])
 def test_bad_specs_fail_before_any_work(axes, match):
@@ -158,3 +159,34 @@ def test_the_corners_of_every_factor_range_fail_no_point(tmp_path, native_plant,
         row = evaluate_point(point, 0.55, str(folder), "native")
         assert row["error"] == "", (point, row["error"])
         assert math.isfinite(row["false_alarms_per_hour"]) and row["false_alarms_per_hour"] >= 0
+
+
+@pytest.mark.parametrize("mode", ["lhs", "sobol"])
+def test_space_filling_designs_cover_every_axis(mode):
+    """Latin hypercube: each of n equal bins of a range holds exactly one point; Sobol' (n = 2^m):
+    every half and quarter of a range holds its share; listed levels all appear, equally often;
+    the same seed gives the same points (and ids), so a study resumes."""
+    axes = {"feed_rate": {"min": 0.2, "max": 0.8}, "k": [3.5, 4.0, 4.5, 5.0], "seed": {"min": 1, "max": 1000}}
+    s = StudySpec(name="d", axes=axes, mode=mode, samples=32, sample_seed=7)
+    s.validate()
+    pts = s.points()
+    assert len(pts) == 32
+    f = np.array([p["feed_rate"] for p in pts])
+    assert f.min() >= 0.2 and f.max() < 0.8
+    bins = np.floor((f - 0.2) / 0.6 * (32 if mode == "lhs" else 4)).astype(int)
+    counts = np.bincount(bins, minlength=32 if mode == "lhs" else 4)
+    assert np.all(counts == (1 if mode == "lhs" else 8))
+    assert sorted(np.unique([p["k"] for p in pts], return_counts=True)[1].tolist()) == [8, 8, 8, 8]
+    assert all(isinstance(p["seed"], int) and 1 <= p["seed"] <= 1000 for p in pts)
+    assert [p["id"] for p in s.points()] == [p["id"] for p in pts]
+    other = StudySpec(name="d", axes=axes, mode=mode, samples=32, sample_seed=8).points()
+    assert [p["id"] for p in other] != [p["id"] for p in pts]
+
+
+def test_a_sampled_design_needs_samples_and_a_grid_no_ranges():
+    with pytest.raises(StudyError, match="a lhs study needs samples >= 1"):
+        StudySpec(name="d", axes={"k": [4.0]}, mode="lhs").validate()
+    with pytest.raises(StudyError, match="needs a sampled mode"):
+        StudySpec(name="d", axes={"feed_rate": {"min": 0.2, "max": 0.8}}).validate()
+    with pytest.raises(StudyError, match="mode must be one of 'grid', 'random', 'lhs', 'sobol'"):
+        StudySpec(name="d", axes={"k": [4.0]}, mode="saltelli", samples=4).validate()
