@@ -190,3 +190,34 @@ def test_a_sampled_design_needs_samples_and_a_grid_no_ranges():
         StudySpec(name="d", axes={"feed_rate": {"min": 0.2, "max": 0.8}}).validate()
     with pytest.raises(StudyError, match="mode must be one of 'grid', 'random', 'lhs', 'sobol'"):
         StudySpec(name="d", axes={"k": [4.0]}, mode="saltelli", samples=4).validate()
+
+
+@pytest.mark.parametrize("factors", [
+    dict(feed_rate=0.5166806802635225, k=5.0, consecutive=2, mass_mismatch=-0.15, damping_mismatch=0.3,
+         coulomb_mismatch=0.3, stop_reaction=False, seed=681, drill_diameter=0.0042463654378322255),
+    dict(feed_rate=0.8136930291055591, k=3.5, consecutive=4, mass_mismatch=-0.15, damping_mismatch=-0.3,
+         coulomb_mismatch=-0.3, stop_reaction=True, seed=864, drill_diameter=0.004701119243925547),
+])
+def test_the_full_studys_failing_points_now_run(native_plant, native_estimator, tmp_path, factors):
+    """Two of the 4 points of dobguard/data/studies/full.toml that failed with scipy's 'The input matrix
+    must be symmetric positive semidefinite' (cutoff 1000 rad/s, noise 1.5): their estimated
+    autocorrelation gives an indefinite Toeplitz matrix, and the point now completes."""
+    import shutil
+
+    from scipy.linalg import toeplitz
+
+    from dobguard import studies
+    from dobguard.studies import DEFAULTS, evaluate_point, point_id
+
+    point = {**DEFAULTS, "cutoff": 1000.0, "noise_level": 1.5, **factors}
+    point["id"] = point_id(point, 0.55)
+    plant, est = studies.configuration(point)
+    _, _, rho, _ = studies._calibration(point, plant, est)
+    n = point["consecutive"]
+    assert min(np.linalg.eigvalsh(toeplitz(rho[:m])).min() for m in (n, n + 1)) < 0  # the corner it hit
+    folder = tmp_path / "fmus"
+    (folder / "native").mkdir(parents=True)
+    shutil.copy(native_plant[2], folder / "native" / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], folder / "native" / "CollisionEstimator.fmu")
+    row = evaluate_point(point, 0.55, str(folder), "native")
+    assert row["error"] == "" and math.isfinite(row["false_alarms_per_hour"]) and row["false_alarms_per_hour"] > 0
