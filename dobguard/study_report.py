@@ -55,40 +55,69 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
         plt.close(fig)
         written.append(path)
 
-    if size:
-        feeds = sorted({r["feed_rate"] for r in ok})
-        ks = sorted({r["k"] for r in ok})
+    if size and ok:
+        from .study_analysis import aggregate, levels
+
+        feed_levels = levels(ok, "feed_rate", max_levels=4, bins=3)
+        feeds = np.array([r["feed_rate"] for r in ok])
         fig, ax = plt.subplots(figsize=(7, 4))
-        for k in ks:
-            for f in feeds:
-                sub = [r for r in ok if r["feed_rate"] == f and r["k"] == k]
-                p = _group(sub, [size], "detected")
-                xs = sorted(p)
-                ax.plot([x[0] * scale for x in xs], [p[x] for x in xs], "o-",
-                        label=f"{f * 60:.0f} m/min, k = {k:g}")
+        for label, member in feed_levels:
+            sub = [r for r, m in zip(ok, member(feeds)) if m]
+            agg = [a for a in aggregate(sub, size) if a["collision_runs"]]
+            xs = [_centre(sub, size, a["level"]) * scale for a in agg]
+            rate = np.array([a["rate"] for a in agg])
+            err = np.array([[a["rate"] - a["rate_low"] for a in agg], [a["rate_high"] - a["rate"] for a in agg]])
+            ax.errorbar(xs, rate, yerr=err, fmt="o-", capsize=3, label=f"feed {_feed_label(label)}")
         ax.set_xlabel(size_label)
-        ax.set_ylabel("detection probability over seeds")
+        ax.set_ylabel("detection rate (Wilson 95 % interval)")
         ax.set_ylim(-0.05, 1.05)
         ax.legend(fontsize=7)
-        ax.set_title("detection probability versus collision size", fontsize=9)
+        ax.set_title("detection rate versus collision size; the other factors marginalized", fontsize=9)
         save(fig, "detection_probability")
-        if len(feeds) > 1:
-            sizes = sorted({r[size] for r in ok})
-            lat = _group([r for r in ok if r["detected"] == 1.0], ["feed_rate", size], "latency")
-            grid = np.array([[lat.get((f, s), math.nan) * 1e3 for s in sizes] for f in feeds])
+        size_levels = levels(ok, size, max_levels=8, bins=5)
+        if len(feed_levels) > 1:
+            sizes = np.array([r[size] for r in ok])
+            lat = np.array([r.get("latency", math.nan) if r.get("detected") == 1.0 else math.nan for r in ok])
+            grid = np.full((len(feed_levels), len(size_levels)), math.nan)
+            for i, (_, fm) in enumerate(feed_levels):
+                for j, (_, sm) in enumerate(size_levels):
+                    sel = fm(feeds) & sm(sizes) & ~np.isnan(lat)
+                    if sel.any():
+                        grid[i, j] = float(np.median(lat[sel])) * 1e3
             fig, ax = plt.subplots(figsize=(7, 4))
             im = ax.imshow(grid, origin="lower", aspect="auto", cmap="viridis")
-            ax.set_xticks(range(len(sizes)), [f"{s * scale:g}" for s in sizes])
-            ax.set_yticks(range(len(feeds)), [f"{f * 60:.0f}" for f in feeds])
-            for i in range(len(feeds)):
-                for j in range(len(sizes)):
+            ax.set_xticks(range(len(size_levels)), [_scaled(lab, scale) for lab, _ in size_levels], fontsize=7)
+            ax.set_yticks(range(len(feed_levels)), [_feed_label(lab) for lab, _ in feed_levels], fontsize=7)
+            for i in range(grid.shape[0]):
+                for j in range(grid.shape[1]):
                     if not math.isnan(grid[i, j]):
                         ax.text(j, i, f"{grid[i, j]:.1f}", ha="center", va="center", color="w", fontsize=8)
             ax.set_xlabel(size_label)
             ax.set_ylabel("feed rate [m/min]")
-            fig.colorbar(im, label="mean detection latency [ms] (detected runs)")
-            ax.set_title("detection latency map", fontsize=9)
+            fig.colorbar(im, label="median detection latency [ms] (detected runs)")
+            ax.set_title("detection latency map; the other factors marginalized", fontsize=9)
             save(fig, "latency_map")
+        from .study_analysis import tradeoff
+
+        front = tradeoff(ok)
+        if len(front) > 1:
+            fig, ax = plt.subplots(figsize=(7, 4))
+            fa = np.array([f["false_alarms_per_hour"] for f in front])
+            rate = np.array([f["rate"] for f in front])
+            on = np.array([f["pareto"] for f in front])
+            ax.semilogx(fa[~on], rate[~on], "o", color="tab:gray", ms=4, label="detector settings")
+            order = np.argsort(fa[on])
+            ax.semilogx(fa[on][order], rate[on][order], "o-", color="tab:red", label="Pareto front")
+            for f in (f for f in front if f["pareto"]):
+                ax.annotate(", ".join(f"{k}={f[k]:g}" for k in ("k", "consecutive", "cutoff") if k in f),
+                            (f["false_alarms_per_hour"], f["rate"]), fontsize=6, xytext=(3, 3),
+                            textcoords="offset points")
+            ax.set_xlabel("predicted false alarms per hour of idle feeding")
+            ax.set_ylabel("detection rate of the study's collisions")
+            ax.set_ylim(-0.05, 1.05)
+            ax.legend(fontsize=7)
+            ax.set_title("trade-off of the detector settings (k, consecutive, cutoff)", fontsize=9)
+            save(fig, "tradeoff")
     if _varies(rows, "k") or _varies(rows, "consecutive"):
         fig, ax = plt.subplots(figsize=(7, 4))
         fa = _group(ok, ["consecutive", "k"], "false_alarms_per_hour")
@@ -140,21 +169,72 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
     return written
 
 
+def _centre(rows, factor, label):
+    """Mean of ``factor`` over the rows of one level or bin (its plotting position)."""
+    from .study_analysis import levels
+
+    x = np.array([r[factor] for r in rows], dtype=float)
+    member = dict(levels(rows, factor, max_levels=8, bins=5))[label]
+    return float(x[member(x)].mean())
+
+
+def _scaled(label: str, scale: float) -> str:
+    try:
+        return f"{float(label) * scale:g}"
+    except ValueError:  # a bin "[lo, hi)"
+        lo, hi = label[1:-1].split(", ")
+        return f"{label[0]}{float(lo) * scale:.3g}, {float(hi) * scale:.3g}{label[-1]}"
+
+
+def _feed_label(label: str) -> str:
+    return _scaled(label, 60.0) + " m/min"
+
+
 def _markdown(rows, ok, size, scale, out, figures) -> Path:
+    """Aggregated tables only: per factor level or bin, the sensitivity ranking and the trade-off."""
+    from .study_analysis import aggregate, first_order_sensitivity, tradeoff
+
     lines = [f"# Study report: {len(rows)} points, {len(rows) - len(ok)} failed", ""]
-    if size:
-        keys = [k for k in ("feed_rate", size, "k", "consecutive") if k == size or _varies(rows, k)]
-        det = _group(ok, keys, "detected")
-        lat = _group([r for r in ok if r["detected"] == 1.0], keys, "latency")
-        n = _group(ok, keys, "detected", agg=len)
-        lines += ["| " + " | ".join(keys) + " | runs | detected | mean latency [ms] |",
+    factors = [k for k in ("feed_rate", "drill_diameter", "peak_force", "k", "consecutive", "cutoff",
+                           "mass_mismatch", "damping_mismatch", "coulomb_mismatch", "noise_level", "stop_reaction",
+                           "seed") if ok and k in ok[0] and _varies(ok, k)]
+    for f in factors:
+        if f == "seed":
+            continue
+        lines += [f"## {f}", "", "| level | runs | detected (Wilson 95 %) | latency median [q1, q3] [ms] | "
+                  "undetected | false alarms per hour |", "|---|---|---|---|---|---|"]
+        for a in aggregate(ok, f):
+            rate = ("-" if not a["collision_runs"] else
+                    f"{a['detected']}/{a['collision_runs']} = {a['rate'] * 100:.0f} % "
+                    f"[{a['rate_low'] * 100:.0f}, {a['rate_high'] * 100:.0f}]")
+            lat = ("-" if math.isnan(a["latency_median"]) else
+                   f"{a['latency_median'] * 1e3:.2f} [{a['latency_q1'] * 1e3:.2f}, {a['latency_q3'] * 1e3:.2f}]")
+            lines.append(f"| {a['level']} | {a['runs']} | {rate} | {lat} | {a['undetected']} | "
+                         f"{a['false_alarms_per_hour']:.3g} |")
+        lines.append("")
+    outputs = [o for o in ("detected", "latency", "false_alarms_per_hour") if ok and o in ok[0]]
+    if factors and outputs:
+        sens = {o: first_order_sensitivity(ok, [f for f in factors if f != "seed"] + (["seed"] if "seed" in factors
+                                                                                      else []), o)
+                for o in outputs}
+        lines += ["## Sensitivity (first-order: share of the variance explained by the factor alone)", "",
+                  "| factor | " + " | ".join(outputs) + " |", "|---|" + "---|" * len(outputs)]
+        order = sorted(sens[outputs[0]], key=lambda f: -np.nan_to_num(sens[outputs[0]][f]))
+        for f in order:
+            lines.append(f"| {f} | " + " | ".join(f"{sens[o][f]:.2f}" for o in outputs) + " |")
+        lines.append("")
+    front = tradeoff(ok)
+    if len(front) > 1:
+        keys = [k for k in ("k", "consecutive", "cutoff") if k in front[0]]
+        lines += ["## Trade-off of the detector settings (Pareto front marked)", "",
+                  "| " + " | ".join(keys) + " | false alarms per hour | detected (Wilson 95 %) | front |",
                   "|" + "---|" * (len(keys) + 3)]
-        for key in sorted(det):
-            cells = [f"{v * 60:.0f} m/min" if k == "feed_rate" else f"{v * scale:g}" if k == size else f"{v:g}"
-                     for k, v in zip(keys, key)]
-            la = lat.get(key, math.nan)
-            lines.append("| " + " | ".join(cells) + f" | {n[key]:.0f} | {det[key] * 100:.0f} % | "
-                         + ("-" if math.isnan(la) else f"{la * 1e3:.2f}") + " |")
+        for f in sorted(front, key=lambda f: f["false_alarms_per_hour"]):
+            rate = ("-" if not f["collision_runs"] else
+                    f"{f['rate'] * 100:.0f} % [{f['rate_low'] * 100:.0f}, {f['rate_high'] * 100:.0f}]")
+            lines.append("| " + " | ".join(f"{f[k]:g}" for k in keys) + f" | {f['false_alarms_per_hour']:.3g} | "
+                         f"{rate} | {'yes' if f['pareto'] else ''} |")
+        lines.append("")
     failed = [r for r in rows if r.get("error")]
     if failed:
         lines += ["", "Failed points:", ""] + [f"- `{r['id']}`: {r['error']}" for r in failed[:20]]

@@ -111,8 +111,16 @@ def test_study_report_plots_from_results(tmp_path, fmu_dir):
     paths = study_report(out, tmp_path / "report")
     names = {p.name for p in paths}
     assert {"detection_probability.png", "latency_map.png", "false_alarms.png", "report.md"} <= names
+    assert "tradeoff.png" in names
     text = (tmp_path / "report" / "report.md").read_text()
-    assert "| feed_rate | drill_diameter | k | runs | detected | mean latency [ms] |" in text
+    rows = read_results(out)
+    # aggregated tables only, with the values of the rows: per drill diameter, 4 runs each
+    for d in (0.005, 0.007):
+        sub = [r for r in rows if r["drill_diameter"] == d]
+        k = int(sum(r["detected"] for r in sub))
+        assert f"| {d:g} | 4 | {k}/4 = {k * 25:.0f} % [" in text
+    assert "## Sensitivity" in text and "## Trade-off of the detector settings" in text
+    assert text.count("\n| ") < 40  # no row per point
 
 
 def test_a_study_on_the_native_build_equals_the_pythonfmu_one(tmp_path, fmu_dir, native_plant, native_estimator):
@@ -221,3 +229,33 @@ def test_the_full_studys_failing_points_now_run(native_plant, native_estimator, 
     shutil.copy(native_estimator[2], folder / "native" / "CollisionEstimator.fmu")
     row = evaluate_point(point, 0.55, str(folder), "native")
     assert row["error"] == "" and math.isfinite(row["false_alarms_per_hour"]) and row["false_alarms_per_hour"] > 0
+
+
+def test_wilson_aggregates_sensitivity_and_the_pareto_front_on_known_rows():
+    """The analysis functions against closed forms and constructed data."""
+    from dobguard.study_analysis import aggregate, first_order_sensitivity, tradeoff, wilson_interval
+
+    lo, hi = wilson_interval(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.27754, abs=1e-5)           # the textbook 0/10
+    lo, hi = wilson_interval(7, 10)
+    assert (lo, hi) == (pytest.approx(0.39678, abs=1e-5), pytest.approx(0.89221, abs=1e-5))
+    rng = np.random.default_rng(2)
+    rows = []
+    for i in range(400):
+        x1, x2 = rng.uniform(), rng.uniform()
+        det = float(x1 > 0.5)
+        rows.append({"x1": x1, "x2": x2, "k": [4.0, 5.0][i % 2], "consecutive": 3, "cutoff": 1500.0,
+                     "detected": det, "latency": 0.002 + 0.001 * x2 if det else math.nan,
+                     "false_alarms_per_hour": [3.0, 0.5][i % 2], "y": 10 * x1 + 0.1 * rng.standard_normal(),
+                     "error": ""})
+    agg = aggregate(rows, "x1")
+    assert len(agg) == 5 and sum(a["runs"] for a in agg) == 400
+    assert agg[0]["rate"] == 0.0 and agg[-1]["rate"] == 1.0 and agg[-1]["undetected"] == 0
+    assert agg[-1]["latency_median"] == pytest.approx(np.median([r["latency"] for r in rows if r["x1"] >= 0.8
+                                                                 and r["detected"]]), rel=0.2)
+    s = first_order_sensitivity(rows, ["x1", "x2"], "y")
+    assert s["x1"] > 0.95 and s["x2"] < 0.05
+    front = {f["k"]: f for f in tradeoff(rows)}
+    assert front[5.0]["false_alarms_per_hour"] == 0.5 and front[4.0]["false_alarms_per_hour"] == 3.0
+    # equal detection, fewer false alarms: only k = 5 is on the front
+    assert front[5.0]["pareto"] and not front[4.0]["pareto"]

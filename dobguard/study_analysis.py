@@ -1,0 +1,135 @@
+"""Answers from a what-if study's rows: aggregated tables with uncertainty, a sensitivity ranking,
+and the detector settings' trade-off front.  Plain functions over the rows of
+:func:`dobguard.studies.read_results`; :mod:`dobguard.study_report` draws and writes them.
+
+- :func:`aggregate`: per level of a factor (or per quantile bin of a continuous one): runs,
+  detections with a Wilson 95 % interval, latency median and quartiles over the detected runs
+  and the number undetected, the predicted false alarms per hour.
+- :func:`first_order_sensitivity`: the share of an output's variance explained by each factor
+  alone, the correlation ratio ``Var(E[Y | X_i]) / Var(Y)`` estimated over bins of X_i.  For the
+  designs a study draws (grid, random, Latin hypercube, Sobol': independent factors) it estimates
+  Sobol's first-order index; total-order indices need a Saltelli design and are not computed.
+- :func:`tradeoff`: each detector setting (k, consecutive, cutoff) with its predicted false
+  alarms per hour and its detection rate, and whether it lies on the Pareto front (no other
+  setting detects more with fewer false alarms).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+#: Factors whose values set the detector (the trade-off's settings).
+DETECTOR = ("k", "consecutive", "cutoff")
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959963984540054) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion (95 % by default); (nan, nan) for n = 0."""
+    if n == 0:
+        return math.nan, math.nan
+    p = successes / n
+    denom = 1.0 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def _ok(rows: Iterable[dict]) -> list[dict]:
+    return [r for r in rows if not r.get("error")]
+
+
+def levels(rows: Sequence[dict], factor: str, max_levels: int = 8, bins: int = 5) -> list[tuple[str, Any]]:
+    """(label, membership test) per level of ``factor``: its values, or quantile bins when it takes
+    more than ``max_levels`` values (a continuous factor of a random or space-filling design)."""
+    values = np.array([r[factor] for r in rows], dtype=float)
+    uniq = np.unique(values)
+    if uniq.size <= max_levels:
+        return [(f"{v:g}", (lambda x, v=v: x == v)) for v in uniq]
+    edges = np.unique(np.quantile(values, np.linspace(0, 1, bins + 1)))
+    out = []
+    for i in range(edges.size - 1):
+        lo, hi = edges[i], edges[i + 1]
+        last = i == edges.size - 2
+        out.append((f"[{lo:.4g}, {hi:.4g}{']' if last else ')'}",
+                    (lambda x, lo=lo, hi=hi, last=last: (x >= lo) & ((x <= hi) if last else (x < hi)))))
+    return out
+
+
+def aggregate(rows: Sequence[dict], factor: str, **level_options) -> list[dict[str, Any]]:
+    """Per level (or bin) of ``factor``: runs, detection rate with its Wilson interval, latency
+    median and quartiles [s] over the detected runs, undetected runs, mean predicted false alarms
+    per hour.  Rows without a collision (no ``detected`` value) count only for the false alarms."""
+    ok = _ok(rows)
+    if not ok:
+        return []
+    x = np.array([r[factor] for r in ok], dtype=float)
+    det = np.array([r.get("detected", math.nan) for r in ok], dtype=float)
+    lat = np.array([r.get("latency", math.nan) for r in ok], dtype=float)
+    fa = np.array([r.get("false_alarms_per_hour", math.nan) for r in ok], dtype=float)
+    out = []
+    for label, member in levels(ok, factor, **level_options):
+        m = member(x)
+        has = m & ~np.isnan(det)
+        n, k = int(has.sum()), int(np.nansum(det[has]))
+        lo, hi = wilson_interval(k, n)
+        lats = lat[has & (det == 1.0)]
+        q = np.quantile(lats, [0.25, 0.5, 0.75]) if lats.size else [math.nan] * 3
+        out.append({"level": label, "runs": int(m.sum()), "collision_runs": n, "detected": k,
+                    "rate": k / n if n else math.nan, "rate_low": lo, "rate_high": hi,
+                    "latency_q1": float(q[0]), "latency_median": float(q[1]), "latency_q3": float(q[2]),
+                    "undetected": n - k, "false_alarms_per_hour": float(np.nanmean(fa[m])) if m.any() else math.nan})
+    return out
+
+
+def first_order_sensitivity(rows: Sequence[dict], factors: Sequence[str], output: str,
+                            bins: int = 8) -> dict[str, float]:
+    """The correlation ratio of ``output`` on each factor (see the module docstring), in [0, 1].
+
+    Each factor is cut into its levels or ``bins`` quantile bins; the estimate is the variance of
+    the bin means (weighted by their counts) over the total variance.  NaN outputs are left out
+    (e.g. the latency of undetected runs).
+    """
+    ok = _ok(rows)
+    y_all = np.array([r.get(output, math.nan) for r in ok], dtype=float)
+    keep = ~np.isnan(y_all)
+    y = y_all[keep]
+    out = {}
+    if y.size < 2 or np.var(y) == 0:
+        return {f: math.nan for f in factors}
+    total = float(np.var(y))
+    subset = [r for r, k in zip(ok, keep) if k]
+    for f in factors:
+        x = np.array([r[f] for r in subset], dtype=float)
+        between = 0.0
+        for _, member in levels(subset, f, max_levels=bins, bins=bins):
+            m = member(x)
+            if m.any():
+                between += m.sum() * (y[m].mean() - y.mean()) ** 2
+        out[f] = float(between / y.size / total)
+    return out
+
+
+def tradeoff(rows: Sequence[dict], settings: Sequence[str] = DETECTOR) -> list[dict[str, Any]]:
+    """Each detector setting present in the rows: predicted false alarms per hour (mean), detection
+    rate with its Wilson interval over the collision runs, and ``pareto`` (not dominated: no other
+    setting has at least the rate with at most the false alarms, and is better in one)."""
+    ok = _ok(rows)
+    keys = [s for s in settings if ok and s in ok[0]]
+    groups: dict[tuple, list[dict]] = {}
+    for r in ok:
+        groups.setdefault(tuple(r[k] for k in keys), []).append(r)
+    out = []
+    for key, grp in sorted(groups.items()):
+        det = [r["detected"] for r in grp if r.get("detected") is not None and not math.isnan(float(r["detected"]))]
+        n, k = len(det), int(sum(det))
+        lo, hi = wilson_interval(k, n)
+        fa = float(np.nanmean([r["false_alarms_per_hour"] for r in grp]))
+        out.append({**dict(zip(keys, key)), "false_alarms_per_hour": fa, "collision_runs": n, "detected": k,
+                    "rate": k / n if n else math.nan, "rate_low": lo, "rate_high": hi})
+    for a in out:
+        a["pareto"] = not any((b["rate"] >= a["rate"] and b["false_alarms_per_hour"] <= a["false_alarms_per_hour"]
+                               and (b["rate"] > a["rate"] or b["false_alarms_per_hour"] < a["false_alarms_per_hour"]))
+                              for b in out if b is not a and not math.isnan(b["rate"])) and not math.isnan(a["rate"])
+    return out
