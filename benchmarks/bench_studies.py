@@ -42,17 +42,44 @@ def rate(spec: StudySpec, workers: int, tmp: Path) -> tuple[float, float]:
     return total, steady
 
 
+def report_time(results: Path, n: int, tmp: Path) -> float:
+    """Seconds of ``dobguard report`` on ``n`` rows made by repeating a results file's rows."""
+    import csv
+
+    from dobguard.study_report import study_report
+
+    rows = list(csv.DictReader(open(results, newline="")))
+    big = tmp / f"rows{n}.csv"
+    with open(big, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        for i in range(n):
+            w.writerow({**rows[i % len(rows)], "id": f"{i:016x}"})
+    t0 = time.perf_counter()
+    study_report(big, tmp / f"report{n}")
+    return time.perf_counter() - t0
+
+
 def main() -> None:
+    import argparse
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--study", default="small", help="a study of dobguard/data/studies (default small; "
+                                                         "full: 2000 points, several minutes)")
+    args = parser.parse_args()
     ensure_built(DIST)
-    spec = StudySpec.from_toml(ROOT / "dobguard" / "data" / "studies" / "small.toml")
+    spec = StudySpec.from_toml(ROOT / "dobguard" / "data" / "studies" / f"{args.study}.toml")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         (t1, s1), (t2, s2) = rate(spec, 1, tmp), rate(spec, 2, tmp)
+        results = next(tmp.glob("b2_*.csv"))
+        reports = {n: report_time(results, n, tmp) for n in (2000, 20000)}
     n = len(spec.points())
-    print(f"small study ({n} points), with a fresh LocalCluster each: 1 worker {t1:6.1f} points/min, "
+    print(f"{spec.name} study ({n} points), with a fresh LocalCluster each: 1 worker {t1:6.1f} points/min, "
           f"2 workers {t2:6.1f} points/min, ratio {t2 / t1:.2f} (target >= 1.7)")
     print(f"same, on a running, warmed-up cluster            : 1 worker {s1:6.1f} points/min, "
           f"2 workers {s2:6.1f} points/min, ratio {s2 / s1:.2f}")
+    print(f"dobguard report of 2000 rows: {reports[2000]:.2f} s, of 20000 rows: {reports[20000]:.2f} s (target < 5 s)")
 
 
 if __name__ == "__main__":

@@ -54,8 +54,9 @@ DEFAULTS: dict[str, Any] = {"axis": "x", "feed_rate": 50.0 / 60.0, "impact": "no
                             "cutoff": 1500.0, "mass_mismatch": 0.0, "damping_mismatch": 0.0,
                             "coulomb_mismatch": 0.0, "noise_level": 1.0, "stop_reaction": False, "seed": 1}
 #: Designs of a study: the full grid of listed levels, or ``samples`` points drawn at random,
-#: by Latin hypercube or scrambled Sobol' sequence (ranges ``{min, max}`` or lists of levels).
-MODES = ("grid", "random", "lhs", "sobol")
+#: by Latin hypercube or scrambled Sobol' sequence (ranges ``{min, max}`` or lists of levels), or a
+#: Saltelli design for Sobol' indices (``samples`` base points, ``samples * (d + 2)`` runs).
+MODES = ("grid", "random", "lhs", "sobol", "saltelli")
 OUTPUTS = ("detected", "latency", "false_alarm", "detections", "peak_estimated", "peak_true", "travel_after_contact",
            "idle_mean", "idle_std", "threshold", "threshold_lower", "false_alarms_per_hour", "wall_time")
 
@@ -181,6 +182,33 @@ class StudySpec:
                 u = qmc.Sobol(d=len(names), scramble=True, seed=self.sample_seed).random(self.samples)
         return [{n: _from_unit(n, self.axes[n], float(row[i])) for i, n in enumerate(names)} for row in u]
 
+    def _saltelli(self) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+        """Saltelli's design (2010): matrices A and B of ``samples`` rows from one scrambled Sobol'
+        sequence in 2d dimensions, and for each factor i the matrix AB_i = A with column i of B;
+        the runs of A, B and every AB_i, row by row.  :func:`dobguard.study_analysis.sobol_indices`
+        estimates first-order (Saltelli 2010) and total (Jansen 1999) indices from them."""
+        import warnings
+
+        from scipy.stats import qmc
+
+        names = list(self.axes)
+        d = len(names)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            u = qmc.Sobol(d=2 * d, scramble=True, seed=self.sample_seed).random(self.samples)
+        a, b = u[:, :d], u[:, d:]
+        raw, design = [], []
+        for j in range(self.samples):
+            blocks = [("A", a[j]), ("B", b[j])]
+            for i in range(d):
+                ab = a[j].copy()
+                ab[i] = b[j, i]
+                blocks.append((f"AB{i}", ab))
+            for block, row in blocks:
+                raw.append({n: _from_unit(n, self.axes[n], float(row[k])) for k, n in enumerate(names)})
+                design.append({"saltelli_block": block, "saltelli_index": j})
+        return raw, design
+
     def points(self) -> list[dict[str, Any]]:
         """All points of the study (each a full set of axis values, with an ``id``)."""
         self.validate()
@@ -190,6 +218,8 @@ class StudySpec:
             raw = [dict(zip(names, combo)) for combo in itertools.product(*lists)]
         elif self.mode in ("lhs", "sobol"):
             raw = self._space_filling()
+        elif self.mode == "saltelli":
+            raw, design = self._saltelli()
         else:
             rng = np.random.default_rng(self.sample_seed)
             raw = []
@@ -204,8 +234,10 @@ class StudySpec:
                         p[n] = vals[int(rng.integers(len(vals)))]
                 raw.append(p)
         out = []
-        for p in raw:
+        for i, p in enumerate(raw):
             full = {**DEFAULTS, **{k: _coerce(k, v) for k, v in p.items()}}
+            if self.mode == "saltelli":
+                full.update(design[i])  # which matrix row it is: the estimators need it
             full["id"] = point_id(full, self.duration)
             out.append(full)
         return out
@@ -384,7 +416,8 @@ def _evaluate(point, duration, fmu_dir, build=None):
 def _columns(spec: StudySpec) -> list[str]:
     """Every axis value of a point (swept or default), the kept outputs, the error."""
     extra = [a for a in spec.axes if a not in DEFAULTS]
-    return ["id"] + list(DEFAULTS) + extra + list(spec.outputs) + ["error"]
+    design = ["saltelli_block", "saltelli_index"] if spec.mode == "saltelli" else []
+    return ["id"] + list(DEFAULTS) + extra + design + list(spec.outputs) + ["error"]
 
 
 def finished_ids(results: Path) -> set[str]:

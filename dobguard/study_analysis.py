@@ -111,6 +111,71 @@ def first_order_sensitivity(rows: Sequence[dict], factors: Sequence[str], output
     return out
 
 
+def sobol_indices(rows: Sequence[dict], factors: Sequence[str], output: str, resamples: int = 200,
+                  seed: int = 0) -> dict[str, dict[str, float]]:
+    """Sobol' first-order and total indices of ``output`` from a Saltelli design's rows.
+
+    First order S_i = mean(f(B) (f(AB_i) - f(A))) / V (Saltelli 2010, with f centred on the mean of
+    A and B), total T_i = mean((f(A) - f(AB_i))^2) / (2 V) (Jansen 1999), V the variance over A and B.  Base rows with a
+    failed or NaN run in any of their blocks are left out.  The 95 % intervals are percentiles of
+    a bootstrap over the base rows.  ``factors`` in the study's axis order (AB_i is column i).
+    """
+    ok = _ok(rows)
+    table: dict[int, dict[str, float]] = {}
+    for r in ok:
+        y = r.get(output)
+        table.setdefault(int(r["saltelli_index"]), {})[r["saltelli_block"]] = \
+            math.nan if y is None else float(y)
+    need = ["A", "B"] + [f"AB{i}" for i in range(len(factors))]
+    full = [v for _, v in sorted(table.items()) if all(b in v and not math.isnan(v[b]) for b in need)]
+    if len(full) < 4:
+        return {f: {"first": math.nan, "total": math.nan, "first_low": math.nan, "first_high": math.nan,
+                    "total_low": math.nan, "total_high": math.nan} for f in factors}
+    fa = np.array([v["A"] for v in full])
+    fb = np.array([v["B"] for v in full])
+    fab = np.array([[v[f"AB{i}"] for i in range(len(factors))] for v in full])
+
+    def estimate(idx):
+        # centred on the mean of A and B: the same expectation, far less variance when the
+        # output's mean is large against its spread
+        mean = np.concatenate([fa[idx], fb[idx]]).mean()
+        a, b, ab = fa[idx] - mean, fb[idx] - mean, fab[idx] - mean
+        var = np.var(np.concatenate([a, b]))
+        if var == 0:
+            return np.full(len(factors), math.nan), np.full(len(factors), math.nan)
+        return (np.mean(b[:, None] * (ab - a[:, None]), axis=0) / var,
+                0.5 * np.mean((a[:, None] - ab) ** 2, axis=0) / var)
+
+    first, total = estimate(np.arange(len(full)))
+    rng = np.random.default_rng(seed)
+    boot = [estimate(rng.integers(0, len(full), len(full))) for _ in range(resamples)]
+    bf, bt = np.array([b[0] for b in boot]), np.array([b[1] for b in boot])
+    out = {}
+    for i, f in enumerate(factors):
+        fl, fh = np.nanpercentile(bf[:, i], [2.5, 97.5])
+        tl, th = np.nanpercentile(bt[:, i], [2.5, 97.5])
+        out[f] = {"first": float(first[i]), "total": float(total[i]), "first_low": float(fl), "first_high": float(fh),
+                  "total_low": float(tl), "total_high": float(th)}
+    return out
+
+
+def saltelli_factors(rows: Sequence[dict], candidates: Sequence[str]) -> list[str]:
+    """The factors of a Saltelli design's rows in design order: AB_i differs from A in factor i."""
+    by = {}
+    for r in rows:
+        by.setdefault(int(r["saltelli_index"]), {})[r["saltelli_block"]] = r
+    order: dict[int, str] = {}
+    for blocks in by.values():
+        a = blocks.get("A")
+        for name, r in blocks.items():
+            if a is None or not name.startswith("AB"):
+                continue
+            diff = [c for c in candidates if r[c] != a[c]]
+            if len(diff) == 1:
+                order[int(name[2:])] = diff[0]
+    return [order[i] for i in sorted(order)]
+
+
 def tradeoff(rows: Sequence[dict], settings: Sequence[str] = DETECTOR) -> list[dict[str, Any]]:
     """Each detector setting present in the rows: predicted false alarms per hour (mean), detection
     rate with its Wilson interval over the collision runs, and ``pareto`` (not dominated: no other

@@ -213,11 +213,30 @@ def _markdown(rows, ok, size, scale, out, figures) -> Path:
                          f"{a['false_alarms_per_hour']:.3g} |")
         lines.append("")
     outputs = [o for o in ("detected", "latency", "false_alarms_per_hour") if ok and o in ok[0]]
-    if factors and outputs:
-        sens = {o: first_order_sensitivity(ok, [f for f in factors if f != "seed"] + (["seed"] if "seed" in factors
-                                                                                      else []), o)
+    # The false-alarm rate spans decades: its sensitivity is of log10 of it (a variance of the
+    # raw rate would be the few largest values').
+    ranked = [{**r, "false_alarms_per_hour": math.log10(max(float(r["false_alarms_per_hour"]), 1e-300))}
+              if "false_alarms_per_hour" in r else r for r in ok]
+    if ok and "saltelli_block" in ok[0] and outputs:
+        from .study_analysis import saltelli_factors, sobol_indices
+
+        design = saltelli_factors(ranked, factors)
+        lines += ["## Sensitivity: Sobol' indices (Saltelli design; first order / total, 95 % bootstrap; "
+                  "false alarms as log10)", "",
+                  "| factor | " + " | ".join(outputs) + " |", "|---|" + "---|" * len(outputs)]
+        idx = {o: sobol_indices(ranked, design, o) for o in outputs}
+        for f in sorted(design, key=lambda f: -np.nan_to_num(idx[outputs[0]][f]["total"])):
+            cells = [f"{idx[o][f]['first']:.2f} [{idx[o][f]['first_low']:.2f}, {idx[o][f]['first_high']:.2f}] / "
+                     f"{idx[o][f]['total']:.2f} [{idx[o][f]['total_low']:.2f}, {idx[o][f]['total_high']:.2f}]"
+                     for o in outputs]
+            lines.append(f"| {f} | " + " | ".join(cells) + " |")
+        lines += ["", "(latency over the detected runs only: base rows with an undetected block are left out)", ""]
+    elif factors and outputs:
+        sens = {o: first_order_sensitivity(ranked, [f for f in factors if f != "seed"] + (["seed"] if "seed" in
+                                                                                          factors else []), o)
                 for o in outputs}
-        lines += ["## Sensitivity (first-order: share of the variance explained by the factor alone)", "",
+        lines += ["## Sensitivity (first-order: share of the variance explained by the factor alone; false alarms "
+                  "as log10)", "",
                   "| factor | " + " | ".join(outputs) + " |", "|---|" + "---|" * len(outputs)]
         order = sorted(sens[outputs[0]], key=lambda f: -np.nan_to_num(sens[outputs[0]][f]))
         for f in order:

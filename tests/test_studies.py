@@ -97,6 +97,8 @@ def test_study_files_ship_and_validate(tmp_path):
     root = Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies"
     small, full = StudySpec.from_toml(root / "small.toml"), StudySpec.from_toml(root / "full.toml")
     assert len(small.points()) == 48 and len(full.points()) == 2000
+    assert len(StudySpec.from_toml(root / "sensitivity.toml").points()) == 128 * (6 + 2)
+    assert len(StudySpec.from_toml(root / "tradeoff.toml").points()) == 300
     bad = tmp_path / "bad.toml"
     bad.write_text("[study]\nname = 'x'\ncolour = 'red'\n[axes]\nk = [5.0]\n")
     with pytest.raises(StudyError, match="unknown \\[study\\] key\\(s\\) colour"):
@@ -196,8 +198,8 @@ def test_a_sampled_design_needs_samples_and_a_grid_no_ranges():
         StudySpec(name="d", axes={"k": [4.0]}, mode="lhs").validate()
     with pytest.raises(StudyError, match="needs a sampled mode"):
         StudySpec(name="d", axes={"feed_rate": {"min": 0.2, "max": 0.8}}).validate()
-    with pytest.raises(StudyError, match="mode must be one of 'grid', 'random', 'lhs', 'sobol'"):
-        StudySpec(name="d", axes={"k": [4.0]}, mode="saltelli", samples=4).validate()
+    with pytest.raises(StudyError, match="mode must be one of 'grid', 'random', 'lhs', 'sobol', 'saltelli'"):
+        StudySpec(name="d", axes={"k": [4.0]}, mode="taguchi", samples=4).validate()
 
 
 @pytest.mark.parametrize("factors", [
@@ -259,3 +261,25 @@ def test_wilson_aggregates_sensitivity_and_the_pareto_front_on_known_rows():
     assert front[5.0]["false_alarms_per_hour"] == 0.5 and front[4.0]["false_alarms_per_hour"] == 3.0
     # equal detection, fewer false alarms: only k = 5 is on the front
     assert front[5.0]["pareto"] and not front[4.0]["pareto"]
+
+
+def test_a_saltelli_design_gives_the_ishigami_functions_sobol_indices():
+    """The design and the estimators on a function with known indices (Ishigami, a = 7, b = 0.1):
+    first order 0.314, 0.442, 0; total 0.558, 0.442, 0.244 -- the third factor acts only through
+    its interaction, which only the total index sees."""
+    from dobguard.study_analysis import saltelli_factors, sobol_indices
+
+    axes = {"feed_rate": {"min": -math.pi, "max": math.pi}, "k": {"min": -math.pi, "max": math.pi},
+            "cutoff": {"min": -math.pi, "max": math.pi}}
+    spec = StudySpec(name="s", axes=axes, mode="saltelli", samples=1024, sample_seed=3)
+    spec.validate()
+    pts = spec.points()
+    assert len(pts) == 1024 * 5 and len({p["id"] for p in pts}) == len(pts)
+    rows = [{**p, "y": math.sin(p["feed_rate"]) + 7 * math.sin(p["k"]) ** 2
+             + 0.1 * p["cutoff"] ** 4 * math.sin(p["feed_rate"]), "error": ""} for p in pts]
+    assert saltelli_factors(rows, ["cutoff", "k", "feed_rate"]) == ["feed_rate", "k", "cutoff"]
+    s = sobol_indices(rows, ["feed_rate", "k", "cutoff"], "y")
+    for f, first, total in (("feed_rate", 0.314, 0.558), ("k", 0.442, 0.442), ("cutoff", 0.0, 0.244)):
+        assert s[f]["first"] == pytest.approx(first, abs=0.05), f
+        assert s[f]["total"] == pytest.approx(total, abs=0.05), f
+        assert s[f]["total_low"] <= s[f]["total"] <= s[f]["total_high"]
