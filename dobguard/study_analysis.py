@@ -198,3 +198,51 @@ def tradeoff(rows: Sequence[dict], settings: Sequence[str] = DETECTOR) -> list[d
                                and (b["rate"] > a["rate"] or b["false_alarms_per_hour"] < a["false_alarms_per_hour"]))
                               for b in out if b is not a and not math.isnan(b["rate"])) and not math.isnan(a["rate"])
     return out
+
+
+def logistic_fit(rows: Sequence[dict], factors: Sequence[str], output: str = "detected") -> dict[str, Any]:
+    """Maximum-likelihood logistic regression of a 0/1 output on ``factors`` (standardized inside).
+
+    Returns the coefficients on the original scale (``intercept`` and one per factor), their
+    covariance (inverse of the observed information), and ``predict(X) -> (p, low, high)``: the
+    probability with a 95 % band from the delta method on the linear predictor.  Rows without the
+    output (no collision, or failed) are left out.
+    """
+    from scipy.optimize import minimize
+
+    ok = [r for r in _ok(rows) if r.get(output) is not None and not math.isnan(float(r[output]))]
+    x = np.array([[float(r[f]) for f in factors] for r in ok])
+    y = np.array([float(r[output]) for r in ok])
+    mu, sd = x.mean(axis=0), x.std(axis=0)
+    sd[sd == 0] = 1.0
+    z = np.column_stack([np.ones(len(y)), (x - mu) / sd])
+
+    def nll(beta):
+        eta = z @ beta
+        return float(np.sum(np.logaddexp(0.0, eta) - y * eta))
+
+    def grad(beta):
+        p = 1.0 / (1.0 + np.exp(-(z @ beta)))
+        return z.T @ (p - y)
+
+    # a weak ridge keeps a separable design (every run detected above a size) finite
+    ridge = 1e-3
+    res = minimize(lambda b: nll(b) + 0.5 * ridge * b[1:] @ b[1:], np.zeros(z.shape[1]),
+                   jac=lambda b: grad(b) + ridge * np.r_[0.0, b[1:]], method="BFGS")
+    beta = res.x
+    p = 1.0 / (1.0 + np.exp(-(z @ beta)))
+    info = (z * (p * (1 - p))[:, None]).T @ z + ridge * np.diag(np.r_[0.0, np.ones(len(factors))])
+    cov_z = np.linalg.inv(info)
+
+    def predict(xnew):
+        xnew = np.atleast_2d(np.asarray(xnew, dtype=float))
+        zn = np.column_stack([np.ones(len(xnew)), (xnew - mu) / sd])
+        eta = zn @ beta
+        se = np.sqrt(np.einsum("ij,jk,ik->i", zn, cov_z, zn))
+        f = lambda e: 1.0 / (1.0 + np.exp(-e))  # noqa: E731
+        return f(eta), f(eta - 1.959963984540054 * se), f(eta + 1.959963984540054 * se)
+
+    slopes = beta[1:] / sd
+    return {"intercept": float(beta[0] - np.sum(beta[1:] * mu / sd)),
+            **{f: float(s) for f, s in zip(factors, slopes)}, "runs": len(y), "predict": predict,
+            "converged": bool(res.success)}

@@ -60,16 +60,29 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
 
         feed_levels = levels(ok, "feed_rate", max_levels=4, bins=3)
         feeds = np.array([r["feed_rate"] for r in ok])
+        from .study_analysis import logistic_fit
+
+        with_size = [r for r in ok if r.get("detected") is not None and not math.isnan(float(r["detected"]))]
+        fit = None
+        if len({r[size] for r in with_size}) >= 3 and len(with_size) >= 20:
+            fit = logistic_fit(with_size, [size, "feed_rate"] if _varies(with_size, "feed_rate") else [size])
         fig, ax = plt.subplots(figsize=(7, 4))
-        for label, member in feed_levels:
+        grid_x = np.linspace(min(r[size] for r in ok), max(r[size] for r in ok), 100)
+        for (label, member), color in zip(feed_levels, plt.rcParams["axes.prop_cycle"].by_key()["color"]):
             sub = [r for r, m in zip(ok, member(feeds)) if m]
             agg = [a for a in aggregate(sub, size) if a["collision_runs"]]
             xs = [_centre(sub, size, a["level"]) * scale for a in agg]
             rate = np.array([a["rate"] for a in agg])
             err = np.array([[a["rate"] - a["rate_low"] for a in agg], [a["rate_high"] - a["rate"] for a in agg]])
-            ax.errorbar(xs, rate, yerr=err, fmt="o-", capsize=3, label=f"feed {_feed_label(label)}")
+            ax.errorbar(xs, rate, yerr=err, fmt="o", capsize=3, color=color, label=f"feed {_feed_label(label)}")
+            if fit is not None:
+                f_c = float(np.mean([r["feed_rate"] for r in sub]))
+                cols = [grid_x] + ([np.full_like(grid_x, f_c)] if "feed_rate" in fit else [])
+                p, lo, hi = fit["predict"](np.column_stack(cols))
+                ax.plot(grid_x * scale, p, "-", color=color, lw=1)
+                ax.fill_between(grid_x * scale, lo, hi, color=color, alpha=0.15)
         ax.set_xlabel(size_label)
-        ax.set_ylabel("detection rate (Wilson 95 % interval)")
+        ax.set_ylabel("detection rate (Wilson 95 %); logistic fit, 95 % band")
         ax.set_ylim(-0.05, 1.05)
         ax.legend(fontsize=7)
         ax.set_title("detection rate versus collision size; the other factors marginalized", fontsize=9)

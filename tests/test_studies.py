@@ -283,3 +283,22 @@ def test_a_saltelli_design_gives_the_ishigami_functions_sobol_indices():
         assert s[f]["first"] == pytest.approx(first, abs=0.05), f
         assert s[f]["total"] == pytest.approx(total, abs=0.05), f
         assert s[f]["total_low"] <= s[f]["total"] <= s[f]["total_high"]
+
+
+def test_the_logistic_fit_recovers_known_coefficients_and_brackets_them():
+    """Detections drawn from a known logistic model in size and feed: the fit recovers the
+    coefficients, and the 95 % band holds the true probability."""
+    from dobguard.study_analysis import logistic_fit
+
+    rng = np.random.default_rng(11)
+    size, feed = rng.uniform(0.003, 0.008, 4000), rng.uniform(0.2, 0.83, 4000)
+    eta = -12.0 + 2500.0 * size - 3.0 * feed
+    det = (rng.uniform(size=4000) < 1 / (1 + np.exp(-eta))).astype(float)
+    rows = [{"drill_diameter": s, "feed_rate": f, "detected": d, "error": ""} for s, f, d in zip(size, feed, det)]
+    fit = logistic_fit(rows, ["drill_diameter", "feed_rate"])
+    assert fit["converged"] and fit["runs"] == 4000
+    assert fit["drill_diameter"] == pytest.approx(2500.0, rel=0.1)
+    assert fit["feed_rate"] == pytest.approx(-3.0, abs=0.8) and fit["intercept"] == pytest.approx(-12.0, abs=1.5)
+    p, lo, hi = fit["predict"]([[0.005, 0.5], [0.007, 0.8]])
+    truth = 1 / (1 + np.exp(-(-12.0 + 2500.0 * np.array([0.005, 0.007]) - 3.0 * np.array([0.5, 0.8]))))
+    assert np.all(lo <= truth) and np.all(truth <= hi) and np.all(lo < p) and np.all(p < hi)
