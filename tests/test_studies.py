@@ -239,6 +239,10 @@ def test_wilson_aggregates_sensitivity_and_the_pareto_front_on_known_rows():
 
     lo, hi = wilson_interval(0, 10)
     assert lo == 0.0 and hi == pytest.approx(0.27754, abs=1e-5)           # the textbook 0/10
+    for n in range(1, 200):  # the interval holds the rate, at 0 % and 100 % too
+        for k in (0, n // 3, n):
+            lo, hi = wilson_interval(k, n)
+            assert lo <= k / n <= hi
     lo, hi = wilson_interval(7, 10)
     assert (lo, hi) == (pytest.approx(0.39678, abs=1e-5), pytest.approx(0.89221, abs=1e-5))
     rng = np.random.default_rng(2)
