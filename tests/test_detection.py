@@ -179,7 +179,7 @@ def test_non_finite_input_names_input_and_sample_and_keeps_state():
     ("mass_total", 0.0, "'mass_total' must be > 0"),
     ("lead", -0.016, "'lead' must be >= 0.0001"),
     ("cutoff", 0.0, "'cutoff' must be > 0"),
-    ("cutoff", 9000.0, "'cutoff' = 9000.0 rad/s is too high"),
+    ("cutoff", 9000.0, r"'cutoff' = 9000.0 rad/s is too high .* = 1.12 > 1.0 \(Nyquist is pi/h = 2.513e\+04 rad/s\)"),
     ("consecutive", 0, "'consecutive' must be >= 1"),
     ("consecutive", 2.5, "'consecutive' must be an integer"),
     ("sample_time", 0.0, "'sample_time' must be >= 1e-09"),
@@ -188,6 +188,15 @@ def test_non_finite_input_names_input_and_sample_and_keeps_state():
     ("damping", float("nan"), "'damping' must be finite"),
     ("torque_constant", "abc", "'torque_constant' must be a number"),
     ("no_such", 1.0, "unknown estimator parameter"),
+    # each non-negative parameter by name (a mutation run found none of them checked)
+    ("mass_stage", -1.0, "'mass_stage' must be >= 0"),
+    ("damping", -1.0, "'damping' must be >= 0"),
+    ("coulomb", -1.0, "'coulomb' must be >= 0"),
+    ("velocity_deadband", -1e-3, "'velocity_deadband' must be >= 0"),
+    ("settle_time", -0.001, "'settle_time' must be >= 0"),
+    ("lead", 1.5, "'lead' must be <= 1.0"),
+    ("cutoff", 2e6, "'cutoff' must be <= 1000000.0"),
+    ("threshold_lower", 391.8, "'threshold_lower' .* must be below 'threshold'"),  # equal is refused too
 ])
 def test_impossible_parameters_are_rejected_by_name(name, value, match):
     with pytest.raises(ParameterError, match=match):
@@ -199,3 +208,119 @@ def test_presets():
     assert (z.mass_total, z.mass_stage, z.damping, z.coulomb, z.threshold) == (380.0, 175.0, 1968.0, 240.0, 653.8)
     with pytest.raises(ParameterError, match="unknown estimator preset 'y'"):
         CollisionEstimator(preset="y")
+
+
+def test_a_stage_mass_equal_to_the_total_is_accepted():
+    """A direct-drive axis: every moving kilogram is the stage; only 'exceeds' is refused."""
+    p = CollisionEstimator(mass_total=80.0, mass_stage=80.0).params
+    assert p.mass_stage == p.mass_total == 80.0
+
+
+# ------------------------------------------------- boundaries a mutation run found unchecked
+def _parked(n=40):
+    """At rest, no current, no gravity, no friction sign: F_col^ is exactly 0.0 every sample."""
+    return np.zeros(n), np.full(n, 0.25)
+
+
+@pytest.mark.parametrize("path", ["step", "run"])
+@pytest.mark.parametrize("thresholds,alarm", [
+    ((0.0, -1.0), False),        # exactly at the upper threshold is not beyond it
+    ((1.0, 0.0), False),         # nor exactly at the lower one
+    ((-1e-300, -1.0), True),     # the smallest margin beyond either one is
+    ((1.0, 1e-300), True),
+])
+def test_a_force_exactly_at_a_threshold_is_not_beyond_it(path, thresholds, alarm):
+    upper, lower = thresholds
+    est = CollisionEstimator(threshold=upper, threshold_lower=lower, settle_time=0.0, consecutive=2)
+    cur, pos = _parked()
+    if path == "step":
+        f_col = np.array([est.step(c, p)[1] for c, p in zip(cur, pos)])
+    else:
+        f_col = est.run(cur, pos).force_collision
+    assert np.all(f_col == 0.0)
+    assert est.collision is alarm
+    assert est.detection_index == (1 if alarm else -1)
+
+
+def test_detection_time_is_minus_one_without_alarm_and_start_time_plus_index_h_with_one():
+    est = CollisionEstimator(threshold=-1.0, threshold_lower=-2.0, consecutive=1, settle_time=0.0)
+    est.reset(start_time=2.5)
+    assert est.detection_time == -1.0
+    est.step(0.0, 0.25)        # trips at its very first sample: index 0 is a detection
+    assert est.detection_index == 0 and est.detection_time == 2.5
+    assert est.time_of(8) == 2.5 + 8 * H
+    quiet = CollisionEstimator()
+    quiet.run(*_parked(400))
+    assert (quiet.detection_index, quiet.detection_time) == (-1, -1.0)
+
+
+def _boundary_case(threshold):
+    """Exceedance runs of 1, 2, 3, 4, 3 and 2 samples (consecutive = 3: the 3, 4 and 3 trip),
+    an acknowledge while latched in a quiet stretch, one after the second latch, and a short
+    run while the third latch holds."""
+    unit = np.zeros(60)
+    unit[5] = 1.0
+    shape = CollisionEstimator(threshold=1e9, threshold_lower=-1e9).run(unit, np.zeros(60)).force_collision
+    n = 480
+    cur, pos, ack = np.zeros(n), np.full(n, 0.25), np.zeros(n, bool)
+    for k0, run_length in ((10, 1), (70, 2), (130, 3), (250, 4), (390, 3), (440, 2)):
+        cur[k0] = threshold / threshold_for(run_length, shape)   # a bump exactly run_length samples above
+    ack[[190, 330]] = True
+    return cur, pos, ack
+
+
+def test_run_split_at_every_sample_equals_step():
+    """Two chunks, cut at each index in turn: a trip on a chunk's first sample, a run carried
+    into an idle chunk, an acknowledge in a chunk without exceedance, a latch carried into a
+    chunk with exceedances all give the per-sample path's flags and detections."""
+    cur, pos, ack = _boundary_case(100.0)
+    params = dict(threshold=100.0, threshold_lower=-100.0, settle_time=0.0, consecutive=3)
+    ref = CollisionEstimator(**params)
+    rows = [ref.step(float(c), float(p), bool(a)) for c, p, a in zip(cur, pos, ack)]
+    ref_col = np.array([r[3] for r in rows])
+    ref_exc = np.array([abs(r[1]) > 100.0 and not a for r, a in zip(rows, ack)])
+    assert ref_exc.sum() == 1 + 2 + 3 + 4 + 3 + 2
+    assert ref.detection_count == 3 and ref_col[200] == False and ref_col[-1] == True
+    for cut in range(1, cur.size):
+        est = CollisionEstimator(**params)
+        first = est.run(cur[:cut], pos[:cut], ack[:cut] if ack[:cut].any() else None)
+        second = est.run(cur[cut:], pos[cut:], ack[cut:] if ack[cut:].any() else None)
+        col = np.concatenate([first.collision, second.collision])
+        np.testing.assert_array_equal(col, ref_col, err_msg=f"cut at {cut}")
+        np.testing.assert_array_equal(np.concatenate([first.exceeding, second.exceeding]), ref_exc)
+        dets = np.concatenate([first.detections, second.detections])
+        assert dets.size == ref.detection_count, f"cut at {cut}"
+        assert est.get_state() == ref.get_state(), f"cut at {cut}"
+
+
+@pytest.mark.parametrize("cur,pos", [
+    (np.zeros((2, 5)), np.zeros((2, 5))),     # equal shapes, but not 1-D
+    (np.zeros(5), np.zeros(4)),               # 1-D, unequal lengths
+    (np.zeros(5), np.zeros((5, 1))),
+])
+def test_run_takes_only_1d_arrays_of_equal_length(cur, pos):
+    est = CollisionEstimator()
+    with pytest.raises(ValueError, match="1-D arrays of equal length"):
+        est.run(cur, pos)
+    assert est.sample_index == 0
+
+
+def test_each_result_knows_the_absolute_index_of_its_first_sample():
+    est = CollisionEstimator()
+    firsts = [est.run(np.zeros(k), np.zeros(k)).first_index for k in (7, 0, 5, 3)]
+    assert firsts == [0, 7, 7, 12] and est.sample_index == 15
+
+
+def test_the_cutoff_may_reach_exactly_one_radian_per_sample():
+    assert CollisionEstimator(cutoff=8000.0).params.cutoff * H == 1.0   # the bound is inclusive
+
+
+def test_stream_of_chunks_equals_one_run():
+    cur, pos, ack = _boundary_case(100.0)
+    whole = CollisionEstimator(threshold=100.0, threshold_lower=-100.0, settle_time=0.0).run(cur, pos)
+    est = CollisionEstimator(threshold=100.0, threshold_lower=-100.0, settle_time=0.0)
+    parts = list(est.stream((cur[a:a + 50], pos[a:a + 50]) for a in range(0, cur.size, 50)))
+    assert len(parts) == 10 and [p.first_index for p in parts] == list(range(0, 480, 50))
+    np.testing.assert_array_equal(np.concatenate([p.force_collision for p in parts]), whole.force_collision)
+    np.testing.assert_array_equal(np.concatenate([p.detections for p in parts]), whole.detections)
+    assert whole.detections.size == 3

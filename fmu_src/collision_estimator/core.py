@@ -215,7 +215,7 @@ class EstimatorResult:
     collision: "np.ndarray"
     exceeding: "np.ndarray"
     detections: "np.ndarray"
-    first_index: int = 0
+    first_index: int
 
 
 _STATE_KEYS = ("primed", "s1", "sv", "s2", "z_prev", "run_up", "run_lo", "latched",
@@ -490,9 +490,7 @@ class CollisionEstimator:
         import numpy as np
         from scipy.signal import lfilter
 
-        n = cur.size
-        if n == 0:
-            return np.empty(0, dtype=np.int64)
+        n = cur.size  # >= 1: run() never passes an empty chunk
         if not self._primed:
             self._prime(float(cur[0]), float(pos[0]))
         a, b, c, kf, gm, fg, dmp, cl = self._c
