@@ -354,7 +354,8 @@ def test_tabulated_profile_is_followed():
 
 @pytest.mark.parametrize("content,match", [
     ("time,force\n0,0\n0.001,abc\n", r":3: non-numeric cell"),
-    ("time,force\n0,0\n0.001,5\n0.0005,2\n", r":4: time 0.0005 does not increase"),
+    ("time,force\n0,0\n0.001,5\n0.0005,2\n", r":4: time 0.0005 does not increase \(previous 0.001\)"),
+    ("time,force\n0,0\n0.001,5\n0.002,5\n0.003,5\n0.0025,2\n", r":6: time 0.0025 does not increase \(previous 0.003\)"),
     ("time\n0\n", r":1: header must have 2 columns"),
     ("time,force\n0,0\n0.001,5,7\n", r":3: expected 2 columns, got 3"),
     ("time,force\n0,0\n0.001,nan\n", r":3: non-finite value"),
@@ -388,6 +389,11 @@ def test_missing_profile_is_a_clear_error():
     ({"gravity": 9.81, "mass_stage": 2000.0, "screw_inertia": 1e-3}, "'current_limit' = 30.0 cannot hold"),
     ({"impact_type": 5}, "'impact_table' = '' must name a CSV file"),
     ({"wheels": 4}, "unknown plant parameter"),
+    ({"mass_stage": None}, "'mass_stage' must be a number, got None"),
+    ({"noise_bandwidth": 4000.0}, "'noise_bandwidth' = 4000.0 must be below the Nyquist frequency"),  # = 0.5/h
+    ({"impact_type": 1, "impact_duration": 0.0}, "'impact_duration' = 0.0 must be > 0"),
+    ({"impact_type": 3, "impact_duration": 0.0}, "'impact_duration' = 0.0 must be > 0"),
+    ({"return_feed_rate": 5e-7}, "'return_feed_rate' = 5e-07 must be 0 .the feed rate. or >= 1e-06"),
 ])
 def test_impossible_parameters_rejected_by_name(params, match):
     with pytest.raises(ParameterError, match=match):
@@ -427,3 +433,124 @@ def test_parametric_pulses(kind, area_factor):
     else:
         assert np.all(f[t > onset + dur + 1e-12] == 0.0)
         assert np.sum(f) * H == pytest.approx(area_factor * peak * dur, rel=0.02)
+
+
+# ----------------------------------------------- behaviours a mutation run found unchecked
+@pytest.mark.parametrize("params", [{"noise_bandwidth": 3999.0}, {"return_feed_rate": 1e-6},
+                                    {"impact_type": 2, "impact_duration": 1e-4}])
+def test_the_bounds_themselves_are_accepted(params):
+    assert BallScrewAxis(**params).p == {**BallScrewAxis().p, **params}
+
+
+def test_the_return_stroke_runs_at_return_feed_rate():
+    ax = BallScrewAxis(reciprocate=True, end_position=0.16, dwell_time=0.02, return_feed_rate=0.25, **QUIET)
+    r = ax.simulate(int(0.8 / H))
+    v = np.diff(r["position_reference"]) / H
+    assert v.max() == pytest.approx(ax.p["feed_rate"], rel=1e-6)
+    assert v.min() == pytest.approx(-0.25, rel=1e-6)
+
+
+def test_no_cutting_force_without_cutting_and_no_collision_force_without_impact():
+    r = BallScrewAxis(**QUIET).simulate(int(0.3 / H))
+    assert np.all(r["force_cutting_true"] == 0.0) and np.all(r["force_collision_true"] == 0.0)
+    assert not r["contact"].any() and not r["tool_broken"].any()
+
+
+def test_long_drill_breaks_when_the_buckled_tool_has_yielded_its_travel():
+    ax = BallScrewAxis(preset="z", impact="long_drill_3mm_z", second_hit_gap=0.0, **QUIET)
+    r = ax.simulate(int(0.45 / H))
+    f = -r["force_collision_true"]
+    on_plateau = np.flatnonzero(np.isclose(f, ax.tool_break_force))
+    k_break = int(np.argmax(r["tool_broken"]))
+    assert r["tool_broken"][-1] and not r["tool_broken"][on_plateau].any()
+    assert k_break > on_plateau[-1] and np.all(f[k_break:] == 0.0)
+    # The travel on the plateau is the yield travel (to one sample's advance).
+    pen = -(r["position_true"] - r["position_true"][on_plateau[0]])
+    assert pen[k_break] == pytest.approx(ax.p["tool_yield_travel"], abs=0.84 * H)
+
+
+def test_a_stop_at_rest_holds_at_once():
+    ax = BallScrewAxis(move_start=0.2, **QUIET)   # at rest until the move would start
+    stop = np.zeros(int(0.4 / H), bool)
+    stop[int(0.1 / H):] = True
+    r = ax.simulate(stop.size, stop)
+    k = int(0.1 / H)
+    assert not r["stopped"][k] and r["stopped"][k + 1:].all()   # the row after the stop sample
+    assert np.all(r["position_reference"][k + 1:] == r["position"][k])
+    assert np.ptp(r["position_true"]) == 0.0
+
+
+@pytest.mark.parametrize("category", [1, 2])
+@pytest.mark.parametrize("encoder_bits", [8, 22])
+def test_braking_ends_at_the_first_sample_without_a_forward_count(category, encoder_bits):
+    """The brake current holds from the sample after the stop until the encoder shows no forward
+    count (with 8 bits that is a sample with no count at all while still creeping forward)."""
+    ax = BallScrewAxis(stop_deceleration=10.0, stop_category=category, encoder_bits=encoder_bits, **QUIET)
+    n_stop = int(0.3 / H)
+    stop = np.zeros(int(0.5 / H), bool)
+    stop[n_stop:] = True
+    r = ax.simulate(stop.size, stop)
+    counts = np.round(np.diff(r["position"][n_stop:]) * ax.counts_per_meter)
+    k_rest = n_stop + int(np.argmax(counts <= 0)) + 1      # first row without a forward count
+    if encoder_bits == 8:
+        assert counts[k_rest - n_stop - 1] == 0 and r["velocity_true"][k_rest] > 0.0
+    braking = r["current_ref"][n_stop + 1:k_rest]
+    assert braking.size > 100 and np.all(braking == braking[0]) and braking[0] < -1.0
+    assert r["stopped"][k_rest] and not r["stopped"][k_rest - 1]
+    assert r["current_ref"][k_rest] != braking[0]
+
+
+@pytest.mark.parametrize("two_mass", [False, True])
+def test_torque_ripple_has_the_spatial_period_of_the_screw(two_mass):
+    """Ripple of period ripple_period in travel: at feed v the current fluctuates at v / period."""
+    ax = BallScrewAxis(noise_force_std=0.0, two_mass=two_mass, end_position=0.4)
+    r = ax.simulate(int(0.55 / H))
+    keep = cruise_mask(r, ax.p["feed_rate"])
+    i = r["current_ref"][keep] - r["current_ref"][keep].mean()
+    spectrum = np.abs(np.fft.rfft(i * np.hanning(i.size)))
+    f_peak = np.fft.rfftfreq(i.size, H)[np.argmax(spectrum)]
+    assert f_peak == pytest.approx(ax.p["feed_rate"] / ax.p["ripple_period"], rel=0.06)
+    assert np.ptp(i) > 0.02                       # 15 N of ripple through kf = 314 N/A
+
+
+def test_the_random_force_fades_linearly_below_noise_velocity():
+    """Same seed, same draws: in cruise at half noise_velocity the noise's effect on the current
+    is half of what it is at any feed above noise_velocity (the closed loop is linear there)."""
+    def noise_effect(feed):
+        common = dict(feed_rate=feed, end_position=0.05, ripple_amplitude=0.0, seed=5)
+        with_noise = BallScrewAxis(**common).simulate(int(0.3 / H))
+        without = BallScrewAxis(**common, noise_force_std=0.0).simulate(int(0.3 / H))
+        return (with_noise["current_ref"] - without["current_ref"])[int(0.08 / H):]
+    v_noise = BallScrewAxis().p["noise_velocity"]
+    slow, fast = noise_effect(0.5 * v_noise), noise_effect(2.0 * v_noise)
+    assert np.std(slow) / np.std(fast) == pytest.approx(0.5, rel=0.05)
+
+
+def test_a_stop_while_moving_in_minus_direction_brakes_against_that_motion():
+    ax = BallScrewAxis(start_position=0.3, end_position=0.0, stop_deceleration=10.0, **QUIET)
+    n_stop = int(0.3 / H)
+    stop = np.zeros(int(0.5 / H), bool)
+    stop[n_stop:] = True
+    r = ax.simulate(stop.size, stop)
+    v0 = r["velocity_true"][n_stop]
+    assert v0 < -0.5
+    assert np.all(r["current_ref"][n_stop + 1:n_stop + 100] > 1.0)   # braking pushes towards +position
+    travel = r["position_true"][n_stop] - r["position_true"][-1]
+    assert v0 ** 2 / (2 * (10.0 + 2000 / ax.mass_total)) <= travel <= v0 ** 2 / 20.0 + abs(v0) * 2 * H
+    assert r["stopped"][-1]
+
+
+def test_the_tool_breaks_at_its_break_force_itself():
+    ax = BallScrewAxis(impact="drill_7mm_x", **QUIET)
+    pen = 0.004
+    ax.tool_break_force = ax.tool_stiffness * pen           # the force at pen is exactly F_break
+    assert ax._tool(pen) == ax.tool_break_force and ax.tool_broken
+    assert ax._tool(pen + 1e-4) == 0.0
+
+
+def test_yield_travel_is_for_axial_loading_only():
+    """A bending drill breaks at once whatever tool_yield_travel says."""
+    ax = BallScrewAxis(impact="drill_7mm_x", tool_yield_travel=0.05, **QUIET)
+    r = ax.simulate(int(0.5 / H))
+    k_break = int(np.argmax(r["tool_broken"]))
+    assert k_break > 0 and np.all(r["force_collision_true"][k_break + 1:] == 0.0)

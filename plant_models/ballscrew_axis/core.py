@@ -307,12 +307,12 @@ class _Profile:
             v += a * dur + j * dur * dur / 2
             a += j * dur
             self.t.append(self.t[-1] + dur)
-        self.end = (p, 0.0)
+        self.end_position = p
         self.duration = self.t[-1]
 
     def at(self, tau: float) -> tuple[float, float, float]:
         if tau >= self.duration or not self.state:
-            return self.end[0], 0.0, 0.0
+            return self.end_position, 0.0, 0.0
         k = bisect.bisect_right(self.t, tau) - 1
         p, v, a, j = self.state[k]
         s = tau - self.t[k]

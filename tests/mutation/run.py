@@ -57,7 +57,10 @@ EXCLUDED_OPERATORS = [
     r"core/VariableInserter$",
 ]
 
-PYTEST = "python -m pytest -x -q -p no:cacheprovider -p no:randomly"
+# The committed figures' digest test is left out: it kills any mutant that moves a number of
+# the replication, by comparing bytes rather than behaviour, and it is the slowest test.
+PYTEST = ("python -m pytest -x -q -p no:cacheprovider -p no:randomly "
+          "--deselect tests/test_user_errors.py::test_the_committed_figures_are_current")
 
 # Each group's tests, fastest and most pointed first. The native tests are left out on
 # purpose for the Python modules: a Python mutant must be caught by an independent
