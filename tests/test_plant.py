@@ -7,6 +7,7 @@ import pytest
 from scipy import stats
 
 from ballscrew_axis import IMPACTS, BallScrewAxis, ParameterError, ProfileError, load_profile, tool_properties
+from ballscrew_axis.core import s_curve
 from collision_estimator import CollisionEstimator
 
 H = 1.25e-4
@@ -554,3 +555,57 @@ def test_yield_travel_is_for_axial_loading_only():
     r = ax.simulate(int(0.5 / H))
     k_break = int(np.argmax(r["tool_broken"]))
     assert k_break > 0 and np.all(r["force_collision_true"][k_break + 1:] == 0.0)
+
+
+def test_the_buckled_tool_carries_its_load_for_the_yield_travel_then_nothing():
+    """The tool law itself, pen by pen: spring, buckling plateau for tool_yield_travel, then 0."""
+    ax = BallScrewAxis(preset="z", impact="long_drill_3mm_z", second_hit_gap=0.0, **QUIET)
+    k, f_b, travel = ax.tool_stiffness, ax.tool_break_force, ax.p["tool_yield_travel"]
+    pen_buckle = f_b / k
+    pens = np.linspace(0.0, pen_buckle + 1.5 * travel, 4001)
+    forces = np.array([ax._tool(float(x)) for x in pens])
+    spring = pens < pen_buckle
+    np.testing.assert_allclose(forces[spring], k * pens[spring], rtol=1e-12)
+    first = int(np.argmax(~spring))
+    plateau = pens[first:] - pens[first] < travel
+    assert np.all(forces[first:][plateau] == f_b)
+    assert np.all(forces[first:][~plateau] == 0.0) and ax.tool_broken
+
+
+def test_a_table_is_interpolated_up_to_and_including_its_last_time(tmp_path):
+    path = tmp_path / "ramp.csv"
+    path.write_text("time,force\n0,0\n0.001,200\n0.002,50\n")
+    ax = BallScrewAxis(impact_type=5, impact_table=str(path), impact_onset=0.0, **QUIET)
+    assert [ax._impact(t, 0.0, 0.0) for t in (0.0, 0.0005, 0.001, 0.0015, 0.002)] == [0.0, 100.0, 200.0, 125.0, 50.0]
+    assert ax._impact(0.0020001, 0.0, 0.0) == 0.0 and ax._impact(-1e-9, 0.0, 0.0) == 0.0
+
+
+def test_s_curve_lowers_the_acceleration_when_the_feed_comes_first():
+    """v_max * j_max < a_max^2: the acceleration peaks at sqrt(v_max j_max) with no constant phase."""
+    segments = s_curve(0.2, 0.5, 10.0, 100.0)
+    jerk_time, const_time = segments[0][0], segments[1][0]
+    assert jerk_time == pytest.approx(math.sqrt(0.5 / 100.0), rel=1e-12) and const_time == 0.0
+    a_peak = 100.0 * jerk_time
+    assert a_peak == pytest.approx(math.sqrt(0.5 * 100.0), rel=1e-12) and a_peak < 10.0
+    full = s_curve(0.2, 0.5, 5.0, 100.0)            # v j = 50 >= a^2 = 25: a_max reached
+    assert full[0][0] == pytest.approx(0.05) and full[1][0] == pytest.approx(0.5 / 5.0 - 0.05)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_anti_windup_integrates_only_out_of_saturation(sign):
+    """Saturated at +-current_limit the integrator takes ki e_v h only when e_v points back
+    out of the limit; pointing further in, it holds."""
+    ax = BallScrewAxis(move_start=1.0, **QUIET)        # the reference rests at start_position
+    def integ_after(e_v):
+        ax.integ = sign * 1e6                           # wound far into the limit at sign
+        ax.position = ax.p["start_position"]
+        ax.pos_prev = ax.position + e_v * ax.h          # v_meas = -e_v: e_v = Kp*0 + 0 - v_meas
+        i = ax._control(0.0)
+        assert i == sign * ax.p["current_limit"]
+        v_meas = (ax.position - ax.pos_prev) / ax.h
+        return ax.integ - sign * 1e6, -v_meas
+    for e_v in (0.5, 0.01):
+        change, e = integ_after(-sign * e_v)            # back out of saturation: integrates
+        assert change == pytest.approx(ax.ki_v * e * ax.h, rel=1e-9) and change * sign < 0
+        change, _ = integ_after(sign * e_v)             # further in: holds
+        assert change == 0.0

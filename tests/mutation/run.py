@@ -201,7 +201,7 @@ def run_group(group: str, out: Path, workers: int, timeout: float, sample: float
     ``previous``, a past session of the same group, lends its kills to mutants whose
     source line and mutation are unchanged, so only its survivors run again.
     """
-    copies = [out / "work" / f"w{i}" for i in range(workers)]
+    copies = [out / "work" / group / f"w{i}" for i in range(workers)]
     for copy in copies:
         make_copy(copy)
     _check_imports(copies[0])
@@ -388,7 +388,7 @@ def run_c_group(group: str, out: Path, workers: int, timeout: float, sample: flo
 
     spec = C_GROUPS[group]
     module = spec["modules"][0]
-    copies = [out / "work" / f"w{i}" for i in range(workers)]
+    copies = [out / "work" / group / f"w{i}" for i in range(workers)]
     for copy in copies:
         make_copy(copy)
     _check_imports(copies[0])
