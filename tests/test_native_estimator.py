@@ -156,6 +156,23 @@ def test_acknowledge_and_parameters_reach_the_model(fmu):
     assert out["collision"][2100] and not out["collision"][3000]
 
 
+@pytest.mark.parametrize("params", [
+    dict(cutoff=8000.0),                                   # cutoff * h exactly 1: accepted
+    dict(mass_stage=227.0, gravity=9.81),                  # stage mass equal to the total
+    dict(threshold=0.0, threshold_lower=-1e-300, consecutive=1, settle_time=0.0),   # F_col^ == 0.0 at rest
+    dict(threshold=1e-300, threshold_lower=0.0, consecutive=2, settle_time=0.0),
+    dict(threshold=-1.0, threshold_lower=-2.0, consecutive=1, settle_time=0.0),     # trips at sample 0
+])
+def test_the_edges_the_core_accepts_give_the_cores_outputs(fmu, params):
+    """Bounds that are allowed, a force exactly at a threshold, a detection at sample 0."""
+    cur, pos = np.zeros(300), np.full(300, 0.25)
+    cur[100:104] = 3.0
+    ack = np.zeros(300, bool)
+    ack[200] = True
+    out = run_estimator_fmu(fmu, cur, pos, ack, parameters=params, start_time=0.5)
+    assert fmu_outputs(out).tobytes() == core_outputs(cur, pos, ack, start_time=0.5, **params).tobytes()
+
+
 def test_two_interleaved_instances_keep_their_own_state_and_messages(native_estimator, version):
     cur, pos = collision_case()
     a = FmuInstance(native_estimator[version], "a")
@@ -243,6 +260,12 @@ def test_fmpy_simulate_with_its_defaults_runs_the_whole_experiment(native_estima
     ({"torque_constant": 1e308}, "torque_constant"), ({"lead": 0.0}, "lead"), ({"cutoff": float("nan")}, "cutoff"),
     ({"consecutive": 0}, "consecutive"), ({"cutoff": 20000.0}, "cutoff"), ({"mass_stage": 500.0}, "mass_stage"),
     ({"threshold_lower": 500.0}, "threshold_lower"), ({"sample_time": float("inf")}, "sample_time"),
+    # every check of the Python core, each by name (the C mutation run found these unchecked)
+    ({"mass_stage": -1.0}, "mass_stage"), ({"damping": -1.0}, "damping"), ({"coulomb": -1.0}, "coulomb"),
+    ({"velocity_deadband": -1e-3}, "velocity_deadband"), ({"settle_time": -0.001}, "settle_time"),
+    ({"threshold_lower": 391.8}, "threshold_lower"), ({"cutoff": 8000.001}, "cutoff"),
+    ({"torque_constant": 0.0}, "torque_constant"), ({"mass_total": 0.0}, "mass_total"),
+    ({"sample_time": 0.0}, "sample_time"), ({"cutoff": 0.0}, "cutoff"),
 ])
 def test_bad_parameters_are_an_error_at_initialization_naming_them(fmu, version, params, name):
     with pytest.raises(FmuError) as info:
