@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from ballscrew_axis import IMPACTS, BallScrewAxis, ParameterError, ProfileError, load_profile, tool_properties
-from ballscrew_axis.core import s_curve
+from ballscrew_axis.core import _friction_step, s_curve
 from collision_estimator import CollisionEstimator
 
 H = 1.25e-4
@@ -574,9 +574,9 @@ def test_the_buckled_tool_carries_its_load_for_the_yield_travel_then_nothing():
 
 def test_a_table_is_interpolated_up_to_and_including_its_last_time(tmp_path):
     path = tmp_path / "ramp.csv"
-    path.write_text("time,force\n0,0\n0.001,200\n0.002,50\n")
+    path.write_text("time,force\n0,10\n0.001,200\n0.002,50\n")
     ax = BallScrewAxis(impact_type=5, impact_table=str(path), impact_onset=0.0, **QUIET)
-    assert [ax._impact(t, 0.0, 0.0) for t in (0.0, 0.0005, 0.001, 0.0015, 0.002)] == [0.0, 100.0, 200.0, 125.0, 50.0]
+    assert [ax._impact(t, 0.0, 0.0) for t in (0.0, 0.0005, 0.001, 0.0015, 0.002)] == [10.0, 105.0, 200.0, 125.0, 50.0]
     assert ax._impact(0.0020001, 0.0, 0.0) == 0.0 and ax._impact(-1e-9, 0.0, 0.0) == 0.0
 
 
@@ -609,3 +609,12 @@ def test_anti_windup_integrates_only_out_of_saturation(sign):
         assert change == pytest.approx(ax.ki_v * e * ax.h, rel=1e-9) and change * sign < 0
         change, _ = integ_after(sign * e_v)             # further in: holds
         assert change == 0.0
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_breakaway_under_one_newton_slides_with_friction_against_the_force(sign):
+    """Below 1 N too: the Coulomb force opposes the applied force that breaks the stick."""
+    m, dt = 10.0, 1e-4
+    v = _friction_step(0.0, sign * 0.7, m, dt, 0.0, 0.5, 0.5, 1e-5, 0.0)
+    assert v == pytest.approx(sign * 0.2 / m * dt, rel=1e-12)
+    assert _friction_step(0.0, sign * 0.4, m, dt, 0.0, 0.5, 0.5, 1e-5, 0.0) == 0.0   # sticks
