@@ -391,6 +391,8 @@ def test_missing_profile_is_a_clear_error():
     ({"impact_type": 5}, "'impact_table' = '' must name a CSV file"),
     ({"wheels": 4}, "unknown plant parameter"),
     ({"mass_stage": None}, "'mass_stage' must be a number, got None"),
+    ({"encoder_bits": True}, "'encoder_bits' must be an integer, got True"),
+    ({"impact_type": 7, "obstacle_stiffness": 1e12}, "'substeps' = 4 too few for the obstacle contact"),
     ({"noise_bandwidth": 4000.0}, "'noise_bandwidth' = 4000.0 must be below the Nyquist frequency"),  # = 0.5/h
     ({"impact_type": 1, "impact_duration": 0.0}, "'impact_duration' = 0.0 must be > 0"),
     ({"impact_type": 3, "impact_duration": 0.0}, "'impact_duration' = 0.0 must be > 0"),
@@ -438,6 +440,8 @@ def test_parametric_pulses(kind, area_factor):
 
 # ----------------------------------------------- behaviours a mutation run found unchecked
 @pytest.mark.parametrize("params", [{"noise_bandwidth": 3999.0}, {"return_feed_rate": 1e-6},
+                                    {"obstacle_stiffness": 1e12},   # no obstacle: its stiffness is free
+                                    {"impact_type": 7, "obstacle_stiffness": 1e12, "substeps": 64},
                                     {"impact_type": 2, "impact_duration": 1e-4}])
 def test_the_bounds_themselves_are_accepted(params):
     assert BallScrewAxis(**params).p == {**BallScrewAxis().p, **params}

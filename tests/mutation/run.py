@@ -230,6 +230,7 @@ def run_group(group: str, out: Path, workers: int, timeout: float, sample: float
     _keep_sources(session, copies[0], GROUPS[group]["modules"])
     subprocess.run(["cr-filter-operators", str(session), str(config)], cwd=copies[0], env=env0, check=True)
     subprocess.run(["cr-filter-pragma", str(session)], cwd=copies[0], env=env0, check=True)
+    _skip_annotations(session, copies[0])
     _sample(session, sample, seed, copies[0])
     if previous is not None:
         reused = _reuse_kills(session, previous, copies[0])
@@ -283,6 +284,44 @@ def _sample(session: Path, fraction: float, seed: int, copy: Path) -> None:
         if int.from_bytes(digest[:8], "big") / 2.0**64 >= fraction:
             skipped.append(row[0])
     _skip(con, skipped, f"not in the {fraction:g} sample")
+    con.close()
+
+
+def _annotation_spans(source: str) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """(start, end) positions of every annotation, if the module postpones them (PEP 563)."""
+    import ast
+    tree = ast.parse(source)
+    postponed = any(isinstance(n, ast.ImportFrom) and n.module == "__future__"
+                    and any(a.name == "annotations" for a in n.names) for n in tree.body)
+    if not postponed:
+        return []
+    spans = []
+    for node in ast.walk(tree):
+        found = []
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and node.returns is not None:
+            found.append(node.returns)
+        elif isinstance(node, ast.arg) and node.annotation is not None:
+            found.append(node.annotation)
+        elif isinstance(node, ast.AnnAssign):
+            found.append(node.annotation)
+        spans += [((a.lineno, a.col_offset), (a.end_lineno, a.end_col_offset)) for a in found]
+    return spans
+
+
+def _skip_annotations(session: Path, copy: Path) -> None:
+    """Skip mutants inside annotations: with ``from __future__ import annotations`` they are
+    never evaluated, so every such mutant is equivalent."""
+    import sqlite3
+    con = sqlite3.connect(session)
+    spans = {}
+    skipped = []
+    for row in _pending(con):
+        module, r0, c0 = row[1], row[4], row[5]
+        if module not in spans:
+            spans[module] = _annotation_spans((copy / module).read_text())
+        if any(a <= (r0, c0) < b for a, b in spans[module]):
+            skipped.append(row[0])
+    _skip(con, skipped, "in an annotation (never evaluated: from __future__ import annotations)")
     con.close()
 
 
