@@ -193,3 +193,15 @@ def test_an_estimated_autocorrelation_that_is_not_positive_definite_still_predic
     valid = 0.9 ** np.arange(6)
     assert np.array_equal(correlation_matrix(valid, 5), toeplitz(valid[:5]))
     assert np.array_equal(correlation_matrix(np.ones(6), 4), np.ones((4, 4)))
+
+
+def test_decimation_is_the_first_lag_below_005_and_at_most_61():
+    """Lags 1..60 are measured: an estimate correlated beyond them is decimated by 61."""
+    rng = np.random.default_rng(12)
+    e = rng.standard_normal(200_000)
+    for phi, expect in ((0.5, 5), (0.995, 61)):     # 0.5^5 = 0.031 < 0.05 <= 0.5^4; 0.995^60 = 0.74
+        x = np.empty_like(e)
+        x[0] = e[0]
+        for i in range(1, x.size):
+            x[i] = phi * x[i - 1] + e[i]
+        assert calibrate(x).decimation == expect

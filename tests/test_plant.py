@@ -7,7 +7,7 @@ import pytest
 from scipy import stats
 
 from ballscrew_axis import IMPACTS, BallScrewAxis, ParameterError, ProfileError, load_profile, tool_properties
-from ballscrew_axis.core import _friction_step, s_curve
+from ballscrew_axis.core import MAX_FEED, _friction_step, s_curve
 from collision_estimator import CollisionEstimator
 
 H = 1.25e-4
@@ -343,6 +343,10 @@ def test_cutting_load_has_tooth_passing_frequency_and_mean():
     spectrum = np.abs(np.fft.rfft(f[on] - f[on].mean()))
     freqs = np.fft.rfftfreq(on.sum(), H)
     assert freqs[np.argmax(spectrum)] == pytest.approx(200.0, abs=5.0)  # 6000/60 * 2 teeth
+    # The waveform itself, sample by sample: tooth frequency 200 Hz and its 2nd, 3rd harmonics.
+    w = 2 * np.pi * 200.0 * (r["time"][on] - 0.2)
+    np.testing.assert_allclose(f[on], 200.0 + 100.0 * (np.sin(w) + np.sin(2 * w) / 2 + np.sin(3 * w) / 3),
+                               rtol=0, atol=1e-9)
 
 
 def test_tabulated_profile_is_followed():
@@ -440,6 +444,7 @@ def test_parametric_pulses(kind, area_factor):
 
 # ----------------------------------------------- behaviours a mutation run found unchecked
 @pytest.mark.parametrize("params", [{"noise_bandwidth": 3999.0}, {"return_feed_rate": 1e-6},
+                                    {"return_feed_rate": MAX_FEED * (1 + 1e-9)},   # the inclusive bound
                                     {"obstacle_stiffness": 1e12},   # no obstacle: its stiffness is free
                                     {"impact_type": 7, "obstacle_stiffness": 1e12, "substeps": 64},
                                     {"impact_type": 2, "impact_duration": 1e-4}])
@@ -474,13 +479,15 @@ def test_long_drill_breaks_when_the_buckled_tool_has_yielded_its_travel():
     assert pen[k_break] == pytest.approx(ax.p["tool_yield_travel"], abs=0.84 * H)
 
 
-def test_a_stop_at_rest_holds_at_once():
-    ax = BallScrewAxis(move_start=0.2, **QUIET)   # at rest until the move would start
+@pytest.mark.parametrize("category", [1, 2])
+def test_a_stop_at_rest_holds_at_once(category):
+    ax = BallScrewAxis(move_start=0.2, stop_category=category, **QUIET)   # at rest until the move would start
     stop = np.zeros(int(0.4 / H), bool)
     stop[int(0.1 / H):] = True
     r = ax.simulate(stop.size, stop)
     k = int(0.1 / H)
     assert not r["stopped"][k] and r["stopped"][k + 1:].all()   # the row after the stop sample
+    assert np.all(r["current_ref"] == 0.0)        # holding at rest with nothing to integrate
     assert np.all(r["position_reference"][k + 1:] == r["position"][k])
     assert np.ptp(r["position_true"]) == 0.0
 
@@ -622,3 +629,55 @@ def test_breakaway_under_one_newton_slides_with_friction_against_the_force(sign)
     v = _friction_step(0.0, sign * 0.7, m, dt, 0.0, 0.5, 0.5, 1e-5, 0.0)
     assert v == pytest.approx(sign * 0.2 / m * dt, rel=1e-12)
     assert _friction_step(0.0, sign * 0.4, m, dt, 0.0, 0.5, 0.5, 1e-5, 0.0) == 0.0   # sticks
+
+
+def test_s_curve_of_no_distance_has_no_segments():
+    assert s_curve(0.0, 0.5, 5.0, 100.0) == [] and s_curve(-0.1, 0.5, 5.0, 100.0) == []
+
+
+def test_tool_properties_are_the_beam_formulas():
+    """Cantilever: k = 3EI/L^3, F = sigma I/(c L); axial: k = EA/L, Euler buckling fixed-pinned
+    pi^2 EI/(0.7 L)^2; core diameter 0.8 d (flutes)."""
+    d, L, E, S = 0.007, 0.045, 210e9, 3.0e9
+    de = 0.8 * d
+    inertia, area = math.pi * de ** 4 / 64, math.pi * de ** 2 / 4
+    k, f = tool_properties(d, L, E, S, 0)
+    assert k == pytest.approx(3 * E * inertia / L ** 3, rel=1e-12)
+    assert f == pytest.approx(S * inertia / (de / 2) / L, rel=1e-12)
+    k, f = tool_properties(d, L, E, S, 1)
+    assert k == pytest.approx(E * area / L, rel=1e-12)
+    assert f == pytest.approx(math.pi ** 2 * E * inertia / (0.7 * L) ** 2, rel=1e-12)
+
+
+@pytest.mark.parametrize("bits", [8, 12])
+def test_the_encoder_counts_lead_over_two_to_the_bits(bits):
+    ax = BallScrewAxis(encoder_bits=bits, end_position=0.02, **QUIET)
+    r = ax.simulate(int(0.2 / H))
+    quantum = ax.p["lead"] / 2 ** bits
+    counts = r["position"] / quantum
+    np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-9)
+    assert np.diff(np.unique(r["position"])).min() == pytest.approx(quantum, rel=1e-9)
+    assert np.all((r["position_true"] - r["position"] >= 0) & (r["position_true"] - r["position"] < quantum))
+
+
+def test_a_later_start_time_shifts_the_run_and_nothing_else():
+    a, b = BallScrewAxis(move_start=0.01, seed=3), BallScrewAxis(move_start=0.01, seed=3)
+    b.reset(start_time=2.0)
+    ra, rb = a.simulate(2000), b.simulate(2000)
+    np.testing.assert_allclose(rb["time"], 2.0 + ra["time"], rtol=0, atol=1e-12)
+    for name in BallScrewAxis.OUTPUTS:   # equal to the rounding of t - start_time
+        np.testing.assert_allclose(ra[name].astype(float), rb[name].astype(float), rtol=1e-9, atol=1e-12,
+                                   err_msg=name)
+
+
+def test_a_force_starting_mid_sample_acts_from_its_first_substep():
+    """A constant force from onset = t_k + h/2 acts in substeps 3 and 4 of 4 of that sample:
+    the velocity changes by -F * (h/2) / M by the end of it (the current is held over the sample)."""
+    n = int(0.3 / H)
+    common = dict(substeps=4, **QUIET)
+    free = BallScrewAxis(**common).simulate(n + 1)
+    hit = BallScrewAxis(impact_type=4, impact_peak=1000.0, impact_onset=(n + 0.5) * H, **common).simulate(n + 1)
+    assert np.array_equal(free["velocity_true"][:n + 1], hit["velocity_true"][:n + 1])
+    dv = hit["velocity_true"][n + 1] - free["velocity_true"][n + 1]
+    ax = BallScrewAxis(**common)
+    assert dv == pytest.approx(-1000.0 * 0.5 * H / ax.mass_total, rel=0.01)
