@@ -55,8 +55,9 @@ def chi_square_normal(values: np.ndarray, bin_width: float | None = None, min_ex
 
     Bins of ``bin_width`` (default 0.1 sigma, ~8 N for the paper's x axis, which
     reproduces the paper's 90 and 140 degrees of freedom over its ranges) over
-    the data range; tail bins are merged until each expects at least
-    ``min_expected`` counts; dof = bins - 1 - 2 fitted parameters.
+    the data range; from each end the outermost bin is merged into its neighbour
+    until it expects at least ``min_expected`` counts (the bins inside it may
+    expect fewer, a few counts); dof = bins - 1 - 2 fitted parameters.
     """
     from scipy import stats
 

@@ -205,3 +205,26 @@ def test_decimation_is_the_first_lag_below_005_and_at_most_61():
         for i in range(1, x.size):
             x[i] = phi * x[i - 1] + e[i]
         assert calibrate(x).decimation == expect
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_chi_square_merges_each_tail_until_its_outer_bin_expects_five(seed):
+    """Against the same test done another way: tails merged by cumulative sums from each end."""
+    from dobguard.calibration import chi_square_normal
+    x = np.random.default_rng(seed).standard_normal(5000) * 80.0 + 30.0
+    width = 8.0
+    res = chi_square_normal(x, bin_width=width)
+    mu, sigma = x.mean(), x.std()
+    edges = np.arange(x.min(), x.max() + width, width)
+    obs = np.histogram(x, edges)[0].astype(float)
+    cdf = stats.norm.cdf(edges, mu, sigma)
+    cdf[0], cdf[-1] = 0.0, 1.0
+    exp = np.diff(cdf) * x.size
+    lo = int(np.argmax(np.cumsum(exp) >= 5.0))            # bins 0..lo become one
+    hi = exp.size - 1 - int(np.argmax(np.cumsum(exp[::-1]) >= 5.0))
+    assert 0 < lo and hi < exp.size - 1                    # both tails do merge here
+    o = np.r_[obs[:lo + 1].sum(), obs[lo + 1:hi], obs[hi:].sum()]
+    e = np.r_[exp[:lo + 1].sum(), exp[lo + 1:hi], exp[hi:].sum()]
+    assert e[0] >= 5.0 and e[-1] >= 5.0 and res.bins == o.size and res.dof == o.size - 3 and res.samples == 5000
+    assert res.statistic == pytest.approx(float(np.sum((o - e) ** 2 / e)), rel=1e-12, abs=0)
+    assert res.critical == pytest.approx(stats.chi2.ppf(0.95, o.size - 3), rel=1e-12, abs=0)
