@@ -360,6 +360,7 @@ def test_tabulated_profile_is_followed():
 @pytest.mark.parametrize("content,match", [
     ("time,force\n0,0\n0.001,abc\n", r":3: non-numeric cell"),
     ("time,force\n0,0\n0.001,5\n0.0005,2\n", r":4: time 0.0005 does not increase \(previous 0.001\)"),
+    ("time,force\n0,0\n0.001,5\n0.001,6\n", r":4: time 0.001 does not increase \(previous 0.001\)"),
     ("time,force\n0,0\n0.001,5\n0.002,5\n0.003,5\n0.0025,2\n", r":6: time 0.0025 does not increase \(previous 0.003\)"),
     ("time\n0\n", r":1: header must have 2 columns"),
     ("time,force\n0,0\n0.001,5,7\n", r":3: expected 2 columns, got 3"),
@@ -396,6 +397,7 @@ def test_missing_profile_is_a_clear_error():
     ({"wheels": 4}, "unknown plant parameter"),
     ({"mass_stage": None}, "'mass_stage' must be a number, got None"),
     ({"encoder_bits": True}, "'encoder_bits' must be an integer, got True"),
+    ({"ripple_amplitude": 89.3}, "'ripple_amplitude' = 89.3 must be below coulomb"),   # = coulomb
     ({"impact_type": 7, "obstacle_stiffness": 1e12}, "'substeps' = 4 too few for the obstacle contact"),
     ({"noise_bandwidth": 4000.0}, "'noise_bandwidth' = 4000.0 must be below the Nyquist frequency"),  # = 0.5/h
     ({"impact_type": 1, "impact_duration": 0.0}, "'impact_duration' = 0.0 must be > 0"),
@@ -589,6 +591,9 @@ def test_a_table_is_interpolated_up_to_and_including_its_last_time(tmp_path):
     ax = BallScrewAxis(impact_type=5, impact_table=str(path), impact_onset=0.0, **QUIET)
     assert [ax._impact(t, 0.0, 0.0) for t in (0.0, 0.0005, 0.001, 0.0015, 0.002)] == [10.0, 105.0, 200.0, 125.0, 50.0]
     assert ax._impact(0.0020001, 0.0, 0.0) == 0.0 and ax._impact(-1e-9, 0.0, 0.0) == 0.0
+    path.write_text("time,force\n0,300\n0.004,100\n")          # two rows are enough
+    ax = BallScrewAxis(impact_type=5, impact_table=str(path), impact_onset=0.0, **QUIET)
+    assert ax._impact(0.001, 0.0, 0.0) == 250.0
 
 
 def test_s_curve_lowers_the_acceleration_when_the_feed_comes_first():
@@ -681,3 +686,50 @@ def test_a_force_starting_mid_sample_acts_from_its_first_substep():
     dv = hit["velocity_true"][n + 1] - free["velocity_true"][n + 1]
     ax = BallScrewAxis(**common)
     assert dv == pytest.approx(-1000.0 * 0.5 * H / ax.mass_total, rel=0.01)
+
+
+@pytest.mark.parametrize("mean,amplitude", [(150.0, 0.0), (0.0, 40.0), (0.0, -1.0)])
+def test_any_cutting_mean_or_amplitude_cuts(mean, amplitude):
+    ax = BallScrewAxis(cutting_mean=mean, cutting_amplitude=amplitude, spindle_speed=6000.0, teeth=2, **QUIET)
+    r = ax.simulate(int(0.45 / H))
+    on = (r["time"] >= 0.2) & (r["time"] < 0.4)
+    w = 2 * np.pi * 200.0 * (r["time"][on] - 0.2)
+    np.testing.assert_allclose(r["force_cutting_true"][on],
+                               mean + amplitude * (np.sin(w) + np.sin(2 * w) / 2 + np.sin(3 * w) / 3), atol=1e-9)
+    assert np.all(r["force_cutting_true"][~on] == 0.0)
+    assert ax._cutting(0.2) == mean and ax._cutting(0.4) == 0.0     # from the start time on, not at the end
+
+
+def test_the_coupling_resonance_bound_on_substeps_is_omega_dt_one_half():
+    """omega = sqrt(k (1/m_screw + 1/m_stage)), m_screw = J (2 pi / lead)^2; omega dt < 0.5 accepted."""
+    p = BallScrewAxis().p
+    m_screw = p["screw_inertia"] * (2 * math.pi / p["lead"]) ** 2
+    dt = p["sample_time"] / p["substeps"]
+    def stiffness(omega_dt):
+        return (omega_dt / dt) ** 2 / (1 / m_screw + 1 / p["mass_stage"])
+    BallScrewAxis(two_mass=True, coupling_stiffness=stiffness(0.499))
+    with pytest.raises(ParameterError, match="'substeps' = 4 too few for the coupling resonance"):
+        BallScrewAxis(two_mass=True, coupling_stiffness=stiffness(0.501))
+
+
+def test_a_broken_bending_drill_can_hit_again_from_zero_force():
+    """second_hit_gap after the break: the stub touches again, its force rising from 0 like the
+    intact drill's did; the bending law is the same as the axial one here."""
+    ax = BallScrewAxis(impact="drill_7mm_x", second_hit_gap=0.002, **QUIET)
+    k, f_b, gap = ax.tool_stiffness, ax.tool_break_force, 0.002
+    pens = np.linspace(0.0, 2.5 * f_b / k + gap, 6001)
+    forces = np.array([ax._tool(float(x)) for x in pens])
+    first_break = int(np.argmax(forces == f_b))
+    pen_break = pens[first_break]
+    second = pens >= pen_break + gap
+    after = second & (k * (pens - pen_break - gap) < f_b)
+    np.testing.assert_allclose(forces[after], k * (pens[after] - pen_break - gap), rtol=1e-9, atol=1e-6)
+    assert np.all(forces[first_break + 1:][~second[first_break + 1:]] == 0.0)
+    assert ax.hits == 2
+
+
+def test_a_force_exactly_at_stiction_does_not_carry_the_axis_through_zero():
+    """Sliding at -2e-5 m/s (outside the stick band), F = +stiction: friction and F would reverse it
+    within the step; Karnopp stops it at zero instead."""
+    assert _friction_step(-2e-5, 120.0, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) == 0.0
+    assert _friction_step(-2e-5, 120.001, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) > 0.0
