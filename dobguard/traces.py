@@ -210,7 +210,7 @@ def _csv_chunks(spec: TraceSpec):
     held = 0
     try:
         reader = pacsv.open_csv(
-            spec.path, read_options=pacsv.ReadOptions(block_size=max(1 << 16, min(48 * n, 1 << 22)),
+            spec.path, read_options=pacsv.ReadOptions(block_size=max(1 << 16, min(48 * n, 1 << 20)),
                                                       use_threads=False),
             parse_options=pacsv.ParseOptions(ignore_empty_lines=False),
             # no null values: an empty or "NA" cell is an error with its line, not a silent NaN

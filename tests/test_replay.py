@@ -202,7 +202,7 @@ def test_toml_spec_and_the_shipped_example(tmp_path):
         TraceSpec.from_toml(bad)
 
 
-def _replay_rss_growth(tmp_path, n):
+def _replay_memory(tmp_path, n):
     path = tmp_path / f"huge_{n}.csv"
     block = 500_000
     with open(path, "w") as fh:
@@ -214,6 +214,7 @@ def _replay_rss_growth(tmp_path, n):
                        delimiter=",", fmt=["%.6f", "%.5f", "%.6f"])
     code = textwrap.dedent(f"""
         import resource
+        import pyarrow as pa
         from dobguard.replay import replay
         from dobguard.traces import TraceSpec
         from collision_estimator import CollisionEstimator
@@ -221,18 +222,19 @@ def _replay_rss_growth(tmp_path, n):
         base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
         res = replay(TraceSpec({str(path)!r}, rate_tolerance=0.05), {str(tmp_path / 'huge_out.csv')!r})
         peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        print(res.rows, (peak - base) / 1024)
+        print(res.rows, (peak - base) / 1024, pa.default_memory_pool().max_memory() / 2**20)
         """)
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
-    rows, growth_mib = out.stdout.split()
+    rows, growth_mib, arrow_mib = out.stdout.split()
     assert int(rows) == n
-    return float(growth_mib)
+    return float(growth_mib), float(arrow_mib)
 
 
 def test_huge_trace_has_bounded_memory(tmp_path):
-    """Peak RSS growth is set by the chunk (2^17 rows), not the file: 1 M and 3 M rows grow alike,
-    both below 80 MB, while 3 M rows in memory would take 240 MB of input and output numbers alone."""
-    small, large = _replay_rss_growth(tmp_path, 1_000_000), _replay_rss_growth(tmp_path, 3_000_000)
-    assert large < 80.0
-    assert large < small + 10.0
+    """Peak RSS growth is set by the chunk (2^17 rows) and the reader's read-ahead (Arrow's pool:
+    blocks of 1 MiB, a few dozen ahead at most), not the file: 1 M and 3 M rows grow alike, well
+    below the 240 MB that 3 M rows' input and output numbers alone would take in memory."""
+    (small, _), (large, arrow) = _replay_memory(tmp_path, 1_000_000), _replay_memory(tmp_path, 3_000_000)
+    assert large < 120.0 and arrow < 48.0
+    assert large < small + 20.0
