@@ -161,6 +161,40 @@ def test_bad_input_names_file_line_and_column(tmp_path, mutate, match):
         list(iter_trace(TraceSpec(path)))
 
 
+def _later_chunk_cases():
+    """Errors in the third chunk of 16 rows: at its first row (the sample before it is in the
+    previous chunk) and inside it; data row r is on line r + 2."""
+    def with_time(rows, r, t):
+        rows = list(rows)
+        rows[r] = f"{t!r}," + rows[r].split(",", 1)[1]
+        return rows
+    def jump(rows, r):
+        rows = list(rows)
+        t, c, p = rows[r].split(",")
+        rows[r] = f"{t},{c},{float(p) + 0.5!r}"
+        return rows
+    g = good_rows(60)
+    return [
+        (with_time(g, 32, 31 * H), r":34: column 'time': duplicated time stamp"),
+        (with_time(g, 37, 30 * H), r":39: column 'time': non-monotonic time stamp"),
+        (g[:32] + g[33:], r":34: column 'time': gap: step 0.00025\d* s, .* \(4000 Hz vs 8000 Hz\)"),
+        (with_time(g, 40, 39 * H + 1.2 * H),
+         r":42: column 'time': sample rate: step 0.000\d+ s, the estimator runs at 0.000125 s "
+         r"\(6666.67 Hz vs 8000 Hz\)"),
+        (jump(g, 32), r":34: column 'position': position jump of 0.50001 m"),
+        (jump(g, 45), r":47: column 'position': position jump of 0.50001 m"),
+    ]
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_errors_in_a_later_chunk_name_their_own_line(tmp_path, case):
+    rows, match = _later_chunk_cases()[case]
+    path = tmp_path / "late.csv"
+    path.write_text("time,current_ref,position\n" + "\n".join(rows) + "\n")
+    with pytest.raises(TraceError, match=match):
+        list(iter_trace(TraceSpec(path, chunk_rows=16)))
+
+
 def test_nothing_written_before_a_bad_chunk_is_lost(tmp_path):
     rows = good_rows(5000)
     rows[4500] = rows[4500].replace(",0.5,", ",oops,")
