@@ -361,6 +361,7 @@ def test_tabulated_profile_is_followed():
     ("time,force\n0,0\n0.001,abc\n", r":3: non-numeric cell"),
     ("time,force\n0,0\n0.001,5\n0.0005,2\n", r":4: time 0.0005 does not increase \(previous 0.001\)"),
     ("time,force\n0,0\n0.001,5\n0.001,6\n", r":4: time 0.001 does not increase \(previous 0.001\)"),
+    ("time,force\n0,0\n\n0.001,5\n0.0005,6\n", r":5: time 0.0005 does not increase"),   # past a blank line
     ("time,force\n0,0\n0.001,5\n0.002,5\n0.003,5\n0.0025,2\n", r":6: time 0.0025 does not increase \(previous 0.003\)"),
     ("time\n0\n", r":1: header must have 2 columns"),
     ("time,force\n0,0\n0.001,5,7\n", r":3: expected 2 columns, got 3"),
@@ -398,6 +399,8 @@ def test_missing_profile_is_a_clear_error():
     ({"mass_stage": None}, "'mass_stage' must be a number, got None"),
     ({"encoder_bits": True}, "'encoder_bits' must be an integer, got True"),
     ({"ripple_amplitude": 89.3}, "'ripple_amplitude' = 89.3 must be below coulomb"),   # = coulomb
+    ({"gravity": 9.81, "mass_stage": 1121.0, "screw_inertia": 1e-3},
+     r"'current_limit' = 30.0 cannot hold the stage against gravity \(35 A needed\)"),
     ({"impact_type": 7, "obstacle_stiffness": 1e12}, "'substeps' = 4 too few for the obstacle contact"),
     ({"noise_bandwidth": 4000.0}, "'noise_bandwidth' = 4000.0 must be below the Nyquist frequency"),  # = 0.5/h
     ({"impact_type": 1, "impact_duration": 0.0}, "'impact_duration' = 0.0 must be > 0"),
@@ -688,7 +691,7 @@ def test_a_force_starting_mid_sample_acts_from_its_first_substep():
     assert dv == pytest.approx(-1000.0 * 0.5 * H / ax.mass_total, rel=0.01)
 
 
-@pytest.mark.parametrize("mean,amplitude", [(150.0, 0.0), (0.0, 40.0), (0.0, -1.0)])
+@pytest.mark.parametrize("mean,amplitude", [(150.0, 0.0), (0.0, 40.0), (0.0, -1.0), (0.0, 1.0), (-1.0, 0.0)])
 def test_any_cutting_mean_or_amplitude_cuts(mean, amplitude):
     ax = BallScrewAxis(cutting_mean=mean, cutting_amplitude=amplitude, spindle_speed=6000.0, teeth=2, **QUIET)
     r = ax.simulate(int(0.45 / H))
@@ -733,3 +736,30 @@ def test_a_force_exactly_at_stiction_does_not_carry_the_axis_through_zero():
     within the step; Karnopp stops it at zero instead."""
     assert _friction_step(-2e-5, 120.0, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) == 0.0
     assert _friction_step(-2e-5, 120.001, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) > 0.0
+
+
+def test_a_damped_obstacle_pushes_only_in_contact():
+    """The damper acts only while touching: no force at negative penetration however fast."""
+    ax = BallScrewAxis(impact="obstacle_x", obstacle_damping=2e4, **QUIET)
+    r = ax.simulate(int(0.5 / H))
+    before = r["position_true"] < ax.p["contact_position"]
+    assert before.sum() > 100 and np.all(r["force_collision_true"][before] == 0.0)
+    assert ax._impact(0.0, ax.p["contact_position"] - 0.5, 1.0) == 0.0   # 0.5 m short, at 1 m/s
+
+
+def test_a_vertical_stop_brakes_within_the_current_limit_leaving_room_for_gravity():
+    """Braking at the limit on z: the brake current is the limit less the holding current, so the
+    commanded current (brake + gravity compensation) never exceeds current_limit."""
+    ax = BallScrewAxis(preset="z", stop_deceleration=0.0, **QUIET)
+    n_stop = int(0.3 / H)
+    stop = np.zeros(int(0.5 / H), bool)
+    stop[n_stop:] = True
+    r = ax.simulate(stop.size, stop)
+    hold = ax.force_gravity / ax.kf
+    assert hold != 0.0
+    assert ax.stop_current == pytest.approx(ax.p["current_limit"] - abs(hold), rel=1e-12)
+    assert r["velocity_true"][n_stop] < -0.8                       # moving down at the stop
+    braking = r["current_ref"][n_stop + 1:n_stop + 20]               # brake up + hold = the limit
+    np.testing.assert_allclose(braking, ax.stop_current + hold, rtol=1e-12)
+    np.testing.assert_allclose(braking, ax.p["current_limit"], rtol=1e-12)
+    assert np.abs(r["current_ref"]).max() <= ax.p["current_limit"] * (1 + 1e-12)

@@ -186,6 +186,14 @@ def _later_chunk_cases():
     ]
 
 
+def test_the_smallest_chunk_is_two_rows(tmp_path):
+    path = tmp_path / "two.csv"
+    path.write_text("time,current_ref,position\n" + "\n".join(good_rows(7)) + "\n")
+    assert [c.time.size for c in iter_trace(TraceSpec(path, chunk_rows=2))] == [2, 2, 2, 1]
+    with pytest.raises(TraceError, match="chunk_rows"):
+        TraceSpec(path, chunk_rows=1)
+
+
 @pytest.mark.parametrize("case", range(6))
 def test_errors_in_a_later_chunk_name_their_own_line(tmp_path, case):
     rows, match = _later_chunk_cases()[case]
