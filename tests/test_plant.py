@@ -375,6 +375,11 @@ def test_malformed_profile_names_file_and_line(tmp_path, content, match):
         BallScrewAxis(impact_type=5, impact_table=str(path))
 
 
+def test_a_profile_path_with_folders_is_taken_as_given():
+    with pytest.raises(ProfileError, match=r"file not found: 'sub/none.csv' \(looked in: sub/none.csv\)$"):
+        BallScrewAxis(impact_type=5, impact_table="sub/none.csv")
+
+
 def test_missing_profile_is_a_clear_error():
     with pytest.raises(ProfileError, match=r"impact_table: file not found: 'no_such.csv'"):
         BallScrewAxis(impact_type=5, impact_table="no_such.csv")
@@ -399,6 +404,7 @@ def test_missing_profile_is_a_clear_error():
     ({"mass_stage": None}, "'mass_stage' must be a number, got None"),
     ({"encoder_bits": True}, "'encoder_bits' must be an integer, got True"),
     ({"ripple_amplitude": 89.3}, "'ripple_amplitude' = 89.3 must be below coulomb"),   # = coulomb
+    ({"impact_type": 3, "impact_rise": 0.0}, "'impact_rise' = 0.0 must be > 0 and at most half of impact_duration"),
     ({"gravity": 9.81, "mass_stage": 1121.0, "screw_inertia": 1e-3},
      r"'current_limit' = 30.0 cannot hold the stage against gravity \(35 A needed\)"),
     ({"impact_type": 7, "obstacle_stiffness": 1e12}, "'substeps' = 4 too few for the obstacle contact"),
@@ -586,6 +592,12 @@ def test_the_buckled_tool_carries_its_load_for_the_yield_travel_then_nothing():
     plateau = pens[first:] - pens[first] < travel
     assert np.all(forces[first:][plateau] == f_b)
     assert np.all(forces[first:][~plateau] == 0.0) and ax.tool_broken
+    # Buckled and pulled back by delta, it unloads elastically: F_break - k delta.
+    ax = BallScrewAxis(preset="z", impact="long_drill_3mm_z", second_hit_gap=0.0, **QUIET)
+    ax._tool(pen_buckle * 1.01)                        # buckles at this penetration
+    for delta in (0.1 * pen_buckle, 0.5 * pen_buckle):
+        assert ax._tool(pen_buckle * 1.01 - delta) == pytest.approx(f_b - k * delta, rel=1e-9)
+    assert ax._tool(pen_buckle * 1.01 - 1.5 * pen_buckle) == 0.0   # pulled clear: no pull
 
 
 def test_a_table_is_interpolated_up_to_and_including_its_last_time(tmp_path):

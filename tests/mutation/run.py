@@ -85,6 +85,8 @@ GROUPS = {
     "traces": {
         "modules": ["dobguard/traces.py"],
         "tests": ["tests/test_replay.py", "tests/test_user_errors.py"],
+        # 25 s of 3 M-row files for every survivor: run by CI, not for each mutant
+        "deselect": ["tests/test_replay.py::test_huge_trace_has_bounded_memory"],
     },
     "master": {
         "modules": ["dobguard/master.py"],
@@ -113,7 +115,8 @@ C_GROUPS = {
 def test_command(group: str) -> str:
     """The shell command cosmic-ray runs for each mutant of ``group``."""
     spec = GROUPS.get(group) or C_GROUPS[group]
-    return f"{PYTEST} {' '.join(spec['tests'])}"
+    deselect = "".join(f" --deselect {t}" for t in spec.get("deselect", ()))
+    return f"{PYTEST}{deselect} {' '.join(spec['tests'])}"
 
 
 def config_text(group: str, ports: list[int], timeout: float) -> str:
