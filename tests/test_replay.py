@@ -186,6 +186,23 @@ def _later_chunk_cases():
     ]
 
 
+def test_a_trace_needs_two_rows_and_two_are_enough(tmp_path):
+    path = tmp_path / "short.csv"
+    path.write_text("time,current_ref,position\n" + "\n".join(good_rows(2)) + "\n")
+    assert read_trace(TraceSpec(path))["time"].size == 2
+    path.write_text("time,current_ref,position\n" + "\n".join(good_rows(1)) + "\n")
+    with pytest.raises(TraceError, match="needs at least 2 data rows, got 1"):
+        read_trace(TraceSpec(path))
+
+
+@pytest.mark.parametrize("name", ["current_column", "position_column", "time_unit", "current_unit",
+                                  "position_unit"])
+def test_only_the_time_column_may_be_none(tmp_path, name):
+    with pytest.raises(TraceError, match=f"{name} must be a string, got None"):
+        TraceSpec(tmp_path / "x.csv", **{name: None})
+    assert TraceSpec(tmp_path / "x.csv", time_column=None, sample_rate=8000.0).time_column is None
+
+
 def test_the_smallest_chunk_is_two_rows(tmp_path):
     path = tmp_path / "two.csv"
     path.write_text("time,current_ref,position\n" + "\n".join(good_rows(7)) + "\n")
