@@ -37,6 +37,17 @@ def test_the_independent_samples_rate_is_two_sided_to_the_last_factor():
     assert cal.false_alarms_per_hour_independent == pytest.approx(per_sample * 3600 / H, rel=1e-9, abs=0)
     rho = np.array(cal.autocorrelation[:4])
     assert cal.false_alarms_per_hour == pytest.approx(false_alarms_per_hour(5.0, 5.0, rho, 3, H), rel=1e-6, abs=0)
+    # The AR(1) model of the same estimate: rho_k = rho_1^k.
+    rho_ar1 = rho[1] ** np.arange(5)
+    assert cal.false_alarms_per_hour_ar1 == pytest.approx(false_alarms_per_hour(5.0, 5.0, rho_ar1, 3, H),
+                                                          rel=1e-6, abs=0)
+
+
+def test_the_stored_histogram_has_bins_of_the_bin_width_and_at_least_20():
+    x = np.random.default_rng(6).standard_normal(20_000) * 50.0
+    fine, coarse = calibrate(x, bin_width=5.0), calibrate(x, bin_width=1000.0)
+    assert len(fine.histogram_counts) == int(np.ptp(x) / 5.0) and sum(fine.histogram_counts) == x.size
+    assert len(coarse.histogram_counts) == 20 and sum(coarse.histogram_counts) == x.size
 
 
 # ------------------------------------------------------------------ estimator
