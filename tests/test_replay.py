@@ -203,6 +203,27 @@ def test_only_the_time_column_may_be_none(tmp_path, name):
     assert TraceSpec(tmp_path / "x.csv", time_column=None, sample_rate=8000.0).time_column is None
 
 
+def test_percent_current_needs_a_positive_rated_current(tmp_path):
+    for rated in (None, 0.0, -10.0):
+        with pytest.raises(TraceError, match="rated_current"):
+            TraceSpec(tmp_path / "x.csv", current_unit="%", rated_current=rated)
+
+
+def test_a_parquet_trace_error_names_its_row(tmp_path):
+    """Rows counted from 0 across batches: a jump at row 1234 read in batches of 500."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    n = 2000
+    pos = np.arange(n) * 1e-5
+    pos[1234:] += 0.5
+    pq.write_table(pa.table({"time": np.arange(n) * H, "current_ref": np.full(n, 0.5), "position": pos}),
+                   tmp_path / "t.parquet")
+    with pytest.raises(TraceError, match=r"t.parquet: row 1234: column 'position': position jump"):
+        list(iter_trace(TraceSpec(tmp_path / "t.parquet", chunk_rows=500)))
+    with pytest.raises(TraceError, match=r"t.parquet: row 1234: column 'position': position jump"):
+        list(iter_trace(TraceSpec(tmp_path / "t.parquet", chunk_rows=1234)))   # the first row of a batch
+
+
 def test_the_smallest_chunk_is_two_rows(tmp_path):
     path = tmp_path / "two.csv"
     path.write_text("time,current_ref,position\n" + "\n".join(good_rows(7)) + "\n")
