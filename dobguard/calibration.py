@@ -62,6 +62,8 @@ def chi_square_normal(values: np.ndarray, bin_width: float | None = None, min_ex
     from scipy import stats
 
     x = np.asarray(values, dtype=float)
+    if x.size < 2 * min_expected:
+        raise ValueError(f"a chi-square test needs at least {2 * min_expected:g} samples, got {x.size}")
     mu, sigma = float(x.mean()), float(x.std())
     width = bin_width or 0.1 * sigma
     edges = np.arange(x.min(), x.max() + width, width)

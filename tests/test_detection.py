@@ -324,3 +324,17 @@ def test_stream_of_chunks_equals_one_run():
     np.testing.assert_array_equal(np.concatenate([p.force_collision for p in parts]), whole.force_collision)
     np.testing.assert_array_equal(np.concatenate([p.detections for p in parts]), whole.detections)
     assert whole.detections.size == 3
+
+
+def test_an_acknowledge_in_a_quiet_chunk_clears_the_latch():
+    """The vectorized path's idle shortcut must not skip an acknowledge."""
+    cur, pos, ack = _boundary_case(100.0)
+    params = dict(threshold=100.0, threshold_lower=-100.0, settle_time=0.0)
+    ref = CollisionEstimator(**params)
+    flags = [ref.step(float(c), float(p), bool(a))[3] for c, p, a in zip(cur, pos, ack)]
+    est = CollisionEstimator(**params)
+    est.run(cur[:180], pos[:180])                    # latched by the bump at 130
+    assert est.collision
+    quiet = est.run(cur[180:200], pos[180:200], ack[180:200])   # nothing exceeds; acknowledged at 190
+    np.testing.assert_array_equal(quiet.collision, flags[180:200])
+    assert not est.collision and est.detection_index == -1 and not quiet.exceeding.any()

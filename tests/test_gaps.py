@@ -37,6 +37,8 @@ def test_the_independent_samples_rate_is_two_sided_to_the_last_factor():
     assert cal.false_alarms_per_hour_independent == pytest.approx(per_sample * 3600 / H, rel=1e-9, abs=0)
     rho = np.array(cal.autocorrelation[:4])
     assert cal.false_alarms_per_hour == pytest.approx(false_alarms_per_hour(5.0, 5.0, rho, 3, H), rel=1e-6, abs=0)
+    for row in cal.check:   # the direct counts' independent-samples reference, both sides
+        assert row["independent"] == pytest.approx(2 * stats.norm.sf(row["k"]) ** 3 * 50_000, rel=1e-12, abs=0)
     # The AR(1) model of the same estimate: rho_k = rho_1^k.
     rho_ar1 = rho[1] ** np.arange(5)
     assert cal.false_alarms_per_hour_ar1 == pytest.approx(false_alarms_per_hour(5.0, 5.0, rho_ar1, 3, H),
@@ -239,3 +241,16 @@ def test_chi_square_merges_each_tail_until_its_outer_bin_expects_five(seed):
     assert e[0] >= 5.0 and e[-1] >= 5.0 and res.bins == o.size and res.dof == o.size - 3 and res.samples == 5000
     assert res.statistic == pytest.approx(float(np.sum((o - e) ** 2 / e)), rel=1e-12, abs=0)
     assert res.critical == pytest.approx(stats.chi2.ppf(0.95, o.size - 3), rel=1e-12, abs=0)
+
+
+def test_cruise_samples_keep_the_top_speed_itself():
+    from dobguard.calibration import cruise_samples
+    v = np.array([0.0, 1.0, 2.0, -2.0, 1.99, 2.0])
+    np.testing.assert_array_equal(cruise_samples(v, np.arange(6), fraction=1.0), [2, 3, 5])
+    np.testing.assert_array_equal(cruise_samples(v, np.arange(6), fraction=0.99), [2, 3, 4, 5])
+
+
+def test_a_chi_square_of_too_few_samples_is_refused():
+    from dobguard.calibration import chi_square_normal
+    with pytest.raises(ValueError, match="needs at least 10 samples, got 9"):
+        chi_square_normal(np.arange(9.0))

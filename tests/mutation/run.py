@@ -338,7 +338,8 @@ def _mutation_key(copy: Path, row: tuple) -> tuple:
 
 
 def _reuse_kills(session: Path, previous: Path, copy: Path) -> int:
-    """Copy the previous session's kills onto the same mutations in ``session``."""
+    """Copy the previous session's kills (and its survivors listed as equivalent) onto the same
+    mutations in ``session``."""
     import sqlite3
     from collections import defaultdict
     old = sqlite3.connect(previous)
@@ -349,9 +350,14 @@ def _reuse_kills(session: Path, previous: Path, copy: Path) -> int:
     old.close()
     src = previous.with_suffix(".src")   # the sources the previous session mutated
     kills = defaultdict(list)
+    equivalent = {(e["module"], e["operator"], e["line"], e["mutated"]) for e in load_equivalent()}
     for row in prev_copy:
         worker, test = row[8], row[9]
-        if worker == "SKIPPED" or test not in ("KILLED", "INCOMPETENT"):
+        if worker == "SKIPPED":
+            continue
+        # Kills stand; so do survivors listed as equivalent (no test can kill those).
+        if test not in ("KILLED", "INCOMPETENT") and \
+                (row[1], row[2], *_changed_lines(row[11] or "")) not in equivalent:
             continue
         kills[_mutation_key(src, row[:8])].append(row[8:])
     con = sqlite3.connect(session)
