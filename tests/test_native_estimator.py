@@ -173,6 +173,15 @@ def test_the_edges_the_core_accepts_give_the_cores_outputs(fmu, params):
     assert fmu_outputs(out).tobytes() == core_outputs(cur, pos, ack, start_time=0.5, **params).tobytes()
 
 
+def test_a_reset_instance_starts_counting_detections_from_zero(fmu):
+    cur, pos = collision_case()
+    first = run_estimator_fmu(fmu, cur, pos)          # detects the bump at 2000
+    assert first["detection_count"][-1] > 0 and first["collision"][-1]
+    again = run_estimator_fmu(fmu, np.zeros(300), np.full(300, 0.2))   # reset and re-initialized: at rest
+    assert again["detection_count"].max() == 0 and not again["collision"].any()
+    assert np.all(again["detection_time"] == -1.0)
+
+
 def test_two_interleaved_instances_keep_their_own_state_and_messages(native_estimator, version):
     cur, pos = collision_case()
     a = FmuInstance(native_estimator[version], "a")

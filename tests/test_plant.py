@@ -775,3 +775,12 @@ def test_a_vertical_stop_brakes_within_the_current_limit_leaving_room_for_gravit
     np.testing.assert_allclose(braking, ax.stop_current + hold, rtol=1e-12)
     np.testing.assert_allclose(braking, ax.p["current_limit"], rtol=1e-12)
     assert np.abs(r["current_ref"]).max() <= ax.p["current_limit"] * (1 + 1e-12)
+
+
+def test_braked_to_rest_the_drive_holds_with_a_fresh_integrator():
+    """The first sample without a forward count ends braking: hold where it is, integrator at 0."""
+    ax = BallScrewAxis(stop_category=2, **QUIET)
+    ax.stopping, ax.stopped, ax.stop_direction, ax.integ = True, False, 1.0, 123.0
+    ax.pos_prev = ax.position                         # no count in the last sample
+    ax._control(0.01)
+    assert ax.stopped and ax.hold_position == ax.position and ax.integ == 0.0
