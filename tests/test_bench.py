@@ -79,6 +79,33 @@ def test_csv_has_model_names_and_booleans_as_integers(bench, tmp_path):
         np.testing.assert_array_equal(back[name], r[name])
 
 
+@pytest.mark.parametrize("arrow", [True, False])
+def test_streamed_results_read_back_exactly_with_or_without_pyarrow(bench, tmp_path, arrow):
+    """The csv-module writer (no pyarrow) and pyarrow's give the same file; floats round-trip."""
+    from dobguard.master import ResultWriter, read_result
+    r = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.05))
+    writer = ResultWriter(tmp_path / "r.csv")
+    writer.arrow = arrow
+    writer.write(r[:200])
+    writer.write(r[200:])
+    writer.close()
+    back = read_result(tmp_path / "r.csv")
+    assert back.tobytes() == r.tobytes()
+
+
+def test_a_streamed_run_without_detection_says_so(bench, tmp_path):
+    summary = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.05), out=tmp_path / "quiet.csv")
+    assert summary.detection_time is None and summary.first_contact_time is None
+    assert summary.rows == 401 and summary.end_time == pytest.approx(0.05)
+
+
+def test_the_build_of_given_fmus_is_what_the_caller_says(estimator_fmu, plant_fmu):
+    with Bench(plant_fmu, estimator_fmu) as b:
+        assert b.build is None
+    with Bench(plant_fmu, estimator_fmu, build="python") as b:
+        assert b.build == "python"
+
+
 def test_ssp_is_schema_valid_and_runs_like_the_master(bench, tmp_path, estimator_fmu, plant_fmu):
     from fmpy.ssp.ssd import read_ssd
 
