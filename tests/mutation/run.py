@@ -92,6 +92,7 @@ GROUPS = {
         "modules": ["dobguard/master.py"],
         "tests": ["tests/test_bench.py", "tests/test_fastpath.py", "tests/test_replay.py",
                   "tests/test_user_errors.py"],
+        "deselect": ["tests/test_replay.py::test_huge_trace_has_bounded_memory"],
     },
 }
 
@@ -574,6 +575,8 @@ def classify(results: list[dict], equivalent: list[dict]) -> dict:
             continue
         if r["worker"] == "skipped":
             counts["skipped"] += 1
+            if (r["output"] or "").startswith("not in the"):
+                counts["not_sampled"] = counts.get("not_sampled", 0) + 1
             continue
         if r["worker"] == "stillborn":
             counts["stillborn"] = counts.get("stillborn", 0) + 1   # does not compile: not a mutant
@@ -607,8 +610,8 @@ def classify(results: list[dict], equivalent: list[dict]) -> dict:
 def write_report(out: Path, groups: list[str]) -> str:
     """The markdown report of the groups' sessions (also written to out/report.md)."""
     equivalent = load_equivalent()
-    lines = ["| group | mutants | killed | equivalent | survived | score |",
-             "|---|---:|---:|---:|---:|---:|"]
+    lines = ["| group | module | mutants run (sample) | killed | equivalent | survived | score |",
+             "|---|---|---:|---:|---:|---:|---:|"]
     details = []
     total = dict(mutants=0, killed=0, equivalent=0, survived=0)
     for group in groups:
@@ -620,15 +623,19 @@ def write_report(out: Path, groups: list[str]) -> str:
         n = c["counts"]
         for k in total:
             total[k] += n[k]
-        pending = f" ({n['pending']} pending)" if n["pending"] else ""
-        lines.append(f"| {group} | {n['mutants']}{pending} | {n['killed']} | {n['equivalent']} | "
+        pending = f", {n['pending']} pending" if n["pending"] else ""
+        drawn = n["mutants"] + n.get("not_sampled", 0) + n.get("stillborn", 0)
+        share = f"{n['mutants']} ({100 * (n['mutants'] + n.get('stillborn', 0)) / drawn:.0f} %{pending})" \
+            if drawn else "0"
+        modules = ", ".join(f"`{m}`" for m in (GROUPS.get(group) or C_GROUPS[group])["modules"])
+        lines.append(f"| {group} | {modules} | {share} | {n['killed']} | {n['equivalent']} | "
                      f"{n['survived']} | {100 * n['score']:.1f} % |")
         for r in c["survivors"]:
             details.append(f"### {group}: {r['module']}:{r['row']} {r['operator']}\n\n"
                            f"```diff\n{r['diff'].strip()}\n```\n")
     considered = total["mutants"] - total["equivalent"]
     if considered:
-        lines.append(f"| all | {total['mutants']} | {total['killed']} | {total['equivalent']} | "
+        lines.append(f"| all | | {total['mutants']} | {total['killed']} | {total['equivalent']} | "
                      f"{total['survived']} | {100 * total['killed'] / considered:.1f} % |")
     text = "\n".join(lines) + "\n\n## Survivors\n\n" + ("\n".join(details) or "none\n")
     (out / "report.md").write_text(text)
