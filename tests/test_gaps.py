@@ -254,3 +254,4 @@ def test_a_chi_square_of_too_few_samples_is_refused():
     from dobguard.calibration import chi_square_normal
     with pytest.raises(ValueError, match="needs at least 10 samples, got 9"):
         chi_square_normal(np.arange(9.0))
+    assert chi_square_normal(np.arange(10.0)).samples == 10

@@ -784,3 +784,25 @@ def test_braked_to_rest_the_drive_holds_with_a_fresh_integrator():
     ax.pos_prev = ax.position                         # no count in the last sample
     ax._control(0.01)
     assert ax.stopped and ax.hold_position == ax.position and ax.integ == 0.0
+
+
+@pytest.mark.parametrize("name", ["damping", "coulomb", "stick_velocity", "coupling_damping", "ripple_amplitude",
+                                  "return_feed_rate", "noise_force_std", "stop_deceleration", "tool_yield_travel",
+                                  "second_hit_gap", "obstacle_damping", "dwell_time", "move_start"])
+def test_a_slightly_negative_non_negative_parameter_is_refused(name):
+    with pytest.raises(ParameterError, match=f"'{name}'"):
+        BallScrewAxis(**{name: -0.5})
+
+
+def test_an_intact_tool_short_of_contact_does_not_pull():
+    ax = BallScrewAxis(impact="drill_7mm_x", **QUIET)
+    assert ax._tool(-0.5 / ax.tool_stiffness) == 0.0 and ax._tool(-1e-3) == 0.0
+
+
+def test_each_row_holds_the_reference_of_its_own_time():
+    """position_reference in row k is the S-curve at t_k (not a sample early or late)."""
+    ax = BallScrewAxis(move_start=0.01, **QUIET)
+    r = ax.simulate(int(0.2 / H))
+    fresh = BallScrewAxis(move_start=0.01, **QUIET)
+    expected = np.array([fresh.reference(t)[0] for t in r["time"]])
+    np.testing.assert_array_equal(r["position_reference"], expected)

@@ -169,20 +169,13 @@ static int check_parameters(const ModelVars *p, char *msg, size_t n)
                                  p->current_limit, p->sample_time, p->noise_bandwidth, p->ripple_period,
                                  p->tool_diameter, p->tool_overhang, p->tool_modulus, p->tool_strength,
                                  p->coupling_stiffness, p->obstacle_stiffness, p->spindle_speed};
-    const char *nonneg[] = {"damping", "coulomb", "stick_velocity", "coupling_damping", "ripple_amplitude",
-                            "return_feed_rate", "noise_force_std", "stop_deceleration", "tool_yield_travel",
-                            "second_hit_gap", "obstacle_damping", "dwell_time", "move_start"};
-    const double nonneg_v[] = {p->damping, p->coulomb, p->stick_velocity, p->coupling_damping,
-                               p->ripple_amplitude, p->return_feed_rate, p->noise_force_std,
-                               p->stop_deceleration, p->tool_yield_travel, p->second_hit_gap,
-                               p->obstacle_damping, p->dwell_time, p->move_start};
     char what[160], a[32];
     double kf, hold, dt, m_s, w;
     size_t i;
     for (i = 0; i < sizeof positive_v / sizeof positive_v[0]; ++i)
         if (need_real(positive_v[i] > 0, positive[i], positive_v[i], "must be > 0", msg, n)) return 1;
-    for (i = 0; i < sizeof nonneg_v / sizeof nonneg_v[0]; ++i)
-        if (need_real(nonneg_v[i] >= 0, nonneg[i], nonneg_v[i], "must be >= 0", msg, n)) return 1;
+    /* The non-negative ones (damping, coulomb, dwell_time, ...) have min 0 in the table: the layer
+       refused negatives before this is called. */
     snprintf(what, sizeof what, "exceeds the machine's 50 m/min (%.4f m/s)", MAX_FEED);
     if (need_real(p->feed_rate <= MAX_FEED * (1 + 1e-9), "feed_rate", p->feed_rate, what, msg, n)) return 1;
     if (need_real(p->return_feed_rate <= MAX_FEED * (1 + 1e-9), "return_feed_rate", p->return_feed_rate,

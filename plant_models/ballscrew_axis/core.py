@@ -133,10 +133,7 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
                  "ripple_period", "tool_diameter", "tool_overhang", "tool_modulus", "tool_strength",
                  "coupling_stiffness", "obstacle_stiffness", "spindle_speed"):
         need(p[name] > 0, name, "must be > 0")
-    for name in ("damping", "coulomb", "stick_velocity", "coupling_damping", "ripple_amplitude", "return_feed_rate",
-                 "noise_force_std", "stop_deceleration", "tool_yield_travel", "second_hit_gap",
-                 "obstacle_damping", "dwell_time", "move_start"):
-        need(p[name] >= 0, name, "must be >= 0")
+    # The non-negative ones (damping, coulomb, dwell_time, ...) have min 0 in the table: refused above.
     need(p["feed_rate"] <= MAX_FEED * (1 + 1e-9), "feed_rate", f"exceeds the machine's 50 m/min ({MAX_FEED:.4f} m/s)")
     need(p["return_feed_rate"] <= MAX_FEED * (1 + 1e-9), "return_feed_rate", "exceeds the machine's 50 m/min")
     need(p["return_feed_rate"] == 0.0 or p["return_feed_rate"] >= 1e-6, "return_feed_rate",
