@@ -96,7 +96,20 @@ def test_streamed_results_read_back_exactly_with_or_without_pyarrow(bench, tmp_p
 def test_a_streamed_run_without_detection_says_so(bench, tmp_path):
     summary = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.05), out=tmp_path / "quiet.csv")
     assert summary.detection_time is None and summary.first_contact_time is None
+    assert summary.peak_force_collision_true == 0.0
     assert summary.rows == 401 and summary.end_time == pytest.approx(0.05)
+
+
+def test_parquet_results_have_no_dictionary_encoding(bench, tmp_path):
+    import pyarrow.parquet as pq
+    from dobguard.master import read_result
+    r = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.02))
+    summary = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.02), out=tmp_path / "r.parquet")
+    meta = pq.ParquetFile(summary.path).metadata
+    encodings = {e for g in range(meta.num_row_groups) for c in range(meta.num_columns)
+                 for e in meta.row_group(g).column(c).encodings}
+    assert not any("DICTIONARY" in e for e in encodings)
+    assert read_result(summary.path).tobytes() == r.tobytes()
 
 
 def test_the_build_of_given_fmus_is_what_the_caller_says(estimator_fmu, plant_fmu):

@@ -748,6 +748,8 @@ def test_a_force_exactly_at_stiction_does_not_carry_the_axis_through_zero():
     within the step; Karnopp stops it at zero instead."""
     assert _friction_step(-2e-5, 120.0, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) == 0.0
     assert _friction_step(-2e-5, 120.001, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) > 0.0
+    for f in (120.0, -120.0):   # at rest, exactly at stiction either way: it sticks
+        assert _friction_step(0.0, f, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) == 0.0
 
 
 def test_a_damped_obstacle_pushes_only_in_contact():
