@@ -112,6 +112,30 @@ def test_parquet_results_have_no_dictionary_encoding(bench, tmp_path):
     assert read_result(summary.path).tobytes() == r.tobytes()
 
 
+def test_columns_keeps_only_those_and_time(bench):
+    sc = replace(get_scenario("drill_7mm_x"), duration=0.02)
+    full = bench.run(sc)
+    part = bench.run(sc, columns=["estimator.collision", "plant.position"])
+    assert part.dtype.names[0] == "time"
+    assert set(part.dtype.names) == {"time", "plant.position", "estimator.collision"}
+    for name in part.dtype.names:
+        np.testing.assert_array_equal(part[name], full[name])
+
+
+def test_an_fmu_error_mid_run_keeps_the_rows_computed_before_it(estimator_fmu, plant_fmu):
+    """The FMU's error status is raised with the rows up to it (nothing computed is lost)."""
+    from dobguard.fmurun import FmuError
+    sc = replace(get_scenario("drill_7mm_x"), duration=0.02)
+    with Bench(plant_fmu, estimator_fmu) as b:
+        full = b.run(sc)
+        step = b.estimator.raw_do_step
+        b.estimator.raw_do_step = lambda c, t, h, flag: 3 if t >= 100 * H - 1e-12 else step(c, t, h, flag)
+        with pytest.raises(FmuError, match="estimator") as info:
+            b.run(sc)
+    partial = info.value.partial
+    assert partial.size == 101 and partial.tobytes() == full[:101].tobytes()
+
+
 def test_the_build_of_given_fmus_is_what_the_caller_says(estimator_fmu, plant_fmu):
     with Bench(plant_fmu, estimator_fmu) as b:
         assert b.build is None
