@@ -185,6 +185,9 @@ def test_fmpy_simulate_with_its_defaults_runs_the_default_experiment(native_plan
     {"end_position": 1e-300}, {"return_feed_rate": 1e-300}, {"noise_bandwidth": 5000.0},
     {"impact_type": 3, "impact_rise": 0.002}, {"feed_rate": 1.0}, {"impact_type": 7, "obstacle_stiffness": 1e12},
     {"tool_modulus": 1e14}, {"substeps": 0}, {"seed": 5, "teeth": 0}, {"sample_time": float("inf")},
+    # found by mutating the C twin: each bound by name
+    {"return_feed_rate": 50.0 / 60.0 * (1 + 2e-9)}, {"ripple_amplitude": 89.3}, {"impact_type": 3, "impact_rise": 0.0},
+    {"impact_type": 1, "impact_duration": 0.0}, {"gravity": 9.81, "mass_stage": 1121.0, "screw_inertia": 1e-3},
 ])
 def test_bad_parameters_give_the_cores_message_at_initialization(fmu, version, params):
     with pytest.raises((ParameterError, ProfileError)) as py:
@@ -207,6 +210,11 @@ TABLES = [
     "time,force\n0,0\n0.001,5,7\n",
     "time,force\n0,0\n0.001,nan\n",
     "time,force\n0,0\n0.001,-Infinity\n",
+    "time,force\n0,0\n0.001,-inf\n",
+    "time,force\n0,0\n0.001,inf\n",
+    "time,force\n0,0\n0.001,1_\n",
+    "time,force\n0,0\n0.001,1_000\n0.002,_1\n",
+    "time,force\n0,0\n0.001,1_000\n0.002,0\n",
     "time,force\n0,0\n0.001,1e999\n",
     "time,force\n0,0\n",
     "time,force\n0,0\n0x10,1\n",
@@ -245,6 +253,18 @@ def test_a_missing_table_names_where_it_looked(fmu):
     text = str(info.value)
     assert "impact_table: file not found: 'no_such.csv' (looked in: " in text
     assert "resources/no_such.csv, " in text and "resources/profiles/no_such.csv, no_such.csv)" in text
+
+
+def test_a_table_path_with_folders_is_taken_as_given(fmu):
+    with pytest.raises(FmuError) as info:
+        fmu.initialize(dict(impact_type=5, impact_table="sub/none.csv"))
+    assert "impact_table: file not found: 'sub/none.csv' (looked in: sub/none.csv)" in str(info.value)
+
+
+@pytest.mark.parametrize("params", [{"return_feed_rate": 50.0 / 60.0 * (1 + 1e-9)}, {"noise_bandwidth": 3999.0},
+                                    {"impact_type": 2, "impact_duration": 1e-4}])
+def test_the_bounds_themselves_are_accepted_and_run_like_the_core(fmu, params):
+    assert_bit_equal(fmu_rows(run_plant_fmu(fmu, 40, params)), core_rows(40, **params))
 
 
 def test_the_string_parameter_is_checked_and_fixed_after_initialization(fmu, version):
