@@ -134,6 +134,13 @@ def test_an_fmu_error_mid_run_keeps_the_rows_computed_before_it(estimator_fmu, p
             b.run(sc)
     partial = info.value.partial
     assert partial.size == 101 and partial.tobytes() == full[:101].tobytes()
+    with Bench(plant_fmu, estimator_fmu) as b:               # with columns=: only those, up to the error
+        step = b.estimator.raw_do_step
+        b.estimator.raw_do_step = lambda c, t, h, flag: 3 if t >= 100 * H - 1e-12 else step(c, t, h, flag)
+        with pytest.raises(FmuError) as info:
+            b.run(sc, columns=["estimator.collision"])
+    assert set(info.value.partial.dtype.names) == {"time", "estimator.collision"}
+    np.testing.assert_array_equal(info.value.partial["time"], full["time"][:101])
 
 
 def test_the_build_of_given_fmus_is_what_the_caller_says(estimator_fmu, plant_fmu):

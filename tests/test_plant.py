@@ -748,6 +748,7 @@ def test_a_force_exactly_at_stiction_does_not_carry_the_axis_through_zero():
     within the step; Karnopp stops it at zero instead."""
     assert _friction_step(-2e-5, 120.0, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) == 0.0
     assert _friction_step(-2e-5, 120.001, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) > 0.0
+    assert _friction_step(2e-5, -120.0, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) == 0.0   # the mirror case
     for f in (120.0, -120.0):   # at rest, exactly at stiction either way: it sticks
         assert _friction_step(0.0, f, 10.0, 1e-3, 0.0, 100.0, 120.0, 1e-5, 0.0) == 0.0
 
@@ -808,3 +809,11 @@ def test_each_row_holds_the_reference_of_its_own_time():
     fresh = BallScrewAxis(move_start=0.01, **QUIET)
     expected = np.array([fresh.reference(t)[0] for t in r["time"]])
     np.testing.assert_array_equal(r["position_reference"], expected)
+
+
+def test_a_step_without_arguments_does_not_stop():
+    ax, ref = BallScrewAxis(**QUIET), BallScrewAxis(**QUIET)
+    for _ in range(2500):
+        ax.step()
+        ref.step(False)
+    assert not ax.stopping and ax.get_state() == ref.get_state()
