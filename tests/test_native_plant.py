@@ -126,7 +126,9 @@ def test_bit_equal_on_every_feature(native_plant, version, case):
 
 
 @pytest.mark.parametrize("stop_params", [dict(stop_category=1), dict(stop_category=2, stop_deceleration=3.0),
-                                         dict(stop_category=1, preset="z", end_position=-0.05)])
+                                         dict(stop_category=1, preset="z", end_position=-0.05),
+                                         # 8 bits: samples with no count while braking (the brake's end)
+                                         dict(stop_category=2, stop_deceleration=10.0, encoder_bits=8)])
 def test_stop_reaction_bit_equal_with_its_categories(native_plant, version, stop_params):
     from ballscrew_axis.presets import preset_parameters
 
