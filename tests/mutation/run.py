@@ -196,6 +196,20 @@ def _check_imports(copy: Path) -> None:
             raise RuntimeError(f"the scratch copy does not shadow the installed package: {path}")
 
 
+def _prepare_copies(group: str, out: Path, workers: int) -> list[Path]:
+    """Fresh scratch copies for the workers, checked to be the ones imported and to pass
+    unmutated (or every mutant would count as killed)."""
+    copies = [out / "work" / group / f"w{i}" for i in range(workers)]
+    for copy in copies:
+        make_copy(copy)
+    _check_imports(copies[0])
+    base = subprocess.run(test_command(group), shell=True, cwd=copies[0], env=worker_env(copies[0]),
+                          capture_output=True, text=True)
+    if base.returncode != 0:
+        raise RuntimeError(f"baseline of {group} fails:\n{base.stdout[-3000:]}{base.stderr[-2000:]}")
+    return copies
+
+
 def run_group(group: str, out: Path, workers: int, timeout: float, sample: float = 1.0,
               seed: int = 0, previous: Path | None = None) -> Path:
     """Run one group's session to completion; return its session file.
@@ -205,15 +219,7 @@ def run_group(group: str, out: Path, workers: int, timeout: float, sample: float
     ``previous``, a past session of the same group, lends its kills to mutants whose
     source line and mutation are unchanged, so only its survivors run again.
     """
-    copies = [out / "work" / group / f"w{i}" for i in range(workers)]
-    for copy in copies:
-        make_copy(copy)
-    _check_imports(copies[0])
-    # Baseline: the unmutated copy must pass, or every mutant would count as killed.
-    base = subprocess.run(test_command(group), shell=True, cwd=copies[0], env=worker_env(copies[0]),
-                          capture_output=True, text=True)
-    if base.returncode != 0:
-        raise RuntimeError(f"baseline of {group} fails:\n{base.stdout[-3000:]}{base.stderr[-2000:]}")
+    copies = _prepare_copies(group, out, workers)
     ports = [_free_port() for _ in copies]
     config = out / f"{group}.toml"
     session = out / f"{group}.sqlite"
@@ -437,14 +443,7 @@ def run_c_group(group: str, out: Path, workers: int, timeout: float, sample: flo
 
     spec = C_GROUPS[group]
     module = spec["modules"][0]
-    copies = [out / "work" / group / f"w{i}" for i in range(workers)]
-    for copy in copies:
-        make_copy(copy)
-    _check_imports(copies[0])
-    base = subprocess.run(test_command(group), shell=True, cwd=copies[0], env=worker_env(copies[0]),
-                          capture_output=True, text=True)
-    if base.returncode != 0:
-        raise RuntimeError(f"baseline of {group} fails:\n{base.stdout[-3000:]}{base.stderr[-2000:]}")
+    copies = _prepare_copies(group, out, workers)
     kind, original_digest = _binary_digest(copies[0], spec["model"])
     assert kind == "built", original_digest
     original = (copies[0] / module).read_text()
@@ -508,10 +507,7 @@ def run_c_group(group: str, out: Path, workers: int, timeout: float, sample: flo
                 with open(results_path, "a") as fh:
                     fh.write(json.dumps(r) + "\n")
 
-    if results_path.exists():
-        if previous is not None and previous.resolve() == results_path.resolve():
-            pass  # its kills were read above
-        results_path.unlink()
+    results_path.unlink(missing_ok=True)   # the previous results were read above
     with ThreadPoolExecutor(workers) as pool:
         list(pool.map(worker, range(workers)))
     return results_path
