@@ -164,7 +164,7 @@ def worker_env(copy: Path) -> dict:
     env["MPLBACKEND"] = "Agg"
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     # BLAS threads are left as they are: the committed figures' digests were made with the
-    # machine's default (one BLAS thread gives other last bits, see docs/development.md).
+    # machine's default (one BLAS thread gives other last bits).
     return env
 
 
@@ -277,6 +277,14 @@ def _skip(con, job_ids, why: str) -> None:
     con.commit()
 
 
+def _drawn(seed: int, key, fraction: float) -> bool:
+    """Whether the mutant of ``key`` is in the ``fraction`` sample of ``seed`` (by a hash, so
+    the same mutants are drawn on every run)."""
+    import hashlib
+    digest = hashlib.sha256(repr((seed, key)).encode()).digest()
+    return int.from_bytes(digest[:8], "big") / 2.0**64 < fraction
+
+
 def _sample(session: Path, fraction: float, seed: int, copy: Path) -> None:
     """Mark all but a random ``fraction`` of the pending mutants as skipped.
 
@@ -285,14 +293,9 @@ def _sample(session: Path, fraction: float, seed: int, copy: Path) -> None:
     """
     if fraction >= 1.0:
         return
-    import hashlib
     import sqlite3
     con = sqlite3.connect(session)
-    skipped = []
-    for row in _pending(con):
-        digest = hashlib.sha256(repr((seed, _mutation_key(copy, row))).encode()).digest()
-        if int.from_bytes(digest[:8], "big") / 2.0**64 >= fraction:
-            skipped.append(row[0])
+    skipped = [row[0] for row in _pending(con) if not _drawn(seed, _mutation_key(copy, row), fraction)]
     _skip(con, skipped, f"not in the {fraction:g} sample")
     con.close()
 
@@ -461,8 +464,7 @@ def run_c_group(group: str, out: Path, workers: int, timeout: float, sample: flo
         diff = _unified(module, original, text)
         body = "".join(l for l in diff.splitlines(True)[2:] if l[:1] in "+-")
         key = hashlib.sha256(body.encode()).hexdigest()
-        drawn = int.from_bytes(hashlib.sha256(repr((seed, key)).encode()).digest()[:8], "big") / 2.0**64
-        todo.append(dict(name=path.name, text=text, diff=diff, diff_key=key, drawn=drawn < sample))
+        todo.append(dict(name=path.name, text=text, diff=diff, diff_key=key, drawn=_drawn(seed, key, sample)))
     lock = __import__("threading").Lock()
     results = []
 
