@@ -16,6 +16,9 @@
 /* core.MAX_CUTOFF_TIMES_STEP */
 #define MAX_CUTOFF_TIMES_STEP 1.0
 
+/* core.GLR_WINDOWS */
+static const int32_t GLR_WINDOWS[EST_GLR_WINDOWS] = {1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128};
+
 /* EstimatorParameters._check, in its order, so the first message names the same parameter. */
 static int check_parameters(const ModelVars *v, char *msg, size_t n)
 {
@@ -52,6 +55,17 @@ static int check_parameters(const ModelVars *v, char *msg, size_t n)
                  dob_repr(v->threshold_lower, a), dob_repr(v->threshold, b));
         return 1;
     }
+    if (v->detector == 1) {
+        const char *glr_names[] = {"glr_sigma", "glr_threshold", "velocity_deadband"};
+        const double glr_v[] = {v->glr_sigma, v->glr_threshold, v->velocity_deadband};
+        for (i = 0; i < 3; ++i) {
+            if (glr_v[i] <= 0.0) {
+                snprintf(msg, n, "parameter '%s' must be > 0 with detector = 1, got %s", glr_names[i],
+                         dob_repr(glr_v[i], a));
+                return 1;
+            }
+        }
+    }
     gh = v->cutoff * v->sample_time;
     if (gh > MAX_CUTOFF_TIMES_STEP) {
         snprintf(msg, n, "parameter 'cutoff' = %s rad/s is too high for sample_time = %s s: "
@@ -65,6 +79,7 @@ static int check_parameters(const ModelVars *v, char *msg, size_t n)
 /* CollisionEstimator.reset(start_time) */
 static void reset_run(ModelState *s, double start_time)
 {
+    int i;
     s->primed = 0;
     s->s1 = s->sv = s->s2 = s->z_prev = 0.0;
     s->run_up = s->run_lo = 0;
@@ -73,6 +88,50 @@ static void reset_run(ModelState *s, double start_time)
     s->detection_count = 0;
     s->n = 0;
     s->start_time = start_time;
+    /* detector 1: histories at zero, the next write at 0 */
+    for (i = 0; i < EST_WHITEN_ORDER; ++i) s->hx[i] = 0.0;
+    for (i = 0; i < 2 * EST_GLR_HISTORY; ++i) s->rbuf[i] = 0.0;
+    s->rpos = EST_GLR_HISTORY - 1;
+    s->statistic = 0.0;
+}
+
+/* core.glr_bank: a unit force step and ramp through the low-pass twice, whitened; each window's norm */
+static void glr_bank(ModelState *s)
+{
+    const double a = s->alpha, b = s->beta;
+    double seen[EST_GLR_HISTORY];
+    int ramp, j, i, w, f = 0;
+    for (ramp = 0; ramp < 2; ++ramp) {
+        double s1 = 0.0, s2 = 0.0;
+        for (j = 0; j < EST_GLR_HISTORY; ++j) {
+            const double u = ramp ? (double)(j + 1) : 1.0;
+            /* y = alpha u + s;  s = alpha u - beta y, twice */
+            const double y1 = a * u + s1;
+            double y2;
+            s1 = a * u - b * y1;
+            y2 = a * y1 + s2;
+            s2 = a * y1 - b * y2;
+            seen[j] = y2;
+        }
+        /* q_j = seen_j - sum_i a_i seen_{j-1-i} (zero history) */
+        for (j = 0; j < EST_GLR_HISTORY; ++j) {
+            double acc = 0.0;
+            const int m = j < EST_WHITEN_ORDER ? j : EST_WHITEN_ORDER;
+            for (i = 0; i < m; ++i) acc += s->whiten[i] * seen[j - 1 - i];
+            s->shape[ramp][j] = seen[j] - acc;
+        }
+    }
+    for (w = 0; w < EST_GLR_WINDOWS; ++w) {
+        for (ramp = 0; ramp < 2; ++ramp) {
+            double ss = 0.0;
+            if (ramp && GLR_WINDOWS[w] == 1) continue;
+            for (j = 0; j < GLR_WINDOWS[w]; ++j) ss += s->shape[ramp][j] * s->shape[ramp][j];
+            s->filter_window[f] = GLR_WINDOWS[w];
+            s->filter_ramp[f] = ramp;
+            s->filter_norm[f] = sqrt(ss);
+            ++f;
+        }
+    }
 }
 
 static int model_init(ModelState *s, ModelVars *v, double start_time, const char *resource_dir,
@@ -99,6 +158,22 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->n_required = v->consecutive;
     /* n_settle = ceil(settle/h - 1e-9): a settle time on the grid is not one sample longer */
     s->n_settle = (int64_t)ceil(v->settle_time / v->sample_time - 1e-9);
+    s->glr = v->detector == 1;
+    s->glr_mean = v->glr_mean;
+    s->glr_sigma = v->glr_sigma;
+    s->whiten[0] = v->whiten_1;  s->whiten[1] = v->whiten_2;  s->whiten[2] = v->whiten_3;
+    s->whiten[3] = v->whiten_4;  s->whiten[4] = v->whiten_5;  s->whiten[5] = v->whiten_6;
+    s->whiten[6] = v->whiten_7;  s->whiten[7] = v->whiten_8;  s->whiten[8] = v->whiten_9;
+    s->whiten[9] = v->whiten_10; s->whiten[10] = v->whiten_11; s->whiten[11] = v->whiten_12;
+    s->whiten[12] = v->whiten_13; s->whiten[13] = v->whiten_14; s->whiten[14] = v->whiten_15;
+    s->whiten[15] = v->whiten_16;
+    if (s->glr) {
+        glr_bank(s);
+        /* the statistic is compared two-sided, and each run's first sample is a detection */
+        s->threshold = v->glr_threshold;
+        s->threshold_lower = -v->glr_threshold;
+        s->n_required = 1;
+    }
     reset_run(s, start_time);
     return 0;
 }
@@ -124,11 +199,46 @@ static void detect(ModelState *s, int64_t n)
     }
 }
 
+/* CollisionEstimator._glr_step: whiten, push the residual, the bank's signed statistic of largest magnitude */
+static double glr_step(ModelState *s, double f_col, int64_t n)
+{
+    /* x = F_col - mean; the history starts at the first sample's value */
+    const double x = f_col - s->glr_mean;
+    double acc = 0.0, r, best = 0.0;
+    int i, j, f, p, end;
+    if (n == 0) {
+        for (i = 0; i < EST_WHITEN_ORDER; ++i) s->hx[i] = x;
+    }
+    /* r = (x - sum_i a_i x[k-i]) / sigma */
+    for (i = 0; i < EST_WHITEN_ORDER; ++i) acc += s->whiten[i] * s->hx[i];
+    r = (x - acc) / s->glr_sigma;
+    for (i = EST_WHITEN_ORDER - 1; i > 0; --i) s->hx[i] = s->hx[i - 1];
+    s->hx[0] = x;
+    p = s->rpos + 1;
+    if (p == EST_GLR_HISTORY) p = 0;
+    s->rbuf[p] = s->rbuf[p + EST_GLR_HISTORY] = r;
+    s->rpos = p;
+    /* T = the filter output (sum_j q_j r[k-L+1+j]) / norm of largest |T|, first on ties */
+    end = p + EST_GLR_HISTORY + 1;
+    for (f = 0; f < EST_GLR_FILTERS; ++f) {
+        const int32_t w = s->filter_window[f];
+        const double *q = s->shape[s->filter_ramp[f]];
+        const double *rw = s->rbuf + (end - w);
+        double t;
+        acc = 0.0;
+        for (j = 0; j < w; ++j) acc += q[j] * rw[j];
+        t = acc / s->filter_norm[f];
+        if (fabs(t) > fabs(best)) best = t;
+    }
+    s->statistic = best;
+    return best;
+}
+
 static void model_step(ModelState *s, ModelVars *v)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
     const double current_ref = v->current_ref, position = v->position;
-    double f_in, f_f, vel, w, y, f_l, sgn, f_col;
+    double f_in, f_f, vel, w, y, f_l, sgn, f_col, test;
     int64_t n;
 
     if (!s->primed) prime(s, current_ref, position);
@@ -159,17 +269,19 @@ static void model_step(ModelState *s, ModelVars *v)
     /* detector: acknowledge > settle > upper > lower > reset */
     n = s->n;
     s->n = n + 1;
+    /* detector 1 tests the statistic, detector 0 the force itself */
+    test = s->glr ? glr_step(s, f_col, n) : f_col;
     if (v->acknowledge) {
         s->latched = 0;
         s->detection_index = -1;
         s->run_up = s->run_lo = 0;
     } else if (n < s->n_settle) {
         /* settling after the start: counters stay at zero */
-    } else if (f_col > s->threshold) {
+    } else if (test > s->threshold) {
         s->run_lo = 0;
         s->run_up += 1;
         if (s->run_up == s->n_required) detect(s, n);
-    } else if (f_col < s->threshold_lower) {
+    } else if (test < s->threshold_lower) {
         s->run_up = 0;
         s->run_lo += 1;
         if (s->run_lo == s->n_required) detect(s, n);
@@ -180,6 +292,7 @@ static void model_step(ModelState *s, ModelVars *v)
     v->force_disturbance = f_l;
     v->force_collision = f_col;
     v->velocity = vel;
+    v->glr_statistic = s->statistic;
     v->collision = s->latched;
     v->exceeding = s->run_up > 0 || s->run_lo > 0;
     /* detection_time = start + idx*h; -1 while no alarm is latched */

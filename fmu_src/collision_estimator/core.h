@@ -4,16 +4,32 @@
 
 #include "variables.h"
 
+/* core.py WHITEN_ORDER, GLR_WINDOWS, GLR_HISTORY; filters: a step per window, a ramp for L >= 2 */
+#define EST_WHITEN_ORDER 16
+#define EST_GLR_WINDOWS 14
+#define EST_GLR_HISTORY 128
+#define EST_GLR_FILTERS (2 * EST_GLR_WINDOWS - 1)
+
 typedef struct {
     /* constants derived at init (Coefficients.tustin and the detector settings) */
     double alpha, beta, gamma, thrust_gain, g_mass, force_gravity;
     double damping, coulomb, threshold, threshold_lower, deadband, sample_time;
     int64_t n_required, n_settle;
     double start_time;
+    /* detector 1 (glr_bank): whitening, the whitened step [0] and ramp [1], each filter's window and norm */
+    int32_t glr;
+    double glr_mean, glr_sigma, whiten[EST_WHITEN_ORDER];
+    double shape[2][EST_GLR_HISTORY];
+    int32_t filter_window[EST_GLR_FILTERS], filter_ramp[EST_GLR_FILTERS];
+    double filter_norm[EST_GLR_FILTERS];
     /* run state (core.py _STATE_KEYS) */
     int32_t primed, latched;
     double s1, sv, s2, z_prev;
     int64_t run_up, run_lo, detection_index, detection_count, n;
+    /* detector 1: x history (most recent first), residuals twice over, last write, statistic */
+    double hx[EST_WHITEN_ORDER], rbuf[2 * EST_GLR_HISTORY];
+    int32_t rpos;
+    double statistic;
 } ModelState;
 
 #endif

@@ -59,6 +59,36 @@ counted and the ``collision`` alarm latches.  It stays set until a sample with
 ``acknowledge`` true, which clears the alarm and both run counters (that sample
 is not counted).  The sample index of the detection that set the alarm is
 ``detection_index`` (time ``start_time + detection_index * h``).
+
+Detector 1: whitened matched-filter GLR bank
+--------------------------------------------
+The idle estimate is strongly autocorrelated (rho_1 ~ 0.99), so the paper's
+amplitude rule spends most of its margin on slow noise.  With ``detector = 1``
+the estimate is first whitened by an AR model fitted to idle runs
+(``dobguard calibrate --budget``)::
+
+    x[k] = F_col[k] - glr_mean
+    r[k] = (x[k] - sum_{i=1..16} a_i x[k-i]) / glr_sigma          a_i = whiten_i
+
+(white, unit variance on idle data).  A collision is a force step or ramp
+starting at an unknown sample; as the estimate sees it, it is that force through
+the DOB's low-pass (g/(s+g))^2, and after whitening a known shape q_j
+(j samples after the onset).  For each shape and each window
+L in :data:`GLR_WINDOWS` (onset L-1 samples ago) the matched filter::
+
+    T_L[k] = sum_{j=0..L-1} q_j r[k-L+1+j] / ||q_{0..L-1}||
+
+is, for unknown amplitude, the generalized likelihood-ratio statistic
+sqrt(2 ln LR) of "this shape started L-1 samples ago" against "noise only"
+(signed: a positive amplitude gives a positive T).  ``glr_statistic`` is the
+output of largest magnitude over the bank; a sample exceeds when
+``|glr_statistic| > glr_threshold`` (two-sided: collisions in both feed
+directions and at rest), and the first sample of each run of exceedances is a
+detection (``consecutive`` is the paper rule's alone).  The whitening history
+starts at the first sample's value and the bank's at zero, so a start raises
+nothing; ``settle_time`` applies as for the paper's rule.  The Coulomb term
+must be smoothed (``velocity_deadband`` > 0): a sign step of Can is a step of
+~20 innovation sigmas.
 """
 
 from __future__ import annotations
@@ -67,7 +97,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Iterable, Iterator
 
-from .variables import DEFAULTS, PARAMETERS, PRESETS
+from .variables import DEFAULTS, PARAMETERS, PRESETS, WHITEN_ORDER
 
 if TYPE_CHECKING:  # numpy is needed by the vectorized path only, not inside the FMU
     import numpy as np
@@ -75,6 +105,12 @@ if TYPE_CHECKING:  # numpy is needed by the vectorized path only, not inside the
 #: Largest cutoff*sample_time accepted: beyond ~1 rad the Tustin warping of the
 #: corner exceeds 9 % and the corner approaches the Nyquist frequency pi/h.
 MAX_CUTOFF_TIMES_STEP = 1.0
+
+#: Windows (samples since the onset, plus one) of the GLR bank: 1 to 128, about
+#: sqrt(2) apart, so any onset is within a factor of 1.5 of a window's.
+GLR_WINDOWS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
+#: Longest window: the length of the whitened-residual history.
+GLR_HISTORY = GLR_WINDOWS[-1]
 
 #: Samples processed at a time by :meth:`CollisionEstimator.run`: keeps the
 #: temporaries in cache and the memory bounded whatever the trace length.
@@ -107,6 +143,31 @@ class EstimatorParameters:
     sample_time: float
     settle_time: float
     velocity_deadband: float
+    detector: int
+    glr_mean: float
+    glr_sigma: float
+    glr_threshold: float
+    whiten_1: float
+    whiten_2: float
+    whiten_3: float
+    whiten_4: float
+    whiten_5: float
+    whiten_6: float
+    whiten_7: float
+    whiten_8: float
+    whiten_9: float
+    whiten_10: float
+    whiten_11: float
+    whiten_12: float
+    whiten_13: float
+    whiten_14: float
+    whiten_15: float
+    whiten_16: float
+
+    @property
+    def whitening(self) -> tuple[float, ...]:
+        """The AR coefficients a_1 .. a_16 of the whitening filter."""
+        return tuple(getattr(self, f"whiten_{i}") for i in range(1, WHITEN_ORDER + 1))
 
     @classmethod
     def from_values(cls, **values: Any) -> "EstimatorParameters":
@@ -158,6 +219,11 @@ class EstimatorParameters:
         if self.threshold_lower >= self.threshold:
             raise ParameterError(f"parameter 'threshold_lower' ({self.threshold_lower} N) must be "
                                  f"below 'threshold' ({self.threshold} N)")
+        if self.detector == 1:
+            for name in ("glr_sigma", "glr_threshold", "velocity_deadband"):
+                if getattr(self, name) <= 0.0:
+                    raise ParameterError(f"parameter '{name}' must be > 0 with detector = 1, "
+                                         f"got {getattr(self, name)!r}")
         gh = self.cutoff * self.sample_time
         if gh > MAX_CUTOFF_TIMES_STEP:
             raise ParameterError(
@@ -191,6 +257,57 @@ class Coefficients:
                    g_mass=p.cutoff * p.mass_total, force_gravity=p.mass_stage * p.gravity)
 
 
+def glr_bank(coef: Coefficients, whitening: tuple[float, ...]) -> tuple[tuple[int, tuple[float, ...], float], ...]:
+    """The matched filters of detector 1: ``(window L, taps q_0..q_{L-1}, norm)`` each.
+
+    The shapes are a unit force step and a unit force ramp (1, 2, 3, ... N per
+    sample) from zero, through the estimator's low-pass twice (the DOB's
+    (g/(s+g))^2, TDF-II as in :meth:`CollisionEstimator.step`), then through the
+    whitening filter with zero history.  Per window: the step, then the ramp
+    (omitted for L = 1, where both are one sample).  ``norm`` is the Euclidean
+    norm of the taps, summed in order; the statistic is ``(sum_j q_j r_j) / norm``.
+
+    Parameters
+    ----------
+    coef : Coefficients
+        The estimator's Tustin coefficients (alpha, beta of the low-pass).
+    whitening : tuple of float
+        a_1 .. a_16.
+    """
+    a, b = coef.alpha, coef.beta
+    n = GLR_HISTORY
+    whitened = []
+    for ramp in (False, True):
+        s1 = s2 = 0.0
+        seen = []
+        for j in range(n):
+            u = float(j + 1) if ramp else 1.0
+            # two low-passes in series: y = alpha u + s; s = alpha u - beta y
+            y1 = a * u + s1
+            s1 = a * u - b * y1
+            y2 = a * y1 + s2
+            s2 = a * y1 - b * y2
+            seen.append(y2)
+        q = []
+        for j in range(n):
+            acc = 0.0
+            for i in range(min(j, WHITEN_ORDER)):
+                acc += whitening[i] * seen[j - 1 - i]
+            q.append(seen[j] - acc)
+        whitened.append(q)
+    filters = []
+    for window in GLR_WINDOWS:
+        for ramp in (False, True):
+            if ramp and window == 1:
+                continue
+            taps = tuple(whitened[ramp][:window])
+            ss = 0.0
+            for t in taps:
+                ss += t * t
+            filters.append((window, taps, math.sqrt(ss)))
+    return tuple(filters)
+
+
 @dataclass
 class EstimatorResult:
     """Outputs of :meth:`CollisionEstimator.run`, one entry per input sample.
@@ -203,6 +320,8 @@ class EstimatorResult:
         The latched alarm after each sample.
     exceeding : numpy.ndarray of bool
         Sample beyond a threshold (acknowledged samples are never exceeding).
+    statistic : numpy.ndarray
+        Detector 1's ``glr_statistic`` (zeros with detector 0).
     detections : numpy.ndarray of int
         Absolute sample indices (counted from the last reset) of all detections.
     first_index : int
@@ -216,10 +335,12 @@ class EstimatorResult:
     exceeding: "np.ndarray"
     detections: "np.ndarray"
     first_index: int
+    statistic: "np.ndarray"
 
 
 _STATE_KEYS = ("primed", "s1", "sv", "s2", "z_prev", "run_up", "run_lo", "latched",
-               "detection_index", "detection_count", "sample_index", "start_time")
+               "detection_index", "detection_count", "sample_index", "start_time",
+               "whiten_history", "residual_history", "statistic")
 
 
 class CollisionEstimator:
@@ -233,7 +354,8 @@ class CollisionEstimator:
         Any parameter of the variable table (``torque_constant``, ``lead``,
         ``mass_total``, ``mass_stage``, ``damping``, ``coulomb``, ``gravity``,
         ``cutoff``, ``threshold``, ``threshold_lower``, ``consecutive``,
-        ``sample_time``, ``velocity_deadband``); overrides the preset.
+        ``sample_time``, ``velocity_deadband``, ``detector``, ``glr_*``,
+        ``whiten_*``); overrides the preset.
 
     Raises
     ------
@@ -243,7 +365,8 @@ class CollisionEstimator:
 
     __slots__ = ("params", "coef", "_c", "_thr", "_thr_lo", "_n_req", "_deadband", "_n_settle",
                  "_primed", "_s1", "_sv", "_s2", "_z_prev", "_run_up", "_run_lo", "_latched",
-                 "_det_index", "_det_count", "_n", "start_time")
+                 "_det_index", "_det_count", "_n", "start_time",
+                 "_glr", "_whiten", "_hx", "_rbuf", "_rpos", "_stat", "bank")
 
     def __init__(self, preset: str | None = None, **parameters: Any) -> None:
         base: dict[str, Any] = {}
@@ -262,6 +385,11 @@ class CollisionEstimator:
         self._n_req = self.params.consecutive
         self._deadband = self.params.velocity_deadband
         self._n_settle = math.ceil(self.params.settle_time / self.params.sample_time - 1e-9)
+        self._glr = self.params.detector == 1
+        self._whiten = self.params.whitening
+        self.bank = glr_bank(self.coef, self._whiten) if self._glr else ()
+        if self._glr:
+            self._thr, self._thr_lo, self._n_req = self.params.glr_threshold, -self.params.glr_threshold, 1
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -281,6 +409,12 @@ class CollisionEstimator:
         self._det_count = 0
         self._n = 0
         self.start_time = float(start_time)
+        # Detector 1: whitening history x[k-1..k-16] (most recent first) and the
+        # residuals r, twice over so the last L of them are one slice.
+        self._hx = [0.0] * WHITEN_ORDER
+        self._rbuf = [0.0] * (2 * GLR_HISTORY)
+        self._rpos = GLR_HISTORY - 1
+        self._stat = 0.0
 
     def _prime(self, current_ref: float, position: float) -> None:
         # Steady state of the TDF-II filters for constant inputs, axis at rest.
@@ -298,7 +432,8 @@ class CollisionEstimator:
                 "z_prev": self._z_prev, "run_up": self._run_up, "run_lo": self._run_lo,
                 "latched": self._latched, "detection_index": self._det_index,
                 "detection_count": self._det_count, "sample_index": self._n,
-                "start_time": self.start_time}
+                "start_time": self.start_time, "whiten_history": list(self._hx),
+                "residual_history": self._residuals(), "statistic": self._stat}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state` (values are copied)."""
@@ -313,6 +448,19 @@ class CollisionEstimator:
         self._det_index, self._det_count = int(state["detection_index"]), int(state["detection_count"])
         self._n = int(state["sample_index"])
         self.start_time = float(state["start_time"])
+        hx, rh = [float(x) for x in state["whiten_history"]], [float(x) for x in state["residual_history"]]
+        if len(hx) != WHITEN_ORDER or len(rh) != GLR_HISTORY:
+            raise ValueError(f"estimator state: whiten_history needs {WHITEN_ORDER} values and "
+                             f"residual_history {GLR_HISTORY}, got {len(hx)} and {len(rh)}")
+        self._hx = hx
+        self._rbuf = rh + rh
+        self._rpos = GLR_HISTORY - 1
+        self._stat = float(state["statistic"])
+
+    def _residuals(self) -> list[float]:
+        # The last GLR_HISTORY whitened residuals, oldest first.
+        p = self._rpos
+        return self._rbuf[p + 1:p + 1 + GLR_HISTORY]
 
     # -------------------------------------------------------------- read-outs
     @property
@@ -341,6 +489,11 @@ class CollisionEstimator:
     def detection_count(self) -> int:
         """Number of detections since the last reset (acknowledge does not clear it)."""
         return self._det_count
+
+    @property
+    def statistic(self) -> float:
+        """Detector 1's ``glr_statistic`` of the last sample (0.0 with detector 0)."""
+        return self._stat
 
     @property
     def exceeding(self) -> bool:
@@ -400,18 +553,19 @@ class CollisionEstimator:
 
         n = self._n
         self._n = n + 1
+        test = self._glr_step(f_col, n) if self._glr else f_col
         if acknowledge:
             self._latched = False
             self._det_index = -1
             self._run_up = self._run_lo = 0
         elif n < self._n_settle:
             pass  # settling after the start: counters stay at zero
-        elif f_col > self._thr:
+        elif test > self._thr:
             self._run_lo = 0
             self._run_up += 1
             if self._run_up == self._n_req:
                 self._detect(n)
-        elif f_col < self._thr_lo:
+        elif test < self._thr_lo:
             self._run_up = 0
             self._run_lo += 1
             if self._run_lo == self._n_req:
@@ -419,6 +573,38 @@ class CollisionEstimator:
         else:
             self._run_up = self._run_lo = 0
         return f_l, f_col, v, self._latched
+
+    def _glr_step(self, f_col: float, n: int) -> float:
+        # x = F_col - mean; the history starts at the first sample's value (a start raises nothing)
+        x = f_col - self.params.glr_mean
+        hx = self._hx
+        if n == 0:
+            hx[:] = [x] * WHITEN_ORDER
+        # r = (x - sum_i a_i x[k-i]) / sigma
+        acc = 0.0
+        for a_i, x_i in zip(self._whiten, hx):
+            acc += a_i * x_i
+        r = (x - acc) / self.params.glr_sigma
+        hx.pop()
+        hx.insert(0, x)
+        p = self._rpos + 1
+        if p == GLR_HISTORY:
+            p = 0
+        buf = self._rbuf
+        buf[p] = buf[p + GLR_HISTORY] = r
+        self._rpos = p
+        # T = max over the bank of |sum_j q_j r[k-L+1+j]| / norm, signed
+        end = p + GLR_HISTORY + 1
+        best = 0.0
+        for window, taps, norm in self.bank:
+            acc = 0.0
+            for q_j, r_j in zip(taps, buf[end - window:end]):
+                acc += q_j * r_j
+            t = acc / norm
+            if abs(t) > abs(best):
+                best = t
+        self._stat = best
+        return best
 
     def _detect(self, n: int) -> None:
         self._det_count += 1
@@ -474,19 +660,58 @@ class CollisionEstimator:
         out_v = np.empty(n)
         out_col = np.empty(n, dtype=bool)
         out_exc = np.empty(n, dtype=bool)
+        out_stat = np.zeros(n)
         first = self._n
         detections = []
         for lo in range(0, n, CHUNK):
             hi = min(n, lo + CHUNK)
             det = self._run_chunk(cur[lo:hi], pos[lo:hi], None if ack is None else ack[lo:hi],
                                   out_fl[lo:hi], out_fc[lo:hi], out_v[lo:hi],
-                                  out_col[lo:hi], out_exc[lo:hi])
+                                  out_col[lo:hi], out_exc[lo:hi], out_stat[lo:hi])
             if det.size:
                 detections.append(det)
         dets = np.concatenate(detections) if detections else np.empty(0, dtype=np.int64)
-        return EstimatorResult(out_fl, out_fc, out_v, out_col, out_exc, dets, first)
+        return EstimatorResult(out_fl, out_fc, out_v, out_col, out_exc, dets, first, out_stat)
 
-    def _run_chunk(self, cur, pos, ack, out_fl, out_fc, out_v, out_col, out_exc):
+    def _glr_chunk(self, f_col, out_stat):
+        # step()'s _glr_step over a chunk, each sum in the same order (bit-equal).
+        import numpy as np
+
+        n = f_col.size
+        x = f_col - self.params.glr_mean
+        if self._n == 0:
+            self._hx[:] = [float(x[0])] * WHITEN_ORDER
+        p_ord = WHITEN_ORDER
+        # x history oldest first, then the chunk: x[k-1-i] is ext[p_ord-1-i+k]
+        ext = np.concatenate((np.array(self._hx[::-1]), x))
+        acc = np.zeros(n)
+        for i, a_i in enumerate(self._whiten):
+            acc += a_i * ext[p_ord - 1 - i:p_ord - 1 - i + n]
+        r = (x - acc) / self.params.glr_sigma
+        hist = GLR_HISTORY
+        # residuals: the last hist-1 before the chunk, then the chunk; r[k] is rext[hist-1+k]
+        rext = np.concatenate((np.array(self._residuals()[1:]), r))
+        best = out_stat
+        best[:] = 0.0
+        best_abs = np.zeros(n)
+        for window, taps, norm in self.bank:
+            acc = np.zeros(n)
+            start = hist - window
+            for j, q_j in enumerate(taps):
+                acc += q_j * rext[start + j:start + j + n]
+            t = acc / norm
+            t_abs = np.abs(t)
+            better = t_abs > best_abs
+            best[better] = t[better]
+            best_abs[better] = t_abs[better]
+        self._hx = ext[::-1][:p_ord].tolist()
+        tail = rext[-hist:].tolist()
+        self._rbuf = tail + tail
+        self._rpos = hist - 1
+        self._stat = float(best[-1])
+        return best
+
+    def _run_chunk(self, cur, pos, ack, out_fl, out_fc, out_v, out_col, out_exc, out_stat):
         import numpy as np
         from scipy.signal import lfilter
 
@@ -516,8 +741,9 @@ class CollisionEstimator:
         self._s1, self._sv, self._s2 = float(zf1[0]), float(zfv[0]), float(zf2[0])
         self._z_prev = float(pos[-1])
 
-        up = out_fc > self._thr
-        lo = out_fc < self._thr_lo
+        test = self._glr_chunk(out_fc, out_stat) if self._glr else out_fc
+        up = test > self._thr
+        lo = test < self._thr_lo
         if ack is not None:
             up &= ~ack
             lo &= ~ack

@@ -64,6 +64,7 @@ class CollisionEstimator(TableSlave):
         if out is not None:
             self.force_disturbance, self.force_collision, self.velocity, self.collision = out
             self.exceeding = core.exceeding
+            self.glr_statistic = core.statistic
             self.detection_time = core.detection_time
             self.detection_count = min(core.detection_count, INT32_MAX)
         self._time = current_time + step_size

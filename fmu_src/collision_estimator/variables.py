@@ -72,6 +72,9 @@ class Variable:
 #: with it, so set ``torque_constant`` from the motor's data sheet.
 TORQUE_CONSTANT_ASSUMED = 0.8
 
+#: Order of the whitening filter's slots (``whiten_1`` .. ``whiten_16``); a fit may use fewer.
+WHITEN_ORDER = 16
+
 VARIABLES: tuple[Variable, ...] = (
     # --- inputs -----------------------------------------------------------
     Variable("current_ref", "Real", "input", 0.0, "A",
@@ -90,14 +93,16 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("velocity", "Real", "output", 0.0, "m/s",
              "Estimated stage velocity v^ (pseudo-derivative g*s/(s+g) of position)"),
     Variable("collision", "Boolean", "output", False, None,
-             "Latched alarm: `consecutive` successive samples beyond a threshold; held until acknowledged"),
+             "Latched alarm: set by a detection (see `detector`); held until acknowledged"),
     Variable("exceeding", "Boolean", "output", False, None,
-             "The current sample's force_collision is above threshold or below threshold_lower"),
+             "The current sample is beyond a threshold: force_collision (detector 0) or |glr_statistic| (detector 1)"),
     Variable("detection_time", "Real", "output", -1.0, "s",
              "Sample time of the detection that set the current alarm; -1 while no alarm is latched",
              piecewise_constant=True),
     Variable("detection_count", "Integer", "output", 0, None,
-             "Number of detections (exceedance runs reaching `consecutive`) since the start"),
+             "Number of detections (runs of exceedances that declare a collision) since the start"),
+    Variable("glr_statistic", "Real", "output", 0.0, "1",
+             "Detector 1: the bank's matched-filter output of largest magnitude, signed, in innovation sigmas; 0 with detector 0"),
     # --- parameters (defaults: the paper's x axis, Tables 1-3) ------------
     Variable("torque_constant", "Real", "parameter", TORQUE_CONSTANT_ASSUMED, "N.m/A",
              "Nominal motor torque constant Ktzn (ASSUMED 0.8: not given in the paper; set it from the motor data sheet)",
@@ -139,8 +144,27 @@ VARIABLES: tuple[Variable, ...] = (
              "Detection is off for this long after the start: the filters settle from the first sample",
              max=1e6),
     Variable("velocity_deadband", "Real", "parameter", 0.0, "m/s",
-             "Half-width of a linear zone replacing sgn(v^) in the Coulomb term; 0 gives the paper's sign function",
+             "Half-width of a linear zone replacing sgn(v^) in the Coulomb term; 0 gives the paper's sign function "
+             "(detector 1 needs it > 0: a sign step alarms the whitened detector at every start)",
              max=1000.0),
+    # --- detector 1: whitened GLR bank (start values from `dobguard calibrate --budget`) --
+    Variable("detector", "Integer", "parameter", 0, None,
+             "0: the paper's rule (threshold, threshold_lower, consecutive); 1: whitened matched-filter GLR bank (glr_*, whiten_*)",
+             min=0, max=1),
+    Variable("glr_mean", "Real", "parameter", 0.0, "N",
+             "Detector 1: idle mean of force_collision, removed before whitening",
+             min=-1e9, max=1e9),
+    Variable("glr_sigma", "Real", "parameter", 1.0, "N",
+             "Detector 1: standard deviation of the whitening innovation of idle force_collision",
+             max=1e9),
+    Variable("glr_threshold", "Real", "parameter", 7.0, "1",
+             "Detector 1: alarm when |glr_statistic| exceeds this (innovation sigmas; set for a false-alarm budget)",
+             max=1000.0),
+) + tuple(
+    Variable(f"whiten_{i}", "Real", "parameter", 0.0, "1",
+             f"Detector 1: AR coefficient a_{i} of the whitening filter e[k] = x[k] - sum_i a_i x[k-i], x = force_collision - glr_mean",
+             min=-1000.0, max=1000.0)
+    for i in range(1, WHITEN_ORDER + 1)
 )
 
 BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
