@@ -1,0 +1,350 @@
+r"""Calibration of the detectors to a false-alarm budget (alarms per hour of idle feeding).
+
+The paper sets mu +- 5 sigma and argues from independent samples; on this axis
+that gives a few alarms per hour (see :mod:`dobguard.calibration`).  Here a
+budget -- by default one alarm per 1000 hours -- sets the thresholds instead.
+
+Detector 1 (the whitened GLR bank of :mod:`collision_estimator.core`)
+-----------------------------------------------------------------------
+1. **Whitening**: an AR model of order ``order`` (default 12) is fitted by least
+   squares to idle F_col^ at cruise (mean removed): ``whiten_1..order``,
+   ``glr_mean``, ``glr_sigma`` (the innovation's standard deviation).  Its
+   residuals are checked white on *other* idle data (lags 1..10).
+2. **Threshold** (the stated method): for a stationary Gaussian process the
+   rate of upcrossings of a level u falls as phi(u) times a slowly varying factor
+   (Rice); for the maximum over a finite bank of such processes the same holds
+   with a factor that is a power of u.  So the alarm rate of the bank is modelled
+   as
+
+   .. math::  \lambda(u) = \exp(c_0 + c_1 \ln u - u^2/2)\ \text{per hour}
+
+   and c_0, c_1 are fitted (weighted least squares on log counts, weights = the
+   counts) to alarms counted at low levels (``FIT_LEVELS``, 3.5 to 4.5 sigma,
+   where they are hundreds to thousands per hour) on a long idle run of the fast
+   path (:class:`dobguard.fastpath.FastIdle`).  ``glr_threshold`` solves
+   lambda(u) = budget.
+3. **Validation**: on an independent idle run (another seed), alarms are counted
+   at ``CHECK_LEVELS`` (above the fit's levels) and compared with lambda(u);
+   the result records each ratio.  The innovations' tails are a little lighter
+   than Gaussian (kurtosis ~2.75 on x), so the extrapolation errs on the safe
+   side: fewer alarms than predicted.
+
+The paper's rule at the budget: the factor k for which the Gaussian-orthant
+prediction of :func:`dobguard.calibration.false_alarms_per_hour` (measured
+autocorrelation) equals the budget.
+
+An alarm is the first sample of a run of ``|glr_statistic| > u``, as the
+estimator counts detections; ``settle`` seconds at the start of each run are
+skipped.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from .calibration import SECONDS_PER_HOUR, autocorrelation, false_alarms_per_hour
+
+#: One false alarm per 1000 hours of idle feeding.
+DEFAULT_BUDGET = 1e-3
+#: Levels [innovation sigmas] of the tail fit and of the independent check.
+FIT_LEVELS = (3.5, 3.75, 4.0, 4.25, 4.5)
+CHECK_LEVELS = (4.75, 5.0, 5.25, 5.5)
+#: Half-width of the Coulomb term's linear zone written with detector 1 [m/s]:
+#: 2.4 % of the 50 m/min feed; starts and stops then raise nothing (tested).
+DEFAULT_DEADBAND = 0.02
+
+
+class BudgetError(ValueError):
+    """A budget calibration cannot be done as asked; the message says why."""
+
+
+def fit_whitening(segments: Iterable[np.ndarray], order: int = 12) -> tuple[float, list[float], float]:
+    """Least-squares AR fit of idle estimates: ``(mean, [a_1..a_16], innovation sigma)``.
+
+    Parameters
+    ----------
+    segments : iterable of array_like
+        Idle F_col^ [N], each a run of successive samples (lags never cross
+        segments).
+    order : int
+        AR order, 1 to 16 (the estimator's slots); the rest are zero.
+
+    Returns
+    -------
+    mean : float
+        [N], over all samples.
+    coefficients : list of float
+        16 values, ``e[k] = x[k] - sum_i a_i x[k-i]``.
+    sigma : float
+        Standard deviation of e [N].
+    """
+    from collision_estimator.variables import WHITEN_ORDER
+
+    if not 1 <= order <= WHITEN_ORDER:
+        raise BudgetError(f"whitening order must be 1..{WHITEN_ORDER}, got {order}")
+    segs = [np.asarray(s, dtype=float) for s in segments]
+    segs = [s for s in segs if s.size > 10 * order]
+    total = sum(s.size for s in segs)
+    if total < 1000 * order:
+        raise BudgetError(f"the whitening fit needs at least {1000 * order} idle samples, got {total}")
+    mean = float(np.concatenate(segs).mean())
+    rows, target = [], []
+    for s in segs:
+        y = s - mean
+        rows.append(np.column_stack([y[order - i:y.size - i] for i in range(1, order + 1)]))
+        target.append(y[order:])
+    x, t = np.vstack(rows), np.concatenate(target)
+    a = np.linalg.lstsq(x, t, rcond=None)[0]
+    sigma = float(np.std(t - x @ a))
+    return mean, [float(v) for v in a] + [0.0] * (WHITEN_ORDER - order), sigma
+
+
+def residuals(values: np.ndarray, mean: float, coefficients: Sequence[float]) -> np.ndarray:
+    """Whitening residuals e[k] of one segment (its first 16 samples dropped: no history)."""
+    from scipy.signal import lfilter
+
+    e = lfilter(np.r_[1.0, -np.asarray(coefficients, dtype=float)], [1.0], np.asarray(values, dtype=float) - mean)
+    return e[len(coefficients):]
+
+
+class UpcrossingCounter:
+    """Alarms (starts of runs of ``|T| > u``) at several levels, fed chunk by chunk."""
+
+    def __init__(self, levels: Sequence[float]) -> None:
+        self.levels = tuple(float(u) for u in levels)
+        self.counts = [0] * len(self.levels)
+        self._above = [False] * len(self.levels)
+        self.samples = 0
+
+    def add(self, statistic: np.ndarray) -> None:
+        """Count the run starts in the next chunk (a run continuing across chunks counts once)."""
+        a = np.abs(np.asarray(statistic, dtype=float))
+        if a.size == 0:
+            return
+        for i, u in enumerate(self.levels):
+            beyond = a > u
+            starts = int(np.count_nonzero(beyond[1:] & ~beyond[:-1])) + int(beyond[0] and not self._above[i])
+            self.counts[i] += starts
+            self._above[i] = bool(beyond[-1])
+        self.samples += a.size
+
+
+@dataclass
+class TailModel:
+    """lambda(u) = exp(c0 + c1 ln u - u^2/2) alarms per hour, fitted to counts."""
+
+    c0: float
+    c1: float
+    levels: list[float]
+    counts: list[int]
+    hours: float
+
+    @classmethod
+    def fit(cls, levels: Sequence[float], counts: Sequence[int], hours: float) -> "TailModel":
+        """Weighted least squares on ``ln(count/hours) + u^2/2 = c0 + c1 ln u`` (weights: the counts)."""
+        u = np.asarray(levels, dtype=float)
+        n = np.asarray(counts, dtype=float)
+        if np.any(n < 10):
+            low = [f"{a:g}: {int(c)}" for a, c in zip(u, n) if c < 10]
+            raise BudgetError(f"the tail fit needs >= 10 alarms at each level, got {', '.join(low)}: "
+                              "run longer idle hours")
+        z = np.log(n / hours) + u * u / 2
+        design = np.column_stack([np.ones_like(u), np.log(u)])
+        w = np.sqrt(n)
+        c0, c1 = np.linalg.lstsq(design * w[:, None], z * w, rcond=None)[0]
+        return cls(float(c0), float(c1), [float(v) for v in u], [int(c) for c in n], float(hours))
+
+    def log_rate(self, u: float) -> float:
+        """Natural log of :meth:`rate`."""
+        return self.c0 + self.c1 * math.log(u) - u * u / 2
+
+    def rate(self, u: float) -> float:
+        """Predicted alarms per hour at level ``u``."""
+        return math.exp(self.log_rate(u))
+
+    def level(self, budget: float) -> float:
+        """The level u at which ``rate(u) = budget`` (above the fitted levels)."""
+        from scipy.optimize import brentq
+
+        lo = max(self.levels)
+        if self.rate(lo) <= budget:
+            raise BudgetError(f"the budget {budget:g}/h is reached inside the fitted levels: fit lower levels")
+        return float(brentq(lambda u: self.log_rate(u) - math.log(budget), lo, 50.0, xtol=1e-6))
+
+
+def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, levels: Sequence[float],
+                seed: int, plant: Mapping[str, Any] | None = None, settle: float = 0.05,
+                chunk: int = 1 << 18) -> UpcrossingCounter:
+    """Alarms of detector 1 at ``levels`` over ``hours`` of idle cruise on the fast path."""
+    from threadpoolctl import threadpool_limits
+
+    from .fastpath import FastIdle
+
+    fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed)
+    h = fast.plant.h
+    n_total = int(round(hours * SECONDS_PER_HOUR / h))
+    skip = int(round(settle / h))
+    counter = UpcrossingCounter(levels)
+    done = 0
+    with threadpool_limits(limits=1, user_api="blas"):
+        while done < n_total:
+            n = min(chunk, n_total - done)
+            cur, pos = fast.chunk(n)
+            stat = fast.est.run(cur, pos).statistic
+            if done < skip:
+                stat = stat[skip - done:]
+            done += n
+            counter.add(stat)
+    return counter
+
+
+def idle_estimates(axis: str | None, estimator: Mapping[str, Any], minutes: float, seed: int,
+                   plant: Mapping[str, Any] | None = None, settle: float = 0.05) -> np.ndarray:
+    """F_col^ over ``minutes`` of idle cruise on the fast path (one segment)."""
+    from .fastpath import FastIdle
+
+    fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed)
+    n = int(round(minutes * 60.0 / fast.plant.h))
+    cur, pos = fast.chunk(n)
+    return fast.est.run(cur, pos).force_collision[int(round(settle / fast.plant.h)):]
+
+
+@dataclass
+class BudgetCalibration:
+    """Result of :func:`calibrate_budget`; :meth:`parameters` are the FMU's start values."""
+
+    axis: str | None
+    budget: float
+    sample_time: float
+    order: int
+    glr_mean: float
+    glr_sigma: float
+    whitening: list[float]
+    velocity_deadband: float
+    glr_threshold: float
+    whiteness: list[float]          # residual autocorrelation, lags 1..10, on independent idle data
+    tail: TailModel
+    check: list[dict] = field(default_factory=list)
+    #: The paper's rule at the budget: mean, sigma, autocorrelation of F_col^, factor k, thresholds.
+    paper_rule: dict = field(default_factory=dict)
+    #: Idle hours and seeds behind each step.
+    runs: dict = field(default_factory=dict)
+    #: The nominal model (estimator overrides) the estimates came from.
+    model: dict = field(default_factory=dict)
+
+    def parameters(self) -> dict[str, Any]:
+        """Estimator start values for detector 1: the nominal model, whitening, threshold, deadband."""
+        out: dict[str, Any] = {**self.model, "detector": 1, "glr_mean": self.glr_mean, "glr_sigma": self.glr_sigma,
+                               "glr_threshold": self.glr_threshold, "velocity_deadband": self.velocity_deadband}
+        out.update({f"whiten_{i}": a for i, a in enumerate(self.whitening, start=1)})
+        return out
+
+    def paper_parameters(self) -> dict[str, Any]:
+        """Estimator start values for the paper's rule at the budget (detector 0)."""
+        p = self.paper_rule
+        return {**self.model, "detector": 0, "threshold": p["threshold"], "threshold_lower": p["threshold_lower"],
+                "consecutive": p["consecutive"]}
+
+    def save(self, path: str | Path) -> Path:
+        """Write JSON ``{"parameters": ..., "paper_rule_parameters": ..., "calibration": ...}``."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"parameters": self.parameters(), "paper_rule_parameters": self.paper_parameters(),
+                                    "calibration": asdict(self)}, indent=1))
+        return path
+
+    @classmethod
+    def load(cls, path: str | Path) -> "BudgetCalibration":
+        """Read a file written by :meth:`save`."""
+        data = json.loads(Path(path).read_text())["calibration"]
+        data["tail"] = TailModel(**data["tail"])
+        return cls(**data)
+
+
+def paper_rule_at_budget(values: np.ndarray, budget: float, consecutive: int = 3,
+                         sample_time: float = 0.000125) -> dict[str, Any]:
+    """The paper's mu +- k sigma rule with k set so its predicted rate equals ``budget`` per hour."""
+    from scipy.optimize import brentq
+
+    x = np.asarray(values, dtype=float)
+    mu, sigma = float(x.mean()), float(x.std())
+    rho = autocorrelation(x, consecutive + 1)
+    k = float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, consecutive, sample_time)) - math.log(budget),
+                     3.0, 12.0, xtol=1e-4))
+    return {"mean": mu, "std": sigma, "autocorrelation": [float(r) for r in rho], "k": k, "consecutive": consecutive,
+            "threshold": mu + k * sigma, "threshold_lower": mu - k * sigma,
+            "predicted_per_hour_at_5": false_alarms_per_hour(5.0, 5.0, rho, consecutive, sample_time)}
+
+
+def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit_hours: float = 1.0,
+                     check_hours: float = 2.0, order: int = 12, deadband: float = DEFAULT_DEADBAND,
+                     seed: int = 1, whiten_minutes: float = 5.0, plant: Mapping[str, Any] | None = None,
+                     estimator: Mapping[str, Any] | None = None, fit_levels: Sequence[float] = FIT_LEVELS,
+                     check_levels: Sequence[float] = CHECK_LEVELS, progress: bool = False) -> BudgetCalibration:
+    """Fit the whitening, set the thresholds for ``budget`` alarms per hour, check on independent runs.
+
+    Parameters
+    ----------
+    axis : str or None
+        Preset of plant and estimator (``"x"``, ``"z"``).
+    budget : float
+        False alarms per hour of idle feeding (default 1e-3: one per 1000 h).
+    fit_hours, check_hours : float
+        Idle hours of the tail fit and of the independent check (fast path).
+    order : int
+        AR order of the whitening (1..16).
+    deadband : float
+        ``velocity_deadband`` written with detector 1 [m/s].
+    seed : int
+        Seeds ``seed`` (whitening), ``seed + 1`` (fit), ``seed + 2`` (check),
+        ``seed + 3`` (whiteness check).
+    whiten_minutes : float
+        Idle minutes of the whitening fit and of the whiteness check.
+    plant, estimator : mapping, optional
+        Plant parameters of the idle runs; estimator overrides (a nominal model).
+    fit_levels, check_levels : sequence of float
+        Levels [innovation sigmas] of the fit and of the check.
+    progress : bool
+        Print a line per step.
+
+    Returns
+    -------
+    BudgetCalibration
+    """
+    if not budget > 0.0 or not math.isfinite(budget):
+        raise BudgetError(f"the budget must be a positive number of alarms per hour, got {budget!r}")
+    say = print if progress else (lambda *a, **k: None)
+    model = dict(estimator or {})
+    base = {**model, "velocity_deadband": deadband}
+    say(f"whitening: AR({order}) fit to {whiten_minutes:g} idle minutes (seed {seed}) ...")
+    x_fit = idle_estimates(axis, base, whiten_minutes, seed, plant)
+    mean, a, sigma = fit_whitening([x_fit], order)
+    x_check = idle_estimates(axis, base, whiten_minutes, seed + 3, plant)
+    rho = autocorrelation(residuals(x_check, mean, a), 10)[1:]
+    glr = {**base, "detector": 1, "glr_mean": mean, "glr_sigma": sigma, "glr_threshold": 1e3,
+           **{f"whiten_{i}": v for i, v in enumerate(a, start=1)}}
+    say(f"tail fit: alarms at {list(fit_levels)} sigma over {fit_hours:g} idle hours (seed {seed + 1}) ...")
+    fit = idle_counts(axis, glr, fit_hours, fit_levels, seed + 1, plant)
+    h = float(glr.get("sample_time", 0.000125))
+    tail = TailModel.fit(fit_levels, fit.counts, fit.samples * h / SECONDS_PER_HOUR)
+    u_star = tail.level(budget)
+    say(f"check: alarms at {list(check_levels)} sigma over {check_hours:g} idle hours (seed {seed + 2}) ...")
+    chk = idle_counts(axis, glr, check_hours, check_levels, seed + 2, plant)
+    hours = chk.samples * h / SECONDS_PER_HOUR
+    check = [{"level": u, "counted": c, "hours": hours, "predicted": tail.rate(u) * hours,
+              "ratio": (tail.rate(u) * hours / c) if c else math.inf} for u, c in zip(check_levels, chk.counts)]
+    return BudgetCalibration(
+        axis=axis, budget=budget, sample_time=h, order=order, glr_mean=mean, glr_sigma=sigma, whitening=a,
+        velocity_deadband=deadband, glr_threshold=u_star, whiteness=[float(r) for r in rho], tail=tail, check=check,
+        paper_rule=paper_rule_at_budget(x_fit, budget, int(model.get("consecutive", 3)), h),
+        runs={"whitening": {"minutes": whiten_minutes, "seed": seed},
+              "whiteness": {"minutes": whiten_minutes, "seed": seed + 3},
+              "fit": {"hours": fit.samples * h / SECONDS_PER_HOUR, "seed": seed + 1},
+              "check": {"hours": hours, "seed": seed + 2}},
+        model=model)
