@@ -33,8 +33,9 @@ The paper's rule at the budget: the factor k for which the Gaussian-orthant
 prediction of :func:`dobguard.calibration.false_alarms_per_hour` (measured
 autocorrelation) equals the budget.
 
-An alarm is the first sample of a run of ``|glr_statistic| > u``, as the
-estimator counts detections; ``settle`` seconds at the start of each run are
+An alarm is the first sample of a run beyond u on the side the estimator tests
+(one-sided by the direction of motion, :func:`directional`), as it counts
+detections; ``settle`` seconds at the start of each run are
 skipped.
 """
 
@@ -113,8 +114,18 @@ def residuals(values: np.ndarray, mean: float, coefficients: Sequence[float]) ->
     return e[len(coefficients):]
 
 
+def directional(statistic: np.ndarray, velocity: np.ndarray, deadband: float) -> np.ndarray:
+    """The statistic as detector 1 tests it: T moving in +, -T moving in -, |T| near rest.
+
+    ``directional(...) > u`` is the estimator's exceedance at threshold u.
+    """
+    t = np.asarray(statistic, dtype=float)
+    v = np.asarray(velocity, dtype=float)
+    return np.where(v > deadband, t, np.where(v < -deadband, -t, np.abs(t)))
+
+
 class UpcrossingCounter:
-    """Alarms (starts of runs of ``|T| > u``) at several levels, fed chunk by chunk."""
+    """Alarms (starts of runs of ``statistic > u``) at several levels, fed chunk by chunk."""
 
     def __init__(self, levels: Sequence[float]) -> None:
         self.levels = tuple(float(u) for u in levels)
@@ -124,7 +135,7 @@ class UpcrossingCounter:
 
     def add(self, statistic: np.ndarray) -> None:
         """Count the run starts in the next chunk (a run continuing across chunks counts once)."""
-        a = np.abs(np.asarray(statistic, dtype=float))
+        a = np.asarray(statistic, dtype=float)
         if a.size == 0:
             return
         for i, u in enumerate(self.levels):
@@ -191,12 +202,14 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
     n_total = int(round(hours * SECONDS_PER_HOUR / h))
     skip = int(round(settle / h))
     counter = UpcrossingCounter(levels)
+    deadband = float(fast.est.params.velocity_deadband)
     done = 0
     with threadpool_limits(limits=1, user_api="blas"):
         while done < n_total:
             n = min(chunk, n_total - done)
             cur, pos = fast.chunk(n)
-            stat = fast.est.run(cur, pos).statistic
+            res = fast.est.run(cur, pos)
+            stat = directional(res.statistic, res.velocity, deadband)
             if done < skip:
                 stat = stat[skip - done:]
             done += n

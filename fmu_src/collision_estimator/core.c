@@ -239,6 +239,7 @@ static void model_step(ModelState *s, ModelVars *v)
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
     const double current_ref = v->current_ref, position = v->position;
     double f_in, f_f, vel, w, y, f_l, sgn, f_col, test;
+    int up_ok = 1, lo_ok = 1;
     int64_t n;
 
     if (!s->primed) prime(s, current_ref, position);
@@ -270,18 +271,24 @@ static void model_step(ModelState *s, ModelVars *v)
     n = s->n;
     s->n = n + 1;
     /* detector 1 tests the statistic, detector 0 the force itself */
-    test = s->glr ? glr_step(s, f_col, n) : f_col;
+    test = f_col;
+    if (s->glr) {
+        test = glr_step(s, f_col, n);
+        /* one-sided by the direction of motion (a collision opposes it); both sides near rest */
+        up_ok = vel >= -s->deadband;
+        lo_ok = vel <= s->deadband;
+    }
     if (v->acknowledge) {
         s->latched = 0;
         s->detection_index = -1;
         s->run_up = s->run_lo = 0;
     } else if (n < s->n_settle) {
         /* settling after the start: counters stay at zero */
-    } else if (test > s->threshold) {
+    } else if (up_ok && test > s->threshold) {
         s->run_lo = 0;
         s->run_up += 1;
         if (s->run_up == s->n_required) detect(s, n);
-    } else if (test < s->threshold_lower) {
+    } else if (lo_ok && test < s->threshold_lower) {
         s->run_up = 0;
         s->run_lo += 1;
         if (s->run_lo == s->n_required) detect(s, n);

@@ -81,10 +81,12 @@ L in :data:`GLR_WINDOWS` (onset L-1 samples ago) the matched filter::
 is, for unknown amplitude, the generalized likelihood-ratio statistic
 sqrt(2 ln LR) of "this shape started L-1 samples ago" against "noise only"
 (signed: a positive amplitude gives a positive T).  ``glr_statistic`` is the
-output of largest magnitude over the bank; a sample exceeds when
-``|glr_statistic| > glr_threshold`` (two-sided: collisions in both feed
-directions and at rest), and the first sample of each run of exceedances is a
-detection (``consecutive`` is the paper rule's alone).  The whitening history
+output of largest magnitude over the bank.  A collision opposes the motion, so
+the test is one-sided by the direction of motion: a sample exceeds when
+``glr_statistic > glr_threshold`` while ``v^ >= -velocity_deadband``, or
+``glr_statistic < -glr_threshold`` while ``v^ <= velocity_deadband`` (both
+sides near rest).  The first sample of each run of exceedances is a detection
+(``consecutive`` is the paper rule's alone).  The whitening history
 starts at the first sample's value and the bank's at zero, so a start raises
 nothing; ``settle_time`` applies as for the paper's rule.  The Coulomb term
 must be smoothed (``velocity_deadband`` > 0): a sign step of Can is a step of
@@ -553,19 +555,24 @@ class CollisionEstimator:
 
         n = self._n
         self._n = n + 1
-        test = self._glr_step(f_col, n) if self._glr else f_col
+        if self._glr:
+            test = self._glr_step(f_col, n)
+            # one-sided by the direction of motion (a collision opposes it); both sides near rest
+            up_ok, lo_ok = v >= -db, v <= db
+        else:
+            test, up_ok, lo_ok = f_col, True, True
         if acknowledge:
             self._latched = False
             self._det_index = -1
             self._run_up = self._run_lo = 0
         elif n < self._n_settle:
             pass  # settling after the start: counters stay at zero
-        elif test > self._thr:
+        elif up_ok and test > self._thr:
             self._run_lo = 0
             self._run_up += 1
             if self._run_up == self._n_req:
                 self._detect(n)
-        elif test < self._thr_lo:
+        elif lo_ok and test < self._thr_lo:
             self._run_up = 0
             self._run_lo += 1
             if self._run_lo == self._n_req:
@@ -744,6 +751,9 @@ class CollisionEstimator:
         test = self._glr_chunk(out_fc, out_stat) if self._glr else out_fc
         up = test > self._thr
         lo = test < self._thr_lo
+        if self._glr:
+            up &= v >= -db
+            lo &= v <= db
         if ack is not None:
             up &= ~ack
             lo &= ~ack
