@@ -132,6 +132,7 @@ class UpcrossingCounter:
         self.counts = [0] * len(self.levels)
         self._above = [False] * len(self.levels)
         self.samples = 0
+        self.rule_counts: dict[str, int] = {}
 
     def add(self, statistic: np.ndarray) -> None:
         """Count the run starts in the next chunk (a run continuing across chunks counts once)."""
@@ -191,8 +192,15 @@ class TailModel:
 
 def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, levels: Sequence[float],
                 seed: int, plant: Mapping[str, Any] | None = None, settle: float = 0.05,
-                chunk: int = 1 << 18) -> UpcrossingCounter:
-    """Alarms of detector 1 at ``levels`` over ``hours`` of idle cruise on the fast path."""
+                chunk: int = 1 << 18, rules: Mapping[str, tuple] | None = None) -> UpcrossingCounter:
+    """Alarms of detector 1 at ``levels`` over ``hours`` of idle cruise on the fast path.
+
+    ``rules`` (name -> (upper, lower, consecutive)): the paper rule's detections
+    on the same F_col^ are counted too, into ``counter.rule_counts`` (a run cut by
+    a chunk boundary counts in both halves if both reach the count: far below
+    the Poisson spread at these chunk lengths).
+    """
+    from .calibration import count_detections
     from threadpoolctl import threadpool_limits
 
     from .fastpath import FastIdle
@@ -202,6 +210,7 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
     n_total = int(round(hours * SECONDS_PER_HOUR / h))
     skip = int(round(settle / h))
     counter = UpcrossingCounter(levels)
+    counter.rule_counts = {name: 0 for name in (rules or {})}
     deadband = float(fast.est.params.velocity_deadband)
     done = 0
     with threadpool_limits(limits=1, user_api="blas"):
@@ -210,10 +219,13 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
             cur, pos = fast.chunk(n)
             res = fast.est.run(cur, pos)
             stat = directional(res.statistic, res.velocity, deadband)
+            force = res.force_collision
             if done < skip:
-                stat = stat[skip - done:]
+                stat, force = stat[skip - done:], force[skip - done:]
             done += n
             counter.add(stat)
+            for name, (upper, lower, consecutive) in (rules or {}).items():
+                counter.rule_counts[name] += count_detections(force, upper, lower, consecutive)
     return counter
 
 
@@ -299,7 +311,8 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
                      check_hours: float = 2.0, order: int = 12, deadband: float = DEFAULT_DEADBAND,
                      seed: int = 1, whiten_minutes: float = 5.0, plant: Mapping[str, Any] | None = None,
                      estimator: Mapping[str, Any] | None = None, fit_levels: Sequence[float] = FIT_LEVELS,
-                     check_levels: Sequence[float] = CHECK_LEVELS, progress: bool = False) -> BudgetCalibration:
+                     check_levels: Sequence[float] = CHECK_LEVELS, progress: bool = False,
+                     paper_thresholds: Mapping[str, tuple] | None = None) -> BudgetCalibration:
     """Fit the whitening, set the thresholds for ``budget`` alarms per hour, check on independent runs.
 
     Parameters
@@ -325,6 +338,10 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
         Levels [innovation sigmas] of the fit and of the check.
     progress : bool
         Print a line per step.
+    paper_thresholds : mapping, optional
+        Further paper-rule thresholds (name -> (upper, lower, consecutive))
+        whose detections are counted on the check run, beside the rule at the
+        budget (``paper_budget``).
 
     Returns
     -------
@@ -347,17 +364,22 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
     h = float(glr.get("sample_time", 0.000125))
     tail = TailModel.fit(fit_levels, fit.counts, fit.samples * h / SECONDS_PER_HOUR)
     u_star = tail.level(budget)
+    paper = paper_rule_at_budget(x_fit, budget, int(model.get("consecutive", 3)), h)
+    rules = {"paper_budget": (paper["threshold"], paper["threshold_lower"], paper["consecutive"]),
+             **dict(paper_thresholds or {})}
     say(f"check: alarms at {list(check_levels)} sigma over {check_hours:g} idle hours (seed {seed + 2}) ...")
-    chk = idle_counts(axis, glr, check_hours, check_levels, seed + 2, plant)
+    chk = idle_counts(axis, glr, check_hours, tuple(check_levels) + (u_star,), seed + 2, plant, rules=rules)
     hours = chk.samples * h / SECONDS_PER_HOUR
     check = [{"level": u, "counted": c, "hours": hours, "predicted": tail.rate(u) * hours,
               "ratio": (tail.rate(u) * hours / c) if c else math.inf} for u, c in zip(check_levels, chk.counts)]
+    paper["consecutive"] = int(paper["consecutive"])
     return BudgetCalibration(
         axis=axis, budget=budget, sample_time=h, order=order, glr_mean=mean, glr_sigma=sigma, whitening=a,
         velocity_deadband=deadband, glr_threshold=u_star, whiteness=[float(r) for r in rho], tail=tail, check=check,
-        paper_rule=paper_rule_at_budget(x_fit, budget, int(model.get("consecutive", 3)), h),
+        paper_rule=paper,
         runs={"whitening": {"minutes": whiten_minutes, "seed": seed},
               "whiteness": {"minutes": whiten_minutes, "seed": seed + 3},
               "fit": {"hours": fit.samples * h / SECONDS_PER_HOUR, "seed": seed + 1},
-              "check": {"hours": hours, "seed": seed + 2}},
+              "check": {"hours": hours, "seed": seed + 2, "glr_count": chk.counts[-1],
+                        "paper_counts": chk.rule_counts}},
         model=model)

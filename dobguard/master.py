@@ -45,7 +45,7 @@ from .scenarios import Scenario, ScenarioError
 PLANT_REAL = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",
               "force_cutting_true", "position_reference")
 PLANT_BOOL = ("contact", "tool_broken", "stopped")
-EST_REAL = ("force_disturbance", "force_collision", "velocity", "detection_time")
+EST_REAL = ("force_disturbance", "force_collision", "velocity", "detection_time", "glr_statistic")
 EST_BOOL = ("collision",)  # read as detection_time >= 0: the FMU outputs -1 while no alarm is latched
 
 #: Column names of a bench result (component prefix + the FMUs' variable names).

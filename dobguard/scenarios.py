@@ -117,6 +117,16 @@ PAPER_SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
 )}
 
 
+#: Moves without a collision that a detector must pass silently: full strokes with start and
+#: stop (``idle_x``, ``idle_z`` above) and back-and-forth strokes with reversals.
+MOTION_SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
+    Scenario("reversals_x", "x", None, duration=1.0,
+             plant=dict(end_position=0.1, reciprocate=True, dwell_time=0.02)),
+    Scenario("reversals_z", "z", None, duration=1.0,
+             plant=dict(end_position=-0.1, reciprocate=True, dwell_time=0.02)),
+)}
+
+
 def get_scenario(name: str) -> Scenario:
     """A paper scenario by name.
 
@@ -125,6 +135,7 @@ def get_scenario(name: str) -> Scenario:
     ScenarioError
         Unknown name (the message lists the known ones).
     """
-    if name not in PAPER_SCENARIOS:
-        raise ScenarioError(f"unknown scenario '{name}'; known: {', '.join(PAPER_SCENARIOS)}")
-    return PAPER_SCENARIOS[name]
+    known = {**PAPER_SCENARIOS, **MOTION_SCENARIOS}
+    if name not in known:
+        raise ScenarioError(f"unknown scenario '{name}'; known: {', '.join(known)}")
+    return known[name]
