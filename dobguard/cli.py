@@ -48,6 +48,21 @@ def _cmd_replicate(args) -> int:
     for fig_dir in [None] + ([args.figures] if args.figures else []):
         paths = figures(out, fig_dir)
     print(f"figures: {', '.join(str(p) for p in paths)}")
+    if args.no_detectors:
+        return 0
+    from .detectors import compare, figure
+    from .detectors import table as detector_table
+
+    det_out = Path(out) / "detectors"
+    comp = compare(det_out, seeds=range(1, args.detector_seeds + 1), budget=args.budget, hours=args.budget_hours,
+                   build=args.build)
+    print()
+    print(f"detectors at {args.budget:g} false alarms per hour, {args.detector_seeds} seeds:")
+    print(detector_table(comp))
+    pngs = [figure(comp, det_out / "fig9_latency_budget.png")]
+    if args.figures:
+        pngs.append(figure(comp, Path(args.figures) / "fig9_latency_budget.png"))
+    print(f"\ncomparison time {comp.wall_time:.1f} s; results in {det_out}; figure: {', '.join(map(str, pngs))}")
     return 0
 
 
@@ -57,6 +72,8 @@ def _cmd_calibrate(args) -> int:
     from .calibration import calibrate, cruise_samples, load_parameters, write_ssv
 
     nominal = load_parameters(args.parameters) if args.parameters else {}
+    if args.budget is not None:
+        return _calibrate_budget(args, nominal)
     if args.trace or args.spec:
         from collision_estimator import CollisionEstimator
 
@@ -99,6 +116,36 @@ def _cmd_calibrate(args) -> int:
         print(f"    check at mu +- {ch['k']:g} sigma: counted {ch['counted']}, predicted {ch['predicted']:.1f}, "
               f"independence would predict {ch['independent']:.3g}")
     print(f"  written: {out} and {out.with_suffix('.ssv')} (start values {', '.join(cal.parameters())})")
+    return 0
+
+
+def _calibrate_budget(args, nominal) -> int:
+    from .budget import calibrate_budget
+    from .build import DIST
+    from .calibration import write_ssv
+
+    if args.trace or args.spec:
+        raise SystemExit("dobguard calibrate: --budget fits on simulated idle cruise (the fast path); "
+                         "a budget calibration from a trace is not implemented yet")
+    bc = calibrate_budget(args.axis, args.budget, fit_hours=args.hours, check_hours=2 * args.hours, order=args.order,
+                          deadband=args.deadband, estimator=nominal, progress=True)
+    out = Path(args.out or DIST / f"budget_{args.axis}.json")
+    bc.save(out)
+    write_ssv(bc, out.with_suffix(".ssv"))
+    print(f"budget calibration of the {args.axis} axis: {args.budget:g} false alarms per hour of idle feeding")
+    print(f"  whitening AR({bc.order}): mean {bc.glr_mean:.2f} N, innovation sigma {bc.glr_sigma:.3f} N; residual "
+          f"autocorrelation lags 1-10 at most {max(abs(r) for r in bc.whiteness):.4f} (independent idle data)")
+    print(f"  tail fit lambda(u) = exp({bc.tail.c0:.3f} + {bc.tail.c1:.3f} ln u - u^2/2) per hour from "
+          f"{bc.tail.hours:.2f} idle hours; glr_threshold = {bc.glr_threshold:.3f} sigma")
+    for row in bc.check:
+        print(f"    check at {row['level']:g} sigma over {row['hours']:.2f} h: counted {row['counted']}, "
+              f"predicted {row['predicted']:.1f} (ratio {row['ratio']:.2f})")
+    pr = bc.paper_rule
+    print(f"  the paper's rule at this budget: k = {pr['k']:.3f} (mu +- k sigma: {pr['threshold']:.1f} / "
+          f"{pr['threshold_lower']:.1f} N, {pr['consecutive']} samples); at k = 5 it predicts "
+          f"{pr['predicted_per_hour_at_5']:.3g} per hour")
+    print(f"  written: {out} and {out.with_suffix('.ssv')} (start values of detector 1; the paper rule's at "
+          f"the budget under 'paper_rule_parameters')")
     return 0
 
 
@@ -336,6 +383,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help="results folder: table, calibrations, traces, figures (default: ./dist/replication)")
     p.add_argument("--figures", type=Path, default=None, help="also write the figures here")
+    p.add_argument("--no-detectors", action="store_true",
+                   help="skip the detector comparison at a false-alarm budget (written to OUT/detectors)")
+    p.add_argument("--detector-seeds", type=int, default=20,
+                   help="noise seeds per collision test of the detector comparison (default 20)")
+    p.add_argument("--budget", type=float, default=1e-3,
+                   help="false alarms per hour of the comparison (default 0.001: one per 1000 h)")
+    p.add_argument("--budget-hours", type=float, default=1.0,
+                   help="idle hours of the budget's tail fit, twice that for its check (default 1)")
     p.set_defaults(func=_cmd_replicate)
     p = sub.add_parser("calibrate", help="thresholds from an idle run (simulated, or a trace CSV)")
     _add_build(p)
@@ -348,8 +403,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--parameters", type=Path, help="JSON from identify: the nominal model to calibrate with")
     p.add_argument("--k", type=float, default=5.0, help="thresholds at mu +- k sigma (default 5, the paper's)")
     p.add_argument("--consecutive", type=int, default=3, help="successive samples beyond a threshold (default 3)")
+    p.add_argument("--budget", type=float, nargs="?", const=1e-3, default=None,
+                   help="calibrate detector 1 (whitened GLR bank) to this many false alarms per hour of idle "
+                        "feeding (default when given without a value: 0.001, one per 1000 h)")
+    p.add_argument("--hours", type=float, default=1.0,
+                   help="with --budget: idle hours of the tail fit, twice that for the check (default 1)")
+    p.add_argument("--order", type=int, default=12, help="with --budget: AR order of the whitening, 1-16 (default 12)")
+    p.add_argument("--deadband", type=float, default=0.02,
+                   help="with --budget: velocity_deadband of the Coulomb term [m/s] (default 0.02)")
     p.add_argument("--out", type=Path, default=None,
-                   help="calibration JSON (default ./dist/calibration_AXIS.json; an .ssv is written beside it)")
+                   help="calibration JSON (default ./dist/calibration_AXIS.json, with --budget "
+                        "./dist/budget_AXIS.json; an .ssv is written beside it)")
     p.set_defaults(func=_cmd_calibrate)
     p = sub.add_parser("run", help="run one scenario on the bench (or an SSP) and write CSV")
     _add_build(p)

@@ -280,7 +280,7 @@ class FmuInstance:
         self.close()
 
 
-ESTIMATOR_OUTPUTS_REAL = ("force_disturbance", "force_collision", "velocity", "detection_time")
+ESTIMATOR_OUTPUTS_REAL = ("force_disturbance", "force_collision", "velocity", "glr_statistic", "detection_time")
 ESTIMATOR_OUTPUTS_BOOL = ("collision", "exceeding")
 
 
@@ -358,8 +358,8 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
             err = FmuError(f"fmi{fmu.fmi_version}DoStep", status, fmu.messages, t)
             err.partial = out
             raise err
-        get_real(c, vr_real, 4, buf_real)
-        get_bool(c, vr_bool, 2, buf_bool)
+        get_real(c, vr_real, len(ESTIMATOR_OUTPUTS_REAL), buf_real)
+        get_bool(c, vr_bool, len(ESTIMATOR_OUTPUTS_BOOL), buf_bool)
         get_int(c, vr_int, 1, buf_int)
         rows.append((t, *buf_real, *buf_bool, buf_int[0]))
     _fill_rows(out, rows)

@@ -45,7 +45,7 @@ from .scenarios import Scenario, ScenarioError
 PLANT_REAL = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",
               "force_cutting_true", "position_reference")
 PLANT_BOOL = ("contact", "tool_broken", "stopped")
-EST_REAL = ("force_disturbance", "force_collision", "velocity", "detection_time", "glr_statistic")
+EST_REAL = ("force_disturbance", "force_collision", "velocity", "glr_statistic", "detection_time")
 EST_BOOL = ("collision",)  # read as detection_time >= 0: the FMU outputs -1 while no alarm is latched
 
 #: Column names of a bench result (component prefix + the FMUs' variable names).
@@ -172,6 +172,7 @@ class Bench:
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
+        i_det = EST_REAL.index("detection_time")
         rows: list = []
         append = rows.append
         stop_state = False
@@ -183,7 +184,7 @@ class Bench:
                 p_get_b(pc, vr_pb, n_pb, pb)
                 e_set_r(ec, vr_ein, 2, pr)  # current_ref, position are the first two plant reals
                 e_get_r(ec, vr_er, n_er, er)
-                alarm = er[3] >= 0.0  # detection_time: -1 while no alarm is latched
+                alarm = er[i_det] >= 0.0  # detection_time: -1 while no alarm is latched
                 append((t, *pr, *pb, *er, alarm))
                 if k == n:
                     break

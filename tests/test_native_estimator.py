@@ -25,7 +25,7 @@ H = 1.25e-4
 VERSIONS = (2, 3)
 DRIVER = Path(__file__).parent / "native" / "driver.c"
 OUT_REAL = ("force_disturbance", "force_collision", "velocity", "collision", "exceeding", "detection_time",
-            "detection_count")
+            "detection_count", "glr_statistic")
 
 
 def core_outputs(cur, pos, ack=None, start_time=0.0, **params):
@@ -33,7 +33,7 @@ def core_outputs(cur, pos, ack=None, start_time=0.0, **params):
     core = CollisionEstimator(**params)
     core.reset(start_time)
     ack = np.zeros(len(cur), bool) if ack is None else ack
-    rows = [core.step(c, p, a) + (core.exceeding, core.detection_time, core.detection_count)
+    rows = [core.step(c, p, a) + (core.exceeding, core.detection_time, core.detection_count, core.statistic)
             for c, p, a in zip(np.asarray(cur).tolist(), np.asarray(pos).tolist(), ack.tolist())]
     return np.array(rows, dtype=float)
 
@@ -143,6 +143,39 @@ def test_bit_equal_to_the_core_on_paper_scenario_traces(fmu, name):
         assert got.tobytes() == ref.tobytes(), f"{name} seed {seed}"
         # the same detection sample as the core's
         assert np.array_equal(np.flatnonzero(np.diff(got[:, 6])), np.flatnonzero(np.diff(ref[:, 6])))
+
+
+@pytest.fixture(scope="module")
+def glr_parameters():
+    """Detector 1 with a whitening fitted to two idle minutes of the fast path (x axis)."""
+    from dobguard.budget import fit_whitening, idle_estimates
+
+    mean, a, sigma = fit_whitening([idle_estimates("x", {}, 2.0, seed=5)], order=12)
+    return dict(detector=1, glr_mean=mean, glr_sigma=sigma, glr_threshold=6.9, velocity_deadband=0.02,
+                **{f"whiten_{i}": v for i, v in enumerate(a, start=1)})
+
+
+@pytest.mark.parametrize("name", ["drill_7mm_x", "drill_5mm_x", "idle_x", "long_drill_3mm_z"])
+def test_detector_1_is_bit_equal_to_the_core(fmu, glr_parameters, name):
+    """The whitened GLR bank in C: every output of every sample equals the Python core's, bit for bit."""
+    sc, cur, pos = plant_trace(name, 2)
+    params = {**sc.estimator_parameters(), **glr_parameters}
+    ref = core_outputs(cur, pos, **params)
+    got = fmu_outputs(run_estimator_fmu(fmu, cur, pos, parameters=params))
+    assert got.tobytes() == ref.tobytes(), name
+    assert np.abs(ref[:, 7]).max() > 3.0  # the statistic is live
+    if name == "drill_7mm_x":
+        assert ref[-1, 3] == 1.0          # and detects
+
+
+def test_detector_1_with_acknowledge_start_time_and_a_short_history(fmu, glr_parameters):
+    cur, pos = collision_case()
+    ack = np.zeros(cur.size, bool)
+    ack[2500] = True
+    params = {**glr_parameters, "whiten_3": 0.0, "whiten_16": 0.125, "glr_threshold": 4.0, "settle_time": 0.0}
+    out = run_estimator_fmu(fmu, cur, pos, ack, parameters=params, start_time=0.75)
+    assert fmu_outputs(out).tobytes() == core_outputs(cur, pos, ack, start_time=0.75, **params).tobytes()
+    assert out["collision"][2100] and not out["collision"][2500]
 
 
 def test_acknowledge_and_parameters_reach_the_model(fmu):
@@ -480,17 +513,28 @@ def test_a_c_host_without_python_reproduces_the_core(native_estimator, version, 
                           str(tmp_path / "out.bin")], capture_output=True, text=True, env=_clean_env(), timeout=60)
     assert run.returncode == 0, run.stderr
     got = np.frombuffer((tmp_path / "out.bin").read_bytes()).reshape(-1, 7)
-    ref = core_outputs(cur, pos)
+    ref = np.ascontiguousarray(core_outputs(cur, pos)[:, :7])  # the driver writes the first seven
     assert got.tobytes() == ref.tobytes()
     assert got[:, 3].any()  # the drill is detected, at the core's sample
 
 
+def _params_file(path, params):
+    """The driver's PARAMS file for start values (value references from the variable table)."""
+    vr = {v.name: i for i, v in enumerate(VARIABLES)}
+    by = {v.name: v for v in VARIABLES}
+    path.write_text("".join(f"{'I' if by[k].type == 'Integer' else 'R'} {vr[k]} {float(v)!r}\n"
+                            for k, v in params.items()))
+    return path
+
+
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
-def test_valgrind_finds_no_invalid_access_and_no_leak(native_estimator, tmp_path):
+def test_valgrind_finds_no_invalid_access_and_no_leak(native_estimator, glr_parameters, tmp_path):
     exe, lib = _compile_driver(native_estimator[2], tmp_path)
     cur, pos = collision_case(n=2000)
     (tmp_path / "in.bin").write_bytes(np.c_[cur, pos].tobytes())
+    glr = _params_file(tmp_path / "glr.txt", glr_parameters)
     for args in (["trace", str(lib), "2", str(tmp_path / "in.bin"), str(tmp_path / "out.bin")],
+                 ["trace", str(lib), "2", str(tmp_path / "in.bin"), str(tmp_path / "out.bin"), str(glr)],
                  ["fuzz", str(lib), "2", "5", "20", "200"]):
         run = subprocess.run(["valgrind", "-q", "--error-exitcode=9", "--leak-check=full",
                               "--errors-for-leak-kinds=definite,indirect", str(exe), *args],
@@ -510,6 +554,23 @@ def asan_drivers(tmp_path_factory):
                            dest=dest / "CollisionEstimator.fmu")
         out[version] = _compile_driver(fmu, dest, sanitize=True)
     return out
+
+
+def test_detector_1_under_address_sanitizer_equals_the_core(asan_drivers, glr_parameters, version, tmp_path):
+    """The GLR bank's ring buffers and filters, instrumented: no report, and the core's outputs."""
+    exe, lib = asan_drivers[version]
+    sc, cur, pos = plant_trace("drill_7mm_x", 3)
+    params = {**sc.estimator_parameters(), **glr_parameters}
+    (tmp_path / "in.bin").write_bytes(np.c_[cur, pos].tobytes())
+    glr = _params_file(tmp_path / "glr.txt", {k: params[k] for k in glr_parameters})
+    run = subprocess.run([str(exe), "trace", str(lib), str(version), str(tmp_path / "in.bin"),
+                          str(tmp_path / "out.bin"), str(glr)], capture_output=True, text=True, env=_clean_env(),
+                         timeout=120)
+    assert run.returncode == 0, run.stderr[-3000:]
+    got = np.frombuffer((tmp_path / "out.bin").read_bytes()).reshape(-1, 7)
+    ref = np.ascontiguousarray(core_outputs(cur, pos, **params)[:, :7])
+    assert got.tobytes() == ref.tobytes()
+    assert got[:, 3].any()
 
 
 @pytest.mark.parametrize("seed", range(1, FUZZ_SEEDS + 1))

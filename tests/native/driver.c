@@ -194,7 +194,26 @@ static void load(const char *path, int v)
 static const char *token(void) { return version == 2 ? MODEL_TOKEN_FMI2 : MODEL_TOKEN_FMI3; }
 
 /* -------------------------------------------------------------------- trace */
-static int run_trace(const char *in_path, const char *out_path)
+/* PARAMS file: lines "R <vr> <value>" or "I <vr> <value>", set before initialization ends */
+static int set_params(void *c, const char *path)
+{
+    FILE *f = fopen(path, "r");
+    char kind;
+    unsigned vr;
+    double value;
+    if (!f) return 1;
+    while (fscanf(f, " %c %u %lf", &kind, &vr, &value) == 3) {
+        int iv = (int)value, st = kind == 'I' ? api.set_int(c, &vr, 1, &iv) : api.set_real(c, &vr, 1, &value);
+        if (st) {
+            fclose(f);
+            return 1;
+        }
+    }
+    fclose(f);
+    return 0;
+}
+
+static int run_trace(const char *in_path, const char *out_path, const char *params)
 {
     static const unsigned vr_in[2] = {VR_current_ref, VR_position};
     static const unsigned vr_real[4] = {VR_force_disturbance, VR_force_collision, VR_velocity, VR_detection_time};
@@ -210,7 +229,7 @@ static int run_trace(const char *in_path, const char *out_path)
         return 2;
     }
     c = api.instantiate("trace", token());
-    if (!c || api.setup(c, 0.0) || api.exit_init(c)) {
+    if (!c || api.setup(c, 0.0) || (params && set_params(c, params)) || api.exit_init(c)) {
         fprintf(stderr, "driver: initialization failed\n");
         return 1;
     }
@@ -486,12 +505,12 @@ int main(int argc, char **argv)
 {
     if (argc >= 6 && strcmp(argv[1], "trace") == 0) {
         load(argv[2], atoi(argv[3]));
-        return run_trace(argv[4], argv[5]);
+        return run_trace(argv[4], argv[5], argc >= 7 ? argv[6] : NULL);
     }
     if (argc >= 7 && strcmp(argv[1], "fuzz") == 0) {
         load(argv[2], atoi(argv[3]));
         return run_fuzz(strtoull(argv[4], NULL, 10), atoi(argv[5]), atoi(argv[6]));
     }
-    fprintf(stderr, "usage: driver trace LIB 2|3 IN OUT | driver fuzz LIB 2|3 SEED SEQUENCES CALLS\n");
+    fprintf(stderr, "usage: driver trace LIB 2|3 IN OUT [PARAMS] | driver fuzz LIB 2|3 SEED SEQUENCES CALLS\n");
     return 2;
 }

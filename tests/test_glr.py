@@ -1,0 +1,247 @@
+"""Detector 1 (whitened matched-filter GLR bank) and its calibration to a false-alarm budget.
+
+References: the whiteness of the fitted filter's residuals on independent idle
+data; a brute-force likelihood ratio built from the AR model's Gaussian density
+and an independently discretized low-pass (scipy.signal.bilinear); counted
+against predicted false alarms on long idle runs; the per-sample path as the
+oracle of the vectorized one.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+from scipy.signal import bilinear, lfilter
+
+from collision_estimator import CollisionEstimator
+from collision_estimator.core import GLR_WINDOWS, ParameterError
+from dobguard.budget import (BudgetError, TailModel, UpcrossingCounter, calibrate_budget, directional, fit_whitening,
+                             idle_estimates, residuals)
+
+H = 0.000125
+
+
+@pytest.fixture(scope="module")
+def whitening():
+    return fit_whitening([idle_estimates("x", {}, 2.0, seed=11)], order=12)
+
+
+@pytest.fixture(scope="module")
+def glr(whitening):
+    mean, a, sigma = whitening
+    return dict(detector=1, glr_mean=mean, glr_sigma=sigma, glr_threshold=6.9, velocity_deadband=0.02,
+                **{f"whiten_{i}": v for i, v in enumerate(a, start=1)})
+
+
+def plant_trace(impact, seed, axis="x", duration=0.55, **plant):
+    from ballscrew_axis import BallScrewAxis
+    from ballscrew_axis.presets import preset_parameters
+
+    p = preset_parameters(axis, impact)
+    p.update(seed=seed, **plant)
+    r = BallScrewAxis(**p).simulate(int(round(duration / H)))
+    return r["current_ref"], r["position"], r["contact"]
+
+
+# ------------------------------------------------------------------ whitening
+def test_the_fitted_filter_leaves_idle_residuals_white(whitening):
+    """Lags 1..10 of the residual autocorrelation below 0.02 on idle data the fit never saw;
+    the raw estimate is far from white (rho_1 ~ 0.99)."""
+    mean, a, sigma = whitening
+    other = idle_estimates("x", {}, 2.0, seed=12)
+    e = residuals(other, mean, a)
+    e = e - e.mean()
+    rho = np.array([e[k:] @ e[:-k] / (e @ e) for k in range(1, 11)])
+    assert np.all(np.abs(rho) < 0.02), rho
+    x = other - other.mean()
+    assert x[1:] @ x[:-1] / (x @ x) > 0.95
+    assert e.std() == pytest.approx(sigma, rel=0.03)
+    assert sigma < 0.1 * other.std()  # the innovation is a small part of the idle spread
+    assert a[12:] == [0.0] * 4
+
+
+def test_the_whitening_fit_refuses_too_little_data_and_a_bad_order():
+    with pytest.raises(BudgetError, match="order must be 1..16"):
+        fit_whitening([np.zeros(100000)], order=17)
+    with pytest.raises(BudgetError, match="at least 12000 idle samples"):
+        fit_whitening([np.random.default_rng(0).normal(size=5000)], order=12)
+
+
+# --------------------------------------------------------- GLR vs brute force
+def _brute_force_statistic(x, mean, a, sigma, g, k):
+    """max over the bank's hypotheses (step or ramp force from onset k-L+1, through (g/(s+g))^2)
+    and over the amplitude of sqrt(2 ln LR) from the AR model's conditional Gaussian density."""
+    num, den = bilinear([g * g], [1.0, 2 * g, g * g], fs=1.0 / H)   # independent of the core's TDF-II form
+    p = len(a)
+    best, best_abs = 0.0, 0.0
+    for window in GLR_WINDOWS:
+        for ramp in (False, True):
+            if ramp and window == 1:
+                continue
+            onset = k - window + 1
+            if onset < p:
+                continue
+            force = np.zeros(k + 1)
+            force[onset:] = np.arange(1, window + 1) if ramp else 1.0
+            shape = lfilter(num, den, force)
+
+            def neg_log_lr(amp):
+                y = x[:k + 1] - mean - amp * shape
+                # innovations e_j = y_j - sum_i a_i y_{j-i}, written out (no filter routine)
+                ss1 = sum((y[j] - sum(a[i] * y[j - 1 - i] for i in range(p))) ** 2 for j in range(onset, k + 1))
+                y0 = x[:k + 1] - mean
+                ss0 = sum((y0[j] - sum(a[i] * y0[j - 1 - i] for i in range(p))) ** 2 for j in range(onset, k + 1))
+                return -(ss0 - ss1) / (2 * sigma * sigma)
+
+            res = minimize_scalar(neg_log_lr, bounds=(-2000.0, 2000.0), method="bounded",
+                                  options={"xatol": 1e-9})
+            t = math.copysign(math.sqrt(max(-2 * res.fun, 0.0)), res.x)
+            if abs(t) > best_abs:
+                best, best_abs = t, abs(t)
+    return best
+
+
+@pytest.mark.parametrize("case", ["noise", "ramp", "step"])
+def test_the_bank_equals_a_brute_force_likelihood_ratio(whitening, case):
+    """On 300-sample signals (AR noise from the fitted model, plus a force ramp or step), the
+    core's statistic at the last sample equals the maximum over the bank of sqrt(2 ln LR), each
+    LR maximized over the amplitude numerically from the Gaussian density."""
+    mean, a, sigma = whitening
+    rng = np.random.default_rng({"noise": 1, "ramp": 2, "step": 3}[case])
+    n = 300
+    e = rng.normal(0.0, sigma, n + 500)
+    x = mean + lfilter([1.0], np.r_[1.0, -np.array(a)], e)[500:]
+    g = 1500.0
+    num, den = bilinear([g * g], [1.0, 2 * g, g * g], fs=1.0 / H)
+    force = np.zeros(n)
+    if case == "ramp":
+        force[n - 30:] = 60.0 * np.arange(1, 31)
+    elif case == "step":
+        force[n - 10:] = 1500.0
+    x = x + lfilter(num, den, force)
+    est = CollisionEstimator("x", detector=1, glr_mean=mean, glr_sigma=sigma, glr_threshold=7.0,
+                             velocity_deadband=0.02, **{f"whiten_{i}": v for i, v in enumerate(a, start=1)})
+    # drive the detector stage directly with x as F_col^ (the filters ahead of it are tested elsewhere)
+    for k in range(n):
+        t = est._glr_step(float(x[k]), k)
+    ref = _brute_force_statistic(x, mean, a[:12], sigma, g, n - 1)
+    assert t == pytest.approx(ref, rel=1e-6, abs=1e-6)
+    if case != "noise":
+        assert t > 7.0
+
+
+# ------------------------------------------------------------ the two paths
+def test_step_and_run_give_the_same_statistic_and_detection(glr):
+    cur, pos, contact = plant_trace("drill_7mm_x", 4)
+    a = CollisionEstimator("x", **glr)
+    per = [(a.step(c, p)[3], a.statistic) for c, p in zip(cur.tolist(), pos.tolist())]
+    b = CollisionEstimator("x", **glr)
+    res = b.run(cur, pos)
+    stat = np.array([s for _, s in per])
+    assert np.max(np.abs(stat - res.statistic)) <= 1e-9
+    assert np.array_equal(stat, res.statistic)              # in fact bit-equal: the same sums in order
+    assert np.array_equal(np.array([c for c, _ in per]), res.collision)
+    assert a.detection_index == int(res.detections[0]) == b.detection_index
+    k0 = int(np.flatnonzero(contact)[0])
+    assert 0 < (a.detection_index - k0) * H < 0.004         # the 7 mm drill within 4 ms
+
+
+def test_chunks_and_a_restored_state_continue_the_same_run(glr):
+    cur, pos, _ = plant_trace("drill_7mm_x", 5)
+    whole = CollisionEstimator("x", **glr).run(cur, pos)
+    est = CollisionEstimator("x", **glr)
+    edges = [0, 777, 1554, 2331, 3000]
+    parts = [est.run(cur[i:j], pos[i:j]).statistic for i, j in zip(edges, edges[1:])]
+    saved = est.get_state()
+    other = CollisionEstimator("x", **glr)
+    other.set_state(saved)
+    rest = [other.step(c, p) and other.statistic for c, p in zip(cur[3000:].tolist(), pos[3000:].tolist())]
+    assert np.array_equal(np.concatenate(parts + [np.array(rest)]), whole.statistic)
+    assert other.detection_index == int(whole.detections[0])
+    bad = dict(saved, residual_history=saved["residual_history"][:-1])
+    with pytest.raises(ValueError, match="residual_history 128"):
+        other.set_state(bad)
+
+
+def test_detector_1_is_one_sided_by_the_direction_of_motion(glr):
+    """A force step against the motion alarms; the same step along it (a pull, not a collision)
+    does not, though its statistic is as large; in -x the sides swap."""
+    for direction in (1.0, -1.0):
+        for against in (True, False):
+            cur, pos, _ = plant_trace(None, 3, impact_type=4, impact_onset=0.3, end_position=0.5 * direction,
+                                      impact_peak=(1200.0 if against else -1200.0) * direction)
+            res = CollisionEstimator("x", **glr).run(cur, pos)
+            k = int(round(0.3 / H))
+            assert np.abs(res.statistic[k:k + 80]).max() > 2 * glr["glr_threshold"]
+            assert bool(res.collision.any()) == against
+            expected = directional(res.statistic, res.velocity, 0.02) > glr["glr_threshold"]
+            expected[:40] = False
+            assert np.array_equal(res.exceeding, expected)
+
+
+def test_full_moves_and_reversals_raise_nothing_but_the_sign_step_would(glr):
+    """Starts, stops and reversals: no alarm with the smoothed Coulomb term; with the paper's sign
+    function the same whitened statistic jumps far beyond the threshold at the start."""
+    for plant in ({}, {"end_position": 0.1, "reciprocate": True, "dwell_time": 0.02}):
+        cur, pos, _ = plant_trace(None, 2, duration=0.8, **plant)
+        res = CollisionEstimator("x", **glr).run(cur, pos)
+        assert not res.collision.any()
+        assert np.abs(res.statistic[40:]).max() < glr["glr_threshold"]
+    sharp = CollisionEstimator("x", **glr)
+    object.__setattr__(sharp, "_deadband", 0.0)  # the paper's sgn(v) in front of the same detector
+    res = sharp.run(cur, pos)
+    assert np.abs(res.statistic[40:]).max() > 2 * glr["glr_threshold"]
+
+
+def test_detector_1_parameters_are_checked_by_name():
+    with pytest.raises(ParameterError, match="'velocity_deadband' must be > 0 with detector = 1"):
+        CollisionEstimator("x", detector=1)
+    with pytest.raises(ParameterError, match="'glr_sigma' must be > 0 with detector = 1"):
+        CollisionEstimator("x", detector=1, glr_sigma=0.0, velocity_deadband=0.01)
+    with pytest.raises(ParameterError, match="'detector' must be <= 1"):
+        CollisionEstimator("x", detector=2)
+    CollisionEstimator("x", glr_sigma=0.0)  # unused by detector 0
+
+
+# ---------------------------------------------------------------- calibration
+def test_upcrossings_count_run_starts_across_chunks():
+    c = UpcrossingCounter([1.0])
+    c.add(np.array([0.0, 2.0, 2.0, 0.0, 3.0]))
+    c.add(np.array([3.0, 0.0, 5.0]))
+    assert c.counts == [3] and c.samples == 8
+
+
+def test_the_tail_model_recovers_a_known_rate():
+    u = np.array([3.5, 3.75, 4.0, 4.25, 4.5])
+    rate = np.exp(16.0 + 0.5 * np.log(u) - u * u / 2)
+    tail = TailModel.fit(u, np.rint(rate * 2.0).astype(int), 2.0)
+    assert tail.c0 == pytest.approx(16.0, abs=0.05) and tail.c1 == pytest.approx(0.5, abs=0.05)
+    level = tail.level(1e-3)
+    assert tail.rate(level) == pytest.approx(1e-3, rel=1e-4) and 6.5 < level < 7.5
+    with pytest.raises(BudgetError, match=">= 10 alarms"):
+        TailModel.fit(u, [100, 50, 20, 9, 3], 1.0)
+
+
+def test_counted_false_alarms_match_the_prediction_on_independent_idle_runs(tmp_path):
+    """The budget calibration's own check (fast path, an independent seed): counted vs predicted
+    within a factor of 2 at three levels above the fitted ones; whitened, and written as start values."""
+    bc = calibrate_budget("x", 1e-3, fit_hours=0.25, check_hours=0.5, fit_levels=(3.25, 3.5, 3.75, 4.0, 4.25),
+                          check_levels=(4.5, 4.75, 5.0))
+    for row in bc.check:
+        assert row["counted"] >= 10
+        assert 0.5 <= row["predicted"] / row["counted"] <= 2.0, row
+    assert max(abs(r) for r in bc.whiteness) < 0.02
+    assert 6.3 < bc.glr_threshold < 7.5
+    assert 6.0 < bc.paper_rule["k"] < 6.8            # the paper rule at 1 per 1000 h (issue: 6.4 sigma)
+    assert bc.runs["check"]["paper_counts"]["paper_budget"] == 0
+    path = bc.save(tmp_path / "b.json")
+    import json
+
+    params = json.loads(path.read_text())["parameters"]
+    est = CollisionEstimator("x", **params)          # everything the FMU needs
+    assert est.params.detector == 1 and est.params.glr_threshold == bc.glr_threshold
+    again = type(bc).load(path)
+    assert again.tail.rate(5.0) == bc.tail.rate(5.0)
