@@ -374,7 +374,7 @@ def _fill_rows(out: np.ndarray, rows: list) -> None:
 
 PLANT_OUTPUTS_REAL = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",
                       "force_cutting_true", "current_actual", "position_reference")
-PLANT_OUTPUTS_BOOL = ("contact", "tool_broken", "stopped")
+PLANT_OUTPUTS_BOOL = ("contact", "tool_broken", "stopped", "cutting")
 
 
 def run_plant_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None = None,

@@ -44,7 +44,7 @@ from .scenarios import Scenario, ScenarioError
 
 PLANT_REAL = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",
               "force_cutting_true", "position_reference")
-PLANT_BOOL = ("contact", "tool_broken", "stopped")
+PLANT_BOOL = ("contact", "tool_broken", "stopped", "cutting")
 EST_REAL = ("force_disturbance", "force_collision", "velocity", "glr_statistic", "detection_time")
 EST_BOOL = ("collision",)  # read as detection_time >= 0: the FMU outputs -1 while no alarm is latched
 
@@ -93,7 +93,7 @@ class Bench:
             raise
         p, e = self.plant, self.estimator
         self._vr = (p.vr_array(PLANT_REAL), p.vr_array(PLANT_BOOL), p.vr_array(["stop"]),
-                    e.vr_array(["current_ref", "position"]), e.vr_array(EST_REAL))
+                    e.vr_array(["current_ref", "position"]), e.vr_array(EST_REAL), e.vr_array(["cutting"]))
 
     def close(self) -> None:
         """Free both instances."""
@@ -158,15 +158,16 @@ class Bench:
 
     def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink") -> None:
         p, e = self.plant, self.estimator
-        vr_pr, vr_pb, vr_stop, vr_ein, vr_er = self._vr
+        vr_pr, vr_pb, vr_stop, vr_ein, vr_er, vr_ecut = self._vr
         n_pr, n_pb, n_er = len(PLANT_REAL), len(PLANT_BOOL), len(EST_REAL)
         pr, pb = (ctypes.c_double * n_pr)(), p.bool_array(n_pb)
         er = (ctypes.c_double * n_er)()
-        stop_buf = p.bool_array(1)
+        stop_buf, cut_buf = p.bool_array(1), e.bool_array(1)
+        i_cut = PLANT_BOOL.index("cutting")
         pc, ec = p.c, e.c
         p_step, e_step = p.raw_do_step, e.raw_do_step
         p_get_r, p_get_b, p_set_b = p.raw_get_real, p.raw_get_boolean, p.raw_set_boolean
-        e_set_r, e_get_r = e.raw_set_real, e.raw_get_real
+        e_set_r, e_get_r, e_set_b = e.raw_set_real, e.raw_get_real, e.raw_set_boolean
         p_name, e_name = f"fmi{p.fmi_version}DoStep (plant)", f"fmi{e.fmi_version}DoStep (estimator)"
         bar = None
         if progress:
@@ -175,7 +176,7 @@ class Bench:
         i_det = EST_REAL.index("detection_time")
         rows: list = []
         append = rows.append
-        stop_state = False
+        stop_state = cut_state = False
         k = 0
         try:
             while True:
@@ -183,6 +184,9 @@ class Bench:
                 p_get_r(pc, vr_pr, n_pr, pr)
                 p_get_b(pc, vr_pb, n_pb, pb)
                 e_set_r(ec, vr_ein, 2, pr)  # current_ref, position are the first two plant reals
+                if bool(pb[i_cut]) != cut_state:  # the NC's cutting signal, set when it changes
+                    cut_state = cut_buf[0] = bool(pb[i_cut])
+                    e_set_b(ec, vr_ecut, 1, cut_buf)
                 e_get_r(ec, vr_er, n_er, er)
                 alarm = er[i_det] >= 0.0  # detection_time: -1 while no alarm is latched
                 append((t, *pr, *pb, *er, alarm))

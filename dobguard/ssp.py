@@ -1,7 +1,7 @@
 """The bench as an SSP 1.0 package: write ``CollisionTestBench.ssp``, and run one.
 
 The package holds ``SystemStructure.ssd`` (the two FMUs with all their
-connectors, the three connections, the units and a default experiment) and,
+connectors, the four connections, the units and a default experiment) and,
 in ``resources/``, both FMUs and one parameter set (SSV) per paper scenario with
 every plant and estimator start value.  The system binds the 7 mm drill
 scenario by default.  ``fmpy.ssp.ssd.read_ssd`` reads and schema-validates it;
@@ -34,6 +34,7 @@ for _prefix, _uri in {**NS, "oms": OMS_NS}.items():
 #: Connections of the bench (start component, connector, end component, connector).
 CONNECTIONS = (("plant", "current_ref", "estimator", "current_ref"),
                ("plant", "position", "estimator", "position"),
+               ("plant", "cutting", "estimator", "cutting"),
                ("estimator", "collision", "plant", "stop"))
 DEFAULT_SCENARIO = "drill_7mm_x"
 

@@ -157,7 +157,7 @@ def test_ssp_is_schema_valid_and_runs_like_the_master(bench, tmp_path, estimator
     ssp = write_ssp(tmp_path / "bench.ssp", plant_fmu, estimator_fmu)
     ssd = read_ssd(str(ssp))  # validates against the SSP 1.0 schema
     assert {e.name for e in ssd.system.elements} == {"plant", "estimator"}
-    assert len(ssd.system.connections) == 3
+    assert len(ssd.system.connections) == 4
     ref = bench.run(get_scenario("drill_7mm_x"))
     got = run_ssp(ssp)
     for name in COLUMNS:

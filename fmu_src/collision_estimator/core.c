@@ -16,6 +16,9 @@
 /* core.MAX_CUTOFF_TIMES_STEP */
 #define MAX_CUTOFF_TIMES_STEP 1.0
 
+/* core.NO_EDGE */
+#define NO_EDGE (-((int64_t)1 << 62))
+
 /* core.GLR_WINDOWS */
 static const int32_t GLR_WINDOWS[EST_GLR_WINDOWS] = {1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128};
 
@@ -25,8 +28,9 @@ static int check_parameters(const ModelVars *v, char *msg, size_t n)
     char a[32], b[32];
     const char *positive[] = {"torque_constant", "lead", "mass_total", "cutoff", "sample_time"};
     const double positive_v[] = {v->torque_constant, v->lead, v->mass_total, v->cutoff, v->sample_time};
-    const char *nonneg[] = {"mass_stage", "damping", "coulomb", "velocity_deadband", "settle_time"};
-    const double nonneg_v[] = {v->mass_stage, v->damping, v->coulomb, v->velocity_deadband, v->settle_time};
+    const char *nonneg[] = {"mass_stage", "damping", "coulomb", "velocity_deadband", "settle_time", "cutting_settle"};
+    const double nonneg_v[] = {v->mass_stage, v->damping, v->coulomb, v->velocity_deadband, v->settle_time,
+                               v->cutting_settle};
     double gh;
     int i;
     for (i = 0; i < 5; ++i) {
@@ -35,7 +39,7 @@ static int check_parameters(const ModelVars *v, char *msg, size_t n)
             return 1;
         }
     }
-    for (i = 0; i < 5; ++i) {
+    for (i = 0; i < 6; ++i) {
         if (nonneg_v[i] < 0.0) {
             snprintf(msg, n, "parameter '%s' must be >= 0, got %s", nonneg[i], dob_repr(nonneg_v[i], a));
             return 1;
@@ -56,9 +60,9 @@ static int check_parameters(const ModelVars *v, char *msg, size_t n)
         return 1;
     }
     if (v->detector == 1) {
-        const char *glr_names[] = {"glr_sigma", "glr_threshold", "velocity_deadband"};
-        const double glr_v[] = {v->glr_sigma, v->glr_threshold, v->velocity_deadband};
-        for (i = 0; i < 3; ++i) {
+        const char *glr_names[] = {"glr_sigma", "glr_threshold", "glr_threshold_cutting", "velocity_deadband"};
+        const double glr_v[] = {v->glr_sigma, v->glr_threshold, v->glr_threshold_cutting, v->velocity_deadband};
+        for (i = 0; i < 4; ++i) {
             if (glr_v[i] <= 0.0) {
                 snprintf(msg, n, "parameter '%s' must be > 0 with detector = 1, got %s", glr_names[i],
                          dob_repr(glr_v[i], a));
@@ -93,6 +97,9 @@ static void reset_run(ModelState *s, double start_time)
     for (i = 0; i < 2 * EST_GLR_HISTORY; ++i) s->rbuf[i] = 0.0;
     s->rpos = EST_GLR_HISTORY - 1;
     s->statistic = 0.0;
+    s->cutting = 0;
+    s->cut_level = 0.0;
+    s->cut_edge = NO_EDGE;
 }
 
 /* core.glr_bank: a unit force step and ramp through the low-pass twice, whitened; each window's norm */
@@ -174,6 +181,12 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
         s->threshold_lower = -v->glr_threshold;
         s->n_required = 1;
     }
+    /* lam = min(1, h/tau); the level's mean: glr_mean, or the paper thresholds' midpoint */
+    s->cut_lambda = v->sample_time / v->cutting_time_constant;
+    if (s->cut_lambda > 1.0) s->cut_lambda = 1.0;
+    s->n_cut_settle = (int64_t)ceil(v->cutting_settle / v->sample_time - 1e-9);
+    s->cut_mid = s->glr ? v->glr_mean : (v->threshold + v->threshold_lower) / 2.0;
+    s->threshold_cutting = v->glr_threshold_cutting;
     reset_run(s, start_time);
     return 0;
 }
@@ -238,8 +251,9 @@ static void model_step(ModelState *s, ModelVars *v)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
     const double current_ref = v->current_ref, position = v->position;
-    double f_in, f_f, vel, w, y, f_l, sgn, f_col, test;
+    double f_in, f_f, vel, w, y, f_l, sgn, f_col, f_test, test, thr, thr_lo;
     int up_ok = 1, lo_ok = 1;
+    const int32_t cutting = v->cutting != 0;
     int64_t n;
 
     if (!s->primed) prime(s, current_ref, position);
@@ -271,9 +285,27 @@ static void model_step(ModelState *s, ModelVars *v)
     n = s->n;
     s->n = n + 1;
     /* detector 1 tests the statistic, detector 0 the force itself */
-    test = f_col;
+    thr = s->threshold;
+    thr_lo = s->threshold_lower;
+    /* cut entry or exit: the level starts again from zero */
+    if (cutting != s->cutting) {
+        s->cutting = cutting;
+        s->cut_edge = n;
+        s->cut_level = 0.0;
+    }
+    f_test = f_col;
+    if (cutting) {
+        /* L += lam ((F_col - mean) - L): the cutting level, subtracted before the test */
+        s->cut_level = s->cut_level + s->cut_lambda * ((f_col - s->cut_mid) - s->cut_level);
+        f_test = f_col - s->cut_level;
+        if (s->glr) {
+            thr = s->threshold_cutting;
+            thr_lo = -s->threshold_cutting;
+        }
+    }
+    test = f_test;
     if (s->glr) {
-        test = glr_step(s, f_col, n);
+        test = glr_step(s, f_test, n);
         /* one-sided by the direction of motion (a collision opposes it); both sides near rest */
         up_ok = vel >= -s->deadband;
         lo_ok = vel <= s->deadband;
@@ -282,13 +314,14 @@ static void model_step(ModelState *s, ModelVars *v)
         s->latched = 0;
         s->detection_index = -1;
         s->run_up = s->run_lo = 0;
-    } else if (n < s->n_settle) {
-        /* settling after the start: counters stay at zero */
-    } else if (up_ok && test > s->threshold) {
+    } else if (n < s->n_settle || n - s->cut_edge < s->n_cut_settle) {
+        /* settling after the start or a change of cutting: counters at zero */
+        s->run_up = s->run_lo = 0;
+    } else if (up_ok && test > thr) {
         s->run_lo = 0;
         s->run_up += 1;
         if (s->run_up == s->n_required) detect(s, n);
-    } else if (lo_ok && test < s->threshold_lower) {
+    } else if (lo_ok && test < thr_lo) {
         s->run_up = 0;
         s->run_lo += 1;
         if (s->run_lo == s->n_required) detect(s, n);

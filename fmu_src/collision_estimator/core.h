@@ -22,6 +22,9 @@ typedef struct {
     double shape[2][EST_GLR_HISTORY];
     int32_t filter_window[EST_GLR_FILTERS], filter_ramp[EST_GLR_FILTERS];
     double filter_norm[EST_GLR_FILTERS];
+    /* cutting: level gain lam = min(1, h/tau), pause after a change, level mean, detector 1's threshold */
+    double cut_lambda, cut_mid, threshold_cutting;
+    int64_t n_cut_settle;
     /* run state (core.py _STATE_KEYS) */
     int32_t primed, latched;
     double s1, sv, s2, z_prev;
@@ -30,6 +33,10 @@ typedef struct {
     double hx[EST_WHITEN_ORDER], rbuf[2 * EST_GLR_HISTORY];
     int32_t rpos;
     double statistic;
+    /* cutting: the last sample's signal, the tracked level, the sample of the last change */
+    int32_t cutting;
+    double cut_level;
+    int64_t cut_edge;
 } ModelState;
 
 #endif

@@ -114,6 +114,9 @@ GLR_WINDOWS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 #: Longest window: the length of the whitened-residual history.
 GLR_HISTORY = GLR_WINDOWS[-1]
 
+#: Sample index of the last change of ``cutting`` before there was one.
+NO_EDGE = -(1 << 62)
+
 #: Samples processed at a time by :meth:`CollisionEstimator.run`: keeps the
 #: temporaries in cache and the memory bounded whatever the trace length.
 CHUNK = 1 << 16
@@ -149,6 +152,9 @@ class EstimatorParameters:
     glr_mean: float
     glr_sigma: float
     glr_threshold: float
+    glr_threshold_cutting: float
+    cutting_time_constant: float
+    cutting_settle: float
     whiten_1: float
     whiten_2: float
     whiten_3: float
@@ -210,7 +216,7 @@ class EstimatorParameters:
         for name in ("torque_constant", "lead", "mass_total", "cutoff", "sample_time"):
             if getattr(self, name) <= 0.0:
                 raise ParameterError(f"parameter '{name}' must be > 0, got {getattr(self, name)!r}")
-        for name in ("mass_stage", "damping", "coulomb", "velocity_deadband", "settle_time"):
+        for name in ("mass_stage", "damping", "coulomb", "velocity_deadband", "settle_time", "cutting_settle"):
             if getattr(self, name) < 0.0:
                 raise ParameterError(f"parameter '{name}' must be >= 0, got {getattr(self, name)!r}")
         if self.mass_stage > self.mass_total:
@@ -222,7 +228,7 @@ class EstimatorParameters:
             raise ParameterError(f"parameter 'threshold_lower' ({self.threshold_lower} N) must be "
                                  f"below 'threshold' ({self.threshold} N)")
         if self.detector == 1:
-            for name in ("glr_sigma", "glr_threshold", "velocity_deadband"):
+            for name in ("glr_sigma", "glr_threshold", "glr_threshold_cutting", "velocity_deadband"):
                 if getattr(self, name) <= 0.0:
                     raise ParameterError(f"parameter '{name}' must be > 0 with detector = 1, "
                                          f"got {getattr(self, name)!r}")
@@ -342,7 +348,7 @@ class EstimatorResult:
 
 _STATE_KEYS = ("primed", "s1", "sv", "s2", "z_prev", "run_up", "run_lo", "latched",
                "detection_index", "detection_count", "sample_index", "start_time",
-               "whiten_history", "residual_history", "statistic")
+               "whiten_history", "residual_history", "statistic", "cutting", "cutting_level", "cutting_edge")
 
 
 class CollisionEstimator:
@@ -368,7 +374,8 @@ class CollisionEstimator:
     __slots__ = ("params", "coef", "_c", "_thr", "_thr_lo", "_n_req", "_deadband", "_n_settle",
                  "_primed", "_s1", "_sv", "_s2", "_z_prev", "_run_up", "_run_lo", "_latched",
                  "_det_index", "_det_count", "_n", "start_time",
-                 "_glr", "_whiten", "_hx", "_rbuf", "_rpos", "_stat", "bank")
+                 "_glr", "_whiten", "_hx", "_rbuf", "_rpos", "_stat", "bank",
+                 "_lam", "_n_cut_settle", "_cut_mid", "_thr_cut", "_cut", "_level", "_cut_edge")
 
     def __init__(self, preset: str | None = None, **parameters: Any) -> None:
         base: dict[str, Any] = {}
@@ -392,6 +399,13 @@ class CollisionEstimator:
         self.bank = glr_bank(self.coef, self._whiten) if self._glr else ()
         if self._glr:
             self._thr, self._thr_lo, self._n_req = self.params.glr_threshold, -self.params.glr_threshold, 1
+        # While cutting: the level L (relative to the idle mean) tracked by L += lam (F_col - mean - L)
+        # is subtracted, detector 1 tests against its own threshold.
+        self._lam = min(1.0, self.params.sample_time / self.params.cutting_time_constant)
+        self._n_cut_settle = math.ceil(self.params.cutting_settle / self.params.sample_time - 1e-9)
+        self._cut_mid = self.params.glr_mean if self._glr else \
+            (self.params.threshold + self.params.threshold_lower) / 2.0
+        self._thr_cut = self.params.glr_threshold_cutting
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -417,6 +431,9 @@ class CollisionEstimator:
         self._rbuf = [0.0] * (2 * GLR_HISTORY)
         self._rpos = GLR_HISTORY - 1
         self._stat = 0.0
+        self._cut = False
+        self._level = 0.0
+        self._cut_edge = NO_EDGE
 
     def _prime(self, current_ref: float, position: float) -> None:
         # Steady state of the TDF-II filters for constant inputs, axis at rest.
@@ -435,7 +452,8 @@ class CollisionEstimator:
                 "latched": self._latched, "detection_index": self._det_index,
                 "detection_count": self._det_count, "sample_index": self._n,
                 "start_time": self.start_time, "whiten_history": list(self._hx),
-                "residual_history": self._residuals(), "statistic": self._stat}
+                "residual_history": self._residuals(), "statistic": self._stat,
+                "cutting": self._cut, "cutting_level": self._level, "cutting_edge": self._cut_edge}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state` (values are copied)."""
@@ -458,6 +476,8 @@ class CollisionEstimator:
         self._rbuf = rh + rh
         self._rpos = GLR_HISTORY - 1
         self._stat = float(state["statistic"])
+        self._cut, self._level = bool(state["cutting"]), float(state["cutting_level"])
+        self._cut_edge = int(state["cutting_edge"])
 
     def _residuals(self) -> list[float]:
         # The last GLR_HISTORY whitened residuals, oldest first.
@@ -507,7 +527,7 @@ class CollisionEstimator:
         return self.start_time + index * self.params.sample_time
 
     # ------------------------------------------------------- per-sample path
-    def step(self, current_ref: float, position: float, acknowledge: bool = False
+    def step(self, current_ref: float, position: float, acknowledge: bool = False, cutting: bool = False
              ) -> tuple[float, float, float, bool]:
         """Process one sample (plain floats and ``math``; this runs inside the FMU).
 
@@ -519,6 +539,8 @@ class CollisionEstimator:
             Encoder position of this sample [m].
         acknowledge : bool
             Clear the alarm and the counters at this sample.
+        cutting : bool
+            The NC's cutting signal at this sample.
 
         Returns
         -------
@@ -555,24 +577,39 @@ class CollisionEstimator:
 
         n = self._n
         self._n = n + 1
+        thr, thr_lo = self._thr, self._thr_lo
+        if cutting != self._cut:  # cut entry or exit: the level starts again from zero
+            self._cut = cutting
+            self._cut_edge = n
+            self._level = 0.0
+        if cutting:
+            # L += lam ((F_col - mean) - L): the cutting level, subtracted before the test
+            level = self._level
+            self._level = level = level + self._lam * ((f_col - self._cut_mid) - level)
+            f_test = f_col - level
+            if self._glr:
+                thr, thr_lo = self._thr_cut, -self._thr_cut
+        else:
+            f_test = f_col
         if self._glr:
-            test = self._glr_step(f_col, n)
+            test = self._glr_step(f_test, n)
             # one-sided by the direction of motion (a collision opposes it); both sides near rest
             up_ok, lo_ok = v >= -db, v <= db
         else:
-            test, up_ok, lo_ok = f_col, True, True
+            test, up_ok, lo_ok = f_test, True, True
         if acknowledge:
             self._latched = False
             self._det_index = -1
             self._run_up = self._run_lo = 0
-        elif n < self._n_settle:
-            pass  # settling after the start: counters stay at zero
-        elif up_ok and test > self._thr:
+        elif n < self._n_settle or n - self._cut_edge < self._n_cut_settle:
+            # settling after the start or a change of cutting: counters stay at zero
+            self._run_up = self._run_lo = 0
+        elif up_ok and test > thr:
             self._run_lo = 0
             self._run_up += 1
             if self._run_up == self._n_req:
                 self._detect(n)
-        elif lo_ok and test < self._thr_lo:
+        elif lo_ok and test < thr_lo:
             self._run_up = 0
             self._run_lo += 1
             if self._run_lo == self._n_req:
@@ -621,7 +658,7 @@ class CollisionEstimator:
 
     # ------------------------------------------------------- vectorized path
     def run(self, current_ref: "np.ndarray", position: "np.ndarray",
-            acknowledge: "np.ndarray | None" = None) -> EstimatorResult:
+            acknowledge: "np.ndarray | None" = None, cutting: "np.ndarray | None" = None) -> EstimatorResult:
         """Process whole arrays of samples; continues from, and updates, the state.
 
         Equal to calling :meth:`step` on each sample in turn (to rounding; see
@@ -635,6 +672,8 @@ class CollisionEstimator:
             Current reference [A] and encoder position [m].
         acknowledge : array_like of bool, shape (n,), optional
             Acknowledge input per sample (default: never).
+        cutting : array_like of bool, shape (n,), optional
+            The NC's cutting signal per sample (default: never).
 
         Returns
         -------
@@ -659,6 +698,11 @@ class CollisionEstimator:
             ack = np.ascontiguousarray(acknowledge, dtype=bool)
             if ack.shape != cur.shape:
                 raise ValueError(f"acknowledge must have shape {cur.shape}, got {ack.shape}")
+        cut = None
+        if cutting is not None:
+            cut = np.ascontiguousarray(cutting, dtype=bool)
+            if cut.shape != cur.shape:
+                raise ValueError(f"cutting must have shape {cur.shape}, got {cut.shape}")
         check_finite_array(cur, "current_ref", self._n)
         check_finite_array(pos, "position", self._n)
 
@@ -673,6 +717,7 @@ class CollisionEstimator:
         for lo in range(0, n, CHUNK):
             hi = min(n, lo + CHUNK)
             det = self._run_chunk(cur[lo:hi], pos[lo:hi], None if ack is None else ack[lo:hi],
+                                  None if cut is None else cut[lo:hi],
                                   out_fl[lo:hi], out_fc[lo:hi], out_v[lo:hi],
                                   out_col[lo:hi], out_exc[lo:hi], out_stat[lo:hi])
             if det.size:
@@ -718,7 +763,38 @@ class CollisionEstimator:
         self._stat = float(best[-1])
         return best
 
-    def _run_chunk(self, cur, pos, ack, out_fl, out_fc, out_v, out_col, out_exc, out_stat):
+    def _cutting_chunk(self, cut, f_col):
+        # step()'s cutting level over a chunk: (F_col - L, detector-off mask, thresholds or None).
+        import numpy as np
+
+        n = f_col.size
+        first = self._n
+        prev = np.concatenate(([self._cut], cut[:-1]))
+        edge = cut != prev
+        last_edge = np.maximum.accumulate(np.where(edge, first + np.arange(n), self._cut_edge))
+        paused = (first + np.arange(n)) - last_edge < self._n_cut_settle
+        self._cut_edge = int(last_edge[-1])
+        if not cut.any():
+            self._cut, self._level = False, 0.0
+            return f_col, paused, None
+        # the level is a recursion in sample order: a plain loop, the same expression as step()
+        level_out = np.zeros(n)
+        level, lam, mid = self._level, self._lam, self._cut_mid
+        f_l = f_col.tolist()
+        c_l = cut.tolist()
+        e_l = edge.tolist()
+        for k in range(n):
+            if e_l[k]:
+                level = 0.0
+            if c_l[k]:
+                level = level + lam * ((f_l[k] - mid) - level)
+                level_out[k] = level
+        self._cut, self._level = bool(cut[-1]), level if cut[-1] else 0.0
+        f_test = np.where(cut, f_col - level_out, f_col)
+        thresholds = np.where(cut, self._thr_cut, self._thr) if self._glr else None
+        return f_test, paused, thresholds
+
+    def _run_chunk(self, cur, pos, ack, cut, out_fl, out_fc, out_v, out_col, out_exc, out_stat):
         import numpy as np
         from scipy.signal import lfilter
 
@@ -748,9 +824,19 @@ class CollisionEstimator:
         self._s1, self._sv, self._s2 = float(zf1[0]), float(zfv[0]), float(zf2[0])
         self._z_prev = float(pos[-1])
 
-        test = self._glr_chunk(out_fc, out_stat) if self._glr else out_fc
-        up = test > self._thr
-        lo = test < self._thr_lo
+        f_test, paused, thr = out_fc, None, None
+        if cut is not None or self._cut or self._n - self._cut_edge < self._n_cut_settle:
+            f_test, paused, thr = self._cutting_chunk(np.zeros(n, bool) if cut is None else cut, out_fc)
+        test = self._glr_chunk(f_test, out_stat) if self._glr else f_test
+        if thr is None:
+            up = test > self._thr
+            lo = test < self._thr_lo
+        else:
+            up = test > thr
+            lo = test < -thr
+        if paused is not None:
+            up &= ~paused
+            lo &= ~paused
         if self._glr:
             up &= v >= -db
             lo &= v <= db

@@ -57,10 +57,10 @@ class CollisionEstimator(TableSlave):
         if count is None:
             return False
         core, step = self._core, self._core.step
-        current_ref, position, acknowledge = self.current_ref, self.position, self.acknowledge
+        current_ref, position, acknowledge, cutting = self.current_ref, self.position, self.acknowledge, self.cutting
         out = None
         for _ in range(count):
-            out = step(current_ref, position, acknowledge)
+            out = step(current_ref, position, acknowledge, cutting)
         if out is not None:
             self.force_disturbance, self.force_collision, self.velocity, self.collision = out
             self.exceeding = core.exceeding

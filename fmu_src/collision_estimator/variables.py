@@ -85,6 +85,10 @@ VARIABLES: tuple[Variable, ...] = (
              min=-1000.0, max=1000.0),
     Variable("acknowledge", "Boolean", "input", False, None,
              "While true: clears the latched collision alarm and the exceedance counters"),
+    Variable("cutting", "Boolean", "input", False, None,
+             "The NC's cutting signal: while true the detector tests the change from the tracked cutting level "
+             "(cutting_time_constant) and detector 1 uses glr_threshold_cutting; detection pauses for "
+             "cutting_settle after each change"),
     # --- outputs ----------------------------------------------------------
     Variable("force_disturbance", "Real", "output", 0.0, "N",
              "Estimated load force F_l^ (eq. 9) of the last sample of the communication step"),
@@ -160,6 +164,15 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("glr_threshold", "Real", "parameter", 7.0, "1",
              "Detector 1: alarm when |glr_statistic| exceeds this (innovation sigmas; set for a false-alarm budget)",
              max=1000.0),
+    Variable("glr_threshold_cutting", "Real", "parameter", 9.0, "1",
+             "Detector 1: the threshold while `cutting` is true (tooth-passing harmonics are not in the idle noise)",
+             max=1000.0),
+    Variable("cutting_time_constant", "Real", "parameter", 0.005, "s",
+             "While cutting: time constant of the tracked cutting level subtracted before the test",
+             min=1e-06, max=1e6),
+    Variable("cutting_settle", "Real", "parameter", 0.015, "s",
+             "Detection pauses for this long after each change of `cutting` (cut entry and exit)",
+             max=1e6),
 ) + tuple(
     Variable(f"whiten_{i}", "Real", "parameter", 0.0, "1",
              f"Detector 1: AR coefficient a_{i} of the whitening filter e[k] = x[k] - sum_i a_i x[k-i], x = force_collision - glr_mean",

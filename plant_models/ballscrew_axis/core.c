@@ -852,6 +852,11 @@ static void outputs(const ModelState *s, ModelVars *p, double f_col, double f_cu
     p->contact = s->contact;
     p->tool_broken = s->broken;
     p->stopped = s->stopped;
+    /* BallScrewAxis.cutting: a load set and its window holds t = start + n h */
+    {
+        const double t = s->start_time + (double)s->n * s->h;
+        p->cutting = s->cut_on && p->cutting_start <= t && t < p->cutting_end;
+    }
 }
 
 /* BallScrewAxis.reset(start_time): at rest at start_position, the drive holding it */

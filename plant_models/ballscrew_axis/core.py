@@ -648,7 +648,15 @@ class BallScrewAxis:
 
     # ------------------------------------------------------------- offline
     OUTPUTS = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",
-               "force_cutting_true", "current_actual", "position_reference", "contact", "tool_broken", "stopped")
+               "force_cutting_true", "current_actual", "position_reference", "contact", "tool_broken", "stopped",
+               "cutting")
+
+    @property
+    def cutting(self) -> bool:
+        """The NC's cutting signal: a cutting load is configured and its window holds the current time."""
+        p = self.p
+        return (p["cutting_mean"] != 0.0 or p["cutting_amplitude"] != 0.0) and \
+            p["cutting_start"] <= self.time < p["cutting_end"]
 
     @property
     def tool_broken(self) -> bool:

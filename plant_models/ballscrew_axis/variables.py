@@ -73,6 +73,8 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("contact", "Boolean", "output", False, None, "An impact force is acting on the stage"),
     Variable("tool_broken", "Boolean", "output", False, None, "The tool has broken (tool contact)"),
     Variable("stopped", "Boolean", "output", False, None, "Stop reaction finished: braked to rest, holding"),
+    Variable("cutting", "Boolean", "output", False, None,
+             "The NC's cutting signal: a cutting load is set and cutting_start <= t < cutting_end"),
     # --- mechanics (true plant, eq. 8) ----------------------------------------
     _p("mass_stage", 55.0, "kg", "Stage mass Mz incl. workpiece (paper x: 55, z: 175)", min=0.001, max=1000000.0),
     _p("screw_inertia", 172.0 * _REFLECT, "kg.m2",
