@@ -41,7 +41,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from .budget import DEFAULT_BUDGET, BudgetCalibration, calibrate_budget, directional, paper_rule_at_budget
-from .scenarios import MOTION_SCENARIOS, PAPER_SCENARIOS
+from .scenarios import CUTTING_LEVELS, MOTION_SCENARIOS, PAPER_SCENARIOS, cutting_scenario
 
 DETECTORS = ("paper_5sigma", "paper_budget", "glr_budget", "oracle")
 LABELS = {"paper_5sigma": "paper rule, 5 sigma", "paper_budget": "paper rule at the budget",
@@ -97,6 +97,9 @@ class Comparison:
     motion_seeds: list[int]
     false_alarms: dict[str, dict[str, dict]]  # axis -> detector -> {predicted_per_hour, counted, hours}
     sweep: dict[str, dict[str, list]]       # scenario -> detector -> [median latency ms per SWEEP budget]
+    #: cutting level [N] -> detector -> {"alarms": runs with an alarm from cutting alone, "drill": per-seed
+    #: runs of the 7 mm drill during that cut}
+    cutting: dict = field(default_factory=dict)
     wall_time: float = 0.0
 
     def summary(self, scenario: str, detector: str) -> dict[str, Any]:
@@ -264,8 +267,24 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
             say(f"{name}: {len(motion_seeds)} seeds x 3 detectors ...")
             motions[name] = {det: sum(bool(bench.run(sc.with_seed(s), params[sc.axis][det])["estimator.collision"].any())
                                       for s in motion_seeds) for det in ("paper_5sigma", "paper_budget", "glr_budget")}
+        cutting: dict = {}
+        for mean in CUTTING_LEVELS:
+            say(f"cutting {mean:g} N: {len(motion_seeds)} seeds x 3 detectors, alone and with the 7 mm drill ...")
+            row = {}
+            for det in ("paper_5sigma", "paper_budget", "glr_budget"):
+                alone = sum(bool(bench.run(cutting_scenario(mean).with_seed(s), params["x"][det])
+                                 ["estimator.collision"].any()) for s in motion_seeds)
+                drill = []
+                for s in motion_seeds:
+                    r = bench.run(cutting_scenario(mean, "drill_7mm_x").with_seed(s), params["x"][det])
+                    k0 = int(np.flatnonzero(r["plant.contact"])[0])
+                    alarm = np.flatnonzero(r["estimator.collision"])
+                    detected, latency, early = _latency(int(alarm[0]) if alarm.size else -1, r, k0, h)
+                    drill.append({"seed": s, "detected": detected, "latency": latency, "early": early})
+                row[det] = {"alarms": alone, "drill": drill}
+            cutting[f"{mean:g}"] = row
     comp = Comparison(seeds=seeds, budget=budget, calibrations=calibrations, runs=runs, motions=motions,
-                      motion_seeds=motion_seeds, false_alarms=false_alarms, sweep=sweep,
+                      motion_seeds=motion_seeds, false_alarms=false_alarms, sweep=sweep, cutting=cutting,
                       wall_time=time.perf_counter() - t_start)
     (out / "detectors.json").write_text(json.dumps(asdict(comp), indent=1, default=float))
     return comp
@@ -310,6 +329,19 @@ def table(comp: Comparison) -> str:
     for name in MOTIONS:
         cells = [f"{comp.motions[name][d]} of {len(comp.motion_seeds)} runs alarm" for d in DETECTORS[:3]] + ["-"]
         lines.append(f"| no collision: {name} | {' | '.join(cells)} |")
+    for mean, row in comp.cutting.items():
+        cells = []
+        for det in DETECTORS[:3]:
+            lat = np.array([r["latency"] for r in row[det]["drill"] if r["detected"]]) * 1e3
+            n = len(row[det]["drill"])
+            cell = f"{row[det]['alarms']} of {n} cuts alarm; 7 mm drill {lat.size}/{n}"
+            if lat.size:
+                cell += f", {np.median(lat):.2f} ms [{lat.min():.2f}, {lat.max():.2f}]"
+            early = sum(r["early"] for r in row[det]["drill"])
+            if early:
+                cell += f"; {early} alarms before contact"
+            cells.append(cell)
+        lines.append(f"| cutting {mean} N (teeth +-{float(mean) / 2:g} N), x | {' | '.join(cells)} | - |")
     for axis in ("x", "z"):
         cells = []
         for det in DETECTORS:

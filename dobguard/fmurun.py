@@ -286,7 +286,7 @@ ESTIMATOR_OUTPUTS_BOOL = ("collision", "exceeding")
 
 def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.ndarray,
                       acknowledge: np.ndarray | None = None, parameters: Mapping[str, Any] | None = None,
-                      start_time: float = 0.0) -> np.ndarray:
+                      start_time: float = 0.0, cutting: np.ndarray | None = None) -> np.ndarray:
     """Feed recorded samples through a CollisionEstimator FMU, one doStep per sample.
 
     Sample k is set as input at ``t_k = start_time + k*h`` and the outputs read
@@ -304,6 +304,8 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
         Start values of parameters.
     start_time : float
         Time of sample 0 [s].
+    cutting : array_like of bool, optional
+        The NC's cutting signal per sample.
 
     Returns
     -------
@@ -321,6 +323,7 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
     pos = np.asarray(position, dtype=float)
     n = cur.size
     ack = None if acknowledge is None else np.asarray(acknowledge, dtype=bool)
+    cut_l = None if cutting is None else np.asarray(cutting, dtype=bool).tolist()
     h = float(parameters.get("sample_time", fmu.variables["sample_time"].start))
     fmu.initialize(parameters, start_time=start_time, stop_time=start_time + n * h)
 
@@ -329,6 +332,8 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
     out = np.zeros(n, dtype=dtype)
     vr_in = fmu.vr_array(["current_ref", "position"])
     vr_ack = fmu.vr_array(["acknowledge"])
+    vr_cut = fmu.vr_array(["cutting"])
+    buf_cut = fmu.bool_array(1)
     vr_real = fmu.vr_array(ESTIMATOR_OUTPUTS_REAL)
     vr_bool = fmu.vr_array(ESTIMATOR_OUTPUTS_BOOL)
     vr_int = fmu.vr_array(["detection_count"])
@@ -351,6 +356,9 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
         if ack_l is not None:
             buf_ack[0] = ack_l[k]
             set_bool(c, vr_ack, 1, buf_ack)
+        if cut_l is not None:
+            buf_cut[0] = cut_l[k]
+            set_bool(c, vr_cut, 1, buf_cut)
         status = do_step(c, t, h, 1)
         if status > 1:
             out = out[:k]

@@ -127,6 +127,28 @@ MOTION_SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
 )}
 
 
+#: Mean cutting loads [N] of the cutting scenarios; tooth-passing amplitude half the mean
+#: (harmonics A, A/2, A/3 at 200, 400, 600 Hz: 6000 1/min, 2 teeth), cutting from 0.25 to 0.5 s.
+CUTTING_LEVELS = (100.0, 200.0, 400.0, 800.0)
+
+
+def cutting_scenario(mean: float, impact: str | None = None, axis: str = "x") -> Scenario:
+    """A move with a cutting load (the NC's cutting signal on from 0.25 to 0.5 s), with or without a collision.
+
+    Parameters
+    ----------
+    mean : float
+        Mean cutting force [N]; the tooth-passing amplitude is half of it.
+    impact : str, optional
+        An impact preset during the cut (e.g. ``"drill_7mm_x"``: contact at about 0.46 s).
+    axis : str
+        Axis preset.
+    """
+    name = f"cutting_{mean:g}N_{axis}" + (f"_{impact}" if impact else "")
+    return Scenario(name, axis, impact, duration=0.55,
+                    plant=dict(cutting_mean=mean, cutting_amplitude=0.5 * mean, cutting_start=0.25, cutting_end=0.5))
+
+
 def get_scenario(name: str) -> Scenario:
     """A paper scenario by name.
 

@@ -245,3 +245,79 @@ def test_counted_false_alarms_match_the_prediction_on_independent_idle_runs(tmp_
     assert est.params.detector == 1 and est.params.glr_threshold == bc.glr_threshold
     again = type(bc).load(path)
     assert again.tail.rate(5.0) == bc.tail.rate(5.0)
+
+
+# -------------------------------------------------------------------- cutting
+def cutting_trace(mean, impact=None, seed=1):
+    from ballscrew_axis import BallScrewAxis
+
+    from dobguard.scenarios import cutting_scenario
+
+    sc = cutting_scenario(mean, impact).with_seed(seed)
+    r = BallScrewAxis(**sc.plant_parameters()).simulate(sc.steps())
+    return r["current_ref"], r["position"], r["cutting"], r["contact"]
+
+
+@pytest.mark.parametrize("detector", [0, 1])
+def test_the_cutting_policy_is_the_same_in_both_paths_and_across_chunks(glr, detector):
+    cur, pos, cut, _ = cutting_trace(400.0, "drill_7mm_x", seed=3)
+    params = glr if detector else {}
+    a = CollisionEstimator("x", **params)
+    per = [(a.step(c, p, False, u), a.statistic, a.exceeding)
+           for c, p, u in zip(cur.tolist(), pos.tolist(), cut.tolist())]
+    res = CollisionEstimator("x", **params).run(cur, pos, cutting=cut)
+    assert np.array_equal(np.array([s for _, s, _ in per]), res.statistic)
+    assert np.array_equal(np.array([e for _, _, e in per]), res.exceeding)
+    assert np.array_equal(np.array([o[3] for o, _, _ in per]), res.collision)
+    edges = [0, 2001, 2050, 3600, 3700, cur.size]  # chunks that start and end inside the cut and its pause
+    b = CollisionEstimator("x", **params)
+    stats = []
+    for i, j in zip(edges, edges[1:]):
+        if i == 3700:  # restore a state saved during the cut
+            saved = b.get_state()
+            b = CollisionEstimator("x", **params)
+            b.set_state(saved)
+        stats.append(b.run(cur[i:j], pos[i:j], cutting=cut[i:j]).statistic)
+    assert np.array_equal(np.concatenate(stats), res.statistic)
+    assert b.detection_index == a.detection_index >= 0
+
+
+def test_cutting_alone_raises_nothing_and_the_drill_during_the_cut_is_detected(glr):
+    """800 N with tooth harmonics +-400 N: without the NC's signal detector 1 alarms at the cut
+    entry; with it, nothing, and the 7 mm drill in the cut is still detected within 5 ms."""
+    cur, pos, cut, _ = cutting_trace(800.0, seed=4)
+    assert CollisionEstimator("x", **glr).run(cur, pos).collision.any()
+    res = CollisionEstimator("x", **glr).run(cur, pos, cutting=cut)
+    assert not res.collision.any()
+    cur, pos, cut, contact = cutting_trace(800.0, "drill_7mm_x", seed=4)
+    est = CollisionEstimator("x", **glr)
+    est.run(cur, pos, cutting=cut)
+    k0 = int(np.flatnonzero(contact)[0])
+    assert 0 < (est.detection_index - k0) * H < 0.005
+
+
+def test_the_pause_after_a_change_of_cutting_and_the_tracked_level():
+    """Detection pauses for cutting_settle after each change; while cutting, the paper rule tests
+    F_col^ minus the level L += h/tau (F_col^ - mean - L), so a steady cutting load is not a collision."""
+    est = CollisionEstimator("x", threshold=100.0, threshold_lower=-100.0, consecutive=1, settle_time=0.0,
+                             cutting_settle=0.001, cutting_time_constant=0.002)
+    n = 400
+    cur = np.zeros(n)
+    cur[100:] = 300.0 / est.coef.thrust_gain      # a 300 N load appears with the cut at sample 100
+    cut = np.zeros(n, bool)
+    cut[100:300] = True
+    res = est.run(cur, np.zeros(n), cutting=cut)
+    paused = np.zeros(n, bool)
+    paused[100:108] = paused[300:308] = True       # 1 ms = 8 samples after each change
+    assert not res.exceeding[paused].any()
+    assert not res.exceeding[150:300].any()        # the level tracks the load
+    assert res.exceeding[308:].any()               # the cut ended, the load did not: detected
+    assert est.get_state()["cutting"] is False and est.get_state()["cutting_level"] == 0.0
+    half = CollisionEstimator("x", threshold=100.0, threshold_lower=-100.0, consecutive=1, settle_time=0.0,
+                              cutting_settle=0.001, cutting_time_constant=0.002)
+    half.run(cur[:200], np.zeros(200), cutting=cut[:200])
+    lam, level, f = H / 0.002, 0.0, res.force_collision
+    for k in range(100, 200):                      # the level about the thresholds' midpoint (0 N here)
+        level = level + lam * ((f[k] - 0.0) - level)
+    assert half.get_state()["cutting_level"] == level
+    assert level == pytest.approx(300.0, rel=0.01)

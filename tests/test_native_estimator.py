@@ -28,13 +28,14 @@ OUT_REAL = ("force_disturbance", "force_collision", "velocity", "collision", "ex
             "detection_count", "glr_statistic")
 
 
-def core_outputs(cur, pos, ack=None, start_time=0.0, **params):
+def core_outputs(cur, pos, ack=None, start_time=0.0, cutting=None, **params):
     """The oracle: CollisionEstimator.step per sample, every output, as a float array."""
     core = CollisionEstimator(**params)
     core.reset(start_time)
     ack = np.zeros(len(cur), bool) if ack is None else ack
-    rows = [core.step(c, p, a) + (core.exceeding, core.detection_time, core.detection_count, core.statistic)
-            for c, p, a in zip(np.asarray(cur).tolist(), np.asarray(pos).tolist(), ack.tolist())]
+    cut = np.zeros(len(cur), bool) if cutting is None else np.asarray(cutting, bool)
+    rows = [core.step(c, p, a, u) + (core.exceeding, core.detection_time, core.detection_count, core.statistic)
+            for c, p, a, u in zip(np.asarray(cur).tolist(), np.asarray(pos).tolist(), ack.tolist(), cut.tolist())]
     return np.array(rows, dtype=float)
 
 
@@ -166,6 +167,28 @@ def test_detector_1_is_bit_equal_to_the_core(fmu, glr_parameters, name):
     assert np.abs(ref[:, 7]).max() > 3.0  # the statistic is live
     if name == "drill_7mm_x":
         assert ref[-1, 3] == 1.0          # and detects
+
+
+@pytest.mark.parametrize("detector", [0, 1])
+def test_the_cutting_policy_is_bit_equal_to_the_core(fmu, glr_parameters, detector):
+    """An 800 N cut with tooth harmonics and the 7 mm drill inside it, the NC's signal from the plant:
+    level tracking, the pause after each change, detector 1's own threshold, all as the core."""
+    from ballscrew_axis import BallScrewAxis
+
+    from dobguard.scenarios import cutting_scenario
+
+    sc = cutting_scenario(800.0, "drill_7mm_x").with_seed(2)
+    plant = BallScrewAxis(**sc.plant_parameters())
+    cur, pos, cut = np.empty(sc.steps()), np.empty(sc.steps()), np.empty(sc.steps(), bool)
+    for k in range(sc.steps()):
+        cur[k], pos[k], cut[k] = plant.current_ref, plant.position, plant.cutting
+        plant.step(False)
+    assert cut.any() and not cut.all()
+    params = {**sc.estimator_parameters(), **(glr_parameters if detector else {}), "cutting_settle": 0.01}
+    ref = core_outputs(cur, pos, cutting=cut, **params)
+    got = fmu_outputs(run_estimator_fmu(fmu, cur, pos, parameters=params, cutting=cut))
+    assert got.tobytes() == ref.tobytes()
+    assert ref[-1, 3] == 1.0  # the drill during the cut is detected
 
 
 def test_detector_1_with_acknowledge_start_time_and_a_short_history(fmu, glr_parameters):

@@ -213,7 +213,7 @@ static void detect(ModelState *s, int64_t n)
 }
 
 /* CollisionEstimator._glr_step: whiten, push the residual, the bank's signed statistic of largest magnitude */
-static double glr_step(ModelState *s, double f_col, int64_t n)
+static double glr_step(ModelState *s, double f_col, int64_t n, int mute)
 {
     /* x = F_col - mean; the history starts at the first sample's value */
     const double x = f_col - s->glr_mean;
@@ -224,7 +224,8 @@ static double glr_step(ModelState *s, double f_col, int64_t n)
     }
     /* r = (x - sum_i a_i x[k-i]) / sigma */
     for (i = 0; i < EST_WHITEN_ORDER; ++i) acc += s->whiten[i] * s->hx[i];
-    r = (x - acc) / s->glr_sigma;
+    /* muted (the pause after a change of cutting): the residual enters the bank as no evidence */
+    r = mute ? 0.0 : (x - acc) / s->glr_sigma;
     for (i = EST_WHITEN_ORDER - 1; i > 0; --i) s->hx[i] = s->hx[i - 1];
     s->hx[0] = x;
     p = s->rpos + 1;
@@ -305,7 +306,7 @@ static void model_step(ModelState *s, ModelVars *v)
     }
     test = f_test;
     if (s->glr) {
-        test = glr_step(s, f_test, n);
+        test = glr_step(s, f_test, n, n - s->cut_edge < s->n_cut_settle);
         /* one-sided by the direction of motion (a collision opposes it); both sides near rest */
         up_ok = vel >= -s->deadband;
         lo_ok = vel <= s->deadband;

@@ -592,7 +592,7 @@ class CollisionEstimator:
         else:
             f_test = f_col
         if self._glr:
-            test = self._glr_step(f_test, n)
+            test = self._glr_step(f_test, n, n - self._cut_edge < self._n_cut_settle)
             # one-sided by the direction of motion (a collision opposes it); both sides near rest
             up_ok, lo_ok = v >= -db, v <= db
         else:
@@ -618,7 +618,7 @@ class CollisionEstimator:
             self._run_up = self._run_lo = 0
         return f_l, f_col, v, self._latched
 
-    def _glr_step(self, f_col: float, n: int) -> float:
+    def _glr_step(self, f_col: float, n: int, mute: bool = False) -> float:
         # x = F_col - mean; the history starts at the first sample's value (a start raises nothing)
         x = f_col - self.params.glr_mean
         hx = self._hx
@@ -628,7 +628,8 @@ class CollisionEstimator:
         acc = 0.0
         for a_i, x_i in zip(self._whiten, hx):
             acc += a_i * x_i
-        r = (x - acc) / self.params.glr_sigma
+        # muted (the pause after a change of cutting): the residual enters the bank as no evidence
+        r = 0.0 if mute else (x - acc) / self.params.glr_sigma
         hx.pop()
         hx.insert(0, x)
         p = self._rpos + 1
@@ -725,7 +726,7 @@ class CollisionEstimator:
         dets = np.concatenate(detections) if detections else np.empty(0, dtype=np.int64)
         return EstimatorResult(out_fl, out_fc, out_v, out_col, out_exc, dets, first, out_stat)
 
-    def _glr_chunk(self, f_col, out_stat):
+    def _glr_chunk(self, f_col, out_stat, mute=None):
         # step()'s _glr_step over a chunk, each sum in the same order (bit-equal).
         import numpy as np
 
@@ -740,6 +741,8 @@ class CollisionEstimator:
         for i, a_i in enumerate(self._whiten):
             acc += a_i * ext[p_ord - 1 - i:p_ord - 1 - i + n]
         r = (x - acc) / self.params.glr_sigma
+        if mute is not None:
+            r[mute] = 0.0
         hist = GLR_HISTORY
         # residuals: the last hist-1 before the chunk, then the chunk; r[k] is rext[hist-1+k]
         rext = np.concatenate((np.array(self._residuals()[1:]), r))
@@ -827,7 +830,7 @@ class CollisionEstimator:
         f_test, paused, thr = out_fc, None, None
         if cut is not None or self._cut or self._n - self._cut_edge < self._n_cut_settle:
             f_test, paused, thr = self._cutting_chunk(np.zeros(n, bool) if cut is None else cut, out_fc)
-        test = self._glr_chunk(f_test, out_stat) if self._glr else f_test
+        test = self._glr_chunk(f_test, out_stat, paused) if self._glr else f_test
         if thr is None:
             up = test > self._thr
             lo = test < self._thr_lo
