@@ -27,6 +27,12 @@ for random studies ``{min, max}``):
 ``noise_level``           factor on the plant's random force
 ``stop_reaction``         wire the alarm to the plant's stop
 ``seed``                  plant noise seed
+``detector``              ``"paper"`` (mu +- k sigma, consecutive) or ``"glr"`` (detector 1)
+``budget``                false alarms per hour: sets the thresholds instead of k (0: use k;
+                          ``"glr"`` always uses a budget, 0.001 unless given), from a short
+                          budget calibration of the configuration (fast path, cached)
+``cutting_level``         [N] mean cutting load from 0.25 s on (tooth amplitude half of it),
+                          with the NC's cutting signal
 ========================  ==========================================================
 """
 
@@ -49,10 +55,14 @@ AXES: dict[str, type] = {
     "axis": str, "feed_rate": float, "impact": str, "drill_diameter": float, "peak_force": float, "k": float,
     "consecutive": int, "cutoff": float, "mass_mismatch": float, "damping_mismatch": float,
     "coulomb_mismatch": float, "noise_level": float, "stop_reaction": bool, "seed": int,
+    "detector": str, "budget": float, "cutting_level": float,
 }
 DEFAULTS: dict[str, Any] = {"axis": "x", "feed_rate": 50.0 / 60.0, "impact": "none", "k": 5.0, "consecutive": 3,
                             "cutoff": 1500.0, "mass_mismatch": 0.0, "damping_mismatch": 0.0,
-                            "coulomb_mismatch": 0.0, "noise_level": 1.0, "stop_reaction": False, "seed": 1}
+                            "coulomb_mismatch": 0.0, "noise_level": 1.0, "stop_reaction": False, "seed": 1,
+                            "detector": "paper", "budget": 0.0, "cutting_level": 0.0}
+#: Budget of detector 1 when a point gives none [alarms per hour].
+GLR_DEFAULT_BUDGET = 1e-3
 #: Designs of a study: the full grid of listed levels, or ``samples`` points drawn at random,
 #: by Latin hypercube or scrambled Sobol' sequence (ranges ``{min, max}`` or lists of levels), or a
 #: Saltelli design for Sobol' indices (``samples`` base points, ``samples * (d + 2)`` runs).
@@ -320,6 +330,9 @@ def configuration(point: Mapping[str, Any]) -> tuple[dict, dict]:
         plant.update(IMPACTS[point["impact"]])
     from ballscrew_axis.variables import DEFAULTS as PLANT_DEFAULTS
     plant["noise_force_std"] = point["noise_level"] * plant.get("noise_force_std", PLANT_DEFAULTS["noise_force_std"])
+    if point["cutting_level"]:
+        plant.update(cutting_mean=point["cutting_level"], cutting_amplitude=0.5 * point["cutting_level"],
+                     cutting_start=0.25, cutting_end=1e9)
     nominal = PRESETS[axis]
     est = {"cutoff": point["cutoff"], "consecutive": point["consecutive"],
            "mass_total": nominal["mass_total"] * (1 + point["mass_mismatch"]),
@@ -351,7 +364,7 @@ def _calibration(point, plant, est):
     from .fastpath import FastIdle
 
     idle_plant = {k: v for k, v in plant.items()
-                  if not k.startswith(("impact", "tool", "contact", "second", "obstacle"))}
+                  if not k.startswith(("impact", "tool", "contact", "second", "obstacle", "cutting"))}
     idle_plant.pop("stop_enabled", None)
     key = json.dumps([idle_plant, est], sort_keys=True, default=float)
     if key not in _CALIBRATION_CACHE:
@@ -373,13 +386,50 @@ def _false_alarms(cal_key: str, rho: np.ndarray, k: float, n: int) -> float:
     return _FALSE_ALARM_CACHE[key]
 
 
+_BUDGET_CACHE: dict[str, dict] = {}
+
+
+def _glr_calibration(point, plant, est, budget):
+    """Detector 1's start values for a budget: whitening and tail fit of this configuration, cached."""
+    from .budget import calibrate_budget
+
+    idle_plant = {k: v for k, v in plant.items()
+                  if not k.startswith(("impact", "tool", "contact", "second", "obstacle", "cutting"))}
+    idle_plant.pop("stop_enabled", None)
+    key = json.dumps([idle_plant, est, budget], sort_keys=True, default=float)
+    if key not in _BUDGET_CACHE:
+        idle_plant.update(end_position=idle_plant.get("start_position", 0.0) + (
+            1000.0 if plant.get("end_position", 0.5) >= plant.get("start_position", 0.0) else -1000.0))
+        bc = calibrate_budget(point["axis"], budget, fit_hours=0.1, check_hours=0.01, whiten_minutes=1.0,
+                              seed=int(point["seed"]), plant=idle_plant, estimator=est, check_levels=(4.75,))
+        _BUDGET_CACHE[key] = {k: v for k, v in bc.parameters().items() if k not in est}
+    return _BUDGET_CACHE[key]
+
+
+def _paper_k(rho, consecutive: int, budget: float) -> float:
+    from scipy.optimize import brentq
+
+    from .calibration import false_alarms_per_hour
+
+    return float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, consecutive, 0.000125))
+                        - math.log(budget), 2.0, 12.0, xtol=1e-4))
+
+
 def _evaluate(point, duration, fmu_dir, build=None):
     from .scenarios import Scenario
 
     plant, est = configuration(point)
     mu, sigma, rho, cal_key = _calibration(point, plant, est)
-    k = point["k"]
+    if point["detector"] not in ("paper", "glr"):
+        raise ValueError(f"detector must be 'paper' or 'glr', got {point['detector']!r}")
+    budget = float(point["budget"])
+    k = _paper_k(rho, point["consecutive"], budget) if budget > 0 else point["k"]
     est.update(threshold=mu + k * sigma, threshold_lower=mu - k * sigma)
+    glr = point["detector"] == "glr"
+    if glr:
+        budget = budget or GLR_DEFAULT_BUDGET
+        est.update(_glr_calibration(point, plant, {kk: v for kk, v in est.items() if not kk.startswith("thresh")},
+                                    budget))
     if "contact_position" in plant and plant.get("impact_type") in (6, 7):
         # Run until 0.1 s after the stage reaches the contact (slower feeds take longer).
         v, a = point["feed_rate"], 5.0
@@ -388,8 +438,10 @@ def _evaluate(point, duration, fmu_dir, build=None):
     sc = Scenario(name=point["id"], axis=point["axis"], duration=duration, seed=point["seed"],
                   stop_reaction=point["stop_reaction"], plant=plant, estimator=est)
     r = _bench(fmu_dir, build).run(sc)
-    out = {"idle_mean": mu, "idle_std": sigma, "threshold": est["threshold"], "threshold_lower": est["threshold_lower"],
-           "false_alarms_per_hour": _false_alarms(cal_key, rho, k, point["consecutive"])}
+    out = {"idle_mean": mu, "idle_std": sigma,
+           "threshold": est["glr_threshold"] if glr else est["threshold"],
+           "threshold_lower": -est["glr_threshold"] if glr else est["threshold_lower"],
+           "false_alarms_per_hour": budget if glr else _false_alarms(cal_key, rho, k, point["consecutive"])}
     contact = np.flatnonzero(r["plant.contact"])
     alarm = np.flatnonzero(r["estimator.collision"])
     t_alarm = float(r["estimator.detection_time"][alarm[0]]) if alarm.size else math.inf
@@ -407,8 +459,16 @@ def _evaluate(point, duration, fmu_dir, build=None):
         out.update(detected=False, false_alarm=bool(alarm.size), latency=math.nan, peak_estimated=math.nan,
                    peak_true=0.0, travel_after_contact=math.nan)
     from .calibration import count_detections
-    out["detections"] = count_detections(r["estimator.force_collision"][40:], est["threshold"],
-                                         est["threshold_lower"], point["consecutive"])
+    if glr:
+        from .budget import UpcrossingCounter, directional
+
+        counter = UpcrossingCounter([est["glr_threshold"]])
+        counter.add(directional(r["estimator.glr_statistic"][41:], r["estimator.velocity"][41:],
+                                est["velocity_deadband"]))
+        out["detections"] = counter.counts[0]
+    else:
+        out["detections"] = count_detections(r["estimator.force_collision"][40:], est["threshold"],
+                                             est["threshold_lower"], point["consecutive"])
     return out
 
 

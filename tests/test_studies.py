@@ -1,6 +1,7 @@
 """What-if studies (issue 5, in part): spec validation, serial and Dask runs, resume, failures."""
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -306,3 +307,30 @@ def test_the_logistic_fit_recovers_known_coefficients_and_brackets_them():
     p, lo, hi = fit["predict"]([[0.005, 0.5], [0.007, 0.8]])
     truth = 1 / (1 + np.exp(-(-12.0 + 2500.0 * np.array([0.005, 0.007]) - 3.0 * np.array([0.5, 0.8]))))
     assert np.all(lo <= truth) and np.all(truth <= hi) and np.all(lo < p) and np.all(p < hi)
+
+
+def test_a_study_sweeps_the_detector_the_budget_and_the_cutting_level(tmp_path, native_plant, native_estimator):
+    """The 7 mm drill for both detectors at a budget, in a 400 N cut: detected, thresholds from the
+    budget (paper: k from the orthant prediction; detector 1: its own tail fit), no alarm before contact."""
+    import shutil
+
+    from dobguard.studies import DEFAULTS, evaluate_point, point_id
+
+    folder = tmp_path / "fmus"
+    (folder / "native").mkdir(parents=True)
+    shutil.copy(native_plant[2], folder / "native" / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], folder / "native" / "CollisionEstimator.fmu")
+    rows = {}
+    for detector in ("paper", "glr"):
+        point = {**DEFAULTS, "drill_diameter": 0.007, "detector": detector, "budget": 0.01, "cutting_level": 400.0}
+        point["id"] = point_id(point, 0.55)
+        rows[detector] = row = evaluate_point(point, 0.55, str(folder), "native")
+        assert row["error"] == "" and row["detected"] and not row["false_alarm"], row
+        assert row["false_alarms_per_hour"] == pytest.approx(0.01, rel=1e-3)
+    assert 400 < rows["paper"]["threshold"] < 520          # mu + k sigma with k ~ 5.8 (N)
+    assert 6.0 < rows["glr"]["threshold"] < 7.5             # innovation sigmas
+    assert StudySpec.from_toml(Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies"
+                               / "detectors.toml").points()
+    bad = {**DEFAULTS, "detector": "cusum", "drill_diameter": 0.007}
+    bad["id"] = point_id(bad, 0.55)
+    assert "detector must be 'paper' or 'glr'" in evaluate_point(bad, 0.55, str(folder), "native")["error"]
