@@ -383,3 +383,94 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
               "check": {"hours": hours, "seed": seed + 2, "glr_count": chk.counts[-1],
                         "paper_counts": chk.rule_counts}},
         model=model)
+
+
+def _segments(mask: np.ndarray, min_length: int) -> list[tuple[int, int]]:
+    """(start, end) of the runs of True in ``mask`` at least ``min_length`` long."""
+    b = np.concatenate(([0], mask.astype(np.int8), [0]))
+    starts, ends = np.flatnonzero(np.diff(b) == 1), np.flatnonzero(np.diff(b) == -1)
+    return [(int(s), int(e)) for s, e in zip(starts, ends) if e - s >= min_length]
+
+
+def calibrate_budget_trace(current_ref: np.ndarray, position: np.ndarray, budget: float = DEFAULT_BUDGET,
+                           axis: str | None = "x", estimator: Mapping[str, Any] | None = None, order: int = 12,
+                           deadband: float = DEFAULT_DEADBAND, fraction: float = 0.98,
+                           fit_levels: Sequence[float] = FIT_LEVELS,
+                           check_levels: Sequence[float] = CHECK_LEVELS) -> BudgetCalibration:
+    """The budget calibration of :func:`calibrate_budget` from a recorded idle trace.
+
+    The estimate's cruise samples (``|v^|`` within ``fraction`` of its maximum,
+    stretches of at least 0.25 s) are split in two halves by time: the first
+    fits the whitening and the tail model, the second checks whiteness and the
+    predicted counts.  The trace must hold enough cruise for the fit (at least
+    10 alarms at each fit level: several minutes).
+
+    Parameters
+    ----------
+    current_ref, position : array_like
+        The trace [A], [m], at the estimator's sample time.
+    budget : float
+        False alarms per hour.
+    axis : str or None
+        Estimator preset; ``estimator`` overrides it (the nominal model).
+    order, deadband, fraction, fit_levels, check_levels
+        As in :func:`calibrate_budget`; ``fraction`` selects the cruise samples.
+    """
+    from collision_estimator import CollisionEstimator
+
+    if not budget > 0.0 or not math.isfinite(budget):
+        raise BudgetError(f"the budget must be a positive number of alarms per hour, got {budget!r}")
+    model = dict(estimator or {})
+    base = {**model, "velocity_deadband": deadband}
+    est0 = CollisionEstimator(preset=axis, **base)
+    h = est0.params.sample_time
+    r0 = est0.run(current_ref, position)
+    speed = np.abs(r0.velocity)
+    top = float(speed.max()) if speed.size else 0.0
+    segs = _segments(speed >= fraction * top, int(round(0.25 / h))) if top > deadband else []
+    total = sum(e - s for s, e in segs)
+    if total == 0:
+        raise BudgetError("the trace has no cruise stretch of 0.25 s or more at constant speed")
+    # the first half of the cruise samples (by time) fits, the second checks
+    fit_segs, chk_segs, seen = [], [], 0
+    for s, e in segs:
+        cut = min(e, s + max(0, total // 2 - seen))
+        if cut > s:
+            fit_segs.append((s, cut))
+        if e > cut:
+            chk_segs.append((cut, e))
+        seen += e - s
+    f = r0.force_collision
+    mean, a, sigma = fit_whitening([f[s:e] for s, e in fit_segs], order)
+    rho = autocorrelation(np.concatenate([residuals(f[s:e], mean, a) for s, e in chk_segs]), 10)[1:]
+    glr = {**base, "detector": 1, "glr_mean": mean, "glr_sigma": sigma, "glr_threshold": 1e3,
+           **{f"whiten_{i}": v for i, v in enumerate(a, start=1)}}
+    r1 = CollisionEstimator(preset=axis, **glr).run(current_ref, position)
+    stat = directional(r1.statistic, r1.velocity, deadband)
+    skip = 150  # the whitening and the bank's longest window settle at each stretch's start
+
+    def count(segments, levels):
+        counter = UpcrossingCounter(levels)
+        for s, e in segments:
+            if e - s > skip:
+                counter.add(stat[s + skip:e])
+        return counter
+
+    fit = count(fit_segs, fit_levels)
+    tail = TailModel.fit(fit_levels, fit.counts, fit.samples * h / SECONDS_PER_HOUR)
+    u_star = tail.level(budget)
+    chk = count(chk_segs, tuple(check_levels) + (u_star,))
+    hours = chk.samples * h / SECONDS_PER_HOUR
+    check = [{"level": u, "counted": c, "hours": hours, "predicted": tail.rate(u) * hours,
+              "ratio": (tail.rate(u) * hours / c) if c else math.inf} for u, c in zip(check_levels, chk.counts)]
+    paper = paper_rule_at_budget(np.concatenate([f[s:e] for s, e in fit_segs]), budget,
+                                 int(model.get("consecutive", 3)), h)
+    paper["consecutive"] = int(paper["consecutive"])
+    return BudgetCalibration(
+        axis=axis, budget=budget, sample_time=h, order=order, glr_mean=mean, glr_sigma=sigma, whitening=a,
+        velocity_deadband=deadband, glr_threshold=u_star, whiteness=[float(r) for r in rho], tail=tail, check=check,
+        paper_rule=paper,
+        runs={"trace": {"cruise_samples": total, "stretches": len(segs)},
+              "fit": {"hours": fit.samples * h / SECONDS_PER_HOUR},
+              "check": {"hours": hours, "glr_count": chk.counts[-1], "paper_counts": {}}},
+        model=model)

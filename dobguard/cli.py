@@ -125,14 +125,23 @@ def _calibrate_budget(args, nominal) -> int:
     from .calibration import write_ssv
 
     if args.trace or args.spec:
-        raise SystemExit("dobguard calibrate: --budget fits on simulated idle cruise (the fast path); "
-                         "a budget calibration from a trace is not implemented yet")
-    bc = calibrate_budget(args.axis, args.budget, fit_hours=args.hours, check_hours=2 * args.hours, order=args.order,
-                          deadband=args.deadband, estimator=nominal, progress=True)
+        from .budget import calibrate_budget_trace
+        from .traces import read_trace
+
+        nominal.update(_gains(args))
+        tr = read_trace(_trace_spec(args))
+        bc = calibrate_budget_trace(tr["current_ref"], tr["position"], args.budget, axis=args.axis,
+                                    estimator=nominal, order=args.order, deadband=args.deadband,
+                                    fraction=args.fraction)
+    else:
+        bc = calibrate_budget(args.axis, args.budget, fit_hours=args.hours, check_hours=2 * args.hours,
+                              order=args.order, deadband=args.deadband, estimator=nominal, progress=True)
     out = Path(args.out or DIST / f"budget_{args.axis}.json")
     bc.save(out)
     write_ssv(bc, out.with_suffix(".ssv"))
-    print(f"budget calibration of the {args.axis} axis: {args.budget:g} false alarms per hour of idle feeding")
+    source = f"trace {args.trace or args.spec}" if (args.trace or args.spec) else "simulated idle cruise"
+    print(f"budget calibration of the {args.axis} axis from {source}: {args.budget:g} false alarms per hour "
+          f"of idle feeding")
     print(f"  whitening AR({bc.order}): mean {bc.glr_mean:.2f} N, innovation sigma {bc.glr_sigma:.3f} N; residual "
           f"autocorrelation lags 1-10 at most {max(abs(r) for r in bc.whiteness):.4f} (independent idle data)")
     print(f"  tail fit lambda(u) = exp({bc.tail.c0:.3f} + {bc.tail.c1:.3f} ln u - u^2/2) per hour from "

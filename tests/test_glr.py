@@ -321,3 +321,22 @@ def test_the_pause_after_a_change_of_cutting_and_the_tracked_level():
         level = level + lam * ((f[k] - 0.0) - level)
     assert half.get_state()["cutting_level"] == level
     assert level == pytest.approx(300.0, rel=0.01)
+
+
+def test_a_budget_calibration_from_an_idle_trace_agrees_with_the_simulated_one():
+    """Six minutes of recorded idle cruise (here: the fast path's current and encoder samples, as a
+    servo trace would give them): whitening and threshold from the first half, checked on the second."""
+    from dobguard.budget import calibrate_budget_trace
+    from dobguard.fastpath import FastIdle
+
+    fast = FastIdle(axis="x", seed=21)
+    cur, pos = fast.chunk(int(round(360.0 / H)))
+    bc = calibrate_budget_trace(cur, pos, 1e-3, axis="x", fit_levels=(3.25, 3.5, 3.75, 4.0, 4.25),
+                                check_levels=(4.0, 4.25))
+    assert bc.runs["trace"]["stretches"] == 1
+    assert max(abs(r) for r in bc.whiteness) < 0.02
+    assert 6.3 < bc.glr_threshold < 7.5
+    for row in bc.check:
+        assert 0.5 <= row["predicted"] / row["counted"] <= 2.0, row
+    with pytest.raises(BudgetError, match="no cruise stretch"):
+        calibrate_budget_trace(np.zeros(5000), np.zeros(5000))
