@@ -116,6 +116,41 @@ def bench_fmu(n: int) -> tuple[float, float]:
     return full, mini
 
 
+def glr_parameters() -> dict:
+    """Detector 1 with a whitening fitted to one idle minute of the fast path (x axis)."""
+    from dobguard.budget import fit_whitening, idle_estimates
+
+    mean, a, sigma = fit_whitening([idle_estimates("x", {}, 1.0, seed=3)], order=12)
+    return dict(detector=1, glr_mean=mean, glr_sigma=sigma, glr_threshold=6.9, velocity_deadband=0.02,
+                **{f"whiten_{i}": v for i, v in enumerate(a, start=1)})
+
+
+def bench_glr(n_step: int, n_run: int) -> tuple[float, float, float, float, float]:
+    """Detector 1 against detector 0 in one run: per-sample and vectorized cores, native FMU."""
+    from dobguard.fmurun import FmuInstance, run_estimator_fmu
+    from dobguard.nativebuild import build_native
+
+    params = glr_parameters()
+    cur, pos = idle_chunk(max(n_step, n_run), 0, np.random.default_rng(4))
+    cur_s, pos_s = cur[:n_step].tolist(), pos[:n_step].tolist()
+
+    def loop(p):
+        step = CollisionEstimator(**p).step
+        for c, q in zip(cur_s, pos_s):
+            step(c, q)
+    step0, step1 = n_step / best_of(lambda: loop({})), n_step / best_of(lambda: loop(params))
+    run1 = n_run / best_of(lambda: CollisionEstimator(**params).run(cur[:n_run], pos[:n_run]))
+    path = build_native("CollisionEstimator", 2, ROOT / "dist" / "bench_native")
+    fmu = FmuInstance(path, "bench")
+    try:
+        m = min(n_run, 200_000)
+        fmu0 = m / best_of(lambda: run_estimator_fmu(fmu, cur[:m], pos[:m]), repeat=2)
+        fmu1 = m / best_of(lambda: run_estimator_fmu(fmu, cur[:m], pos[:m], parameters=params), repeat=2)
+    finally:
+        fmu.close()
+    return step0, step1, run1, fmu0, fmu1
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="smaller sizes (smoke run)")
@@ -133,6 +168,14 @@ def main() -> None:
     full, mini = bench_fmu(n_fmu)
     print(f"FMU through FMPy FMU2Slave, minimal loop (set 2, doStep, get 3): {mini / 1e3:6.1f} k steps/s (target >= 80)")
     print(f"FMU through run_estimator_fmu (all 7 outputs, 5 calls/step)   : {full / 1e3:6.1f} k steps/s")
+    step0, step1, run1, fmu0, fmu1 = bench_glr(20_000 if args.quick else 100_000,
+                                               200_000 if args.quick else 2_000_000)
+    print(f"detector 1 (GLR bank), per-sample core: {step1 / 1e3:6.1f} k steps/s ({step0 / step1:.0f}x slower than "
+          f"detector 0's {step0 / 1e3:.0f} k/s in this run; 8 kHz real time needs 8 k/s)")
+    print(f"detector 1, vectorized core           : {run1 / 1e6:6.2f} M samples/s "
+          f"(one idle hour in {2.88e7 / run1:.0f} s)")
+    print(f"detector 1, native FMU (run_estimator_fmu): {fmu1 / 1e3:6.1f} k steps/s against detector 0's "
+          f"{fmu0 / 1e3:.1f} k steps/s ({fmu0 / fmu1:.2f}x)")
 
 
 if __name__ == "__main__":
