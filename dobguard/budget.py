@@ -264,9 +264,14 @@ class BudgetCalibration:
     model: dict = field(default_factory=dict)
 
     def parameters(self) -> dict[str, Any]:
-        """Estimator start values for detector 1: the nominal model, whitening, threshold, deadband."""
+        """Estimator start values for detector 1: the nominal model, whitening, threshold, deadband, and the
+        paper rule's thresholds at the budget (applied while cutting)."""
+        pr = self.paper_rule
+        # the paper's rule at the budget is detector 1's rule while cutting
         out: dict[str, Any] = {**self.model, "detector": 1, "glr_mean": self.glr_mean, "glr_sigma": self.glr_sigma,
-                               "glr_threshold": self.glr_threshold, "velocity_deadband": self.velocity_deadband}
+                               "glr_threshold": self.glr_threshold, "velocity_deadband": self.velocity_deadband,
+                               "threshold": pr["threshold"], "threshold_lower": pr["threshold_lower"],
+                               "consecutive": pr["consecutive"]}
         out.update({f"whiten_{i}": a for i, a in enumerate(self.whitening, start=1)})
         return out
 

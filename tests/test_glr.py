@@ -32,8 +32,9 @@ def whitening():
 @pytest.fixture(scope="module")
 def glr(whitening):
     mean, a, sigma = whitening
+    # the paper's rule at 1 per 1000 h (mu +- 6.4 sigma of the idle estimate): the rule while cutting
     return dict(detector=1, glr_mean=mean, glr_sigma=sigma, glr_threshold=6.9, velocity_deadband=0.02,
-                **{f"whiten_{i}": v for i, v in enumerate(a, start=1)})
+                threshold=505.0, threshold_lower=-534.0, **{f"whiten_{i}": v for i, v in enumerate(a, start=1)})
 
 
 def plant_trace(impact, seed, axis="x", duration=0.55, **plant):
@@ -284,7 +285,8 @@ def test_the_cutting_policy_is_the_same_in_both_paths_and_across_chunks(glr, det
 
 def test_cutting_alone_raises_nothing_and_the_drill_during_the_cut_is_detected(glr):
     """800 N with tooth harmonics +-400 N: without the NC's signal detector 1 alarms at the cut
-    entry; with it, nothing, and the 7 mm drill in the cut is still detected within 5 ms."""
+    entry; with it (the paper's rule at the budget on the change from the cutting level), nothing,
+    and the 7 mm drill in the cut is still detected within 4 ms."""
     cur, pos, cut, _ = cutting_trace(800.0, seed=4)
     assert CollisionEstimator("x", **glr).run(cur, pos).collision.any()
     res = CollisionEstimator("x", **glr).run(cur, pos, cutting=cut)
@@ -293,7 +295,9 @@ def test_cutting_alone_raises_nothing_and_the_drill_during_the_cut_is_detected(g
     est = CollisionEstimator("x", **glr)
     est.run(cur, pos, cutting=cut)
     k0 = int(np.flatnonzero(contact)[0])
-    assert 0 < (est.detection_index - k0) * H < 0.005
+    assert 0 < (est.detection_index - k0) * H < 0.004
+    on = np.flatnonzero(cut)
+    assert np.all(res.statistic[on[0] + 128:on[-1]] == 0.0)  # the bank is muted while cutting
 
 
 def test_the_pause_after_a_change_of_cutting_and_the_tracked_level():

@@ -60,9 +60,9 @@ static int check_parameters(const ModelVars *v, char *msg, size_t n)
         return 1;
     }
     if (v->detector == 1) {
-        const char *glr_names[] = {"glr_sigma", "glr_threshold", "glr_threshold_cutting", "velocity_deadband"};
-        const double glr_v[] = {v->glr_sigma, v->glr_threshold, v->glr_threshold_cutting, v->velocity_deadband};
-        for (i = 0; i < 4; ++i) {
+        const char *glr_names[] = {"glr_sigma", "glr_threshold", "velocity_deadband"};
+        const double glr_v[] = {v->glr_sigma, v->glr_threshold, v->velocity_deadband};
+        for (i = 0; i < 3; ++i) {
             if (glr_v[i] <= 0.0) {
                 snprintf(msg, n, "parameter '%s' must be > 0 with detector = 1, got %s", glr_names[i],
                          dob_repr(glr_v[i], a));
@@ -186,7 +186,9 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     if (s->cut_lambda > 1.0) s->cut_lambda = 1.0;
     s->n_cut_settle = (int64_t)ceil(v->cutting_settle / v->sample_time - 1e-9);
     s->cut_mid = s->glr ? v->glr_mean : (v->threshold + v->threshold_lower) / 2.0;
-    s->threshold_cutting = v->glr_threshold_cutting;
+    s->rule_upper = v->threshold;
+    s->rule_lower = v->threshold_lower;
+    s->rule_count = v->consecutive;
     reset_run(s, start_time);
     return 0;
 }
@@ -252,7 +254,8 @@ static void model_step(ModelState *s, ModelVars *v)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
     const double current_ref = v->current_ref, position = v->position;
-    double f_in, f_f, vel, w, y, f_l, sgn, f_col, f_test, test, thr, thr_lo;
+    double f_in, f_f, vel, w, y, f_l, sgn, f_col, test, thr, thr_lo;
+    int64_t n_req;
     int up_ok = 1, lo_ok = 1;
     const int32_t cutting = v->cutting != 0;
     int64_t n;
@@ -288,28 +291,29 @@ static void model_step(ModelState *s, ModelVars *v)
     /* detector 1 tests the statistic, detector 0 the force itself */
     thr = s->threshold;
     thr_lo = s->threshold_lower;
+    n_req = s->n_required;
     /* cut entry or exit: the level starts again from zero */
     if (cutting != s->cutting) {
         s->cutting = cutting;
         s->cut_edge = n;
         s->cut_level = 0.0;
     }
-    f_test = f_col;
     if (cutting) {
-        /* L += lam ((F_col - mean) - L): the cutting level, subtracted before the test */
+        /* L += lam ((F_col - mean) - L): the cutting level; the paper's rule on F_col - L */
         s->cut_level = s->cut_level + s->cut_lambda * ((f_col - s->cut_mid) - s->cut_level);
-        f_test = f_col - s->cut_level;
-        if (s->glr) {
-            thr = s->threshold_cutting;
-            thr_lo = -s->threshold_cutting;
-        }
-    }
-    test = f_test;
-    if (s->glr) {
-        test = glr_step(s, f_test, n, n - s->cut_edge < s->n_cut_settle);
+        test = f_col - s->cut_level;
+        thr = s->rule_upper;
+        thr_lo = s->rule_lower;
+        n_req = s->rule_count;
+        /* the bank keeps its histories, muted: the cut's harmonics are not idle noise */
+        if (s->glr) (void)glr_step(s, test, n, 1);
+    } else if (s->glr) {
+        test = glr_step(s, f_col, n, n - s->cut_edge < s->n_cut_settle);
         /* one-sided by the direction of motion (a collision opposes it); both sides near rest */
         up_ok = vel >= -s->deadband;
         lo_ok = vel <= s->deadband;
+    } else {
+        test = f_col;
     }
     if (v->acknowledge) {
         s->latched = 0;
@@ -321,11 +325,11 @@ static void model_step(ModelState *s, ModelVars *v)
     } else if (up_ok && test > thr) {
         s->run_lo = 0;
         s->run_up += 1;
-        if (s->run_up == s->n_required) detect(s, n);
+        if (s->run_up == n_req) detect(s, n);
     } else if (lo_ok && test < thr_lo) {
         s->run_up = 0;
         s->run_lo += 1;
-        if (s->run_lo == s->n_required) detect(s, n);
+        if (s->run_lo == n_req) detect(s, n);
     } else {
         s->run_up = s->run_lo = 0;
     }

@@ -22,9 +22,9 @@ typedef struct {
     double shape[2][EST_GLR_HISTORY];
     int32_t filter_window[EST_GLR_FILTERS], filter_ramp[EST_GLR_FILTERS];
     double filter_norm[EST_GLR_FILTERS];
-    /* cutting: level gain lam = min(1, h/tau), pause after a change, level mean, detector 1's threshold */
-    double cut_lambda, cut_mid, threshold_cutting;
-    int64_t n_cut_settle;
+    /* cutting: level gain lam = min(1, h/tau), level mean, the paper rule's thresholds and count, pause */
+    double cut_lambda, cut_mid, rule_upper, rule_lower;
+    int64_t rule_count, n_cut_settle;
     /* run state (core.py _STATE_KEYS) */
     int32_t primed, latched;
     double s1, sv, s2, z_prev;

@@ -91,6 +91,22 @@ starts at the first sample's value and the bank's at zero, so a start raises
 nothing; ``settle_time`` applies as for the paper's rule.  The Coulomb term
 must be smoothed (``velocity_deadband`` > 0): a sign step of Can is a step of
 ~20 innovation sigmas.
+
+Cutting (the NC's ``cutting`` input)
+------------------------------------
+A cutting load is a force on the axis like a collision, with tooth-passing
+harmonics the idle noise model does not hold.  While ``cutting`` is true, both
+detectors apply the paper's rule (``threshold``, ``threshold_lower``,
+``consecutive``) to the change from the cutting level::
+
+    L[k] = L[k-1] + lam ((F_col[k] - m) - L[k-1])      lam = min(1, h / cutting_time_constant)
+    test = F_col[k] - L[k]
+
+(m: ``glr_mean`` for detector 1, the thresholds' midpoint for detector 0; L
+starts from 0 at each cut entry).  Detection pauses for ``cutting_settle`` after
+each change of ``cutting`` (entry and exit), and detector 1's bank receives
+zero residuals while cutting and in the pause after it, so the cut's harmonics
+never reach it.
 """
 
 from __future__ import annotations
@@ -152,7 +168,6 @@ class EstimatorParameters:
     glr_mean: float
     glr_sigma: float
     glr_threshold: float
-    glr_threshold_cutting: float
     cutting_time_constant: float
     cutting_settle: float
     whiten_1: float
@@ -228,7 +243,7 @@ class EstimatorParameters:
             raise ParameterError(f"parameter 'threshold_lower' ({self.threshold_lower} N) must be "
                                  f"below 'threshold' ({self.threshold} N)")
         if self.detector == 1:
-            for name in ("glr_sigma", "glr_threshold", "glr_threshold_cutting", "velocity_deadband"):
+            for name in ("glr_sigma", "glr_threshold", "velocity_deadband"):
                 if getattr(self, name) <= 0.0:
                     raise ParameterError(f"parameter '{name}' must be > 0 with detector = 1, "
                                          f"got {getattr(self, name)!r}")
@@ -375,7 +390,7 @@ class CollisionEstimator:
                  "_primed", "_s1", "_sv", "_s2", "_z_prev", "_run_up", "_run_lo", "_latched",
                  "_det_index", "_det_count", "_n", "start_time",
                  "_glr", "_whiten", "_hx", "_rbuf", "_rpos", "_stat", "bank",
-                 "_lam", "_n_cut_settle", "_cut_mid", "_thr_cut", "_cut", "_level", "_cut_edge")
+                 "_lam", "_n_cut_settle", "_cut_mid", "_rule", "_cut", "_level", "_cut_edge")
 
     def __init__(self, preset: str | None = None, **parameters: Any) -> None:
         base: dict[str, Any] = {}
@@ -400,12 +415,12 @@ class CollisionEstimator:
         if self._glr:
             self._thr, self._thr_lo, self._n_req = self.params.glr_threshold, -self.params.glr_threshold, 1
         # While cutting: the level L (relative to the idle mean) tracked by L += lam (F_col - mean - L)
-        # is subtracted, detector 1 tests against its own threshold.
+        # is subtracted and both detectors apply the paper's rule to the change.
         self._lam = min(1.0, self.params.sample_time / self.params.cutting_time_constant)
         self._n_cut_settle = math.ceil(self.params.cutting_settle / self.params.sample_time - 1e-9)
         self._cut_mid = self.params.glr_mean if self._glr else \
             (self.params.threshold + self.params.threshold_lower) / 2.0
-        self._thr_cut = self.params.glr_threshold_cutting
+        self._rule = (self.params.threshold, self.params.threshold_lower, self.params.consecutive)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -577,26 +592,26 @@ class CollisionEstimator:
 
         n = self._n
         self._n = n + 1
-        thr, thr_lo = self._thr, self._thr_lo
+        thr, thr_lo, n_req = self._thr, self._thr_lo, self._n_req
         if cutting != self._cut:  # cut entry or exit: the level starts again from zero
             self._cut = cutting
             self._cut_edge = n
             self._level = 0.0
+        up_ok = lo_ok = True
         if cutting:
-            # L += lam ((F_col - mean) - L): the cutting level, subtracted before the test
+            # L += lam ((F_col - mean) - L): the cutting level; the paper's rule on F_col - L
             level = self._level
             self._level = level = level + self._lam * ((f_col - self._cut_mid) - level)
-            f_test = f_col - level
-            if self._glr:
-                thr, thr_lo = self._thr_cut, -self._thr_cut
-        else:
-            f_test = f_col
-        if self._glr:
-            test = self._glr_step(f_test, n, n - self._cut_edge < self._n_cut_settle)
+            test = f_col - level
+            thr, thr_lo, n_req = self._rule
+            if self._glr:  # the bank keeps its histories, muted: the cut's harmonics are not idle noise
+                self._glr_step(test, n, True)
+        elif self._glr:
+            test = self._glr_step(f_col, n, n - self._cut_edge < self._n_cut_settle)
             # one-sided by the direction of motion (a collision opposes it); both sides near rest
             up_ok, lo_ok = v >= -db, v <= db
         else:
-            test, up_ok, lo_ok = f_test, True, True
+            test = f_col
         if acknowledge:
             self._latched = False
             self._det_index = -1
@@ -607,12 +622,12 @@ class CollisionEstimator:
         elif up_ok and test > thr:
             self._run_lo = 0
             self._run_up += 1
-            if self._run_up == self._n_req:
+            if self._run_up == n_req:
                 self._detect(n)
         elif lo_ok and test < thr_lo:
             self._run_up = 0
             self._run_lo += 1
-            if self._run_lo == self._n_req:
+            if self._run_lo == n_req:
                 self._detect(n)
         else:
             self._run_up = self._run_lo = 0
@@ -767,7 +782,7 @@ class CollisionEstimator:
         return best
 
     def _cutting_chunk(self, cut, f_col):
-        # step()'s cutting level over a chunk: (F_col - L, detector-off mask, thresholds or None).
+        # step()'s cutting level over a chunk: (F_col - L, detection-off mask, cutting mask or None).
         import numpy as np
 
         n = f_col.size
@@ -794,8 +809,7 @@ class CollisionEstimator:
                 level_out[k] = level
         self._cut, self._level = bool(cut[-1]), level if cut[-1] else 0.0
         f_test = np.where(cut, f_col - level_out, f_col)
-        thresholds = np.where(cut, self._thr_cut, self._thr) if self._glr else None
-        return f_test, paused, thresholds
+        return f_test, paused, cut
 
     def _run_chunk(self, cur, pos, ack, cut, out_fl, out_fc, out_v, out_col, out_exc, out_stat):
         import numpy as np
@@ -827,22 +841,27 @@ class CollisionEstimator:
         self._s1, self._sv, self._s2 = float(zf1[0]), float(zfv[0]), float(zf2[0])
         self._z_prev = float(pos[-1])
 
-        f_test, paused, thr = out_fc, None, None
+        f_test, paused, cutting = out_fc, None, None
         if cut is not None or self._cut or self._n - self._cut_edge < self._n_cut_settle:
-            f_test, paused, thr = self._cutting_chunk(np.zeros(n, bool) if cut is None else cut, out_fc)
-        test = self._glr_chunk(f_test, out_stat, paused) if self._glr else f_test
-        if thr is None:
-            up = test > self._thr
-            lo = test < self._thr_lo
+            f_test, paused, cutting = self._cutting_chunk(np.zeros(n, bool) if cut is None else cut, out_fc)
+        n_req = self._n_req
+        if self._glr:
+            mute = paused if cutting is None else (paused | cutting)
+            test = self._glr_chunk(f_test, out_stat, mute)
+            up = (test > self._thr) & (v >= -db)
+            lo = (test < self._thr_lo) & (v <= db)
+            if cutting is not None and cutting.any():
+                # while cutting: the paper's rule on F_col - L, both sides, `consecutive` samples
+                thr, thr_lo, consecutive = self._rule
+                up = np.where(cutting, f_test > thr, up)
+                lo = np.where(cutting, f_test < thr_lo, lo)
+                n_req = np.where(cutting, consecutive, 1)
         else:
-            up = test > thr
-            lo = test < -thr
+            up = f_test > self._thr
+            lo = f_test < self._thr_lo
         if paused is not None:
             up &= ~paused
             lo &= ~paused
-        if self._glr:
-            up &= v >= -db
-            lo &= v <= db
         if ack is not None:
             up &= ~ack
             lo &= ~ack
@@ -862,7 +881,7 @@ class CollisionEstimator:
         idx = np.arange(n)
         run_up = _run_lengths(up, self._run_up, idx)
         run_lo = _run_lengths(lo, self._run_lo, idx)
-        trips = np.flatnonzero((run_up == self._n_req) | (run_lo == self._n_req))
+        trips = np.flatnonzero((run_up == n_req) | (run_lo == n_req))
         self._run_up, self._run_lo = int(run_up[-1]), int(run_lo[-1])
         # Latched after sample k if the last trip at or before k is later than
         # the last acknowledge at or before k (the carried latch counts as a

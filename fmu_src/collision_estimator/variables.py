@@ -86,9 +86,9 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("acknowledge", "Boolean", "input", False, None,
              "While true: clears the latched collision alarm and the exceedance counters"),
     Variable("cutting", "Boolean", "input", False, None,
-             "The NC's cutting signal: while true the detector tests the change from the tracked cutting level "
-             "(cutting_time_constant) and detector 1 uses glr_threshold_cutting; detection pauses for "
-             "cutting_settle after each change"),
+             "The NC's cutting signal: while true both detectors apply the paper's rule (threshold, threshold_lower, "
+             "consecutive) to the change from the tracked cutting level; detection pauses for cutting_settle "
+             "after each change"),
     # --- outputs ----------------------------------------------------------
     Variable("force_disturbance", "Real", "output", 0.0, "N",
              "Estimated load force F_l^ (eq. 9) of the last sample of the communication step"),
@@ -163,9 +163,6 @@ VARIABLES: tuple[Variable, ...] = (
              max=1e9),
     Variable("glr_threshold", "Real", "parameter", 7.0, "1",
              "Detector 1: alarm when |glr_statistic| exceeds this (innovation sigmas; set for a false-alarm budget)",
-             max=1000.0),
-    Variable("glr_threshold_cutting", "Real", "parameter", 9.0, "1",
-             "Detector 1: the threshold while `cutting` is true (tooth-passing harmonics are not in the idle noise)",
              max=1000.0),
     Variable("cutting_time_constant", "Real", "parameter", 0.005, "s",
              "While cutting: time constant of the tracked cutting level subtracted before the test",
