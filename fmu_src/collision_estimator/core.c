@@ -176,7 +176,7 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->whiten[15] = v->whiten_16;
     if (s->glr) {
         glr_bank(s);
-        /* the statistic is compared two-sided, and each run's first sample is a detection */
+        /* the statistic's threshold (one-sided by the direction of motion); each run's first sample detects */
         s->threshold = v->glr_threshold;
         s->threshold_lower = -v->glr_threshold;
         s->n_required = 1;
@@ -226,7 +226,7 @@ static double glr_step(ModelState *s, double f_col, int64_t n, int mute)
     }
     /* r = (x - sum_i a_i x[k-i]) / sigma */
     for (i = 0; i < EST_WHITEN_ORDER; ++i) acc += s->whiten[i] * s->hx[i];
-    /* muted (the pause after a change of cutting): the residual enters the bank as no evidence */
+    /* muted (while cutting and in the pause after it): the residual enters the bank as no evidence */
     r = mute ? 0.0 : (x - acc) / s->glr_sigma;
     for (i = EST_WHITEN_ORDER - 1; i > 0; --i) s->hx[i] = s->hx[i - 1];
     s->hx[0] = x;
@@ -288,7 +288,7 @@ static void model_step(ModelState *s, ModelVars *v)
     /* detector: acknowledge > settle > upper > lower > reset */
     n = s->n;
     s->n = n + 1;
-    /* detector 1 tests the statistic, detector 0 the force itself */
+    /* detector 1 tests the statistic, detector 0 (and both while cutting) the force */
     thr = s->threshold;
     thr_lo = s->threshold_lower;
     n_req = s->n_required;

@@ -643,7 +643,7 @@ class CollisionEstimator:
         acc = 0.0
         for a_i, x_i in zip(self._whiten, hx):
             acc += a_i * x_i
-        # muted (the pause after a change of cutting): the residual enters the bank as no evidence
+        # muted (while cutting and in the pause after it): the residual enters the bank as no evidence
         r = 0.0 if mute else (x - acc) / self.params.glr_sigma
         hx.pop()
         hx.insert(0, x)

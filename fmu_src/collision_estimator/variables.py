@@ -99,7 +99,8 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("collision", "Boolean", "output", False, None,
              "Latched alarm: set by a detection (see `detector`); held until acknowledged"),
     Variable("exceeding", "Boolean", "output", False, None,
-             "The current sample is beyond a threshold: force_collision (detector 0) or |glr_statistic| (detector 1)"),
+             "The current sample is beyond a threshold: force_collision (detector 0; while cutting, its change from "
+             "the cutting level) or glr_statistic on the side of the motion (detector 1)"),
     Variable("detection_time", "Real", "output", -1.0, "s",
              "Sample time of the detection that set the current alarm; -1 while no alarm is latched",
              piecewise_constant=True),
