@@ -149,6 +149,11 @@ def cutting_scenario(mean: float, impact: str | None = None, axis: str = "x") ->
                     plant=dict(cutting_mean=mean, cutting_amplitude=0.5 * mean, cutting_start=0.25, cutting_end=0.5))
 
 
+#: The cutting scenarios by name, alone and with the 7 mm drill inside the cut.
+CUTTING_SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
+    [cutting_scenario(m) for m in CUTTING_LEVELS] + [cutting_scenario(m, "drill_7mm_x") for m in CUTTING_LEVELS])}
+
+
 def get_scenario(name: str) -> Scenario:
     """A paper scenario by name.
 
@@ -157,7 +162,7 @@ def get_scenario(name: str) -> Scenario:
     ScenarioError
         Unknown name (the message lists the known ones).
     """
-    known = {**PAPER_SCENARIOS, **MOTION_SCENARIOS}
+    known = {**PAPER_SCENARIOS, **MOTION_SCENARIOS, **CUTTING_SCENARIOS}
     if name not in known:
         raise ScenarioError(f"unknown scenario '{name}'; known: {', '.join(known)}")
     return known[name]

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).parent / "native"))
 import cosim_host  # noqa: E402
 
 H = 0.000125
-SCENARIOS = ("drill_7mm_x", "obstacle_x_stop", "long_drill_3mm_z")
+SCENARIOS = ("drill_7mm_x", "obstacle_x_stop", "long_drill_3mm_z", "cutting_400N_x_drill_7mm_x")
 
 
 @pytest.fixture(scope="module")
@@ -188,7 +188,7 @@ def _env():
     return {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "LD_PRELOAD"))}
 
 
-@pytest.mark.parametrize("name", ["drill_7mm_x", "obstacle_x_stop"])
+@pytest.mark.parametrize("name", ["drill_7mm_x", "obstacle_x_stop", "cutting_400N_x_drill_7mm_x"])
 def test_a_c_master_without_python_reproduces_the_bench(c_master, reference, tmp_path, name):
     """0.5 s of the 7 mm drill (and the stop scenario) by cosim.c: the trace equals the bench's."""
     sc = replace(get_scenario(name), duration=0.5)

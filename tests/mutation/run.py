@@ -69,8 +69,12 @@ PYTEST = ("python -m pytest -x -q -p no:cacheprovider -p no:randomly "
 GROUPS = {
     "estimator": {
         "modules": ["fmu_src/collision_estimator/core.py"],
-        "tests": ["tests/test_estimator_reference.py", "tests/test_detection.py",
+        "tests": ["tests/test_glr.py", "tests/test_estimator_reference.py", "tests/test_detection.py",
                   "tests/test_gaps.py", "tests/test_estimator_fmu.py", "tests/test_fastpath.py"],
+    },
+    "budget": {
+        "modules": ["dobguard/budget.py"],
+        "tests": ["tests/test_glr.py"],
     },
     "plant": {
         "modules": ["plant_models/ballscrew_axis/core.py"],

@@ -27,7 +27,7 @@
 #include "fmi2FunctionTypes.h"
 
 static const fmi2ValueReference p_real[] = {P_REAL}, p_bool[] = {P_BOOL}, p_stop[] = {P_STOP};
-static const fmi2ValueReference e_in[] = {E_IN}, e_real[] = {E_REAL};
+static const fmi2ValueReference e_in[] = {E_IN}, e_real[] = {E_REAL}, e_cut[] = {E_CUT};
 #define N_PR (sizeof p_real / sizeof p_real[0])
 #define N_PB (sizeof p_bool / sizeof p_bool[0])
 #define N_ER (sizeof e_real / sizeof e_real[0])
@@ -144,7 +144,7 @@ int main(int argc, char **argv)
     Fmu plant, est;
     long n, k;
     double h, row[1 + N_PR + N_PB + N_ER + 1], pr[N_PR], er[N_ER], elapsed;
-    int stop_reaction, stop_state = 0, pb[N_PB];
+    int stop_reaction, stop_state = 0, cut_state = 0, pb[N_PB];
     size_t i, j;
     FILE *out;
     struct timespec t0, t1;
@@ -171,6 +171,11 @@ int main(int argc, char **argv)
         check(plant.get_boolean(plant.c, p_bool, N_PB, pb), "plant getBoolean", t);
         /* current_ref and position are the first two plant Reals */
         check(est.set_real(est.c, e_in, 2, pr), "estimator setReal", t);
+        /* the NC's cutting signal (the plant's output), set when it changes, as the master does */
+        if ((pb[I_CUT] != 0) != cut_state) {
+            cut_state = pb[I_CUT] != 0;
+            check(est.set_boolean(est.c, e_cut, 1, &cut_state), "estimator setBoolean", t);
+        }
         check(est.get_real(est.c, e_real, N_ER, er), "estimator getReal", t);
         alarm = er[N_ER - 1] >= 0.0; /* detection_time: -1 while no alarm is latched */
         j = 0;

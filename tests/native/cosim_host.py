@@ -40,6 +40,7 @@ def build(plant_fmu: Path, estimator_fmu: Path, dest: Path, extra_flags: tuple =
     cmd = [compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", *extra_flags, f"-I{fmi_headers()}",
            f"-DP_REAL={_vrs(pmd, PLANT_REAL)}", f"-DP_BOOL={_vrs(pmd, PLANT_BOOL)}", f"-DP_STOP={_vrs(pmd, ['stop'])}",
            f"-DE_IN={_vrs(emd, ['current_ref', 'position'])}", f"-DE_REAL={_vrs(emd, EST_REAL)}",
+           f"-DE_CUT={_vrs(emd, ['cutting'])}", f"-DI_CUT={PLANT_BOOL.index('cutting')}",
            str(SOURCE), "-o", str(exe), "-ldl"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     out["exe"] = exe
