@@ -22,6 +22,8 @@ from dobguard.budget import (BudgetError, TailModel, UpcrossingCounter, calibrat
                              idle_estimates, residuals)
 
 H = 0.000125
+#: The bank's windows as docs/detectors.md states them (14, 1 to 128 samples): the reference's own list.
+BANK_WINDOWS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 
 
 @pytest.fixture(scope="module")
@@ -78,7 +80,7 @@ def _brute_force_statistic(x, mean, a, sigma, g, k):
     num, den = bilinear([g * g], [1.0, 2 * g, g * g], fs=1.0 / H)   # independent of the core's TDF-II form
     p = len(a)
     best, best_abs = 0.0, 0.0
-    for window in GLR_WINDOWS:
+    for window in BANK_WINDOWS:
         for ramp in (False, True):
             if ramp and window == 1:
                 continue
@@ -130,6 +132,10 @@ def test_the_bank_equals_a_brute_force_likelihood_ratio(whitening, case):
         t = est._glr_step(float(x[k]), k)
     ref = _brute_force_statistic(x, mean, a[:12], sigma, g, n - 1)
     assert t == pytest.approx(ref, rel=1e-6, abs=1e-6)
+    # the bank as documented: the 14 windows, a step each and a ramp from L = 2, taps as long as the window
+    assert GLR_WINDOWS == BANK_WINDOWS and len(est.bank) == 27
+    assert [w for w, _, _ in est.bank] == [w for w in BANK_WINDOWS for _ in range(1 if w == 1 else 2)]
+    assert all(len(taps) == w for w, taps, _ in est.bank)
     if case != "noise":
         assert t > 7.0
 
@@ -181,6 +187,39 @@ def test_detector_1_is_one_sided_by_the_direction_of_motion(glr):
             expected = directional(res.statistic, res.velocity, 0.02) > glr["glr_threshold"]
             expected[:40] = False
             assert np.array_equal(res.exceeding, expected)
+
+
+def test_at_rest_both_sides_are_tested(glr):
+    """Within velocity_deadband of rest a force of either sign is a collision (a moving workpiece,
+    a crash at standstill): both paths alarm."""
+    for peak in (1500.0, -1500.0):
+        cur, pos, _ = plant_trace(None, 5, duration=0.9, impact_type=4, impact_onset=0.8, impact_peak=peak)
+        res = CollisionEstimator("x", **glr).run(cur, pos)
+        k = int(round(0.8 / H))
+        assert np.abs(res.velocity[k:]).max() < 0.02 and not res.collision[:k].any()
+        assert res.collision[-1]
+        a = CollisionEstimator("x", **glr)
+        for c, p in zip(cur.tolist(), pos.tolist()):
+            a.step(c, p)
+        assert a.detection_index == int(res.detections[0])
+
+
+def test_a_pause_carries_into_a_run_without_the_cutting_argument(glr):
+    """A cut that ends at a chunk's last sample: the next chunk, run without `cutting`, still
+    pauses for cutting_settle, as step() does."""
+    for params in ({}, glr):
+        cur, pos, _ = plant_trace("drill_7mm_x", 6)
+        cut = np.zeros(cur.size, bool)
+        k0 = 3600
+        cut[3000:3550] = True                         # the exit at 3550, its pause into the next chunk
+        ref = CollisionEstimator("x", cutting_settle=0.05, **params)
+        for c, p, u in zip(cur.tolist(), pos.tolist(), cut.tolist()):
+            ref.step(c, p, False, u)
+        est = CollisionEstimator("x", cutting_settle=0.05, **params)
+        est.run(cur[:k0], pos[:k0], cutting=cut[:k0])
+        res = est.run(cur[k0:], pos[k0:])
+        assert est.detection_index == ref.detection_index
+        assert not res.exceeding[:400].any()          # 50 ms paused after the exit
 
 
 def test_full_moves_and_reversals_raise_nothing_but_the_sign_step_would(glr):
