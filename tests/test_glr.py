@@ -205,21 +205,23 @@ def test_at_rest_both_sides_are_tested(glr):
 
 
 def test_a_pause_carries_into_a_run_without_the_cutting_argument(glr):
-    """A cut that ends at a chunk's last sample: the next chunk, run without `cutting`, still
-    pauses for cutting_settle, as step() does."""
+    """A cut that ends inside a chunk: the next chunks, run without `cutting`, still pause for
+    cutting_settle (25 ms: the drill's contact falls in it), as step() does."""
     for params in ({}, glr):
         cur, pos, _ = plant_trace("drill_7mm_x", 6)
         cut = np.zeros(cur.size, bool)
         k0 = 3600
         cut[3000:3550] = True                         # the exit at 3550, its pause into the next chunk
-        ref = CollisionEstimator("x", cutting_settle=0.05, **params)
+        ref = CollisionEstimator("x", cutting_settle=0.025, **params)
         for c, p, u in zip(cur.tolist(), pos.tolist(), cut.tolist()):
             ref.step(c, p, False, u)
-        est = CollisionEstimator("x", cutting_settle=0.05, **params)
+        est = CollisionEstimator("x", cutting_settle=0.025, **params)
         est.run(cur[:k0], pos[:k0], cutting=cut[:k0])
-        res = est.run(cur[k0:], pos[k0:])
+        res = est.run(cur[k0:3700], pos[k0:3700])      # inside the pause, no cut in it
+        assert not res.exceeding.any()
+        assert est.get_state()["cutting_edge"] == 3550 and est.get_state()["cutting"] is False
+        est.run(cur[3700:], pos[3700:])
         assert est.detection_index == ref.detection_index
-        assert not res.exceeding[:400].any()          # 50 ms paused after the exit
 
 
 def test_full_moves_and_reversals_raise_nothing_but_the_sign_step_would(glr):
