@@ -156,6 +156,26 @@ def test_step_and_run_give_the_same_statistic_and_detection(glr):
     assert 0 < (a.detection_index - k0) * H < 0.004         # the 7 mm drill within 4 ms
 
 
+def test_both_paths_agree_from_an_unsteady_first_sample_and_after_a_cut(glr):
+    """Random current from the first sample (the whitening history starts at sample 0's value), and
+    a chunk holding a cut and, after its pause, a detection by the bank: step() and run() agree."""
+    rng = np.random.default_rng(7)
+    cur = rng.normal(0.0, 2.0, 3000)
+    pos = 0.2 + np.cumsum(rng.normal(0, 2e-6, 3000))
+    a = CollisionEstimator("x", **glr)
+    stat = [a.step(c, p) and a.statistic for c, p in zip(cur.tolist(), pos.tolist())]
+    assert np.array_equal(np.array(stat), CollisionEstimator("x", **glr).run(cur, pos).statistic)
+    cur, pos, contact = plant_trace("drill_7mm_x", 8)
+    cut = np.zeros(cur.size, bool)
+    cut[2000:2400] = True
+    ref = CollisionEstimator("x", **glr)
+    for c, p, u in zip(cur.tolist(), pos.tolist(), cut.tolist()):
+        ref.step(c, p, False, u)
+    est = CollisionEstimator("x", **glr)
+    est.run(cur, pos, cutting=cut)
+    assert est.detection_index == ref.detection_index > int(np.flatnonzero(contact)[0])
+
+
 def test_chunks_and_a_restored_state_continue_the_same_run(glr):
     cur, pos, _ = plant_trace("drill_7mm_x", 5)
     whole = CollisionEstimator("x", **glr).run(cur, pos)
