@@ -152,6 +152,7 @@ def test_step_and_run_give_the_same_statistic_and_detection(glr):
     assert np.array_equal(stat, res.statistic)              # in fact bit-equal: the same sums in order
     assert np.array_equal(np.array([c for c, _ in per]), res.collision)
     assert a.detection_index == int(res.detections[0]) == b.detection_index
+    assert int(res.detections[0]) == int(np.flatnonzero(res.exceeding)[0])  # a run's first sample detects
     k0 = int(np.flatnonzero(contact)[0])
     assert 0 < (a.detection_index - k0) * H < 0.004         # the 7 mm drill within 4 ms
 
@@ -376,7 +377,14 @@ def test_the_pause_after_a_change_of_cutting_and_the_tracked_level():
     paused[100:108] = paused[300:308] = True       # 1 ms = 8 samples after each change
     assert not res.exceeding[paused].any()
     assert not res.exceeding[150:300].any()        # the level tracks the load
-    assert res.exceeding[308:].any()               # the cut ended, the load did not: detected
+    assert res.exceeding[308] and res.detections[-1] == 308   # the cut ended, the load did not: detected
+    one = CollisionEstimator("x", threshold=100.0, threshold_lower=-100.0, consecutive=1, settle_time=0.0,
+                             cutting_settle=0.001, cutting_time_constant=0.002)
+    per = []
+    for c, u in zip(cur.tolist(), cut.tolist()):
+        one.step(c, 0.0, False, u)
+        per.append(one.exceeding)
+    assert np.array_equal(np.array(per), res.exceeding)
     assert est.get_state()["cutting"] is False and est.get_state()["cutting_level"] == 0.0
     half = CollisionEstimator("x", threshold=100.0, threshold_lower=-100.0, consecutive=1, settle_time=0.0,
                               cutting_settle=0.001, cutting_time_constant=0.002)
