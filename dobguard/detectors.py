@@ -40,7 +40,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .budget import DEFAULT_BUDGET, BudgetCalibration, calibrate_budget, directional, paper_rule_at_budget
+from .budget import DEFAULT_BUDGET, BudgetCalibration, calibrate_budget, directional
 from .scenarios import CUTTING_LEVELS, MOTION_SCENARIOS, PAPER_SCENARIOS, cutting_scenario
 
 DETECTORS = ("paper_5sigma", "paper_budget", "glr_budget", "oracle")
@@ -168,7 +168,7 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
     from scipy.stats import norm
 
     from .build import DIST, ensure_built
-    from .calibration import calibrate
+    from .calibration import calibrate, write_ssv
     from .master import Bench
     from .replication import CALIBRATION_SEEDS, _idle_estimates
 
@@ -196,8 +196,6 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
                                   paper_thresholds={"paper_5sigma": (cal5.threshold, cal5.threshold_lower,
                                                                      cal5.consecutive)})
             bc.save(out / f"budget_{axis}.json")
-            from .calibration import write_ssv
-
             write_ssv(bc, out / f"budget_{axis}.ssv")
             bcs[axis] = bc
             calibrations[axis] = {"paper_5sigma": {k: getattr(cal5, k) for k in

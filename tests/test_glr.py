@@ -413,3 +413,24 @@ def test_a_budget_calibration_from_an_idle_trace_agrees_with_the_simulated_one()
         assert 0.5 <= row["predicted"] / row["counted"] <= 2.0, row
     with pytest.raises(BudgetError, match="no cruise stretch"):
         calibrate_budget_trace(np.zeros(5000), np.zeros(5000))
+
+
+def test_the_comparisons_offline_rules_find_the_fmus_own_alarm(glr, native_plant, native_estimator):
+    """dobguard.detectors finds each detector's first detection again from the bench's outputs
+    (for the latency against the budget): at the FMU's own thresholds it is the FMU's alarm row."""
+    from dobguard.detectors import first_glr_detection, first_rule_detection
+    from dobguard.master import Bench
+    from dobguard.scenarios import PAPER_SCENARIOS
+
+    settle = int(round(0.005 / H)) + 1
+    paper = {"threshold": 391.8, "threshold_lower": -421.2, "consecutive": 3}
+    with Bench(native_plant[2], native_estimator[2]) as bench:
+        for seed in (1, 2):
+            sc = PAPER_SCENARIOS["drill_7mm_x"].with_seed(seed)
+            r = bench.run(sc, glr)
+            row = first_glr_detection(r["estimator.glr_statistic"], r["estimator.velocity"], 0.02,
+                                      glr["glr_threshold"], settle)
+            assert row == int(np.flatnonzero(r["estimator.collision"])[0])
+            r = bench.run(sc, paper)
+            row = first_rule_detection(r["estimator.force_collision"], 391.8, -421.2, 3, settle)
+            assert row == int(np.flatnonzero(r["estimator.collision"])[0])
