@@ -297,16 +297,22 @@ class BudgetCalibration:
         return cls(**data)
 
 
+def paper_k(rho: Sequence[float], consecutive: int, budget: float, sample_time: float = 0.000125) -> float:
+    """The factor k of mu +- k sigma whose Gaussian-orthant prediction
+    (:func:`dobguard.calibration.false_alarms_per_hour`, autocorrelation ``rho``) is ``budget`` per hour."""
+    from scipy.optimize import brentq
+
+    return float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, consecutive, sample_time))
+                        - math.log(budget), 2.0, 12.0, xtol=1e-4))
+
+
 def paper_rule_at_budget(values: np.ndarray, budget: float, consecutive: int = 3,
                          sample_time: float = 0.000125) -> dict[str, Any]:
     """The paper's mu +- k sigma rule with k set so its predicted rate equals ``budget`` per hour."""
-    from scipy.optimize import brentq
-
     x = np.asarray(values, dtype=float)
     mu, sigma = float(x.mean()), float(x.std())
     rho = autocorrelation(x, consecutive + 1)
-    k = float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, consecutive, sample_time)) - math.log(budget),
-                     3.0, 12.0, xtol=1e-4))
+    k = paper_k(rho, consecutive, budget, sample_time)
     return {"mean": mu, "std": sigma, "autocorrelation": [float(r) for r in rho], "k": k, "consecutive": consecutive,
             "threshold": mu + k * sigma, "threshold_lower": mu - k * sigma,
             "predicted_per_hour_at_5": false_alarms_per_hour(5.0, 5.0, rho, consecutive, sample_time)}

@@ -40,7 +40,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .budget import DEFAULT_BUDGET, BudgetCalibration, calibrate_budget, directional
+from .budget import DEFAULT_BUDGET, BudgetCalibration, calibrate_budget, directional, paper_k
 from .scenarios import CUTTING_LEVELS, MOTION_SCENARIOS, PAPER_SCENARIOS, cutting_scenario
 
 DETECTORS = ("paper_5sigma", "paper_budget", "glr_budget", "oracle")
@@ -289,14 +289,8 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
 
 
 def _paper_k(bc: BudgetCalibration, budget: float) -> float:
-    from scipy.optimize import brentq
-
-    from .calibration import false_alarms_per_hour
-
     pr = bc.paper_rule
-    return float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, pr["autocorrelation"], pr["consecutive"],
-                                                                   bc.sample_time)) - math.log(budget), 2.0, 12.0,
-                        xtol=1e-4))
+    return paper_k(pr["autocorrelation"], pr["consecutive"], budget, bc.sample_time)
 
 
 def load(out_dir: str | Path | None = None) -> Comparison:

@@ -356,6 +356,18 @@ def evaluate_point(point: Mapping[str, Any], duration: float, fmu_dir: str | Non
 
 
 _CALIBRATION_CACHE: dict[str, tuple] = {}
+
+
+def _idle_plant(plant: Mapping[str, Any], cruise: bool = False) -> dict[str, Any]:
+    """The point's plant without impact, cutting and stop wiring; ``cruise``: a 1000 m stroke the
+    same way (hours of constant feed on the fast path)."""
+    idle = {k: v for k, v in plant.items()
+            if not k.startswith(("impact", "tool", "contact", "second", "obstacle", "cutting"))}
+    idle.pop("stop_enabled", None)
+    if cruise:
+        idle.update(end_position=idle.get("start_position", 0.0) + (
+            1000.0 if plant.get("end_position", 0.5) >= plant.get("start_position", 0.0) else -1000.0))
+    return idle
 _FALSE_ALARM_CACHE: dict[tuple, float] = {}
 
 
@@ -363,13 +375,10 @@ def _calibration(point, plant, est):
     """mu, sigma, autocorrelation of the idle estimate for this configuration (fast path, 2 s)."""
     from .fastpath import FastIdle
 
-    idle_plant = {k: v for k, v in plant.items()
-                  if not k.startswith(("impact", "tool", "contact", "second", "obstacle", "cutting"))}
-    idle_plant.pop("stop_enabled", None)
+    idle_plant = _idle_plant(plant)
     key = json.dumps([idle_plant, est], sort_keys=True, default=float)
     if key not in _CALIBRATION_CACHE:
-        idle_plant.update(end_position=idle_plant.get("start_position", 0.0) + (
-            1000.0 if plant.get("end_position", 0.5) >= plant.get("start_position", 0.0) else -1000.0))
+        idle_plant = _idle_plant(plant, cruise=True)
         st = FastIdle(plant=idle_plant, estimator=est, axis=point["axis"],
                       seed=int(point["seed"])).run(2.0 / 3600.0, chunk=1 << 14)
         _CALIBRATION_CACHE[key] = (st.mean, st.std, st.autocorrelation(), key)
@@ -393,29 +402,17 @@ def _glr_calibration(point, plant, est, budget):
     """Detector 1's start values for a budget: whitening and tail fit of this configuration, cached."""
     from .budget import calibrate_budget
 
-    idle_plant = {k: v for k, v in plant.items()
-                  if not k.startswith(("impact", "tool", "contact", "second", "obstacle", "cutting"))}
-    idle_plant.pop("stop_enabled", None)
-    key = json.dumps([idle_plant, est, budget], sort_keys=True, default=float)
+    key = json.dumps([_idle_plant(plant), est, budget], sort_keys=True, default=float)
     if key not in _BUDGET_CACHE:
-        idle_plant.update(end_position=idle_plant.get("start_position", 0.0) + (
-            1000.0 if plant.get("end_position", 0.5) >= plant.get("start_position", 0.0) else -1000.0))
+        idle_plant = _idle_plant(plant, cruise=True)
         bc = calibrate_budget(point["axis"], budget, fit_hours=0.1, check_hours=0.01, whiten_minutes=1.0,
                               seed=int(point["seed"]), plant=idle_plant, estimator=est, check_levels=(4.75,))
         _BUDGET_CACHE[key] = {k: v for k, v in bc.parameters().items() if k not in est}
     return _BUDGET_CACHE[key]
 
 
-def _paper_k(rho, consecutive: int, budget: float) -> float:
-    from scipy.optimize import brentq
-
-    from .calibration import false_alarms_per_hour
-
-    return float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, consecutive, 0.000125))
-                        - math.log(budget), 2.0, 12.0, xtol=1e-4))
-
-
 def _evaluate(point, duration, fmu_dir, build=None):
+    from .budget import paper_k
     from .scenarios import Scenario
 
     plant, est = configuration(point)
@@ -423,7 +420,7 @@ def _evaluate(point, duration, fmu_dir, build=None):
     if point["detector"] not in ("paper", "glr"):
         raise ValueError(f"detector must be 'paper' or 'glr', got {point['detector']!r}")
     budget = float(point["budget"])
-    k = _paper_k(rho, point["consecutive"], budget) if budget > 0 else point["k"]
+    k = paper_k(rho, point["consecutive"], budget) if budget > 0 else point["k"]
     est.update(threshold=mu + k * sigma, threshold_lower=mu - k * sigma)
     glr = point["detector"] == "glr"
     if glr:
