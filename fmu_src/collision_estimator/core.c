@@ -256,7 +256,7 @@ static void model_step(ModelState *s, ModelVars *v)
     const double current_ref = v->current_ref, position = v->position;
     double f_in, f_f, vel, w, y, f_l, sgn, f_col, test, thr, thr_lo;
     int64_t n_req;
-    int up_ok = 1, lo_ok = 1;
+    int up_ok = 1, lo_ok = 1, paused;
     const int32_t cutting = v->cutting != 0;
     int64_t n;
 
@@ -298,6 +298,8 @@ static void model_step(ModelState *s, ModelVars *v)
         s->cut_edge = n;
         s->cut_level = 0.0;
     }
+    /* the pause after a change of cutting */
+    paused = n - s->cut_edge < s->n_cut_settle;
     if (cutting) {
         /* L += lam ((F_col - mean) - L): the cutting level; the paper's rule on F_col - L */
         s->cut_level = s->cut_level + s->cut_lambda * ((f_col - s->cut_mid) - s->cut_level);
@@ -308,7 +310,7 @@ static void model_step(ModelState *s, ModelVars *v)
         /* the bank keeps its histories, muted: the cut's harmonics are not idle noise */
         if (s->glr) (void)glr_step(s, test, n, 1);
     } else if (s->glr) {
-        test = glr_step(s, f_col, n, n - s->cut_edge < s->n_cut_settle);
+        test = glr_step(s, f_col, n, paused);
         /* one-sided by the direction of motion (a collision opposes it); both sides near rest */
         up_ok = vel >= -s->deadband;
         lo_ok = vel <= s->deadband;
@@ -319,7 +321,7 @@ static void model_step(ModelState *s, ModelVars *v)
         s->latched = 0;
         s->detection_index = -1;
         s->run_up = s->run_lo = 0;
-    } else if (n < s->n_settle || n - s->cut_edge < s->n_cut_settle) {
+    } else if (n < s->n_settle || paused) {
         /* settling after the start or a change of cutting: counters at zero */
         s->run_up = s->run_lo = 0;
     } else if (up_ok && test > thr) {

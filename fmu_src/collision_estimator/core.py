@@ -597,6 +597,7 @@ class CollisionEstimator:
             self._cut = cutting
             self._cut_edge = n
             self._level = 0.0
+        paused = n - self._cut_edge < self._n_cut_settle  # the pause after a change of cutting
         up_ok = lo_ok = True
         if cutting:
             # L += lam ((F_col - mean) - L): the cutting level; the paper's rule on F_col - L
@@ -607,7 +608,7 @@ class CollisionEstimator:
             if self._glr:  # the bank keeps its histories, muted: the cut's harmonics are not idle noise
                 self._glr_step(test, n, True)
         elif self._glr:
-            test = self._glr_step(f_col, n, n - self._cut_edge < self._n_cut_settle)
+            test = self._glr_step(f_col, n, paused)
             # one-sided by the direction of motion (a collision opposes it); both sides near rest
             up_ok, lo_ok = v >= -db, v <= db
         else:
@@ -616,7 +617,7 @@ class CollisionEstimator:
             self._latched = False
             self._det_index = -1
             self._run_up = self._run_lo = 0
-        elif n < self._n_settle or n - self._cut_edge < self._n_cut_settle:
+        elif n < self._n_settle or paused:
             # settling after the start or a change of cutting: counters stay at zero
             self._run_up = self._run_lo = 0
         elif up_ok and test > thr:
