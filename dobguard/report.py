@@ -7,6 +7,8 @@ Figs. 4-8) and ``obstacle_stop``.
 
 from __future__ import annotations
 
+import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -14,33 +16,118 @@ import numpy as np
 from .replication import default_out, load
 
 H = 0.000125
-#: The PNG text key holding the digest of what a figure was drawn from (see :func:`inputs_digest`).
+#: The PNG text key holding the SHA-256 of the :data:`INPUTS_FILE` written beside the figure.
 DIGEST_KEY = "dobguard-inputs"
 
 
-def inputs_digest(rep, traces: dict) -> str:
-    """SHA-256 of what the replication figures are drawn from: this module's code, the numbers
-    (without the wall time) and every trace array.  Written into each PNG, so a test can tell
-    a stale figure from a current one."""
+#: The file beside the figures that holds what they were drawn from (see :func:`figure_inputs`).
+INPUTS_FILE = "figure_inputs.json"
+#: Samples of each trace column kept in :func:`figure_inputs` (evenly spaced, both ends included).
+TRACE_SAMPLES = 16
+#: Relative tolerance of :func:`inputs_differences`: far above the last bits that the BLAS kernel,
+#: its thread count or the libm of another machine move, far below anything a figure can show.
+INPUTS_RTOL = 1e-9
+
+
+def figure_inputs(rep, traces: dict) -> dict:
+    """What the replication figures are drawn from, in a form compared at a tolerance.
+
+    The plotting code (SHA-256 of this module: exact), every number of the replication
+    but the wall time, and for each trace column its length, minimum, maximum, mean,
+    root mean square and :data:`TRACE_SAMPLES` evenly spaced samples.  Compare two with
+    :func:`inputs_differences`: the last bits of the calibration's autocorrelation depend
+    on the BLAS kernel and its thread count (``np.dot``), so no exact digest of the numbers
+    can pass on every machine.
+
+    Parameters
+    ----------
+    rep : Replication
+        As :func:`dobguard.replication.load` returns it.
+    traces : dict of str to structured array
+        The runs the figures show.
+
+    Returns
+    -------
+    dict
+        JSON-serializable.
+    """
     import dataclasses
     import hashlib
-    import json
 
     numbers = {k: v for k, v in dataclasses.asdict(rep).items() if k != "wall_time"}
-    h = hashlib.sha256(Path(__file__).read_bytes())
-    h.update(json.dumps(numbers, sort_keys=True, default=float).encode())
+    summary = {}
     for name in sorted(traces):
-        arr = np.ascontiguousarray(traces[name])
-        h.update(name.encode() + repr(arr.dtype.descr).encode() + arr.tobytes())
-    return h.hexdigest()
+        arr = traces[name]
+        cols = {}
+        for col in arr.dtype.names:
+            x = np.asarray(arr[col], dtype=float)
+            idx = np.unique(np.linspace(0, x.size - 1, TRACE_SAMPLES).round().astype(int)) if x.size else []
+            cols[col] = {"n": int(x.size), "min": float(x.min()) if x.size else None,
+                         "max": float(x.max()) if x.size else None, "mean": float(x.mean()) if x.size else None,
+                         "rms": float(np.sqrt(np.mean(x * x))) if x.size else None,
+                         "samples": [float(x[i]) for i in idx]}
+        summary[name] = cols
+    return {"code": hashlib.sha256(Path(__file__).read_bytes()).hexdigest(),
+            "numbers": json.loads(json.dumps(numbers, default=float)), "traces": summary}
+
+
+def inputs_differences(expected: dict, actual: dict, rtol: float = INPUTS_RTOL) -> list[str]:
+    """Where two :func:`figure_inputs` differ: a list of ``path: expected != actual`` lines.
+
+    Strings, integers, Booleans and the structure compare exactly; floats within ``rtol``
+    relative to the larger of the two, or to the largest magnitude of their trace column
+    (a value crossing zero is not a relative change), and NaN equals NaN.
+    """
+    out: list[str] = []
+
+    def close(a: float, b: float, scale: float) -> bool:
+        if math.isnan(a) or math.isnan(b):
+            return math.isnan(a) and math.isnan(b)
+        return abs(a - b) <= rtol * max(abs(a), abs(b), scale)
+
+    def walk(a, b, path: str, scale: float) -> None:
+        if isinstance(a, dict) and isinstance(b, dict):
+            if sorted(a) != sorted(b):
+                out.append(f"{path}: keys {sorted(set(a) ^ set(b))} in one only")
+                return
+            if "samples" in a and "min" in a and a["n"] and b["n"]:  # a trace column's scale
+                scale = max(abs(a["min"]), abs(a["max"]), abs(b["min"]), abs(b["max"]))
+            for k in a:
+                walk(a[k], b[k], f"{path}/{k}", scale)
+        elif isinstance(a, list) and isinstance(b, list):
+            if len(a) != len(b):
+                out.append(f"{path}: {len(a)} entries != {len(b)}")
+                return
+            for i, (u, v) in enumerate(zip(a, b)):
+                walk(u, v, f"{path}[{i}]", scale)
+        elif isinstance(a, float) and isinstance(b, (int, float)) and not isinstance(b, bool) \
+                or isinstance(b, float) and isinstance(a, (int, float)) and not isinstance(a, bool):
+            if not close(float(a), float(b), scale):
+                out.append(f"{path}: {a!r} != {b!r}")
+        elif type(a) is not type(b) or a != b:
+            out.append(f"{path}: {a!r} != {b!r}")
+
+    walk(expected, actual, "", 0.0)
+    return out
+
+
+def _inputs_text(inputs: dict) -> str:
+    return json.dumps(inputs, indent=0, sort_keys=True) + "\n"
 
 
 def figure_digest(png: str | Path) -> str | None:
-    """The inputs digest a figure was written with (None for a PNG without one)."""
+    """The digest of the inputs file a figure was written with (None for a PNG without one)."""
     from PIL import Image
 
     with Image.open(png) as im:
         return im.text.get(DIGEST_KEY) if hasattr(im, "text") else None
+
+
+def inputs_file_digest(path: str | Path) -> str:
+    """SHA-256 of an inputs file (:data:`INPUTS_FILE`) as written: what its figures carry."""
+    import hashlib
+
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def _plt():
@@ -77,7 +164,9 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
     fig_dir.mkdir(parents=True, exist_ok=True)
     cal = rep.calibrations
     written = []
-    digest = inputs_digest(rep, traces)
+    inputs = fig_dir / INPUTS_FILE  # what every figure here is drawn from, compared at a tolerance
+    inputs.write_text(_inputs_text(figure_inputs(rep, traces)))
+    digest = inputs_file_digest(inputs)
 
     def save(fig, name):
         path = fig_dir / f"{name}.png"

@@ -164,21 +164,62 @@ def test_calibrate_reads_a_bench_result_as_its_idle_trace(tmp_path, dist, capsys
     assert "--current-column" in capsys.readouterr().err
 
 
+FIGURES = Path(__file__).resolve().parent.parent / "docs" / "figures"
+
+
 def test_the_committed_figures_are_current(tmp_path, native_plant, native_estimator):
-    """docs/figures come from `dobguard replicate --figures docs/figures`: each PNG carries the digest
-    of the numbers and traces it was drawn from and of the plotting code; a fresh replication must give
-    the same digest (else: regenerate them with that command)."""
+    """docs/figures come from `dobguard replicate --figures docs/figures`: beside them
+    figure_inputs.json holds what they were drawn from (plotting code, every number, each trace
+    column's summary and samples), and each PNG carries that file's digest.  A fresh replication
+    must give the same inputs within INPUTS_RTOL, on any machine: the numbers' last bits depend on
+    the BLAS kernel and thread count (else: regenerate them with that command)."""
     from dobguard.replication import load, replicate
-    from dobguard.report import figure_digest, inputs_digest
+    from dobguard.report import INPUTS_FILE, figure_digest, figure_inputs, inputs_differences, inputs_file_digest
 
     replicate(tmp_path / "rep", seeds=range(1, 11), progress=False, plant_fmu=native_plant[2],
               estimator_fmu=native_estimator[2])
-    digest = inputs_digest(*load(tmp_path / "rep"))
-    figures = Path(__file__).resolve().parent.parent / "docs" / "figures"
+    committed = FIGURES / INPUTS_FILE
+    differences = inputs_differences(json.loads(committed.read_text()), figure_inputs(*load(tmp_path / "rep")))
+    assert not differences, ("docs/figures are stale: run `dobguard replicate --figures docs/figures`\n"
+                             + "\n".join(differences[:20]))
     for name in ("fig4_idle", "fig5_histogram", "fig6_x_collisions", "fig7_z_collision", "fig8_zoom_7mm",
                  "obstacle_stop"):
-        assert figure_digest(figures / f"{name}.png") == digest, (
-            f"docs/figures/{name}.png is stale: run `dobguard replicate --figures docs/figures`")
+        assert figure_digest(FIGURES / f"{name}.png") == inputs_file_digest(committed), (
+            f"docs/figures/{name}.png was not drawn from {INPUTS_FILE}: run `dobguard replicate --figures docs/figures`")
+
+
+def test_the_figure_inputs_tolerate_last_bits_and_nothing_a_figure_shows():
+    """The staleness check passes what another BLAS kernel moves (1e-14 relative: measured with
+    OPENBLAS_NUM_THREADS=1) and fails on anything a figure could show: one trace sample moved by a
+    millionth of its column's range, a count, a threshold, a column added, the plotting code."""
+    import copy
+
+    from dobguard.report import inputs_differences
+
+    base = json.loads((FIGURES / "figure_inputs.json").read_text())
+    assert not inputs_differences(base, copy.deepcopy(base))
+
+    def changed(edit):
+        other = copy.deepcopy(base)
+        edit(other)
+        return inputs_differences(base, other)
+
+    x = base["numbers"]["calibrations"]["x"]
+    assert not changed(lambda d: d["numbers"]["calibrations"]["x"].update(
+        false_alarms_per_hour=x["false_alarms_per_hour"] * (1 + 1e-14)))
+    assert not changed(lambda d: d["traces"]["idle_x"]["estimator.force_collision"]["samples"].__setitem__(
+        3, base["traces"]["idle_x"]["estimator.force_collision"]["samples"][3] * (1 + 1e-13)))
+    col = base["traces"]["drill_7mm_x"]["estimator.force_collision"]
+    assert changed(lambda d: d["traces"]["drill_7mm_x"]["estimator.force_collision"]["samples"].__setitem__(
+        5, col["samples"][5] + 1e-6 * (col["max"] - col["min"])))
+    assert changed(lambda d: d["numbers"]["calibrations"]["x"].update(threshold=x["threshold"] + 1e-3))
+    assert changed(lambda d: d["numbers"]["calibrations"]["x"].update(decimation=x["decimation"] + 1))
+    assert changed(lambda d: d["traces"]["idle_x"].update(extra=col))
+    assert changed(lambda d: d.update(code="0" * 64))
+    # NaN (a run without detection) equals NaN, and not a number
+    assert not inputs_differences({"a": float("nan")}, {"a": float("nan")})
+    assert inputs_differences({"a": float("nan")}, {"a": 1.0})
+    assert set(base) == {"code", "numbers", "traces"} and len(col["samples"]) == 16
 
 
 def test_a_calibration_from_a_trace_carries_the_model_its_thresholds_belong_to(tmp_path, dist):
