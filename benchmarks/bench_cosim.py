@@ -21,10 +21,11 @@ ROOT = Path(__file__).resolve().parent.parent
 for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models"):
     sys.path.insert(0, str(folder))
 
-from dobguard.build import DIST, ensure_built  # noqa: E402
-from dobguard.fmubuild import build_python_fmu  # noqa: E402
-from dobguard.master import Bench  # noqa: E402
-from dobguard.scenarios import get_scenario  # noqa: E402
+from dobguard.fmi.builds import DIST
+from dobguard.build import ensure_built  # noqa: E402
+from dobguard.fmi.fmubuild import build_python_fmu  # noqa: E402
+from dobguard.bench.master import Bench  # noqa: E402
+from dobguard.bench.scenarios import get_scenario  # noqa: E402
 
 TRIVIAL = {
     "TrivialPlant": ("ballscrew_axis", "ballscrew_axis.variables"),

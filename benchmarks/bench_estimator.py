@@ -84,8 +84,8 @@ def bench_hour(total: int, chunk: int = 1 << 20) -> tuple[float, float, float]:
 
 
 def bench_fmu(n: int) -> tuple[float, float]:
-    from dobguard.build import build
-    from dobguard.fmurun import FmuInstance, run_estimator_fmu
+    from dobguard.fmi.builds import build
+    from dobguard.fmi.fmurun import FmuInstance, run_estimator_fmu
 
     path = build("CollisionEstimator", ROOT / "dist")
     cur, pos = idle_chunk(n, 0, np.random.default_rng(2))
@@ -118,7 +118,7 @@ def bench_fmu(n: int) -> tuple[float, float]:
 
 def glr_parameters() -> dict:
     """Detector 1 with a whitening fitted to one idle minute of the fast path (x axis)."""
-    from dobguard.budget import fit_whitening, idle_estimates
+    from dobguard.detection.budget import fit_whitening, idle_estimates
 
     mean, a, sigma = fit_whitening([idle_estimates("x", {}, 1.0, seed=3)], order=12)
     return dict(detector=1, glr_mean=mean, glr_sigma=sigma, glr_threshold=6.9, velocity_deadband=0.02,
@@ -127,8 +127,8 @@ def glr_parameters() -> dict:
 
 def bench_glr(n_step: int, n_run: int) -> tuple[float, float, float, float, float]:
     """Detector 1 against detector 0 in one run: per-sample and vectorized cores, native FMU."""
-    from dobguard.fmurun import FmuInstance, run_estimator_fmu
-    from dobguard.nativebuild import build_native
+    from dobguard.fmi.fmurun import FmuInstance, run_estimator_fmu
+    from dobguard.fmi.nativebuild import build_native
 
     params = glr_parameters()
     cur, pos = idle_chunk(max(n_step, n_run), 0, np.random.default_rng(4))

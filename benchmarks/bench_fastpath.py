@@ -14,7 +14,7 @@ ROOT = Path(__file__).resolve().parent.parent
 for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models"):
     sys.path.insert(0, str(folder))
 
-from dobguard.fastpath import FastIdle  # noqa: E402
+from dobguard.detection.fastpath import FastIdle  # noqa: E402
 
 
 def main() -> None:

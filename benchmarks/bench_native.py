@@ -26,10 +26,10 @@ for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models", ROOT / "benchmarks
 from bench_estimator import idle_chunk  # noqa: E402
 from collision_estimator import CollisionEstimator  # noqa: E402
 
-from dobguard.build import build  # noqa: E402
-from dobguard.fmurun import FmuInstance  # noqa: E402
-from dobguard.nativebuild import CFLAGS, build_native, compiler, estimator_model, sources  # noqa: E402
-from dobguard.nativegen import NativeModel  # noqa: E402
+from dobguard.fmi.builds import build  # noqa: E402
+from dobguard.fmi.fmurun import FmuInstance  # noqa: E402
+from dobguard.fmi.nativebuild import CFLAGS, build_native, compiler, estimator_model, sources  # noqa: E402
+from dobguard.fmi.nativegen import NativeModel  # noqa: E402
 
 H = 1.25e-4
 

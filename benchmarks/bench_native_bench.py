@@ -26,20 +26,20 @@ for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models", ROOT / "benchmarks
 import cosim_host  # noqa: E402
 from bench_native import feedthrough_model  # noqa: E402
 
-from dobguard.build import build  # noqa: E402
-from dobguard.container import build_container  # noqa: E402
-from dobguard.master import Bench  # noqa: E402
-from dobguard.nativebuild import build_native  # noqa: E402
-from dobguard.nativegen import NativeModel  # noqa: E402
-from dobguard.scenarios import get_scenario  # noqa: E402
+from dobguard.fmi.builds import build  # noqa: E402
+from dobguard.bench.container import build_container  # noqa: E402
+from dobguard.bench.master import Bench  # noqa: E402
+from dobguard.fmi.nativebuild import build_native  # noqa: E402
+from dobguard.fmi.nativegen import NativeModel  # noqa: E402
+from dobguard.bench.scenarios import get_scenario  # noqa: E402
 
 H = 1.25e-4
 
 MEMORY = r"""
 import sys, time
 from dataclasses import replace
-from dobguard.master import Bench
-from dobguard.scenarios import get_scenario
+from dobguard.bench.master import Bench
+from dobguard.bench.scenarios import get_scenario
 plant, est, hours, out = sys.argv[1], sys.argv[2], float(sys.argv[3]), sys.argv[4]
 t0 = time.perf_counter()
 with Bench(plant, est) as bench:
@@ -85,7 +85,7 @@ def main() -> None:
                 for label, bench in (("two trivial C FMUs", trivial), ("native FMUs", native),
                                      ("pythonfmu FMUs", python)):
                     rates[label] = max(rates.get(label, 0.0), rate(bench, scenario))
-        print(f"master loop (dobguard.master.Bench), {scenario.steps()} steps of {scenario.name}, best of 3:")
+        print(f"master loop (dobguard.bench.master.Bench), {scenario.steps()} steps of {scenario.name}, best of 3:")
         for label, r in rates.items():
             print(f"  {label:20s} {r / 1e3:7.1f} k steps/s  ({r * H:5.1f}x real time)")
         print(f"  ratio native / trivial C : {rates['native FMUs'] / rates['two trivial C FMUs']:.2f}  (target >= 0.8)")

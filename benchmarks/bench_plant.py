@@ -32,8 +32,8 @@ def core_rate(n: int, **params) -> float:
 
 
 def fmu_rate(n: int) -> float:
-    from dobguard.build import build
-    from dobguard.fmurun import FmuInstance, run_plant_fmu
+    from dobguard.fmi.builds import build
+    from dobguard.fmi.fmurun import FmuInstance, run_plant_fmu
 
     fmu = FmuInstance(build("BallScrewAxis", ROOT / "dist"), "bench")
     try:

@@ -21,8 +21,8 @@ ROOT = Path(__file__).resolve().parent.parent
 for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models"):
     sys.path.insert(0, str(folder))
 
-from dobguard.replay import replay  # noqa: E402
-from dobguard.traces import TraceSpec  # noqa: E402
+from dobguard.traces.replay import replay  # noqa: E402
+from dobguard.traces.reader import TraceSpec  # noqa: E402
 
 H = 0.000125
 
@@ -77,7 +77,7 @@ def main() -> None:
         rate, rows, _ = timed(TraceSpec(tmp / "t.csv", rate_tolerance=0.05), tmp / "o.csv")
         print(f"CSV -> CSV, {rows / 1e6:.0f} M rows         : {rate / 1e6:5.2f} M rows/s")
         # The CSV readers alone, in one run: pyarrow's streaming reader (used where installed) vs numpy's.
-        from dobguard import traces
+        from dobguard.traces import reader as traces
         spec = TraceSpec(tmp / "t.csv", rate_tolerance=0.05)
         best = {}
         for _ in range(3):

@@ -19,8 +19,9 @@ ROOT = Path(__file__).resolve().parent.parent
 for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models"):
     sys.path.insert(0, str(folder))
 
-from dobguard.build import DIST, ensure_built  # noqa: E402
-from dobguard.studies import StudySpec, run_study  # noqa: E402
+from dobguard.fmi.builds import DIST
+from dobguard.build import ensure_built  # noqa: E402
+from dobguard.studies.runner import StudySpec, run_study  # noqa: E402
 
 
 def rate(spec: StudySpec, workers: int, tmp: Path) -> tuple[float, float]:
@@ -46,7 +47,7 @@ def report_time(results: Path, n: int, tmp: Path) -> float:
     """Seconds of ``dobguard report`` on ``n`` rows made by repeating a results file's rows."""
     import csv
 
-    from dobguard.study_report import study_report
+    from dobguard.studies.report import study_report
 
     rows = list(csv.DictReader(open(results, newline="")))
     big = tmp / f"rows{n}.csv"

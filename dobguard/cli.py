@@ -14,13 +14,13 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_docs(args) -> int:
-    from .docs import estimator_table, plant_table
+    from .fmi.docs import estimator_table, plant_table
     print(plant_table() if args.component == "plant" else estimator_table())
     return 0
 
 
 def _cmd_demo(args) -> int:
-    from .examples import estimator_demo
+    from .replication.examples import estimator_demo
 
     r = estimator_demo(seed=args.seed, peak_force=args.peak_force)
     print("CollisionEstimator.fmu through FMPy: x axis, 50 m/min, half-sine 3 ms impact "
@@ -37,8 +37,8 @@ def _cmd_demo(args) -> int:
 
 
 def _cmd_replicate(args) -> int:
-    from .replication import default_out, replicate, table
-    from .report import figures
+    from .replication.paper import default_out, replicate, table
+    from .replication.report import figures
 
     out = args.out or default_out()
     rep = replicate(out, seeds=range(1, args.seeds + 1), build=args.build)
@@ -50,8 +50,8 @@ def _cmd_replicate(args) -> int:
     print(f"figures: {', '.join(str(p) for p in paths)}")
     if args.no_detectors:
         return 0
-    from .detectors import compare, figure
-    from .detectors import table as detector_table
+    from .detection.detectors import compare, figure
+    from .detection.detectors import table as detector_table
 
     det_out = Path(out) / "detectors"
     comp = compare(det_out, seeds=range(1, args.detector_seeds + 1), budget=args.budget, hours=args.budget_hours,
@@ -69,7 +69,7 @@ def _cmd_replicate(args) -> int:
 def _cmd_calibrate(args) -> int:
     import numpy as np
 
-    from .calibration import calibrate, cruise_samples, load_parameters, write_ssv
+    from .detection.calibration import calibrate, cruise_samples, load_parameters, write_ssv
 
     nominal = load_parameters(args.parameters) if args.parameters else {}
     if args.budget is not None:
@@ -77,16 +77,17 @@ def _cmd_calibrate(args) -> int:
     if args.trace or args.spec:
         from collision_estimator import CollisionEstimator
 
-        from .traces import read_trace
+        from .traces.reader import read_trace
         nominal.update(_gains(args))
         tr = read_trace(_trace_spec(args))
         r = CollisionEstimator(preset=args.axis, **nominal).run(tr["current_ref"], tr["position"])
         f = cruise_samples(r.velocity, r.force_collision, args.fraction)
         source = f"trace {args.trace or args.spec}"
     else:
-        from .build import DIST, ensure_built
-        from .master import Bench
-        from .scenarios import PAPER_SCENARIOS
+        from .fmi.builds import DIST
+        from .build import ensure_built
+        from .bench.master import Bench
+        from .bench.scenarios import PAPER_SCENARIOS
         ensure_built(DIST, args.build)
         seeds = [int(s) for s in args.seeds.split(",")]
         segs = []
@@ -98,7 +99,7 @@ def _cmd_calibrate(args) -> int:
         source = f"bench idle_{args.axis}, seeds {seeds}"
     cal = calibrate(f, k=args.k, consecutive=args.consecutive, axis=args.axis)
     cal.model = dict(nominal)  # the thresholds are forces of this model: they travel together
-    from .build import DIST
+    from .fmi.builds import DIST
     out = Path(args.out or DIST / f"calibration_{args.axis}.json")
     cal.save(out)
     write_ssv(cal, out.with_suffix(".ssv"))
@@ -120,13 +121,13 @@ def _cmd_calibrate(args) -> int:
 
 
 def _calibrate_budget(args, nominal) -> int:
-    from .budget import calibrate_budget
-    from .build import DIST
-    from .calibration import write_ssv
+    from .detection.budget import calibrate_budget
+    from .fmi.builds import DIST
+    from .detection.calibration import write_ssv
 
     if args.trace or args.spec:
-        from .budget import calibrate_budget_trace
-        from .traces import read_trace
+        from .detection.budget import calibrate_budget_trace
+        from .traces.reader import read_trace
 
         nominal.update(_gains(args))
         tr = read_trace(_trace_spec(args))
@@ -163,16 +164,17 @@ def _cmd_run(args) -> int:
 
     import numpy as np
 
-    from .calibration import load_parameters
-    from .master import Bench, write_csv
-    from .scenarios import get_scenario
+    from .detection.calibration import load_parameters
+    from .bench.master import Bench, write_csv
+    from .bench.scenarios import get_scenario
 
     calibration = load_parameters(args.calibration) if args.calibration else None
     if args.ssp:
-        from .ssp import run_ssp
+        from .bench.ssp import run_ssp
         result = run_ssp(args.ssp, args.scenario, args.duration)
     else:
-        from .build import DIST, ensure_built
+        from .fmi.builds import DIST
+        from .build import ensure_built
         sc = get_scenario(args.scenario)
         ensure_built(DIST, args.build)
         if args.seed is not None:
@@ -215,7 +217,7 @@ def _cmd_run(args) -> int:
 
 
 def _trace_spec(args):
-    from .traces import TraceSpec
+    from .traces.reader import TraceSpec
 
     opts = {k: getattr(args, k) for k in ("time_column", "time_unit", "sample_rate", "current_column",
                                           "current_unit", "rated_current", "position_column", "position_unit",
@@ -230,13 +232,13 @@ def _trace_spec(args):
 
 
 def _cmd_replay(args) -> int:
-    from .calibration import load_parameters
-    from .replay import replay
+    from .detection.calibration import load_parameters
+    from .traces.replay import replay
 
     spec = _trace_spec(args)
     params = load_parameters(args.parameters) if args.parameters else {}
     params.update(_gains(args))
-    from .build import DIST
+    from .fmi.builds import DIST
     # Default results go under the working folder's dist/, never beside a shipped example.
     out = args.out or DIST / (spec.path.stem + ("_replay.parquet" if _has_pyarrow() else "_replay.csv"))
     res = replay(spec, out, params, preset=args.preset, use_fmu=args.fmu)
@@ -249,7 +251,7 @@ def _cmd_replay(args) -> int:
         print("  no detection")
     print(f"  written: {res.output}")
     if args.plot:
-        from .report import plot_replay
+        from .traces.replay import plot_replay
         print(f"  plot: {plot_replay(res.output, res, args.plot)}")
     return 0
 
@@ -268,7 +270,7 @@ def _has_pyarrow() -> bool:
 
 
 def _cmd_identify(args) -> int:
-    from .replay import identify
+    from .traces.replay import identify
 
     spec = _trace_spec(args)
     idn = identify(spec, preset=args.preset, mass_stage=args.mass_stage, min_speed=args.min_speed,
@@ -283,7 +285,7 @@ def _cmd_identify(args) -> int:
           f"{idn.residual_lag1:.3f}; velocity/sign correlation {idn.velocity_sign_correlation:.3f}")
     for w in idn.warnings:
         print(f"  warning: {w}")
-    from .build import DIST
+    from .fmi.builds import DIST
     out = Path(args.out or DIST / (spec.path.stem + "_identified.json"))
     idn.save(out)
     print(f"  written: {out} (estimator start values: {', '.join(idn.parameters())})")
@@ -291,15 +293,15 @@ def _cmd_identify(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from .replication import default_out
+    from .replication.paper import default_out
 
     if args.dir is None:
         args.dir = default_out()
     if Path(args.dir).is_file():  # a study's results file
-        from .study_report import study_report
+        from .studies.report import study_report
         paths = study_report(args.dir, args.figures)
     else:
-        from .report import figures
+        from .replication.report import figures
         paths = figures(args.dir, args.figures)
     for p in paths:
         print(p)
@@ -307,10 +309,10 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from .studies import StudySpec, read_results, run_study
+    from .studies.runner import StudySpec, read_results, run_study
 
     spec = StudySpec.from_toml(args.spec)
-    from .build import DIST
+    from .fmi.builds import DIST
     out = args.out or DIST / "studies" / f"{spec.name}.csv"
     print(f"study {spec.name}: {len(spec.points())} points -> {out}")
     if args.build:
@@ -362,7 +364,7 @@ def _add_trace_options(p) -> None:
 
 
 def _add_build(p) -> None:
-    from .build import BUILDS
+    from .fmi.builds import BUILDS
 
     p.add_argument("--build", choices=BUILDS, default=None,
                    help="FMU build: native (C, FMI 2.0), fmi3 (C, FMI 3.0) or python (pythonfmu); "
@@ -372,7 +374,7 @@ def _add_build(p) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``dobguard`` argument parser: every subcommand and its options."""
     from . import __version__
-    from .scenarios import PAPER_SCENARIOS
+    from .bench.scenarios import PAPER_SCENARIOS
 
     parser = argparse.ArgumentParser(
         prog="dobguard", description="Sensorless tool-collision detection for machine-tool feed axes: build the "
@@ -479,7 +481,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dobguard`` console script."""
-    from .scenarios import ScenarioError
+    from .bench.scenarios import ScenarioError
 
     args = build_parser().parse_args(argv)
     for name in ("spec", "trace"):  # the README's dobguard/data/... examples work from any folder

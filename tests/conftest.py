@@ -7,7 +7,7 @@ import pytest
 @pytest.fixture(scope="session")
 def estimator_fmu(tmp_path_factory):
     """CollisionEstimator.fmu built from the working tree into a temporary folder."""
-    from dobguard.build import build
+    from dobguard.fmi.builds import build
 
     return build("CollisionEstimator", tmp_path_factory.mktemp("fmu"))
 
@@ -15,20 +15,33 @@ def estimator_fmu(tmp_path_factory):
 @pytest.fixture(scope="session")
 def plant_fmu(tmp_path_factory):
     """BallScrewAxis.fmu built from the working tree into a temporary folder."""
-    from dobguard.build import build
+    from dobguard.fmi.builds import build
 
     return build("BallScrewAxis", tmp_path_factory.mktemp("fmu_plant"))
 
 
+def native_or_skip(build):
+    """``build()``, where a native build failing is a test failure on a machine with a C compiler
+    (a compile error in a C twin must fail the suite, not skip its tests) and one skip reason,
+    said the same way for every test, where no compiler exists."""
+    from dobguard.fmi.nativebuild import NativeBuildError, compiler
+
+    try:
+        return build()
+    except NativeBuildError as exc:
+        try:
+            cc = compiler()
+        except NativeBuildError:
+            pytest.skip("no C compiler on this machine: the native FMUs are not built or tested")
+        pytest.fail(f"the native build failed with the C compiler {cc}:\n{exc}", pytrace=False)
+
+
 def _native_builds(tmp_path_factory, name):
     """Both native builds of ``name`` from the working tree: {2: FMI 2.0 path, 3: FMI 3.0 path}."""
-    from dobguard.nativebuild import NativeBuildError, build_native
+    from dobguard.fmi.nativebuild import build_native
 
     dest = tmp_path_factory.mktemp(f"native_{name}")
-    try:
-        return {v: build_native(name, v, dest) for v in (2, 3)}
-    except NativeBuildError as exc:  # no C compiler on this machine: a clear skip
-        pytest.skip(str(exc))
+    return native_or_skip(lambda: {v: build_native(name, v, dest) for v in (2, 3)})
 
 
 @pytest.fixture(scope="session")

@@ -14,11 +14,10 @@ from scipy import stats
 
 from ballscrew_axis import BallScrewAxis
 from collision_estimator import CollisionEstimator
-from dobguard.calibration import (calibrate, count_detections, false_alarms_per_hour, load_parameters,
-                                  orthant_probability)
+from dobguard.detection.calibration import (calibrate, count_detections, false_alarms_per_hour, load_parameters, orthant_probability)
 from dobguard.cli import main as cli
-from dobguard.master import COLUMNS, Bench, read_csv, write_csv
-from dobguard.scenarios import PAPER_SCENARIOS, Scenario, ScenarioError, get_scenario
+from dobguard.bench.master import COLUMNS, Bench, read_csv, write_csv
+from dobguard.bench.scenarios import PAPER_SCENARIOS, Scenario, ScenarioError, get_scenario
 
 H = 0.000125
 
@@ -82,7 +81,7 @@ def test_csv_has_model_names_and_booleans_as_integers(bench, tmp_path):
 @pytest.mark.parametrize("arrow", [True, False])
 def test_streamed_results_read_back_exactly_with_or_without_pyarrow(bench, tmp_path, arrow):
     """The csv-module writer (no pyarrow) and pyarrow's give the same file; floats round-trip."""
-    from dobguard.master import ResultWriter, read_result
+    from dobguard.bench.master import ResultWriter, read_result
     r = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.05))
     writer = ResultWriter(tmp_path / "r.csv")
     writer.arrow = arrow
@@ -102,7 +101,7 @@ def test_a_streamed_run_without_detection_says_so(bench, tmp_path):
 
 def test_parquet_results_have_no_dictionary_encoding(bench, tmp_path):
     import pyarrow.parquet as pq
-    from dobguard.master import read_result
+    from dobguard.bench.master import read_result
     r = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.02))
     summary = bench.run(replace(get_scenario("drill_7mm_x"), duration=0.02), out=tmp_path / "r.parquet")
     meta = pq.ParquetFile(summary.path).metadata
@@ -124,7 +123,7 @@ def test_columns_keeps_only_those_and_time(bench):
 
 def test_an_fmu_error_mid_run_keeps_the_rows_computed_before_it(estimator_fmu, plant_fmu):
     """The FMU's error status is raised with the rows up to it (nothing computed is lost)."""
-    from dobguard.fmurun import FmuError
+    from dobguard.fmi.fmurun import FmuError
     sc = replace(get_scenario("drill_7mm_x"), duration=0.02)
     with Bench(plant_fmu, estimator_fmu) as b:
         full = b.run(sc)
@@ -153,7 +152,7 @@ def test_the_build_of_given_fmus_is_what_the_caller_says(estimator_fmu, plant_fm
 def test_ssp_is_schema_valid_and_runs_like_the_master(bench, tmp_path, estimator_fmu, plant_fmu):
     from fmpy.ssp.ssd import read_ssd
 
-    from dobguard.ssp import run_ssp, scenario_from_ssp, write_ssp
+    from dobguard.bench.ssp import run_ssp, scenario_from_ssp, write_ssp
     ssp = write_ssp(tmp_path / "bench.ssp", plant_fmu, estimator_fmu)
     ssd = read_ssd(str(ssp))  # validates against the SSP 1.0 schema
     assert {e.name for e in ssd.system.elements} == {"plant", "estimator"}
@@ -170,7 +169,7 @@ def test_ssp_is_schema_valid_and_runs_like_the_master(bench, tmp_path, estimator
 
 @pytest.fixture(scope="module")
 def container(tmp_path_factory, estimator_fmu, plant_fmu):
-    from dobguard.container import build_container
+    from dobguard.bench.container import build_container
     return build_container(tmp_path_factory.mktemp("container") / "CollisionTestBench.fmu", plant_fmu, estimator_fmu)
 
 
@@ -242,7 +241,7 @@ def test_false_alarm_prediction_matches_counts_on_an_ar_process():
 
 @pytest.fixture(scope="module")
 def replication(tmp_path_factory, estimator_fmu, plant_fmu):
-    from dobguard.replication import replicate
+    from dobguard.replication.paper import replicate
     out = tmp_path_factory.mktemp("replication")
     return replicate(out, seeds=range(1, 11), progress=False, plant_fmu=plant_fmu, estimator_fmu=estimator_fmu), out
 
@@ -288,7 +287,7 @@ def test_stop_reaction_matches_braking_energy_balance(replication):
 
 
 def test_figures_are_written(replication, tmp_path):
-    from dobguard.report import figures
+    from dobguard.replication.report import figures
     _, out = replication
     paths = figures(out, tmp_path)
     assert {p.name for p in paths} == {"fig4_idle.png", "fig5_histogram.png", "fig6_x_collisions.png",

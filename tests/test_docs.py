@@ -2,7 +2,7 @@
 
 from pathlib import Path
 
-from dobguard.docs import estimator_table, plant_table
+from dobguard.fmi.docs import estimator_table, plant_table
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -27,3 +27,30 @@ def test_readme_and_ci_use_the_same_test_command():
     command = 'python -m pip install -e ".[test]" && python -m pytest'
     assert command in readme
     assert command in (ROOT / ".ci" / "run").read_text()
+
+
+def test_every_python_name_the_guide_gives_exists():
+    """`dobguard.bench.master.Bench`, `dobguard.detection.fastpath.FastIdle`, ...: each dotted name in
+    the README and docs imports (the longest module prefix) and has the named attribute, so a layout
+    change cannot leave a page pointing at a module that moved."""
+    import importlib
+    import re
+
+    names = set()
+    for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for code in re.findall(r"`([^`\n]+)`", doc.read_text()):
+            names.update(re.findall(r"\b(dobguard(?:\.[A-Za-z_]\w*)+)", code))
+    assert "dobguard.bench.master.Bench" in names
+    for name in sorted(names):
+        parts = name.split(".")
+        for i in range(len(parts), 0, -1):
+            try:
+                obj = importlib.import_module(".".join(parts[:i]))
+            except ModuleNotFoundError:
+                continue
+            for attr in parts[i:]:
+                assert hasattr(obj, attr), f"the docs name {name}: {'.'.join(parts[:i])} has no {attr}"
+                obj = getattr(obj, attr)
+            break
+        else:
+            raise AssertionError(f"the docs name {name}, which does not import")

@@ -13,9 +13,9 @@ from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
 from collision_estimator import DEFAULTS, VARIABLES, CollisionEstimator
-from dobguard.build import build
-from dobguard.examples import estimator_demo
-from dobguard.fmurun import FmuError, FmuInstance, run_estimator_fmu
+from dobguard.fmi.builds import build
+from dobguard.replication.examples import estimator_demo
+from dobguard.fmi.fmurun import FmuError, FmuInstance, run_estimator_fmu
 
 H = DEFAULTS["sample_time"]
 

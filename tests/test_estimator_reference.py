@@ -8,7 +8,7 @@ import pytest
 from scipy import signal
 
 from collision_estimator import DEFAULTS, PRESETS, CollisionEstimator
-from dobguard.synthetic import explaining_current, trapezoidal_move
+from dobguard.replication.synthetic import explaining_current, trapezoidal_move
 
 H = DEFAULTS["sample_time"]
 G = DEFAULTS["cutoff"]

@@ -4,10 +4,10 @@ false alarms against the autocorrelation-aware prediction and the paper's indepe
 import numpy as np
 import pytest
 
-from dobguard.calibration import autocorrelation
-from dobguard.fastpath import FastIdle, false_alarm_study
-from dobguard.master import Bench
-from dobguard.scenarios import Scenario
+from dobguard.detection.calibration import autocorrelation
+from dobguard.detection.fastpath import FastIdle, false_alarm_study
+from dobguard.bench.master import Bench
+from dobguard.bench.scenarios import Scenario
 
 LONG_IDLE = dict(end_position=3.0)  # 3.6 s of straight cruise at 50 m/min
 

@@ -10,7 +10,7 @@ from scipy import stats
 from ballscrew_axis import BallScrewAxis
 from ballscrew_axis.core import _friction_step
 from collision_estimator import CollisionEstimator
-from dobguard.calibration import calibrate, false_alarms_per_hour
+from dobguard.detection.calibration import calibrate, false_alarms_per_hour
 
 H = 0.000125
 
@@ -161,8 +161,8 @@ def test_the_study_false_alarm_column_follows_k(tmp_path, estimator_fmu, plant_f
     rate equals the orthant prediction with that configuration's idle autocorrelation."""
     import shutil
 
-    from dobguard import studies
-    from dobguard.studies import StudySpec, read_results, run_study
+    from dobguard.studies import runner as studies
+    from dobguard.studies.runner import StudySpec, read_results, run_study
 
     folder = tmp_path / "fmus"
     folder.mkdir()
@@ -189,7 +189,7 @@ def test_an_estimated_autocorrelation_that_is_not_positive_definite_still_predic
     The prediction now uses the nearest valid correlation matrix of the same eigenvectors."""
     from scipy.linalg import toeplitz
 
-    from dobguard.calibration import correlation_matrix, orthant_probability
+    from dobguard.detection.calibration import correlation_matrix, orthant_probability
 
     rho = np.array([1.0, 0.999, 0.99, 0.9999, 0.98, 0.97])
     assert np.linalg.eigvalsh(toeplitz(rho[:4])).min() < -1e-3  # what scipy refused
@@ -223,7 +223,7 @@ def test_decimation_is_the_first_lag_below_005_and_at_most_61():
 @pytest.mark.parametrize("seed", [0, 1])
 def test_chi_square_merges_each_tail_until_its_outer_bin_expects_five(seed):
     """Against the same test done another way: tails merged by cumulative sums from each end."""
-    from dobguard.calibration import chi_square_normal
+    from dobguard.detection.calibration import chi_square_normal
     x = np.random.default_rng(seed).standard_normal(5000) * 80.0 + 30.0
     width = 8.0
     res = chi_square_normal(x, bin_width=width)
@@ -244,14 +244,14 @@ def test_chi_square_merges_each_tail_until_its_outer_bin_expects_five(seed):
 
 
 def test_cruise_samples_keep_the_top_speed_itself():
-    from dobguard.calibration import cruise_samples
+    from dobguard.detection.calibration import cruise_samples
     v = np.array([0.0, 1.0, 2.0, -2.0, 1.99, 2.0])
     np.testing.assert_array_equal(cruise_samples(v, np.arange(6), fraction=1.0), [2, 3, 5])
     np.testing.assert_array_equal(cruise_samples(v, np.arange(6), fraction=0.99), [2, 3, 4, 5])
 
 
 def test_a_chi_square_of_too_few_samples_is_refused():
-    from dobguard.calibration import chi_square_normal
+    from dobguard.detection.calibration import chi_square_normal
     with pytest.raises(ValueError, match="needs at least 10 samples, got 9"):
         chi_square_normal(np.arange(9.0))
     assert chi_square_normal(np.arange(10.0)).samples == 10

@@ -18,8 +18,7 @@ from scipy.signal import bilinear, lfilter
 
 from collision_estimator import CollisionEstimator
 from collision_estimator.core import GLR_WINDOWS, ParameterError
-from dobguard.budget import (BudgetError, TailModel, UpcrossingCounter, calibrate_budget, directional, fit_whitening,
-                             idle_estimates, residuals)
+from dobguard.detection.budget import (BudgetError, TailModel, UpcrossingCounter, calibrate_budget, directional, fit_whitening, idle_estimates, residuals)
 
 H = 0.000125
 #: The bank's windows as docs/detectors.md states them (14, 1 to 128 samples): the reference's own list.
@@ -314,7 +313,7 @@ def test_counted_false_alarms_match_the_prediction_on_independent_idle_runs(tmp_
 def cutting_trace(mean, impact=None, seed=1):
     from ballscrew_axis import BallScrewAxis
 
-    from dobguard.scenarios import cutting_scenario
+    from dobguard.bench.scenarios import cutting_scenario
 
     sc = cutting_scenario(mean, impact).with_seed(seed)
     r = BallScrewAxis(**sc.plant_parameters()).simulate(sc.steps())
@@ -399,8 +398,8 @@ def test_the_pause_after_a_change_of_cutting_and_the_tracked_level():
 def test_a_budget_calibration_from_an_idle_trace_agrees_with_the_simulated_one():
     """Six minutes of recorded idle cruise (here: the fast path's current and encoder samples, as a
     servo trace would give them): whitening and threshold from the first half, checked on the second."""
-    from dobguard.budget import calibrate_budget_trace
-    from dobguard.fastpath import FastIdle
+    from dobguard.detection.budget import calibrate_budget_trace
+    from dobguard.detection.fastpath import FastIdle
 
     fast = FastIdle(axis="x", seed=21)
     cur, pos = fast.chunk(int(round(360.0 / H)))
@@ -416,11 +415,11 @@ def test_a_budget_calibration_from_an_idle_trace_agrees_with_the_simulated_one()
 
 
 def test_the_comparisons_offline_rules_find_the_fmus_own_alarm(glr, native_plant, native_estimator):
-    """dobguard.detectors finds each detector's first detection again from the bench's outputs
+    """dobguard.detection.detectors finds each detector's first detection again from the bench's outputs
     (for the latency against the budget): at the FMU's own thresholds it is the FMU's alarm row."""
-    from dobguard.detectors import first_glr_detection, first_rule_detection
-    from dobguard.master import Bench
-    from dobguard.scenarios import PAPER_SCENARIOS
+    from dobguard.detection.detectors import first_glr_detection, first_rule_detection
+    from dobguard.bench.master import Bench
+    from dobguard.bench.scenarios import PAPER_SCENARIOS
 
     settle = int(round(0.005 / H)) + 1
     paper = {"threshold": 391.8, "threshold_lower": -421.2, "consecutive": 3}

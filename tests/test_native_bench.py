@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from fmpy import read_model_description, simulate_fmu, supported_platforms
 
-from dobguard.master import COLUMNS, DTYPE, Bench, read_result
-from dobguard.scenarios import ScenarioError, get_scenario
+from dobguard.bench.master import COLUMNS, DTYPE, Bench, read_result
+from dobguard.bench.scenarios import ScenarioError, get_scenario
 
 sys.path.insert(0, str(Path(__file__).parent / "native"))
 import cosim_host  # noqa: E402
@@ -79,8 +79,8 @@ def test_asked_columns_are_the_only_ones_kept(benches, reference):
 MEMORY_SCRIPT = r"""
 import sys
 from dataclasses import replace
-from dobguard.master import Bench
-from dobguard.scenarios import get_scenario
+from dobguard.bench.master import Bench
+from dobguard.bench.scenarios import get_scenario
 
 def kib(field):  # from /proc/self/status: VmRSS now, VmHWM the peak of this process image
     for line in open("/proc/self/status"):
@@ -124,7 +124,7 @@ def test_streamed_memory_does_not_grow_with_the_run_length(native_plant, native_
 # ------------------------------------------------------------------ SSP and container
 @pytest.fixture(scope="module")
 def native_ssp(tmp_path_factory, native_plant, native_estimator):
-    from dobguard.ssp import write_ssp
+    from dobguard.bench.ssp import write_ssp
 
     return write_ssp(tmp_path_factory.mktemp("ssp") / "bench.ssp", native_plant[2], native_estimator[2])
 
@@ -132,7 +132,7 @@ def native_ssp(tmp_path_factory, native_plant, native_estimator):
 def test_the_ssp_carries_its_step_where_omsimulator_reads_it(native_ssp, reference):
     from fmpy.ssp.ssd import read_ssd
 
-    from dobguard.ssp import NS, OMS_NS, run_ssp
+    from dobguard.bench.ssp import NS, OMS_NS, run_ssp
 
     read_ssd(str(native_ssp))  # schema-valid with the annotations
     with zipfile.ZipFile(native_ssp) as z:
@@ -149,7 +149,7 @@ def test_the_ssp_carries_its_step_where_omsimulator_reads_it(native_ssp, referen
 
 @pytest.fixture(scope="module")
 def native_container(tmp_path_factory, native_plant, native_estimator):
-    from dobguard.container import build_container
+    from dobguard.bench.container import build_container
 
     return build_container(tmp_path_factory.mktemp("nc") / "CollisionTestBench.fmu", native_plant[2],
                            native_estimator[2])
@@ -157,7 +157,7 @@ def native_container(tmp_path_factory, native_plant, native_estimator):
 
 def test_the_container_lists_only_platforms_all_its_fmus_have(native_container, plant_fmu, estimator_fmu,
                                                               tmp_path):
-    from dobguard.container import build_container, common_platforms
+    from dobguard.bench.container import build_container, common_platforms
 
     assert supported_platforms(str(native_container)) == ["linux64"]
     assert "no Python needed" in read_model_description(str(native_container)).description

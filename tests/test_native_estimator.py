@@ -17,9 +17,9 @@ from fmpy import simulate_fmu
 from fmpy.validation import validate_fmu
 
 from collision_estimator import VARIABLES, CollisionEstimator
-from dobguard.fmurun import FmuError, FmuInstance, run_estimator_fmu
-from dobguard.nativebuild import SANITIZE, build_native, compiler, fmi_headers
-from dobguard.scenarios import PAPER_SCENARIOS
+from dobguard.fmi.fmurun import FmuError, FmuInstance, run_estimator_fmu
+from dobguard.fmi.nativebuild import SANITIZE, build_native, compiler, fmi_headers
+from dobguard.bench.scenarios import PAPER_SCENARIOS
 
 H = 1.25e-4
 VERSIONS = (2, 3)
@@ -149,7 +149,7 @@ def test_bit_equal_to_the_core_on_paper_scenario_traces(fmu, name):
 @pytest.fixture(scope="module")
 def glr_parameters():
     """Detector 1 with a whitening fitted to two idle minutes of the fast path (x axis)."""
-    from dobguard.budget import fit_whitening, idle_estimates
+    from dobguard.detection.budget import fit_whitening, idle_estimates
 
     mean, a, sigma = fit_whitening([idle_estimates("x", {}, 2.0, seed=5)], order=12)
     return dict(detector=1, glr_mean=mean, glr_sigma=sigma, glr_threshold=6.9, velocity_deadband=0.02,
@@ -175,7 +175,7 @@ def test_the_cutting_policy_is_bit_equal_to_the_core(fmu, glr_parameters, detect
     level tracking, the pause after each change, detector 1's own threshold, all as the core."""
     from ballscrew_axis import BallScrewAxis
 
-    from dobguard.scenarios import cutting_scenario
+    from dobguard.bench.scenarios import cutting_scenario
 
     sc = cutting_scenario(800.0, "drill_7mm_x").with_seed(2)
     plant = BallScrewAxis(**sc.plant_parameters())
@@ -488,7 +488,7 @@ def test_the_source_fmu_builds_with_fmpys_cmake_route_and_stays_bit_equal(native
     from fmpy import extract
     from fmpy.build import build_platform_binary
 
-    from dobguard.fmubuild import write_zip
+    from dobguard.fmi.fmubuild import write_zip
 
     unzipped = Path(extract(str(native_estimator[version]), unzipdir=str(tmp_path / "src")))
     shutil.rmtree(unzipped / "binaries")

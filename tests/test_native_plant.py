@@ -18,9 +18,9 @@ from fmpy.validation import validate_fmu
 
 from ballscrew_axis import BallScrewAxis
 from ballscrew_axis.core import MAX_TABLE_ROWS, PROFILES_DIR, ParameterError, ProfileError
-from dobguard.fmurun import PLANT_OUTPUTS_BOOL, PLANT_OUTPUTS_REAL, FmuError, FmuInstance, run_plant_fmu
-from dobguard.nativebuild import SANITIZE, build_native
-from dobguard.scenarios import PAPER_SCENARIOS
+from dobguard.fmi.fmurun import PLANT_OUTPUTS_BOOL, PLANT_OUTPUTS_REAL, FmuError, FmuInstance, run_plant_fmu
+from dobguard.fmi.nativebuild import SANITIZE, build_native
+from dobguard.bench.scenarios import PAPER_SCENARIOS
 
 H = 1.25e-4
 VERSIONS = (2, 3)
@@ -321,8 +321,8 @@ def test_states_carry_the_table_and_the_tool_into_another_instance(native_plant,
 # ------------------------------------------------------------------ memory safety
 ASAN_SCRIPT = r"""
 import sys, numpy as np
-from dobguard.fmurun import FmuInstance, run_plant_fmu
-from dobguard.scenarios import PAPER_SCENARIOS
+from dobguard.fmi.fmurun import FmuInstance, run_plant_fmu
+from dobguard.bench.scenarios import PAPER_SCENARIOS
 path, tables = sys.argv[1], sys.argv[2:]
 inst = FmuInstance(path, "asan")
 for name, sc in PAPER_SCENARIOS.items():

@@ -68,7 +68,7 @@ def test_the_wheel_holds_every_file_of_the_packages(wheel_from_sdist):
                 assert f"{package}/{f.relative_to(folder)}" in names, f
     # the FMU wrappers, the C twins and the FMI layer, by name
     for needed in ("collision_estimator/fmu_wrapper.py", "ballscrew_axis/fmu_wrapper.py", "ballscrew_axis/core.c",
-                   "dobguard/native/fmu_core.c", "ballscrew_axis/profiles/double_hit.csv"):
+                   "dobguard/fmi/native/fmu_core.c", "ballscrew_axis/profiles/double_hit.csv"):
         assert needed in names
     from dobguard import __version__
 

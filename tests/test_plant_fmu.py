@@ -11,9 +11,8 @@ from fmpy.validation import validate_fmu
 
 from ballscrew_axis import IMPACTS, VARIABLES, BallScrewAxis, load_profile
 from collision_estimator import CollisionEstimator
-from dobguard.build import build
-from dobguard.fmurun import (PLANT_OUTPUTS_BOOL, PLANT_OUTPUTS_REAL, FmuError, FmuInstance, run_estimator_fmu,
-                             run_plant_fmu)
+from dobguard.fmi.builds import build
+from dobguard.fmi.fmurun import (PLANT_OUTPUTS_BOOL, PLANT_OUTPUTS_REAL, FmuError, FmuInstance, run_estimator_fmu, run_plant_fmu)
 
 H = 1.25e-4
 

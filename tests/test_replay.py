@@ -11,8 +11,8 @@ import pytest
 
 from ballscrew_axis import BallScrewAxis
 from collision_estimator import CollisionEstimator
-from dobguard.replay import identify, replay
-from dobguard.traces import TraceError, TraceSpec, iter_trace, read_trace
+from dobguard.traces.replay import identify, replay
+from dobguard.traces.reader import TraceError, TraceSpec, iter_trace, read_trace
 
 H = 0.000125
 ROOT = Path(__file__).resolve().parent.parent
@@ -79,8 +79,8 @@ def test_identification_warns_when_the_trace_cannot_determine_a_parameter(tmp_pa
 
 
 def test_replay_equals_the_co_simulation(tmp_path, plant_fmu, estimator_fmu):
-    from dobguard.master import Bench
-    from dobguard.scenarios import get_scenario
+    from dobguard.bench.master import Bench
+    from dobguard.bench.scenarios import get_scenario
     with Bench(plant_fmu, estimator_fmu) as bench:
         r = bench.run(get_scenario("drill_7mm_x"))
     write_trace(tmp_path / "bench.csv", r["time"], r["plant.current_ref"], r["plant.position"])
@@ -267,7 +267,7 @@ def test_parquet_equals_csv(tmp_path):
 
 
 def test_toml_spec_and_the_shipped_example(tmp_path):
-    from dobguard.examples import make_example_trace
+    from dobguard.replication.examples import make_example_trace
     spec = TraceSpec.from_toml(ROOT / "dobguard" / "data" / "example_trace_x.toml")
     res = replay(spec, tmp_path / "ex.csv")
     assert len(res.detections) == 1 and res.detections[0].peak_force > 900
@@ -295,8 +295,8 @@ def _replay_memory(tmp_path, n):
     code = textwrap.dedent(f"""
         import resource
         import pyarrow as pa
-        from dobguard.replay import replay
-        from dobguard.traces import TraceSpec
+        from dobguard.traces.replay import replay
+        from dobguard.traces.reader import TraceSpec
         from collision_estimator import CollisionEstimator
         CollisionEstimator().run([0.0, 0.0], [0.0, 0.0])  # imports done: the baseline
         base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss

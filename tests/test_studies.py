@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from dobguard.studies import StudyError, StudySpec, read_results, run_study
+from dobguard.studies.runner import StudyError, StudySpec, read_results, run_study
 
 SMALL = {"drill_diameter": [0.005, 0.007], "feed_rate": [0.5, 0.8333333333333334], "seed": [1]}
 
@@ -107,7 +107,7 @@ def test_study_files_ship_and_validate(tmp_path):
 
 
 def test_study_report_plots_from_results(tmp_path, fmu_dir):
-    from dobguard.study_report import study_report
+    from dobguard.studies.report import study_report
     s = spec({"drill_diameter": [0.005, 0.007], "feed_rate": [0.5, 0.8333333333333334], "k": [4.0, 5.0],
               "seed": [1]}, fmu_dir=fmu_dir)
     out = run_study(s, tmp_path / "s.csv", serial=True, progress=False)
@@ -153,7 +153,7 @@ def test_the_corners_of_every_factor_range_fail_no_point(tmp_path, native_plant,
     import tomllib
     from pathlib import Path
 
-    from dobguard.studies import DEFAULTS, evaluate_point, point_id
+    from dobguard.studies.runner import DEFAULTS, evaluate_point, point_id
 
     axes = tomllib.loads((Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies" / "full.toml")
                          .read_text())["axes"]
@@ -217,8 +217,8 @@ def test_the_full_studys_failing_points_now_run(native_plant, native_estimator, 
 
     from scipy.linalg import toeplitz
 
-    from dobguard import studies
-    from dobguard.studies import DEFAULTS, evaluate_point, point_id
+    from dobguard.studies import runner as studies
+    from dobguard.studies.runner import DEFAULTS, evaluate_point, point_id
 
     point = {**DEFAULTS, "cutoff": 1000.0, "noise_level": 1.5, **factors}
     point["id"] = point_id(point, 0.55)
@@ -236,7 +236,7 @@ def test_the_full_studys_failing_points_now_run(native_plant, native_estimator, 
 
 def test_wilson_aggregates_sensitivity_and_the_pareto_front_on_known_rows():
     """The analysis functions against closed forms and constructed data."""
-    from dobguard.study_analysis import aggregate, first_order_sensitivity, tradeoff, wilson_interval
+    from dobguard.studies.analysis import aggregate, first_order_sensitivity, tradeoff, wilson_interval
 
     lo, hi = wilson_interval(0, 10)
     assert lo == 0.0 and hi == pytest.approx(0.27754, abs=1e-5)           # the textbook 0/10
@@ -272,7 +272,7 @@ def test_a_saltelli_design_gives_the_ishigami_functions_sobol_indices():
     """The design and the estimators on a function with known indices (Ishigami, a = 7, b = 0.1):
     first order 0.314, 0.442, 0; total 0.558, 0.442, 0.244 -- the third factor acts only through
     its interaction, which only the total index sees."""
-    from dobguard.study_analysis import saltelli_factors, sobol_indices
+    from dobguard.studies.analysis import saltelli_factors, sobol_indices
 
     axes = {"feed_rate": {"min": -math.pi, "max": math.pi}, "k": {"min": -math.pi, "max": math.pi},
             "cutoff": {"min": -math.pi, "max": math.pi}}
@@ -293,7 +293,7 @@ def test_a_saltelli_design_gives_the_ishigami_functions_sobol_indices():
 def test_the_logistic_fit_recovers_known_coefficients_and_brackets_them():
     """Detections drawn from a known logistic model in size and feed: the fit recovers the
     coefficients, and the 95 % band holds the true probability."""
-    from dobguard.study_analysis import logistic_fit
+    from dobguard.studies.analysis import logistic_fit
 
     rng = np.random.default_rng(11)
     size, feed = rng.uniform(0.003, 0.008, 4000), rng.uniform(0.2, 0.83, 4000)
@@ -314,7 +314,7 @@ def test_a_study_sweeps_the_detector_the_budget_and_the_cutting_level(tmp_path, 
     budget (paper: k from the orthant prediction; detector 1: its own tail fit), no alarm before contact."""
     import shutil
 
-    from dobguard.studies import DEFAULTS, evaluate_point, point_id
+    from dobguard.studies.runner import DEFAULTS, evaluate_point, point_id
 
     folder = tmp_path / "fmus"
     (folder / "native").mkdir(parents=True)

@@ -14,9 +14,9 @@ DATA = Path(__file__).resolve().parent.parent / "dobguard" / "data"
 
 @pytest.fixture()
 def dist(tmp_path, monkeypatch):
-    """The working folder's dist/ (dobguard.build.DIST) moved to a temporary folder."""
+    """The working folder's dist/ (dobguard.fmi.builds.DIST) moved to a temporary folder."""
     out = tmp_path / "dist"
-    monkeypatch.setattr("dobguard.build.DIST", out)
+    monkeypatch.setattr("dobguard.fmi.builds.DIST", out)
     monkeypatch.chdir(tmp_path)
     return out
 
@@ -146,8 +146,8 @@ def test_calibrate_reads_a_bench_result_as_its_idle_trace(tmp_path, dist, capsys
     the bench's plant.current_ref / plant.position are the trace; the same thresholds as the core gives."""
     from collision_estimator import CollisionEstimator
 
-    from dobguard.calibration import calibrate, cruise_samples
-    from dobguard.master import read_result
+    from dobguard.detection.calibration import calibrate, cruise_samples
+    from dobguard.bench.master import read_result
 
     idle = tmp_path / "idle.csv"
     assert cli(["run", "idle_x", "--out", str(idle)]) == 0
@@ -173,8 +173,8 @@ def test_the_committed_figures_are_current(tmp_path, native_plant, native_estima
     column's summary and samples), and each PNG carries that file's digest.  A fresh replication
     must give the same inputs within INPUTS_RTOL, on any machine: the numbers' last bits depend on
     the BLAS kernel and thread count (else: regenerate them with that command)."""
-    from dobguard.replication import load, replicate
-    from dobguard.report import INPUTS_FILE, figure_digest, figure_inputs, inputs_differences, inputs_file_digest
+    from dobguard.replication.paper import load, replicate
+    from dobguard.replication.report import (INPUTS_FILE, figure_digest, figure_inputs, inputs_differences, inputs_file_digest)
 
     replicate(tmp_path / "rep", seeds=range(1, 11), progress=False, plant_fmu=native_plant[2],
               estimator_fmu=native_estimator[2])
@@ -194,7 +194,7 @@ def test_the_figure_inputs_tolerate_last_bits_and_nothing_a_figure_shows():
     millionth of its column's range, a count, a threshold, a column added, the plotting code."""
     import copy
 
-    from dobguard.report import inputs_differences
+    from dobguard.replication.report import inputs_differences
 
     base = json.loads((FIGURES / "figure_inputs.json").read_text())
     assert not inputs_differences(base, copy.deepcopy(base))

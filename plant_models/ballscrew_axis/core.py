@@ -67,20 +67,14 @@ import os
 import random
 from typing import Any
 
+from .errors import ParameterError, ProfileError
+from .presets import preset_parameters
 from .variables import DEFAULTS, IMPACT_TYPES, PARAMETERS
 
 MAX_FEED = 50.0 / 60.0  # m/s, the paper's machine
 #: Most data rows of an impact table (the native build keeps the table in its FMU state).
 MAX_TABLE_ROWS = 4096
 PROFILES_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "profiles")
-
-
-class ParameterError(ValueError):
-    """A parameter value is impossible; the message names the parameter."""
-
-
-class ProfileError(ValueError):
-    """A tabulated impact profile is missing or malformed; the message names file and line."""
 
 
 # ---------------------------------------------------------------- parameters
@@ -345,8 +339,6 @@ class BallScrewAxis:
 
     def __init__(self, preset: str | None = None, impact: str | None = None,
                  profile_dir: str | None = None, **parameters: Any) -> None:
-        from .presets import preset_parameters
-
         self.p = p = validate({**preset_parameters(preset, impact), **parameters})
         self.kf = 2 * math.pi * p["torque_constant"] / p["lead"]
         self.mass_screw = p["screw_inertia"] * (2 * math.pi / p["lead"]) ** 2

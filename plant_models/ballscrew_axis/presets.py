@@ -42,6 +42,8 @@ from __future__ import annotations
 
 from typing import Any
 
+from .errors import ParameterError
+
 _REFLECT = (0.016 / (2 * 3.141592653589793)) ** 2
 
 AXES: dict[str, dict[str, Any]] = {
@@ -74,8 +76,6 @@ def preset_parameters(axis: str | None = None, impact: str | None = None) -> dic
     ValueError
         An unknown preset name (the message lists the known ones).
     """
-    from .core import ParameterError
-
     out: dict[str, Any] = {}
     if axis is not None:
         if axis not in AXES:

@@ -73,7 +73,7 @@ GROUPS = {
                   "tests/test_gaps.py", "tests/test_estimator_fmu.py", "tests/test_fastpath.py"],
     },
     "budget": {
-        "modules": ["dobguard/budget.py"],
+        "modules": ["dobguard/detection/budget.py"],
         "tests": ["tests/test_glr.py"],
     },
     "plant": {
@@ -82,18 +82,18 @@ GROUPS = {
                   "tests/test_bench.py", "tests/test_user_errors.py"],
     },
     "calibration": {
-        "modules": ["dobguard/calibration.py"],
+        "modules": ["dobguard/detection/calibration.py"],
         "tests": ["tests/test_gaps.py", "tests/test_fastpath.py", "tests/test_user_errors.py",
                   "tests/test_bench.py"],
     },
     "traces": {
-        "modules": ["dobguard/traces.py"],
+        "modules": ["dobguard/traces/reader.py"],
         "tests": ["tests/test_replay.py", "tests/test_user_errors.py"],
         # 25 s of 3 M-row files for every survivor: run by CI, not for each mutant
         "deselect": ["tests/test_replay.py::test_huge_trace_has_bounded_memory"],
     },
     "master": {
-        "modules": ["dobguard/master.py"],
+        "modules": ["dobguard/bench/master.py"],
         "tests": ["tests/test_bench.py", "tests/test_fastpath.py", "tests/test_replay.py",
                   "tests/test_user_errors.py"],
         "deselect": ["tests/test_replay.py::test_huge_trace_has_bounded_memory"],
@@ -191,7 +191,7 @@ def _wait_port(port: int, proc: subprocess.Popen, seconds: float = 60.0) -> None
 
 
 def _check_imports(copy: Path) -> None:
-    code = ("import collision_estimator.core as e, ballscrew_axis.core as p, dobguard.master as m;"
+    code = ("import collision_estimator.core as e, ballscrew_axis.core as p, dobguard.bench.master as m;"
             "print(e.__file__, p.__file__, m.__file__)")
     out = subprocess.run([sys.executable, "-c", code], cwd=copy, env=worker_env(copy),
                          check=True, capture_output=True, text=True).stdout.split()
@@ -401,7 +401,7 @@ def _keep_sources(session: Path, copy: Path, modules: list[str]) -> None:
 _TCE = """
 import hashlib, sys, tempfile
 from pathlib import Path
-from dobguard.nativebuild import MODELS, NativeBuildError, compile_shared, sources
+from dobguard.fmi.nativebuild import MODELS, NativeBuildError, compile_shared, sources
 model = MODELS[sys.argv[1]]()
 with tempfile.TemporaryDirectory() as tmp:
     src = Path(tmp) / "src"

@@ -1,6 +1,6 @@
 /* A minimal FMI 2.0 co-simulation master in C: the native BallScrewAxis and
  * CollisionEstimator in one process without Python, connected as dobguard's
- * master (dobguard/master.py) connects them, so its trace must equal the bench's.
+ * master (dobguard/bench/master.py) connects them, so its trace must equal the bench's.
  *
  *   cosim PLANT_LIB PLANT_GUID EST_LIB EST_GUID PARAMS STEPS H STOP_REACTION OUT
  *

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 from fmpy import read_model_description
 
-from dobguard.master import EST_REAL, PLANT_BOOL, PLANT_REAL
-from dobguard.nativebuild import compiler, fmi_headers
+from dobguard.bench.wiring import EST_REAL, PLANT_BOOL, PLANT_REAL
+from dobguard.fmi.nativebuild import compiler, fmi_headers
 
 SOURCE = Path(__file__).with_name("cosim.c")
 COLUMNS = 1 + len(PLANT_REAL) + len(PLANT_BOOL) + len(EST_REAL) + 1
@@ -63,7 +63,7 @@ def write_parameters(path: Path, host: dict, plant: dict, estimator: dict) -> Pa
 
 def run(host: dict, scenario, dest: Path, env: dict | None = None, wrapper: tuple = (),
         timeout: float = 300) -> tuple[np.ndarray, float]:
-    """Run ``scenario`` (a :class:`dobguard.scenarios.Scenario`); returns (rows, loop wall time [s])."""
+    """Run ``scenario`` (a :class:`dobguard.bench.scenarios.Scenario`); returns (rows, loop wall time [s])."""
     params = write_parameters(dest / "params.txt", host, scenario.plant_parameters(),
                               scenario.estimator_parameters())
     out = dest / "trace.bin"

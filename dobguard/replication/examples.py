@@ -55,8 +55,8 @@ def estimator_demo(fmu_path: str | Path | None = None, seed: int = 1, peak_force
     """
     from collision_estimator import DEFAULTS, CollisionEstimator
 
-    from .build import DIST, build
-    from .fmurun import FmuInstance, run_estimator_fmu
+    from ..fmi.builds import DIST, build
+    from ..fmi.fmurun import FmuInstance, run_estimator_fmu
 
     p = DEFAULTS
     h = p["sample_time"]

@@ -1,6 +1,6 @@
 r"""Replay logged servo traces through the estimator, and identify the nominal model from them.
 
-Replay streams a trace (:mod:`dobguard.traces`) through the estimator's
+Replay streams a trace (:mod:`dobguard.traces.reader`) through the estimator's
 vectorized path chunk by chunk -- one estimator state carried across chunks, so
 the result equals one pass over the whole trace and the memory stays bounded --
 writing the estimates incrementally (Parquet or CSV) and collecting the
@@ -33,7 +33,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .traces import TraceSpec, iter_trace
+from .reader import TraceSpec, iter_trace
 
 OUTPUT_COLUMNS = ("time", "current_ref", "position", "force_disturbance", "force_collision", "velocity", "collision")
 
@@ -183,7 +183,7 @@ def _collect(detections, open_run, chunk, out):
 
 
 def _read_all(spec: TraceSpec):
-    from .traces import TraceChunk, read_trace
+    from .reader import TraceChunk, read_trace
 
     tr = read_trace(spec)
     return TraceChunk(0, tr["time"], tr["current_ref"], tr["position"])
@@ -192,8 +192,9 @@ def _read_all(spec: TraceSpec):
 def _fmu_outputs(chunk, est, params, preset, fmu_path):
     from collision_estimator.variables import PRESETS
 
-    from .build import DIST, ensure_built
-    from .fmurun import FmuInstance, run_estimator_fmu
+    from ..fmi.builds import DIST
+    from ..build import ensure_built
+    from ..fmi.fmurun import FmuInstance, run_estimator_fmu
 
     if fmu_path is None:
         ensure_built(DIST)
@@ -392,3 +393,36 @@ def identify(spec: TraceSpec, preset: str = "x", mass_stage: float | None = None
                           samples=n_total, samples_used=n_used, residual_lag1=r1, mass_stage=float(ms),
                           velocity_sign_correlation=float(corr_vs), torque_constant=float(used.torque_constant),
                           lead=float(used.lead), warnings=warnings)
+
+
+def plot_replay(result_file: str | Path, result, png: str | Path, max_points: int = 200_000) -> Path:
+    """Plot a replay's result file: F_col^ with the thresholds and the detections (decimated)."""
+    from ..plotting import pyplot
+
+    plt = pyplot()
+    path = Path(result_file)
+    if path.suffix.lower() in (".parquet", ".pq"):
+        import pyarrow.parquet as pq
+        table = pq.read_table(path, columns=["time", "force_collision"])
+        t, f = table.column("time").to_numpy(), table.column("force_collision").to_numpy()
+    else:
+        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=(0, 4), ndmin=2)
+        t, f = data[:, 0], data[:, 1]
+    step = max(1, t.size // max_points)
+    fig, ax = plt.subplots(figsize=(9, 3.6))
+    ax.plot(t[::step], f[::step], lw=0.6, label="estimated F_col")
+    p = result.parameters
+    ax.axhline(p["threshold"], color="tab:red", ls="--", lw=1, label=f"threshold {p['threshold']:.1f} N")
+    ax.axhline(p["threshold_lower"], color="tab:red", ls=":", lw=1, label=f"lower {p['threshold_lower']:.1f} N")
+    for i, d in enumerate(result.detections):
+        ax.axvline(d.time, color="tab:green", lw=1,
+                   label=f"detection ({len(result.detections)})" if i == 0 else None)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("force [N]")
+    ax.set_title(f"{path.name}: {len(result.detections)} detection(s)", fontsize=9)
+    ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    png = Path(png)
+    fig.savefig(png, dpi=110)
+    plt.close(fig)
+    return png

@@ -19,11 +19,8 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from .master import EST_BOOL, EST_REAL, PLANT_BOOL, PLANT_REAL
 from .scenarios import SAMPLE_TIME, Scenario, get_scenario
-from .ssp import CONNECTIONS
-
-DEFAULT_SCENARIO = "drill_7mm_x"
+from .wiring import CONNECTIONS, DEFAULT_SCENARIO, EST_BOOL, EST_REAL, PLANT_BOOL, PLANT_REAL
 
 
 def _start_literal(var, value: Any) -> str:
@@ -57,7 +54,7 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
     from ballscrew_axis.variables import VARIABLES as PLANT_VARS
     from collision_estimator.variables import VARIABLES as EST_VARS
 
-    from .fmubuild import BASE_UNITS
+    from ..fmi.fmubuild import BASE_UNITS
 
     scenario = scenario or get_scenario(DEFAULT_SCENARIO)
     starts = {"plant": scenario.plant_parameters(), "estimator": scenario.estimator_parameters()}
@@ -177,7 +174,7 @@ def common_platforms(*fmus: Path) -> list[str]:
 
 def _repack(raw: Path, dest: Path, platforms: list[str]) -> None:
     """Only the platforms all components have; sorted entries, fixed timestamps (same inputs, same bytes)."""
-    from .fmubuild import write_zip
+    from ..fmi.fmubuild import write_zip
 
     def wanted(name: str) -> bool:
         parts = name.split("/")

@@ -104,7 +104,7 @@ class FmuInstance:
         self.path = path
         self.model_description = md = read_model_description(str(path))
         self.fmi_version = int(md.fmiVersion.split(".")[0])
-        self.native = (md.generationTool or "").startswith("dobguard.nativegen")
+        self.native = (md.generationTool or "").startswith("dobguard.fmi.nativegen")
         self.variables = {v.name: _Var(v.name, v.valueReference, v.type, v.causality, v.start)
                           for v in md.modelVariables}
         self._unzip = extract(str(path))

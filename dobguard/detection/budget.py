@@ -1,7 +1,7 @@
 r"""Calibration of the detectors to a false-alarm budget (alarms per hour of idle feeding).
 
 The paper sets mu +- 5 sigma and argues from independent samples; on this axis
-that gives a few alarms per hour (see :mod:`dobguard.calibration`).  Here a
+that gives a few alarms per hour (see :mod:`dobguard.detection.calibration`).  Here a
 budget -- by default one alarm per 1000 hours -- sets the thresholds instead.
 
 Detector 1 (the whitened GLR bank of :mod:`collision_estimator.core`)
@@ -21,7 +21,7 @@ Detector 1 (the whitened GLR bank of :mod:`collision_estimator.core`)
    and c_0, c_1 are fitted (weighted least squares on log counts, weights = the
    counts) to alarms counted at low levels (``FIT_LEVELS``, 3.5 to 4.5 sigma,
    where they are hundreds to thousands per hour) on a long idle run of the fast
-   path (:class:`dobguard.fastpath.FastIdle`).  ``glr_threshold`` solves
+   path (:class:`dobguard.detection.fastpath.FastIdle`).  ``glr_threshold`` solves
    lambda(u) = budget.
 3. **Validation**: on an independent idle run (another seed), alarms are counted
    at ``CHECK_LEVELS`` (above the fit's levels) and compared with lambda(u);
@@ -30,7 +30,7 @@ Detector 1 (the whitened GLR bank of :mod:`collision_estimator.core`)
    side: fewer alarms than predicted.
 
 The paper's rule at the budget: the factor k for which the Gaussian-orthant
-prediction of :func:`dobguard.calibration.false_alarms_per_hour` (measured
+prediction of :func:`dobguard.detection.calibration.false_alarms_per_hour` (measured
 autocorrelation) equals the budget.
 
 An alarm is the first sample of a run beyond u on the side the estimator tests
@@ -299,7 +299,7 @@ class BudgetCalibration:
 
 def paper_k(rho: Sequence[float], consecutive: int, budget: float, sample_time: float = 0.000125) -> float:
     """The factor k of mu +- k sigma whose Gaussian-orthant prediction
-    (:func:`dobguard.calibration.false_alarms_per_hour`, autocorrelation ``rho``) is ``budget`` per hour."""
+    (:func:`dobguard.detection.calibration.false_alarms_per_hour`, autocorrelation ``rho``) is ``budget`` per hour."""
     from scipy.optimize import brentq
 
     return float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, consecutive, sample_time))

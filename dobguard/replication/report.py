@@ -1,4 +1,4 @@
-"""Figures of the paper replication, plotted from the files :func:`dobguard.replication.replicate` wrote.
+"""Figures of the paper replication, plotted from the files :func:`dobguard.replication.paper.replicate` wrote.
 
 Only plots: no simulation here.  Figures (PNG): ``fig4_idle``, ``fig5_histogram``,
 ``fig6_x_collisions``, ``fig7_z_collision``, ``fig8_zoom_7mm`` (as the paper's
@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .replication import default_out, load
+from ..plotting import pyplot
+from .paper import default_out, load
 
 H = 0.000125
 #: The PNG text key holding the SHA-256 of the :data:`INPUTS_FILE` written beside the figure.
@@ -42,7 +43,7 @@ def figure_inputs(rep, traces: dict) -> dict:
     Parameters
     ----------
     rep : Replication
-        As :func:`dobguard.replication.load` returns it.
+        As :func:`dobguard.replication.paper.load` returns it.
     traces : dict of str to structured array
         The runs the figures show.
 
@@ -130,14 +131,6 @@ def inputs_file_digest(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def _plt():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _thresholds(ax, cal, label=True):
     ax.axhline(cal["threshold"], color="tab:red", lw=1, ls="--",
                label=f"mu + 5 sigma = {cal['threshold']:.1f} N" if label else None)
@@ -151,13 +144,13 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
     Parameters
     ----------
     out_dir : path, optional
-        A folder written by :func:`dobguard.replication.replicate` (default: ``./dist/replication``).
+        A folder written by :func:`dobguard.replication.paper.replicate` (default: ``./dist/replication``).
     fig_dir : path, optional
         Where to write the PNGs (default ``out_dir/figures``).
     """
     from scipy import stats
 
-    plt = _plt()
+    plt = pyplot()
     out_dir = Path(out_dir) if out_dir is not None else default_out()
     rep, traces = load(out_dir)
     fig_dir = Path(fig_dir) if fig_dir else Path(out_dir) / "figures"
@@ -171,7 +164,7 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
     def save(fig, name):
         path = fig_dir / f"{name}.png"
         fig.tight_layout()
-        fig.savefig(path, dpi=110, metadata={DIGEST_KEY: digest, "Software": "dobguard.report"})
+        fig.savefig(path, dpi=110, metadata={DIGEST_KEY: digest, "Software": "dobguard.replication.report"})
         plt.close(fig)
         written.append(path)
 
@@ -289,34 +282,3 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
     axes[1].set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
     save(fig, "obstacle_stop")
     return written
-
-
-def plot_replay(result_file: str | Path, result, png: str | Path, max_points: int = 200_000) -> Path:
-    """Plot a replay's result file: F_col^ with the thresholds and the detections (decimated)."""
-    plt = _plt()
-    path = Path(result_file)
-    if path.suffix.lower() in (".parquet", ".pq"):
-        import pyarrow.parquet as pq
-        table = pq.read_table(path, columns=["time", "force_collision"])
-        t, f = table.column("time").to_numpy(), table.column("force_collision").to_numpy()
-    else:
-        data = np.loadtxt(path, delimiter=",", skiprows=1, usecols=(0, 4), ndmin=2)
-        t, f = data[:, 0], data[:, 1]
-    step = max(1, t.size // max_points)
-    fig, ax = plt.subplots(figsize=(9, 3.6))
-    ax.plot(t[::step], f[::step], lw=0.6, label="estimated F_col")
-    p = result.parameters
-    ax.axhline(p["threshold"], color="tab:red", ls="--", lw=1, label=f"threshold {p['threshold']:.1f} N")
-    ax.axhline(p["threshold_lower"], color="tab:red", ls=":", lw=1, label=f"lower {p['threshold_lower']:.1f} N")
-    for i, d in enumerate(result.detections):
-        ax.axvline(d.time, color="tab:green", lw=1,
-                   label=f"detection ({len(result.detections)})" if i == 0 else None)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("force [N]")
-    ax.set_title(f"{path.name}: {len(result.detections)} detection(s)", fontsize=9)
-    ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    png = Path(png)
-    fig.savefig(png, dpi=110)
-    plt.close(fig)
-    return png

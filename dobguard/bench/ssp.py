@@ -22,6 +22,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from .scenarios import PAPER_SCENARIOS, SAMPLE_TIME, Scenario, ScenarioError
+from .wiring import COMPONENTS, CONNECTIONS, DEFAULT_SCENARIO
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -31,12 +32,6 @@ OMS_NS = "https://raw.githubusercontent.com/OpenModelica/OMSimulator/master/sche
 for _prefix, _uri in {**NS, "oms": OMS_NS}.items():
     ET.register_namespace(_prefix, _uri)
 
-#: Connections of the bench (start component, connector, end component, connector).
-CONNECTIONS = (("plant", "current_ref", "estimator", "current_ref"),
-               ("plant", "position", "estimator", "position"),
-               ("plant", "cutting", "estimator", "cutting"),
-               ("estimator", "collision", "plant", "stop"))
-DEFAULT_SCENARIO = "drill_7mm_x"
 
 
 def _q(prefix: str, tag: str) -> str:
@@ -88,7 +83,7 @@ def parameter_set(scenario: Scenario, calibration: Mapping[str, Any] | None = No
 
 def system_structure(duration: float, default_ssv: str) -> ET.Element:
     """The SystemStructure.ssd tree."""
-    from .fmubuild import BASE_UNITS
+    from ..fmi.fmubuild import BASE_UNITS
 
     tables = _tables()
     root = ET.Element(_q("ssd", "SystemStructureDescription"),
@@ -100,7 +95,7 @@ def system_structure(duration: float, default_ssv: str) -> ET.Element:
     ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"source": default_ssv})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     units: set[str] = set()
-    for comp, fmu in (("plant", "BallScrewAxis"), ("estimator", "CollisionEstimator")):
+    for comp, fmu in COMPONENTS.items():
         c = ET.SubElement(elements, _q("ssd", "Component"), {
             "name": comp, "type": "application/x-fmu-sharedlibrary", "source": f"resources/{fmu}.fmu"})
         connectors = ET.SubElement(c, _q("ssd", "Connectors"))
@@ -169,7 +164,7 @@ def write_ssp(path: str | Path, plant_fmu: str | Path, estimator_fmu: str | Path
     }
     for name, sc in scenarios.items():
         entries[f"resources/{name}.ssv"] = _xml_bytes(parameter_set(sc, calibration))
-    from .fmubuild import write_zip
+    from ..fmi.fmubuild import write_zip
     return write_zip(Path(path), entries)
 
 
@@ -243,7 +238,7 @@ def ssd_default_stop_time(path: str | Path) -> float:
 
 
 def run_ssp(path: str | Path, scenario: str | None = None, duration: float | None = None) -> np.ndarray:
-    """Run the SSP's bench through :class:`dobguard.master.Bench` with its packed FMUs."""
+    """Run the SSP's bench through :class:`dobguard.bench.master.Bench` with its packed FMUs."""
     from dataclasses import replace
 
     from .master import Bench

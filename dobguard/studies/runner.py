@@ -3,7 +3,7 @@
 A study is a TOML file (or a :class:`StudySpec`): axes to sweep, as a grid or a
 random sample, and which outputs to keep.  Each point is one co-simulation of
 the two FMUs; its thresholds are mu +- k sigma from a short calibration of the
-same configuration on the fast path (:mod:`dobguard.fastpath`).  Points run in
+same configuration on the fast path (:mod:`dobguard.detection.fastpath`).  Points run in
 worker *processes* (pythonfmu FMUs share the interpreter lock and module
 cache), each loading the FMUs once.  Results are appended row by row to a tidy
 CSV; a rerun skips the points already there; a point that raises is recorded
@@ -195,7 +195,7 @@ class StudySpec:
     def _saltelli(self) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
         """Saltelli's design (2010): matrices A and B of ``samples`` rows from one scrambled Sobol'
         sequence in 2d dimensions, and for each factor i the matrix AB_i = A with column i of B;
-        the runs of A, B and every AB_i, row by row.  :func:`dobguard.study_analysis.sobol_indices`
+        the runs of A, B and every AB_i, row by row.  :func:`dobguard.studies.analysis.sobol_indices`
         estimates first-order (Saltelli 2010) and total (Jansen 1999) indices from them."""
         import warnings
 
@@ -301,9 +301,9 @@ _WORKER_BENCH: dict[str, Any] = {}
 
 def _bench(fmu_dir: str | None, build: str | None = None):
     """The worker's bench: FMUs of ``build`` in ``fmu_dir`` loaded once per process and reused."""
-    from .build import default_build, fmu_paths
-    from .build import DIST
-    from .master import Bench
+    from ..fmi.builds import default_build, fmu_paths
+    from ..fmi.builds import DIST
+    from ..bench.master import Bench
 
     folder = Path(fmu_dir) if fmu_dir else DIST
     build = build or default_build(folder)
@@ -373,7 +373,7 @@ _FALSE_ALARM_CACHE: dict[tuple, float] = {}
 
 def _calibration(point, plant, est):
     """mu, sigma, autocorrelation of the idle estimate for this configuration (fast path, 2 s)."""
-    from .fastpath import FastIdle
+    from ..detection.fastpath import FastIdle
 
     idle_plant = _idle_plant(plant)
     key = json.dumps([idle_plant, est], sort_keys=True, default=float)
@@ -387,7 +387,7 @@ def _calibration(point, plant, est):
 
 def _false_alarms(cal_key: str, rho: np.ndarray, k: float, n: int) -> float:
     """Predicted false alarms per hour, cached: points of one configuration share it."""
-    from .calibration import false_alarms_per_hour
+    from ..detection.calibration import false_alarms_per_hour
 
     key = (cal_key, k, n)
     if key not in _FALSE_ALARM_CACHE:
@@ -400,7 +400,7 @@ _BUDGET_CACHE: dict[str, dict] = {}
 
 def _glr_calibration(point, plant, est, budget):
     """Detector 1's start values for a budget: whitening and tail fit of this configuration, cached."""
-    from .budget import calibrate_budget
+    from ..detection.budget import calibrate_budget
 
     key = json.dumps([_idle_plant(plant), est, budget], sort_keys=True, default=float)
     if key not in _BUDGET_CACHE:
@@ -412,8 +412,8 @@ def _glr_calibration(point, plant, est, budget):
 
 
 def _evaluate(point, duration, fmu_dir, build=None):
-    from .budget import paper_k
-    from .scenarios import Scenario
+    from ..detection.budget import paper_k
+    from ..bench.scenarios import Scenario
 
     plant, est = configuration(point)
     mu, sigma, rho, cal_key = _calibration(point, plant, est)
@@ -455,9 +455,9 @@ def _evaluate(point, duration, fmu_dir, build=None):
     else:  # no contact: idle, or an early false alarm stopped the axis before it
         out.update(detected=False, false_alarm=bool(alarm.size), latency=math.nan, peak_estimated=math.nan,
                    peak_true=0.0, travel_after_contact=math.nan)
-    from .calibration import count_detections
+    from ..detection.calibration import count_detections
     if glr:
-        from .budget import UpcrossingCounter, directional
+        from ..detection.budget import UpcrossingCounter, directional
 
         counter = UpcrossingCounter([est["glr_threshold"]])
         counter.add(directional(r["estimator.glr_statistic"][41:], r["estimator.velocity"][41:],
@@ -509,7 +509,8 @@ def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None
     """
     import os
 
-    from .build import BUILDS, DIST, ensure_built
+    from ..fmi.builds import BUILDS, DIST
+    from ..build import ensure_built
 
     spec.validate()
     results = Path(results)

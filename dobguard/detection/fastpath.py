@@ -240,7 +240,7 @@ def false_alarm_study(hours: float, factors: Iterable[float] = (2.0, 3.0, 4.0, 5
 
     Returns, per threshold factor k: detections counted per hour, the
     prediction from the run's own measured autocorrelation (Gaussian orthant
-    probabilities, :func:`dobguard.calibration.false_alarms_per_hour`) and the
+    probabilities, :func:`dobguard.detection.calibration.false_alarms_per_hour`) and the
     paper's independence argument.
     """
     from scipy import stats as sstats

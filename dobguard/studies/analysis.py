@@ -1,6 +1,6 @@
 """Answers from a what-if study's rows: aggregated tables with uncertainty, a sensitivity ranking,
 and the detector settings' trade-off front.  Plain functions over the rows of
-:func:`dobguard.studies.read_results`; :mod:`dobguard.study_report` draws and writes them.
+:func:`dobguard.studies.runner.read_results`; :mod:`dobguard.studies.report` draws and writes them.
 
 - :func:`aggregate`: per level of a factor (or per quantile bin of a continuous one): runs,
   detections with a Wilson 95 % interval, latency median and quartiles over the detected runs

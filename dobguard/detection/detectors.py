@@ -3,11 +3,11 @@ r"""The detectors side by side at a false-alarm budget, with a known-onset oracl
 Every paper collision test runs through the two-FMU bench over the seeds for
 
 - ``paper_5sigma``: the paper's rule, mu +- 5 sigma, 3 successive samples
-  (calibrated from the bench's idle runs as in :mod:`dobguard.replication`);
+  (calibrated from the bench's idle runs as in :mod:`dobguard.replication.paper`);
 - ``paper_budget``: the same rule with k set for the budget (Gaussian-orthant
-  prediction with the measured autocorrelation, :func:`dobguard.budget.paper_rule_at_budget`);
+  prediction with the measured autocorrelation, :func:`dobguard.detection.budget.paper_rule_at_budget`);
 - ``glr_budget``: detector 1, the whitened GLR bank, calibrated to the budget
-  (:func:`dobguard.budget.calibrate_budget`);
+  (:func:`dobguard.detection.budget.calibrate_budget`);
 - ``oracle``: a bound no detector of onset and shape unknown can beat by much:
   it knows the contact sample and the expected response of the estimate to
   this collision (the same scenario without the random force and with a 32-bit
@@ -41,7 +41,7 @@ from typing import Any, Iterable
 import numpy as np
 
 from .budget import DEFAULT_BUDGET, BudgetCalibration, calibrate_budget, directional, paper_k
-from .scenarios import CUTTING_LEVELS, MOTION_SCENARIOS, PAPER_SCENARIOS, cutting_scenario
+from ..bench.scenarios import CUTTING_LEVELS, MOTION_SCENARIOS, PAPER_SCENARIOS, cutting_scenario
 
 DETECTORS = ("paper_5sigma", "paper_budget", "glr_budget", "oracle")
 LABELS = {"paper_5sigma": "paper rule, 5 sigma", "paper_budget": "paper rule at the budget",
@@ -55,8 +55,8 @@ WITHIN = 0.007
 
 
 def default_out() -> Path:
-    """``detectors/`` under the working folder's dist/ (:data:`dobguard.build.DIST`)."""
-    from .build import DIST
+    """``detectors/`` under the working folder's dist/ (:data:`dobguard.fmi.builds.DIST`)."""
+    from ..fmi.builds import DIST
 
     return DIST / "detectors"
 
@@ -167,10 +167,11 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
     """
     from scipy.stats import norm
 
-    from .build import DIST, ensure_built
+    from ..fmi.builds import DIST
+    from ..build import ensure_built
     from .calibration import calibrate, write_ssv
-    from .master import Bench
-    from .replication import CALIBRATION_SEEDS, _idle_estimates
+    from ..bench.master import Bench
+    from .calibration import CALIBRATION_SEEDS, idle_estimates
 
     seeds, motion_seeds = list(seeds), list(motion_seeds)
     if not seeds:
@@ -190,7 +191,7 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
     with Bench(None, None, build) as bench:
         for axis in ("x", "z"):
             say(f"{axis}: the paper's calibration from bench idle runs, seeds {list(CALIBRATION_SEEDS)} ...")
-            cal5 = calibrate(_idle_estimates(bench, axis, CALIBRATION_SEEDS, {}), axis=axis)
+            cal5 = calibrate(idle_estimates(bench, axis, CALIBRATION_SEEDS, {}), axis=axis)
             say(f"{axis}: calibration to {budget:g} false alarms per hour ...")
             bc = calibrate_budget(axis, budget, fit_hours=hours, check_hours=2 * hours, progress=progress,
                                   paper_thresholds={"paper_5sigma": (cal5.threshold, cal5.threshold_lower,

@@ -39,14 +39,10 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
-from .fmurun import FmuError, FmuInstance
+from ..fmi.fmurun import FmuError, FmuInstance
 from .scenarios import Scenario, ScenarioError
-
-PLANT_REAL = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",
-              "force_cutting_true", "position_reference")
-PLANT_BOOL = ("contact", "tool_broken", "stopped", "cutting")
-EST_REAL = ("force_disturbance", "force_collision", "velocity", "glr_statistic", "detection_time")
-EST_BOOL = ("collision",)  # read as detection_time >= 0: the FMU outputs -1 while no alarm is latched
+from .wiring import (EST_BOOL, EST_REAL, ESTIMATOR_TO_PLANT, PLANT_BOOL, PLANT_REAL, PLANT_TO_ESTIMATOR_BOOL,
+                     PLANT_TO_ESTIMATOR_REAL)
 
 #: Column names of a bench result (component prefix + the FMUs' variable names).
 COLUMNS = (("time",) + tuple(f"plant.{n}" for n in PLANT_REAL + PLANT_BOOL)
@@ -69,15 +65,15 @@ class Bench:
         The FMUs; where not given, those of ``build`` in ``dist/``.  Missing
         files raise FileNotFoundError naming the path.
     build : str, optional
-        Which build of both FMUs (see :data:`dobguard.build.BUILDS`): ``"native"``
+        Which build of both FMUs (see :data:`dobguard.fmi.builds.BUILDS`): ``"native"``
         (C, FMI 2.0), ``"fmi3"`` (C, FMI 3.0) or ``"python"`` (pythonfmu); default
-        :func:`dobguard.build.default_build` -- native where a C compiler built it.
+        :func:`dobguard.fmi.builds.default_build` -- native where a C compiler built it.
         Results are bit-identical between builds.
     """
 
     def __init__(self, plant_fmu: str | Path | None = None, estimator_fmu: str | Path | None = None,
                  build: str | None = None) -> None:
-        from .build import DIST, default_build, fmu_paths
+        from ..fmi.builds import DIST, default_build, fmu_paths
 
         if plant_fmu is None or estimator_fmu is None:
             self.build = build or default_build(DIST)
@@ -92,8 +88,10 @@ class Bench:
             self.plant.close()
             raise
         p, e = self.plant, self.estimator
-        self._vr = (p.vr_array(PLANT_REAL), p.vr_array(PLANT_BOOL), p.vr_array(["stop"]),
-                    e.vr_array(["current_ref", "position"]), e.vr_array(EST_REAL), e.vr_array(["cutting"]))
+        ((_, stop_in),) = ESTIMATOR_TO_PLANT
+        ((_, cut_in),) = PLANT_TO_ESTIMATOR_BOOL
+        self._vr = (p.vr_array(PLANT_REAL), p.vr_array(PLANT_BOOL), p.vr_array([stop_in]),
+                    e.vr_array([b for _, b in PLANT_TO_ESTIMATOR_REAL]), e.vr_array(EST_REAL), e.vr_array([cut_in]))
 
     def close(self) -> None:
         """Free both instances."""
@@ -163,7 +161,8 @@ class Bench:
         pr, pb = (ctypes.c_double * n_pr)(), p.bool_array(n_pb)
         er = (ctypes.c_double * n_er)()
         stop_buf, cut_buf = p.bool_array(1), e.bool_array(1)
-        i_cut = PLANT_BOOL.index("cutting")
+        i_cut = PLANT_BOOL.index(PLANT_TO_ESTIMATOR_BOOL[0][0])
+        n_ein = len(PLANT_TO_ESTIMATOR_REAL)
         pc, ec = p.c, e.c
         p_step, e_step = p.raw_do_step, e.raw_do_step
         p_get_r, p_get_b, p_set_b = p.raw_get_real, p.raw_get_boolean, p.raw_set_boolean
@@ -183,7 +182,7 @@ class Bench:
                 t = t0 + k * h
                 p_get_r(pc, vr_pr, n_pr, pr)
                 p_get_b(pc, vr_pb, n_pb, pb)
-                e_set_r(ec, vr_ein, 2, pr)  # current_ref, position are the first two plant reals
+                e_set_r(ec, vr_ein, n_ein, pr)  # the connected plant reals lead PLANT_REAL (wiring)
                 if bool(pb[i_cut]) != cut_state:  # the NC's cutting signal, set when it changes
                     cut_state = cut_buf[0] = bool(pb[i_cut])
                     e_set_b(ec, vr_ecut, 1, cut_buf)

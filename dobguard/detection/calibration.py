@@ -26,7 +26,7 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -293,7 +293,7 @@ def write_ssv(calibration: Calibration, path: str | Path) -> Path:
 
     from collision_estimator.variables import VARIABLES
 
-    from .ssp import NS
+    from ..bench.ssp import NS
 
     table = {v.name: v for v in VARIABLES}
     root = ET.Element(f"{{{NS['ssv']}}}ParameterSet", {"version": "1.0", "name": f"calibration_{calibration.axis}"})
@@ -317,3 +317,30 @@ def cruise_samples(velocity: np.ndarray, values: np.ndarray, fraction: float = 0
     v = np.abs(np.asarray(velocity, dtype=float))
     keep = v >= fraction * v.max()
     return np.asarray(values)[keep]
+
+
+#: Noise seeds of the bench's idle runs the paper replication calibrates from.
+CALIBRATION_SEEDS = (1, 2, 3, 4)
+
+
+def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None = None) -> np.ndarray:
+    """The cruise samples of F_col^ from the bench's idle runs of ``axis``, one per seed, concatenated.
+
+    Parameters
+    ----------
+    bench : dobguard.bench.master.Bench
+    axis : {"x", "z"}
+    seeds : iterable of int
+        Noise seeds of the plant (the paper replication uses :data:`CALIBRATION_SEEDS`).
+    traces : dict, optional
+        Receives the whole run of seed 1 as ``idle_<axis>`` (the figures show it).
+    """
+    from ..bench.scenarios import PAPER_SCENARIOS
+
+    segments = []
+    for seed in seeds:
+        r = bench.run(PAPER_SCENARIOS[f"idle_{axis}"].with_seed(seed))
+        if seed == 1 and traces is not None:
+            traces[f"idle_{axis}"] = r
+        segments.append(cruise_samples(r["estimator.velocity"], r["estimator.force_collision"]))
+    return np.concatenate(segments)

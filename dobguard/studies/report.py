@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .studies import read_results
+from .runner import read_results
 
 
 def _varies(rows, key):
@@ -33,9 +33,9 @@ def _group(rows, keys, value, agg=np.nanmean):
 
 def study_report(results: str | Path, out_dir: str | Path | None = None) -> list[Path]:
     """Write the study's PNG figures and ``report.md`` next to the results (or into ``out_dir``)."""
-    from .report import _plt
+    from ..plotting import pyplot
 
-    plt = _plt()
+    plt = pyplot()
     results = Path(results)
     rows = read_results(results)
     if not rows:
@@ -56,11 +56,11 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
         written.append(path)
 
     if size and ok:
-        from .study_analysis import aggregate, levels
+        from .analysis import aggregate, levels
 
         feed_levels = levels(ok, "feed_rate", max_levels=4, bins=3)
         feeds = np.array([r["feed_rate"] for r in ok])
-        from .study_analysis import logistic_fit
+        from .analysis import logistic_fit
 
         with_size = [r for r in ok if r.get("detected") is not None and not math.isnan(float(r["detected"]))]
         fit = None
@@ -110,7 +110,7 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
             fig.colorbar(im, label="median detection latency [ms] (detected runs)")
             ax.set_title("detection latency map; the other factors marginalized", fontsize=9)
             save(fig, "latency_map")
-        from .study_analysis import tradeoff
+        from .analysis import tradeoff
 
         front = tradeoff(ok)
         if len(front) > 1:
@@ -184,7 +184,7 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
 
 def _centre(rows, factor, label):
     """Mean of ``factor`` over the rows of one level or bin (its plotting position)."""
-    from .study_analysis import levels
+    from .analysis import levels
 
     x = np.array([r[factor] for r in rows], dtype=float)
     member = dict(levels(rows, factor, max_levels=8, bins=5))[label]
@@ -205,7 +205,7 @@ def _feed_label(label: str) -> str:
 
 def _markdown(rows, ok, size, scale, out, figures) -> Path:
     """Aggregated tables only: per factor level or bin, the sensitivity ranking and the trade-off."""
-    from .study_analysis import aggregate, first_order_sensitivity, tradeoff
+    from .analysis import aggregate, first_order_sensitivity, tradeoff
 
     lines = [f"# Study report: {len(rows)} points, {len(rows) - len(ok)} failed", ""]
     factors = [k for k in ("feed_rate", "drill_diameter", "peak_force", "k", "consecutive", "cutoff",
@@ -231,7 +231,7 @@ def _markdown(rows, ok, size, scale, out, figures) -> Path:
     ranked = [{**r, "false_alarms_per_hour": math.log10(max(float(r["false_alarms_per_hour"]), 1e-300))}
               if "false_alarms_per_hour" in r else r for r in ok]
     if ok and "saltelli_block" in ok[0] and outputs:
-        from .study_analysis import saltelli_factors, sobol_indices
+        from .analysis import saltelli_factors, sobol_indices
 
         design = saltelli_factors(ranked, factors)
         lines += ["## Sensitivity: Sobol' indices (Saltelli design; first order / total, 95 % bootstrap; "

@@ -1,10 +1,10 @@
 """The paper replication: calibrate from idle runs, run the collision tests, save the results.
 
-Everything runs through the two-FMU bench (:class:`dobguard.master.Bench`).
+Everything runs through the two-FMU bench (:class:`dobguard.bench.master.Bench`).
 Results go to a folder (default ``dist/replication``): ``replication.json``
 (the table and the calibrations), ``traces.npz`` (the runs the figures show)
 and ``calibration_{x,z}.json`` / ``.ssv`` (start values for the FMU and the
-master).  :mod:`dobguard.report` plots from those files; it does not simulate.
+master).  :mod:`dobguard.replication.report` plots from those files; it does not simulate.
 """
 
 from __future__ import annotations
@@ -18,13 +18,14 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .calibration import Calibration, calibrate, count_detections, cruise_samples, write_ssv
-from .master import Bench
-from .scenarios import PAPER_SCENARIOS, Scenario
+from ..detection.calibration import (CALIBRATION_SEEDS, Calibration, calibrate, count_detections, cruise_samples,
+                                     idle_estimates, write_ssv)
+from ..bench.master import Bench
+from ..bench.scenarios import PAPER_SCENARIOS, Scenario
 
 def default_out() -> Path:
-    """``replication/`` under the working folder's dist/ (:data:`dobguard.build.DIST`)."""
-    from .build import DIST
+    """``replication/`` under the working folder's dist/ (:data:`dobguard.fmi.builds.DIST`)."""
+    from ..fmi.builds import DIST
 
     return DIST / "replication"
 #: The paper's values (section 3, Tables 2-3).
@@ -37,7 +38,6 @@ PAPER = {
     "long_drill_3mm_z": {"detected": True, "exceedances": 2},
 }
 COLLISIONS = ("drill_7mm_x", "drill_5mm_x", "drill_3mm_x", "long_drill_3mm_z")
-CALIBRATION_SEEDS = (1, 2, 3, 4)
 
 
 @dataclass
@@ -98,16 +98,6 @@ class Replication:
         }
 
 
-def _idle_estimates(bench: Bench, axis: str, seeds: Iterable[int], traces: dict) -> np.ndarray:
-    segments = []
-    for seed in seeds:
-        r = bench.run(PAPER_SCENARIOS[f"idle_{axis}"].with_seed(seed))
-        if seed == 1:
-            traces[f"idle_{axis}"] = r
-        segments.append(cruise_samples(r["estimator.velocity"], r["estimator.force_collision"]))
-    return np.concatenate(segments)
-
-
 def obstacle_prediction(scenario: Scenario, free_run: np.ndarray, brake_index: int) -> dict[str, float]:
     """Energy balance of the obstacle impact from the instant the drive starts braking.
 
@@ -153,7 +143,8 @@ def replicate(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1,
         ``"native"``, ``"fmi3"`` or ``"python"`` (default: native where a C
         compiler is found); every build gives the same numbers.
     """
-    from .build import DIST, ensure_built
+    from ..fmi.builds import DIST
+    from ..build import ensure_built
 
     seeds = list(seeds)
     if not seeds:  # before any work: the report needs every collision test
@@ -171,7 +162,7 @@ def replicate(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1,
         idle_alarms = {}
         for axis in ("x", "z"):
             say(f"calibrating {axis} from idle runs, seeds {list(CALIBRATION_SEEDS)} ...")
-            cal = calibrate(_idle_estimates(bench, axis, CALIBRATION_SEEDS, traces), axis=axis)
+            cal = calibrate(idle_estimates(bench, axis, CALIBRATION_SEEDS, traces), axis=axis)
             calibrations[axis] = cal
             cal.save(out / f"calibration_{axis}.json")
             write_ssv(cal, out / f"calibration_{axis}.ssv")

@@ -1,0 +1,10 @@
+"""The plant core's errors, apart so that the core and the presets both raise them without
+importing each other."""
+
+
+class ParameterError(ValueError):
+    """A parameter value is impossible; the message names the parameter."""
+
+
+class ProfileError(ValueError):
+    """A tabulated impact profile is missing or malformed; the message names file and line."""
