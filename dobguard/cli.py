@@ -72,33 +72,44 @@ def _cmd_calibrate(args) -> int:
     from .detection.calibration import calibrate, cruise_samples, load_parameters, write_ssv
 
     nominal = load_parameters(args.parameters) if args.parameters else {}
+    every = _host_every(args)
     if args.budget is not None:
         return _calibrate_budget(args, nominal)
     if args.trace or args.spec:
         from collision_estimator import CollisionEstimator
+        from collision_estimator.core import host_inputs
 
         from .traces.reader import read_trace
         nominal.update(_gains(args))
         tr = read_trace(_trace_spec(args))
-        r = CollisionEstimator(preset=args.axis, **nominal).run(tr["current_ref"], tr["position"])
+        est = CollisionEstimator(preset=args.axis, **nominal)
+        h, mode = est.params.sample_time, est.params.input_interpolation
+        r = est.run(host_inputs(tr["current_ref"], every, h, 0.0, mode), host_inputs(tr["position"], every, h, 0.0, mode))
         f = cruise_samples(r.velocity, r.force_collision, args.fraction)
         source = f"trace {args.trace or args.spec}"
     else:
         from .fmi.builds import DIST
         from .build import ensure_built
         from .bench.master import Bench
-        from .bench.scenarios import PAPER_SCENARIOS
+        from .detection.calibration import idle_estimates
         ensure_built(DIST, args.build)
         seeds = [int(s) for s in args.seeds.split(",")]
-        segs = []
         with Bench(build=args.build) as bench:
-            for seed in seeds:
-                res = bench.run(PAPER_SCENARIOS[f"idle_{args.axis}"].with_seed(seed), nominal)
-                segs.append(cruise_samples(res["estimator.velocity"], res["estimator.force_collision"], args.fraction))
-        f = np.concatenate(segs)
+            if every > 1:
+                f = idle_estimates(bench, args.axis, seeds, None, args.host_step, nominal)
+            else:
+                segs = []
+                for seed in seeds:
+                    res = bench.run(PAPER_SCENARIOS[f"idle_{args.axis}"].with_seed(seed), nominal)
+                    segs.append(cruise_samples(res["estimator.velocity"], res["estimator.force_collision"],
+                                               args.fraction))
+                f = np.concatenate(segs)
         source = f"bench idle_{args.axis}, seeds {seeds}"
+    if every > 1:
+        source += f", the estimator stepped every {args.host_step!r} s"
     cal = calibrate(f, k=args.k, consecutive=args.consecutive, axis=args.axis)
     cal.model = dict(nominal)  # the thresholds are forces of this model: they travel together
+    cal.host_step = float(args.host_step) if every > 1 else 0.0
     from .fmi.builds import DIST
     out = Path(args.out or DIST / f"calibration_{args.axis}.json")
     cal.save(out)
@@ -120,11 +131,43 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
+def _host_every(args) -> int:
+    """Samples per host step of ``--host-step`` (1 without it); ScenarioError if not a whole multiple."""
+    from .bench.scenarios import PAPER_SCENARIOS, ScenarioError
+    from .detection.calibration import replace_step
+
+    if args.host_step is None:
+        return 1
+    if not args.host_step > 0:
+        raise ScenarioError(f"--host-step must be a positive time in s, got {args.host_step!r}")
+    sc = replace_step(PAPER_SCENARIOS[f"idle_{args.axis}"], args.host_step)
+    try:
+        return sc.estimator_every()
+    except ScenarioError as exc:
+        raise ScenarioError(f"--host-step: {str(exc).split(': ', 1)[1]}") from None
+
+
+def _cmd_host_steps(args) -> int:
+    from .detection.hoststep import host_step_study, table
+    from .fmi.builds import DIST
+
+    steps = [float(x) for x in args.steps.split(",")]
+    out = Path(args.out or DIST / "host_steps.json")
+    rows = host_step_study(steps, range(1, args.seeds + 1), range(1, args.motion_seeds + 1), args.budget,
+                           args.hours, args.build, out)
+    print(table(rows))
+    print(f"written: {out}")
+    return 0
+
+
 def _calibrate_budget(args, nominal) -> int:
     from .detection.budget import calibrate_budget
     from .fmi.builds import DIST
     from .detection.calibration import write_ssv
 
+    if (args.trace or args.spec) and args.host_step:
+        from .bench.scenarios import ScenarioError
+        raise ScenarioError("--budget --trace calibrates at the trace's own sample rate: drop --host-step")
     if args.trace or args.spec:
         from .detection.budget import calibrate_budget_trace
         from .traces.reader import read_trace
@@ -136,7 +179,8 @@ def _calibrate_budget(args, nominal) -> int:
                                     fraction=args.fraction)
     else:
         bc = calibrate_budget(args.axis, args.budget, fit_hours=args.hours, check_hours=2 * args.hours,
-                              order=args.order, deadband=args.deadband, estimator=nominal, progress=True)
+                              order=args.order, deadband=args.deadband, estimator=nominal, progress=True,
+                              host_step=args.host_step)
     out = Path(args.out or DIST / f"budget_{args.axis}.json")
     bc.save(out)
     write_ssv(bc, out.with_suffix(".ssv"))
@@ -183,6 +227,9 @@ def _cmd_run(args) -> int:
             sc = replace(sc, stop_reaction=True)
         if args.duration:
             sc = replace(sc, duration=args.duration)
+        if args.estimator_step is not None:
+            sc = replace(sc, estimator_step=args.estimator_step)
+            sc.estimator_every()  # a bad step is refused before any build
         with Bench(build=args.build) as bench:
             if args.out:  # streamed: memory stays bounded for any duration
                 s = bench.run(sc, calibration, progress=args.progress, out=args.out)
@@ -420,12 +467,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hours", type=float, default=1.0,
                    help="with --budget: idle hours of the tail fit, twice that for the check (default 1)")
     p.add_argument("--order", type=int, default=12, help="with --budget: AR order of the whitening, 1-16 (default 12)")
+    p.add_argument("--host-step", type=float, metavar="H", default=None,
+                   help="[s] calibrate for an estimator a host steps every H (a multiple of 0.125 ms, e.g. 0.001): "
+                        "idle runs stepped the same way; the file says the step (calibration_step)")
     p.add_argument("--deadband", type=float, default=0.02,
                    help="with --budget: velocity_deadband of the Coulomb term [m/s] (default 0.02)")
     p.add_argument("--out", type=Path, default=None,
                    help="calibration JSON (default ./dist/calibration_AXIS.json, with --budget "
                         "./dist/budget_AXIS.json; an .ssv is written beside it)")
     p.set_defaults(func=_cmd_calibrate)
+    p = sub.add_parser("host-steps", help="the estimator stepped by a host at 0.125-2 ms, calibrated at each step: "
+                                          "idle sigma, threshold, detections, latency, false alarms")
+    _add_build(p)
+    p.add_argument("--steps", default="0.000125,0.00025,0.0005,0.001,0.002", help="host steps [s], comma-separated")
+    p.add_argument("--seeds", type=int, default=20, help="noise seeds per collision test (default 20)")
+    p.add_argument("--motion-seeds", type=int, default=10, help="seeds per move without collision (default 10)")
+    p.add_argument("--budget", type=float, default=1e-3, help="false alarms per idle hour (default 0.001)")
+    p.add_argument("--hours", type=float, default=0.25, help="idle hours of each tail fit (check: twice)")
+    p.add_argument("--out", type=Path, help="JSON of the rows (default ./dist/host_steps.json)")
+    p.set_defaults(func=_cmd_host_steps)
     p = sub.add_parser("run", help="run one scenario on the bench (or an SSP) and write CSV")
     _add_build(p)
     p.add_argument("scenario", help=f"one of {', '.join(PAPER_SCENARIOS)}")
@@ -433,6 +493,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--stop", action="store_true", help="wire the alarm to the plant's stop input")
     p.add_argument("--duration", type=float, help="[s] run length, a multiple of 0.125 ms (default: the scenario's)")
     p.add_argument("--calibration", type=Path, help="calibration JSON: estimator start values")
+    p.add_argument("--estimator-step", type=float, metavar="H",
+                   help="[s] step the estimator every H, a multiple of 0.125 ms, as a slower host does "
+                        "(e.g. 0.001; default: every sample); calibrate for it with calibrate --host-step H")
     p.add_argument("--ssp", type=Path, help="run this SSP's bench (its parameter set named SCENARIO)")
     p.add_argument("--csv", type=Path, help="write the result rows as CSV (kept in memory: short runs)")
     p.add_argument("--out", type=Path, help="stream the rows to this .csv or .parquet (bounded memory, any duration)")

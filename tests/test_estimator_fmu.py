@@ -269,17 +269,38 @@ def test_steps_after_terminate_are_refused(fmu):
     assert "doStep called after terminate" in fmu.messages[-1]
 
 
-def test_a_step_of_several_samples_equals_the_core_with_held_inputs(fmu):
+@pytest.mark.parametrize("interpolation", [0, 1])
+def test_a_step_of_several_samples_equals_the_cores_host_step(fmu, interpolation):
+    """A host's 1 ms step runs 8 samples: held inputs with input_interpolation = 0, the first-order
+    hold of host_inputs (the core's vectorized twin of host_step) with 1, the default; bit for bit."""
+    from collision_estimator.core import host_inputs
+
     cur, pos = collision_case(n=300)
-    fmu.initialize()
+    fmu.initialize({"input_interpolation": interpolation})
     vr_in, vr_out = fmu.vr_array(["current_ref", "position"]), fmu.vr_array(["force_collision"])
     buf, out = (ctypes.c_double * 2)(), (ctypes.c_double * 1)()
     got = []
     for k in range(cur.size):
         buf[0], buf[1] = cur[k], pos[k]
         fmu.raw_set_real(fmu.c, vr_in, 2, buf)
-        assert fmu.raw_do_step(fmu.c, k * 1e-3, 1e-3, 1) == 0
+        assert fmu.raw_do_step(fmu.c, (k * 8) * H, 8 * H, 1) == 0
         fmu.raw_get_real(fmu.c, vr_out, 1, out)
         got.append(out[0])
-    ref = CollisionEstimator().run(np.repeat(cur, 8), np.repeat(pos, 8)).force_collision[7::8]
-    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9)
+    c8, p8 = np.repeat(cur, 8), np.repeat(pos, 8)  # the grid signal a host reads every 8th sample of
+    ref = CollisionEstimator().run(host_inputs(c8, 8, H, interpolation=interpolation),
+                                   host_inputs(p8, 8, H, interpolation=interpolation)).force_collision[7::8]
+    assert np.array(got).tobytes() == ref.tobytes()
+    held = CollisionEstimator().run(c8, p8).force_collision[7::8]
+    assert (np.array(got).tobytes() == held.tobytes()) == (interpolation == 0)
+
+
+def test_a_step_that_is_not_a_multiple_is_said_once(fmu):
+    cur, pos = collision_case(n=50)
+    fmu.initialize()
+    vr_in, buf = fmu.vr_array(["current_ref", "position"]), (ctypes.c_double * 2)()
+    for k in range(cur.size):
+        buf[0], buf[1] = cur[k], pos[k]
+        fmu.raw_set_real(fmu.c, vr_in, 2, buf)
+        assert fmu.raw_do_step(fmu.c, k * 3e-4, 3e-4, 1) == 0  # pythonfmu 0.7.0 cannot return fmi2Warning
+    said = [m for m in fmu.messages if "not a whole multiple of sample_time" in m]
+    assert len(said) == 1 and said[0].startswith("[warning]") and "0.0003 s" in said[0] and "0.000125 s" in said[0]

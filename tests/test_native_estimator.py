@@ -283,20 +283,48 @@ def _held_steps(inst, cur, pos, steps, t0=0.0):
     return np.array(rows), t
 
 
+def core_host_steps(cur, pos, steps, t0=0.0, **params):
+    """The oracle of a host's steps: CollisionEstimator.host_step with the layer's sample count,
+    the time summed as in _held_steps; (force_collision, velocity) after each step."""
+    core = CollisionEstimator(**params)
+    core.reset(t0)
+    h, t, rows, last = core.params.sample_time, t0, [], None
+    for k, step in enumerate(steps):
+        count, end = 0, t + step - 1e-6 * h
+        while core.start_time + (core.sample_index + count) * h < end:
+            count += 1
+        out = core.host_step(t, step, count, float(cur[k]), float(pos[k]))
+        last = out if out is not None else last
+        rows.append((last[1], last[2]))
+        t += step
+    return np.array(rows)
+
+
 @pytest.mark.parametrize("samples", [8, 3])
 def test_a_step_of_several_samples_runs_them_with_inputs_held(fmu, samples):
     cur, pos = collision_case(n=400)
-    fmu.initialize(start_time=0.25)
+    fmu.initialize({"input_interpolation": 0}, start_time=0.25)
     got, _ = _held_steps(fmu, cur, pos, [samples * H] * cur.size, t0=0.25)
     held = core_outputs(np.repeat(cur, samples), np.repeat(pos, samples), start_time=0.25)
     assert got.tobytes() == held[samples - 1::samples, [1, 2]].tobytes()
+
+
+@pytest.mark.parametrize("samples", [8, 3, 16])
+def test_a_step_of_several_samples_interpolates_its_inputs_as_the_core(fmu, samples):
+    """input_interpolation = 1 (the default): the core's host_step bit for bit, and not the held answer."""
+    cur, pos = collision_case(n=400)
+    fmu.initialize(start_time=0.25)
+    got, _ = _held_steps(fmu, cur, pos, [samples * H] * cur.size, t0=0.25)
+    assert got.tobytes() == core_host_steps(cur, pos, [samples * H] * cur.size, t0=0.25).tobytes()
+    held = core_outputs(np.repeat(cur, samples), np.repeat(pos, samples), start_time=0.25)
+    assert not np.array_equal(got, held[samples - 1::samples, [1, 2]])
 
 
 def test_a_hosts_1ms_step_remainders_and_fractional_steps(fmu):
     cur, pos = collision_case(n=100)
     fmu.initialize()
     got, t = _held_steps(fmu, cur, pos, [1e-3] * cur.size)  # a host's 1 ms = 8 samples
-    assert got.tobytes() == core_outputs(np.repeat(cur, 8), np.repeat(pos, 8))[7::8, [1, 2]].tobytes()
+    assert got.tobytes() == core_host_steps(cur, pos, [1e-3] * cur.size).tobytes()
     # a summed-time remainder runs no sample; half steps run one sample every other step
     vr = fmu.vr_array(["force_collision"])
     out = (ctypes.c_double * 1)()
@@ -304,10 +332,12 @@ def test_a_hosts_1ms_step_remainders_and_fractional_steps(fmu):
     assert fmu.raw_do_step(fmu.c, t, 2.45e-14, 1) == 0
     assert (fmu.raw_get_real(fmu.c, vr, 1, out), out[0])[1] == before
     t += 2.45e-14
-    assert fmu.raw_do_step(fmu.c, t, 0.5 * H, 1) == 0  # [t, t + h/2) holds sample 800
+    # [t, t + h/2) holds sample 800; half a sample is not a multiple: the warning, once
+    assert fmu.raw_do_step(fmu.c, t, 0.5 * H, 1) == 1
+    assert "is not a whole multiple of sample_time" in fmu.messages[-1]
     assert (fmu.raw_get_real(fmu.c, vr, 1, out), out[0])[1] != before
     value = out[0]
-    assert fmu.raw_do_step(fmu.c, t + 0.5 * H, 0.5 * H, 1) == 0  # no sample in [t + h/2, t + h)
+    assert fmu.raw_do_step(fmu.c, t + 0.5 * H, 0.5 * H, 1) == 0  # no sample in [t + h/2, t + h); said once
     assert (fmu.raw_get_real(fmu.c, vr, 1, out), out[0])[1] == value
 
 

@@ -43,7 +43,8 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
     plant_fmu, estimator_fmu : path
         The component FMUs.
     scenario : Scenario, optional
-        Whose start values and duration the container carries (default: 7 mm drill).
+        Whose start values and duration the container carries (default: 7 mm drill); its
+        ``estimator_step`` (if any) is the container's fixed step.
     """
     from fmpy import read_model_description
     from fmpy.container_fmu.cli import create_container_fmu
@@ -113,18 +114,21 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
                               endElement=components[b][0], endConnectors=[connector(b, bc)])
                    for a, ac, b, bc in CONNECTIONS]
 
+    # one fixed step for both: the estimator's communication step (the plant runs its samples inside it)
+    scenario.estimator_every()
+    step = SAMPLE_TIME if scenario.estimator_step is None else float(scenario.estimator_step)
     platforms = common_platforms(plant_fmu, estimator_fmu)
     native = all(not _is_pythonfmu(f) for f in (plant_fmu, estimator_fmu))
     runtime = ("Native components: no Python needed." if native
                else "pythonfmu components: the host process must already run CPython 3.11 or later.")
     md = ModelDescription(fmiVersion="2.0", modelName="CollisionTestBench",
                           description=("Container of BallScrewAxis.fmu and CollisionEstimator.fmu "
-                                       f"(fmpy.container_fmu), fixed step {SAMPLE_TIME} s; start values: "
+                                       f"(fmpy.container_fmu), fixed step {step} s; start values: "
                                        f"scenario {scenario.name}. Platforms: {', '.join(platforms)}. {runtime}"),
                           generationTool="dobguard", variableNamingConvention="structured")
-    md.coSimulation = CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=SAMPLE_TIME)
+    md.coSimulation = CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=step)
     md.defaultExperiment = DefaultExperiment(startTime="0.0", stopTime=repr(scenario.duration),
-                                             stepSize=repr(SAMPLE_TIME))
+                                             stepSize=repr(step))
     md.modelVariables = variables
     md.outputs = [Unknown(variable=v, dependencies=[]) for v in outputs]
     md.initialUnknowns = [Unknown(variable=v) for v in outputs]

@@ -141,6 +141,7 @@ class Bench:
         """
         h = scenario.sample_time()
         n = scenario.steps()
+        scenario.estimator_every()  # refuse a bad estimator_step before any FMU call
         keep = _kept_columns(columns)
         plant_start = scenario.plant_parameters()
         est_start = scenario.estimator_parameters(calibration)
@@ -149,12 +150,13 @@ class Bench:
         try:
             self.plant.initialize(plant_start, start_time, stop_time)
             self.estimator.initialize(est_start, start_time, stop_time)
-            self._loop(n, h, start_time, scenario.stop_reaction, progress, sink)
+            self._loop(n, h, start_time, scenario.stop_reaction, progress, sink, scenario.estimator_every())
         finally:
             sink.close()
         return sink.summary(scenario.name) if out is not None else sink.result()
 
-    def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink") -> None:
+    def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink",
+              every: int = 1) -> None:
         p, e = self.plant, self.estimator
         vr_pr, vr_pb, vr_stop, vr_ein, vr_er, vr_ecut = self._vr
         n_pr, n_pb, n_er = len(PLANT_REAL), len(PLANT_BOOL), len(EST_REAL)
@@ -173,6 +175,7 @@ class Bench:
             from tqdm import tqdm
             bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
         i_det = EST_REAL.index("detection_time")
+        h_est = every * h  # the estimator's communication step
         rows: list = []
         append = rows.append
         stop_state = cut_state = False
@@ -182,11 +185,13 @@ class Bench:
                 t = t0 + k * h
                 p_get_r(pc, vr_pr, n_pr, pr)
                 p_get_b(pc, vr_pb, n_pb, pb)
-                e_set_r(ec, vr_ein, n_ein, pr)  # the connected plant reals lead PLANT_REAL (wiring)
-                if bool(pb[i_cut]) != cut_state:  # the NC's cutting signal, set when it changes
-                    cut_state = cut_buf[0] = bool(pb[i_cut])
-                    e_set_b(ec, vr_ecut, 1, cut_buf)
-                e_get_r(ec, vr_er, n_er, er)
+                est_point = k % every == 0  # a communication point of the estimator
+                if est_point:
+                    e_set_r(ec, vr_ein, n_ein, pr)  # the connected plant reals lead PLANT_REAL (wiring)
+                    if bool(pb[i_cut]) != cut_state:  # the NC's cutting signal, set when it changes
+                        cut_state = cut_buf[0] = bool(pb[i_cut])
+                        e_set_b(ec, vr_ecut, 1, cut_buf)
+                    e_get_r(ec, vr_er, n_er, er)
                 alarm = er[i_det] >= 0.0  # detection_time: -1 while no alarm is latched
                 append((t, *pr, *pb, *er, alarm))
                 if k == n:
@@ -197,9 +202,10 @@ class Bench:
                 status = p_step(pc, t, h, 1)
                 if status > 1:
                     raise FmuError(p_name, status, p.messages, t)
-                status = e_step(ec, t, h, 1)
-                if status > 1:
-                    raise FmuError(e_name, status, e.messages, t)
+                if est_point:
+                    status = e_step(ec, t, h_est, 1)
+                    if status > 1:
+                        raise FmuError(e_name, status, e.messages, t)
                 k += 1
                 if len(rows) == CHUNK_ROWS:
                     sink.put(rows)

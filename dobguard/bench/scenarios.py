@@ -39,6 +39,10 @@ class Scenario:
         Wire the estimator's ``collision`` to the plant's ``stop``.
     plant, estimator : dict
         Start-value overrides by variable name.
+    estimator_step : float or None
+        The communication step at which the master steps the estimator [s], a whole multiple
+        of the sample time (a host running the estimator at its own rate, e.g. 1 ms); None:
+        every sample.  The plant is stepped every sample either way.
     """
 
     name: str
@@ -49,6 +53,7 @@ class Scenario:
     stop_reaction: bool = False
     plant: dict = field(default_factory=dict)
     estimator: dict = field(default_factory=dict)
+    estimator_step: float | None = None
 
     def plant_parameters(self) -> dict[str, Any]:
         """Plant start values: axis preset, impact preset, seed, stop wiring, overrides."""
@@ -92,13 +97,33 @@ class Scenario:
         return n
 
     def sample_time(self) -> float:
-        """The common sample time; the plant's and the estimator's must agree."""
+        """The plant's sample time; the estimator's must agree, or be the ``estimator_step`` (the
+        DOB run at the host's rate)."""
         h_plant = float(self.plant.get("sample_time", SAMPLE_TIME))
         h_est = float(self.estimator.get("sample_time", SAMPLE_TIME))
-        if abs(h_plant - h_est) > 1e-12 * h_plant:
+        at_host_rate = self.estimator_step is not None and abs(h_est - float(self.estimator_step)) <= 1e-12 * h_est
+        if abs(h_plant - h_est) > 1e-12 * h_plant and not at_host_rate:
             raise ScenarioError(f"scenario '{self.name}': inconsistent step sizes: plant sample_time "
                                 f"{h_plant} s, estimator sample_time {h_est} s")
         return h_plant
+
+    def estimator_every(self) -> int:
+        """Plant samples per estimator step: ``estimator_step / h``, a whole number >= 1.
+
+        Raises
+        ------
+        ScenarioError
+            A step that is not a positive whole multiple of the sample time.
+        """
+        h = self.sample_time()
+        if self.estimator_step is None:
+            return 1
+        step = float(self.estimator_step)
+        m = int(round(step / h)) if step == step and abs(step) < 1e6 else 0
+        if m < 1 or abs(m * h - step) > 1e-9 * step:
+            raise ScenarioError(f"scenario '{self.name}': estimator_step {step!r} s is not a positive whole "
+                                f"multiple of the sample time {h} s (the bench steps the plant every sample)")
+        return m
 
     def with_seed(self, seed: int) -> "Scenario":
         """The same scenario with another noise seed."""

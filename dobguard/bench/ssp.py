@@ -81,7 +81,7 @@ def parameter_set(scenario: Scenario, calibration: Mapping[str, Any] | None = No
     return root
 
 
-def system_structure(duration: float, default_ssv: str) -> ET.Element:
+def system_structure(duration: float, default_ssv: str, step: float = SAMPLE_TIME) -> ET.Element:
     """The SystemStructure.ssd tree."""
     from ..fmi.fmubuild import BASE_UNITS
 
@@ -90,7 +90,8 @@ def system_structure(duration: float, default_ssv: str) -> ET.Element:
                       {"version": "1.0", "name": "CollisionTestBench", "generationTool": "dobguard"})
     system = ET.SubElement(root, _q("ssd", "System"), {
         "name": "CollisionTestBench",
-        "description": "Ball-screw axis plant and DOB collision estimator at 8 kHz (fixed step 0.125 ms)"})
+        "description": (f"Ball-screw axis plant and DOB collision estimator at 8 kHz, fixed step {step * 1e3:g} ms"
+                        + ("" if step == SAMPLE_TIME else " (the estimator as a slower host steps it)"))})
     bindings = ET.SubElement(system, _q("ssd", "ParameterBindings"))
     ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"source": default_ssv})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
@@ -113,7 +114,7 @@ def system_structure(duration: float, default_ssv: str) -> ET.Element:
     sys_ann = ET.SubElement(ET.SubElement(system, _q("ssd", "Annotations")), _q("ssc", "Annotation"),
                             {"type": "org.openmodelica"})
     info = ET.SubElement(ET.SubElement(sys_ann, f"{{{OMS_NS}}}Annotations"), f"{{{OMS_NS}}}SimulationInformation")
-    ET.SubElement(info, f"{{{OMS_NS}}}FixedStepMaster", {"description": "oms-ma", "stepSize": repr(SAMPLE_TIME),
+    ET.SubElement(info, f"{{{OMS_NS}}}FixedStepMaster", {"description": "oms-ma", "stepSize": repr(step),
                                                          "absoluteTolerance": "0.0001", "relativeTolerance": "0.0001"})
     unit_el = ET.SubElement(root, _q("ssd", "Units"))
     for unit in sorted(units):
@@ -123,11 +124,30 @@ def system_structure(duration: float, default_ssv: str) -> ET.Element:
     exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(duration)})
     ann = ET.SubElement(exp, _q("ssd", "Annotations"))
     a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.dobguard.bench"})
-    ET.SubElement(a, "FixedStep", {"stepSize": repr(SAMPLE_TIME)})
+    ET.SubElement(a, "FixedStep", {"stepSize": repr(step)})
     a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.openmodelica"})
     ET.SubElement(ET.SubElement(a, f"{{{OMS_NS}}}Annotations"), f"{{{OMS_NS}}}SimulationInformation",
                   {"resultFile": "CollisionTestBench_res.csv", "loggingInterval": "0.0", "bufferSize": "10"})
     return root
+
+
+def _system_step(scenario: Scenario) -> float:
+    """The SSP's one fixed step: the estimator's communication step (the plant then runs its samples
+    inside each step with ``stop`` held, which is what the master's estimator_step run does too)."""
+    scenario.estimator_every()  # a whole multiple of the sample time, or ScenarioError
+    return SAMPLE_TIME if scenario.estimator_step is None else float(scenario.estimator_step)
+
+
+def ssd_fixed_step(path: str | Path) -> float:
+    """The step of the SSD's ``org.dobguard.bench`` annotation (the sample time where it has none)."""
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read("SystemStructure.ssd"))
+    for ann in root.iter(_q("ssc", "Annotation")):
+        if ann.get("type") == "org.dobguard.bench":
+            step = ann.find("FixedStep")
+            if step is not None and step.get("stepSize"):
+                return float(step.get("stepSize"))
+    return SAMPLE_TIME
 
 
 def _xml_bytes(root: ET.Element) -> bytes:
@@ -149,7 +169,8 @@ def write_ssp(path: str | Path, plant_fmu: str | Path, estimator_fmu: str | Path
     plant_fmu, estimator_fmu : path
         The FMUs to pack.
     scenarios : mapping, optional
-        Parameter sets to include (default: the paper's scenarios).
+        Parameter sets to include (default: the paper's scenarios).  The default scenario's
+        ``estimator_step`` (if any) is the system's fixed step.
     calibration : mapping, optional
         Estimator start values from a calibration, for every parameter set.
     """
@@ -160,7 +181,8 @@ def write_ssp(path: str | Path, plant_fmu: str | Path, estimator_fmu: str | Path
         "resources/BallScrewAxis.fmu": Path(plant_fmu).read_bytes(),
         "resources/CollisionEstimator.fmu": Path(estimator_fmu).read_bytes(),
         "SystemStructure.ssd": _xml_bytes(system_structure(
-            scenarios[DEFAULT_SCENARIO].duration, f"resources/{DEFAULT_SCENARIO}.ssv")),
+            scenarios[DEFAULT_SCENARIO].duration, f"resources/{DEFAULT_SCENARIO}.ssv",
+            _system_step(scenarios[DEFAULT_SCENARIO]))),
     }
     for name, sc in scenarios.items():
         entries[f"resources/{name}.ssv"] = _xml_bytes(parameter_set(sc, calibration))
@@ -221,10 +243,11 @@ def scenario_from_ssp(path: str | Path, scenario: str | None = None) -> Scenario
                 raise ScenarioError(f"{path}: parameter '{p.name}' names no component")
             values[comp][var] = _parse_value(p)
     duration = ssd_default_stop_time(path)
+    step = ssd_fixed_step(path)
     plant = values["plant"]
     return Scenario(name=name, duration=duration, seed=int(plant.get("seed", 1)),
                     stop_reaction=bool(plant.get("stop_enabled", False)), plant=plant,
-                    estimator=values["estimator"])
+                    estimator=values["estimator"], estimator_step=None if step == SAMPLE_TIME else step)
 
 
 def ssd_default_stop_time(path: str | Path) -> float:

@@ -192,27 +192,30 @@ class TailModel:
 
 def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, levels: Sequence[float],
                 seed: int, plant: Mapping[str, Any] | None = None, settle: float = 0.05,
-                chunk: int = 1 << 18, rules: Mapping[str, tuple] | None = None) -> UpcrossingCounter:
+                chunk: int = 1 << 18, rules: Mapping[str, tuple] | None = None,
+                host_every: int = 1) -> UpcrossingCounter:
     """Alarms of detector 1 at ``levels`` over ``hours`` of idle cruise on the fast path.
 
     ``rules`` (name -> (upper, lower, consecutive)): the paper rule's detections
     on the same F_col^ are counted too, into ``counter.rule_counts`` (a run cut by
     a chunk boundary counts in both halves if both reach the count: far below
-    the Poisson spread at these chunk lengths).
+    the Poisson spread at these chunk lengths).  ``host_every``: the estimator as a host
+    stepping it every that many samples runs it (:class:`FastIdle`).
     """
     from .calibration import count_detections
     from threadpoolctl import threadpool_limits
 
     from .fastpath import FastIdle
 
-    fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed)
+    fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed, host_every=host_every)
     h = fast.plant.h
     n_total = int(round(hours * SECONDS_PER_HOUR / h))
-    skip = int(round(settle / h))
+    n_total -= n_total % host_every  # whole host steps
+    skip = int(round(settle / fast.est.params.sample_time))  # in estimator samples
     counter = UpcrossingCounter(levels)
     counter.rule_counts = {name: 0 for name in (rules or {})}
     deadband = float(fast.est.params.velocity_deadband)
-    done = 0
+    done = done_est = 0
     with threadpool_limits(limits=1, user_api="blas"):
         while done < n_total:
             n = min(chunk, n_total - done)
@@ -220,9 +223,10 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
             res = fast.est.run(cur, pos)
             stat = directional(res.statistic, res.velocity, deadband)
             force = res.force_collision
-            if done < skip:
-                stat, force = stat[skip - done:], force[skip - done:]
+            if done_est < skip:
+                stat, force = stat[skip - done_est:], force[skip - done_est:]
             done += n
+            done_est += res.force_collision.size
             counter.add(stat)
             for name, (upper, lower, consecutive) in (rules or {}).items():
                 counter.rule_counts[name] += count_detections(force, upper, lower, consecutive)
@@ -230,14 +234,16 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
 
 
 def idle_estimates(axis: str | None, estimator: Mapping[str, Any], minutes: float, seed: int,
-                   plant: Mapping[str, Any] | None = None, settle: float = 0.05) -> np.ndarray:
-    """F_col^ over ``minutes`` of idle cruise on the fast path (one segment)."""
+                   plant: Mapping[str, Any] | None = None, settle: float = 0.05, host_every: int = 1) -> np.ndarray:
+    """F_col^ over ``minutes`` of idle cruise on the fast path (one segment; ``host_every``: as a
+    host stepping the estimator every that many samples)."""
     from .fastpath import FastIdle
 
-    fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed)
+    fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed, host_every=host_every)
     n = int(round(minutes * 60.0 / fast.plant.h))
+    n -= n % host_every
     cur, pos = fast.chunk(n)
-    return fast.est.run(cur, pos).force_collision[int(round(settle / fast.plant.h)):]
+    return fast.est.run(cur, pos).force_collision[int(round(settle / fast.est.params.sample_time)):]
 
 
 @dataclass
@@ -262,6 +268,8 @@ class BudgetCalibration:
     runs: dict = field(default_factory=dict)
     #: The nominal model (estimator overrides) the estimates came from.
     model: dict = field(default_factory=dict)
+    #: The host's communication step it was calibrated for [s] (0: every sample).
+    host_step: float = 0.0
 
     def parameters(self) -> dict[str, Any]:
         """Estimator start values for detector 1: the nominal model, whitening, threshold, deadband, and the
@@ -273,13 +281,18 @@ class BudgetCalibration:
                                "threshold": pr["threshold"], "threshold_lower": pr["threshold_lower"],
                                "consecutive": pr["consecutive"]}
         out.update({f"whiten_{i}": a for i, a in enumerate(self.whitening, start=1)})
+        if self.host_step > 0.0:
+            out["calibration_step"] = self.host_step
         return out
 
     def paper_parameters(self) -> dict[str, Any]:
         """Estimator start values for the paper's rule at the budget (detector 0)."""
         p = self.paper_rule
-        return {**self.model, "detector": 0, "threshold": p["threshold"], "threshold_lower": p["threshold_lower"],
-                "consecutive": p["consecutive"]}
+        out = {**self.model, "detector": 0, "threshold": p["threshold"], "threshold_lower": p["threshold_lower"],
+               "consecutive": p["consecutive"]}
+        if self.host_step > 0.0:
+            out["calibration_step"] = self.host_step
+        return out
 
     def save(self, path: str | Path) -> Path:
         """Write JSON ``{"parameters": ..., "paper_rule_parameters": ..., "calibration": ...}``."""
@@ -323,7 +336,8 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
                      seed: int = 1, whiten_minutes: float = 5.0, plant: Mapping[str, Any] | None = None,
                      estimator: Mapping[str, Any] | None = None, fit_levels: Sequence[float] = FIT_LEVELS,
                      check_levels: Sequence[float] = CHECK_LEVELS, progress: bool = False,
-                     paper_thresholds: Mapping[str, tuple] | None = None) -> BudgetCalibration:
+                     paper_thresholds: Mapping[str, tuple] | None = None,
+                     host_step: float | None = None) -> BudgetCalibration:
     """Fit the whitening, set the thresholds for ``budget`` alarms per hour, check on independent runs.
 
     Parameters
@@ -353,6 +367,9 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
         Further paper-rule thresholds (name -> (upper, lower, consecutive))
         whose detections are counted on the check run, beside the rule at the
         budget (``paper_budget``).
+    host_step : float, optional
+        Calibrate for an estimator a host steps every ``host_step`` [s], a multiple of the
+        sample time (its inputs reconstructed as the FMU does); written as ``calibration_step``.
 
     Returns
     -------
@@ -363,23 +380,31 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
     say = print if progress else (lambda *a, **k: None)
     model = dict(estimator or {})
     base = {**model, "velocity_deadband": deadband}
+    h = float(base.get("sample_time", 0.000125))  # the estimator's (the host step where it runs at its rate)
+    h_plant = float((plant or {}).get("sample_time", 0.000125))
+    every = 1
+    if host_step:
+        every = int(round(host_step / h_plant))
+        if every < 1 or abs(every * h_plant - host_step) > 1e-9 * host_step:
+            raise BudgetError(f"host step {host_step!r} s is not a positive whole multiple of the sample time "
+                              f"{h_plant} s")
     say(f"whitening: AR({order}) fit to {whiten_minutes:g} idle minutes (seed {seed}) ...")
-    x_fit = idle_estimates(axis, base, whiten_minutes, seed, plant)
+    x_fit = idle_estimates(axis, base, whiten_minutes, seed, plant, host_every=every)
     mean, a, sigma = fit_whitening([x_fit], order)
-    x_check = idle_estimates(axis, base, whiten_minutes, seed + 3, plant)
+    x_check = idle_estimates(axis, base, whiten_minutes, seed + 3, plant, host_every=every)
     rho = autocorrelation(residuals(x_check, mean, a), 10)[1:]
     glr = {**base, "detector": 1, "glr_mean": mean, "glr_sigma": sigma, "glr_threshold": 1e3,
            **{f"whiten_{i}": v for i, v in enumerate(a, start=1)}}
     say(f"tail fit: alarms at {list(fit_levels)} sigma over {fit_hours:g} idle hours (seed {seed + 1}) ...")
-    fit = idle_counts(axis, glr, fit_hours, fit_levels, seed + 1, plant)
-    h = float(glr.get("sample_time", 0.000125))
+    fit = idle_counts(axis, glr, fit_hours, fit_levels, seed + 1, plant, host_every=every)
     tail = TailModel.fit(fit_levels, fit.counts, fit.samples * h / SECONDS_PER_HOUR)
     u_star = tail.level(budget)
     paper = paper_rule_at_budget(x_fit, budget, int(model.get("consecutive", 3)), h)
     rules = {"paper_budget": (paper["threshold"], paper["threshold_lower"], paper["consecutive"]),
              **dict(paper_thresholds or {})}
     say(f"check: alarms at {list(check_levels)} sigma over {check_hours:g} idle hours (seed {seed + 2}) ...")
-    chk = idle_counts(axis, glr, check_hours, tuple(check_levels) + (u_star,), seed + 2, plant, rules=rules)
+    chk = idle_counts(axis, glr, check_hours, tuple(check_levels) + (u_star,), seed + 2, plant, rules=rules,
+                      host_every=every)
     hours = chk.samples * h / SECONDS_PER_HOUR
     check = [{"level": u, "counted": c, "hours": hours, "predicted": tail.rate(u) * hours,
               "ratio": (tail.rate(u) * hours / c) if c else math.inf} for u, c in zip(check_levels, chk.counts)]
@@ -387,7 +412,7 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
     return BudgetCalibration(
         axis=axis, budget=budget, sample_time=h, order=order, glr_mean=mean, glr_sigma=sigma, whitening=a,
         velocity_deadband=deadband, glr_threshold=u_star, whiteness=[float(r) for r in rho], tail=tail, check=check,
-        paper_rule=paper,
+        paper_rule=paper, host_step=float(host_step or 0.0),
         runs={"whitening": {"minutes": whiten_minutes, "seed": seed},
               "whiteness": {"minutes": whiten_minutes, "seed": seed + 3},
               "fit": {"hours": fit.samples * h / SECONDS_PER_HOUR, "seed": seed + 1},

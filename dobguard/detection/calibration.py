@@ -178,11 +178,17 @@ class Calibration:
     #: The nominal model the estimates came from (e.g. an identified set, the motor's Kt): the
     #: thresholds are forces of that model, so they travel with it as start values.
     model: dict = field(default_factory=dict)
+    #: The host's communication step the estimates were computed at [s] (0: every sample).
+    host_step: float = 0.0
 
     def parameters(self) -> dict[str, Any]:
-        """Estimator start values: the nominal model used (if any), the thresholds, the consecutive count."""
-        return {**self.model, "threshold": self.threshold, "threshold_lower": self.threshold_lower,
-                "consecutive": self.consecutive}
+        """Estimator start values: the nominal model used (if any), the thresholds, the consecutive count,
+        and the host step they belong to (``calibration_step``) where one was given."""
+        out = {**self.model, "threshold": self.threshold, "threshold_lower": self.threshold_lower,
+               "consecutive": self.consecutive}
+        if self.host_step > 0.0:
+            out["calibration_step"] = self.host_step
+        return out
 
     def save(self, path: str | Path) -> Path:
         """Write JSON: ``{"parameters": {...}, "calibration": {...}}`` (the first part are start values)."""
@@ -323,7 +329,8 @@ def cruise_samples(velocity: np.ndarray, values: np.ndarray, fraction: float = 0
 CALIBRATION_SEEDS = (1, 2, 3, 4)
 
 
-def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None = None) -> np.ndarray:
+def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None = None,
+                   host_step: float | None = None, estimator: dict | None = None) -> np.ndarray:
     """The cruise samples of F_col^ from the bench's idle runs of ``axis``, one per seed, concatenated.
 
     Parameters
@@ -334,13 +341,44 @@ def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None =
         Noise seeds of the plant (the paper replication uses :data:`CALIBRATION_SEEDS`).
     traces : dict, optional
         Receives the whole run of seed 1 as ``idle_<axis>`` (the figures show it).
+    host_step : float, optional
+        A host's communication step [s] (a multiple of the sample time): every sample of the
+        estimator as the FMU stepped at that step computes it (its core on
+        ``host_inputs`` of the plant's signals: bit-equal to the FMU), not only the
+        communication points a bench result holds.
+    estimator : dict, optional
+        Estimator start values (a nominal model) for the idle runs.
     """
     from ..bench.scenarios import PAPER_SCENARIOS
 
     segments = []
     for seed in seeds:
-        r = bench.run(PAPER_SCENARIOS[f"idle_{axis}"].with_seed(seed))
+        sc = PAPER_SCENARIOS[f"idle_{axis}"].with_seed(seed)
+        r = bench.run(sc, estimator)
         if seed == 1 and traces is not None:
             traces[f"idle_{axis}"] = r
-        segments.append(cruise_samples(r["estimator.velocity"], r["estimator.force_collision"]))
+        if host_step:
+            from collision_estimator import CollisionEstimator
+            from collision_estimator.core import host_inputs
+
+            h = sc.sample_time()
+            m = replace_step(sc, host_step).estimator_every()
+            params = sc.estimator_parameters(estimator)
+            mode = int(params.get("input_interpolation", 1))
+            cur, pos = r["plant.current_ref"], r["plant.position"]
+            if abs(float(params.get("sample_time", h)) - m * h) <= 1e-9 * m * h:  # the DOB at the host's rate
+                est = CollisionEstimator(**params).run(cur[::m].copy(), pos[::m].copy())
+            else:
+                est = CollisionEstimator(**params).run(host_inputs(cur, m, h, 0.0, mode),
+                                                       host_inputs(pos, m, h, 0.0, mode))
+            segments.append(cruise_samples(est.velocity, est.force_collision))
+        else:
+            segments.append(cruise_samples(r["estimator.velocity"], r["estimator.force_collision"]))
     return np.concatenate(segments)
+
+
+def replace_step(scenario, host_step: float | None):
+    """``scenario`` with the estimator stepped every ``host_step`` (None: every sample)."""
+    from dataclasses import replace
+
+    return replace(scenario, estimator_step=host_step)

@@ -82,7 +82,7 @@ class FastIdle:
     """
 
     def __init__(self, plant: Mapping[str, Any] | None = None, estimator: Mapping[str, Any] | None = None,
-                 axis: str | None = None, seed: int = 0) -> None:
+                 axis: str | None = None, seed: int = 0, host_every: int = 1) -> None:
         import warnings
 
         from scipy.linalg import expm
@@ -144,6 +144,12 @@ class FastIdle:
         self.rng = np.random.default_rng(seed)
         self.k = 0
         self.est = CollisionEstimator(preset=axis, **self.estimator_params)
+        # A host stepping the estimator every host_every samples: chunk() returns what it sees
+        # (collision_estimator.core.host_inputs with the estimator's input_interpolation).
+        if int(host_every) < 1:
+            raise ValueError(f"host_every must be >= 1, got {host_every!r}")
+        self.host_every = int(host_every)
+        self._host_last: tuple[float, float] | None = None
 
     def chunk(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """The next ``n`` samples of (current_ref [A], encoder position [m])."""
@@ -161,8 +167,23 @@ class FastIdle:
         err, self.zi[1] = sosfilt(self.sos[1], u, zi=self.zi[1])
         cpm = self.plant.counts_per_meter
         position = np.floor((p_ref + err) * cpm) / cpm
-        self.k += n
-        return self.i_ss + di, position
+        current = self.i_ss + di
+        first, self.k = self.k, self.k + n
+        m = self.host_every
+        if m == 1:
+            return current, position
+        from collision_estimator.core import host_inputs
+
+        if n % m:
+            raise ValueError(f"with host_every = {m} a chunk is a whole number of host steps, got {n} samples")
+        h = self.plant.h
+        if abs(self.est.params.sample_time - m * h) <= 1e-9 * m * h:  # the DOB at the host's rate
+            return current[::m].copy(), position[::m].copy()
+        mode = self.est.params.input_interpolation
+        prev = self._host_last or (None, None)
+        self._host_last = (float(current[-m]), float(position[-m]))  # the last communication point
+        return (host_inputs(current, m, h, 0.0, mode, first, prev[0]),
+                host_inputs(position, m, h, 0.0, mode, first, prev[1]))
 
     def run(self, hours: float, threshold_factors: Iterable[float] = (2.0, 3.0, 4.0, 5.0),
             chunk: int = 1 << 20, settle: float = 0.05) -> IdleStatistics:

@@ -29,6 +29,8 @@ STEP_RTOL = 1e-9
 REMAINDER = 1e-6
 #: Most samples one communication step may run (a typo'd step of hours would hang the host).
 MAX_SAMPLES_PER_STEP = 1_000_000
+#: A step within ``STEP_MULTIPLE_TOL*h`` of a whole multiple of the sample time is one (else: a warning).
+STEP_MULTIPLE_TOL = 1e-6
 
 
 _ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
@@ -82,6 +84,7 @@ class TableSlave(Fmi2Slave):
         self._start_time = 0.0
         self._time = 0.0          # the FMU's time: the end of the last communication step
         self._terminated = False
+        self._warned_step = False  # a step that is not a multiple of h is said once per instance
 
     # ------------------------------------------------------------ core
     def make_core(self, parameters):
@@ -158,6 +161,13 @@ class TableSlave(Fmi2Slave):
         count = 0
         while t0 + (n + count) * h < end:
             count += 1
+        multiple = math.floor(step_size / h + 0.5)
+        if not self._warned_step and step_size > 0.0 and abs(step_size - multiple * h) > STEP_MULTIPLE_TOL * h:
+            self._warned_step = True  # the native builds return fmi2Warning; pythonfmu 0.7.0 cannot
+            self.log(f"fmi2DoStep: communication step {step_size!r} s is not a whole multiple of sample_time "
+                     f"{h!r} s: the samples inside a step do not line up with the communication points (the "
+                     f"outputs at t+H are the last sample's before it); step at a multiple of sample_time "
+                     f"(said once per instance)", Fmi2Status.warning)
         return count
 
     # ------------------------------------------------------------ fast accessors

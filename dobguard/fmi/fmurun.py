@@ -10,6 +10,7 @@ report them.
 from __future__ import annotations
 
 import ctypes
+import math
 import itertools
 import os
 from dataclasses import dataclass
@@ -286,11 +287,15 @@ ESTIMATOR_OUTPUTS_BOOL = ("collision", "exceeding")
 
 def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.ndarray,
                       acknowledge: np.ndarray | None = None, parameters: Mapping[str, Any] | None = None,
-                      start_time: float = 0.0, cutting: np.ndarray | None = None) -> np.ndarray:
-    """Feed recorded samples through a CollisionEstimator FMU, one doStep per sample.
+                      start_time: float = 0.0, cutting: np.ndarray | None = None,
+                      host_step: float | None = None) -> np.ndarray:
+    """Feed recorded samples through a CollisionEstimator FMU as a host does.
 
-    Sample k is set as input at ``t_k = start_time + k*h`` and the outputs read
-    after ``doStep(t_k, h)`` are that sample's estimate (see the FMU's timing).
+    By default one doStep per sample: sample k is set as input at ``t_k = start_time + k*h``
+    and the outputs read after ``doStep(t_k, h)`` are that sample's estimate (see the FMU's
+    timing).  With ``host_step`` H the host's communication points are ``t_i = start_time + i*H``:
+    it sets the inputs of the latest sample at or before ``t_i`` (a host reading a signal of the
+    grid ``start_time + k*h``) and calls ``doStep(t_i, H)``; one row per communication point.
 
     Parameters
     ----------
@@ -306,11 +311,14 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
         Time of sample 0 [s].
     cutting : array_like of bool, optional
         The NC's cutting signal per sample.
+    host_step : float, optional
+        The host's communication step H [s] (default: the sample time).
 
     Returns
     -------
     numpy.ndarray
-        Structured array with ``time`` and the estimator's outputs per sample.
+        Structured array with ``time`` and the estimator's outputs per sample (with
+        ``host_step``: per communication point, the outputs read after its step).
 
     Raises
     ------
@@ -348,8 +356,16 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
     cur_l, pos_l = cur.tolist(), pos.tolist()
     ack_l = None if ack is None else ack.tolist()
     rows = []
-    for k in range(n):
-        t = start_time + k * h
+    if host_step is None:
+        points = [(start_time + k * h, k) for k in range(n)]
+        H = h
+    else:
+        H = float(host_step)
+        m = int(math.floor((n - 1) * h / H + 1e-9)) + 1
+        # the latest grid sample at or before each communication point t_i = start_time + i*H
+        points = [(start_time + i * H, min(n - 1, int(math.floor(i * H / h + 1e-6)))) for i in range(m)]
+        out = np.zeros(m, dtype=dtype)
+    for row, (t, k) in enumerate(points):
         buf_in[0] = cur_l[k]
         buf_in[1] = pos_l[k]
         set_real(c, vr_in, 2, buf_in)
@@ -359,9 +375,9 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
         if cut_l is not None:
             buf_cut[0] = cut_l[k]
             set_bool(c, vr_cut, 1, buf_cut)
-        status = do_step(c, t, h, 1)
+        status = do_step(c, t, H, 1)
         if status > 1:
-            out = out[:k]
+            out = out[:row]
             _fill_rows(out, rows)
             err = FmuError(f"fmi{fmu.fmi_version}DoStep", status, fmu.messages, t)
             err.partial = out

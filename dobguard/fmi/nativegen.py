@@ -39,6 +39,7 @@ _VT = {"Real": "VT_REAL", "Integer": "VT_INTEGER", "Boolean": "VT_BOOLEAN", "Str
 _CA = {"parameter": "CA_PARAMETER", "input": "CA_INPUT", "output": "CA_OUTPUT"}
 _FMI3_TYPE = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "String": "String"}
 LOG_CATEGORIES = (("logEvents", "Instantiation, initialization and other lifecycle events"),
+                  ("logStatusWarning", "Warnings: a communication step that is not a multiple of sample_time"),
                   ("logStatusError", "Errors: refused calls, parameters and inputs, naming the variable"))
 
 

@@ -33,6 +33,8 @@ for random studies ``{min, max}``):
                           budget calibration of the configuration (fast path, cached)
 ``cutting_level``         [N] mean cutting load from 0.25 s on (tooth amplitude half of it),
                           with the NC's cutting signal
+``estimator_step``        [s] the host's communication step of the estimator, a multiple of
+                          0.125 ms (its calibration runs stepped the same way)
 ========================  ==========================================================
 """
 
@@ -55,12 +57,12 @@ AXES: dict[str, type] = {
     "axis": str, "feed_rate": float, "impact": str, "drill_diameter": float, "peak_force": float, "k": float,
     "consecutive": int, "cutoff": float, "mass_mismatch": float, "damping_mismatch": float,
     "coulomb_mismatch": float, "noise_level": float, "stop_reaction": bool, "seed": int,
-    "detector": str, "budget": float, "cutting_level": float,
+    "detector": str, "budget": float, "cutting_level": float, "estimator_step": float,
 }
 DEFAULTS: dict[str, Any] = {"axis": "x", "feed_rate": 50.0 / 60.0, "impact": "none", "k": 5.0, "consecutive": 3,
                             "cutoff": 1500.0, "mass_mismatch": 0.0, "damping_mismatch": 0.0,
                             "coulomb_mismatch": 0.0, "noise_level": 1.0, "stop_reaction": False, "seed": 1,
-                            "detector": "paper", "budget": 0.0, "cutting_level": 0.0}
+                            "detector": "paper", "budget": 0.0, "cutting_level": 0.0, "estimator_step": 0.000125}
 #: Budget of detector 1 when a point gives none [alarms per hour].
 GLR_DEFAULT_BUDGET = 1e-3
 #: Designs of a study: the full grid of listed levels, or ``samples`` points drawn at random,
@@ -376,13 +378,23 @@ def _calibration(point, plant, est):
     from ..detection.fastpath import FastIdle
 
     idle_plant = _idle_plant(plant)
-    key = json.dumps([idle_plant, est], sort_keys=True, default=float)
+    every = _host_every(point)
+    key = json.dumps([idle_plant, est, every], sort_keys=True, default=float)
     if key not in _CALIBRATION_CACHE:
         idle_plant = _idle_plant(plant, cruise=True)
-        st = FastIdle(plant=idle_plant, estimator=est, axis=point["axis"],
-                      seed=int(point["seed"])).run(2.0 / 3600.0, chunk=1 << 14)
+        st = FastIdle(plant=idle_plant, estimator=est, axis=point["axis"], seed=int(point["seed"]),
+                      host_every=every).run(2.0 / 3600.0, chunk=1 << 14)
         _CALIBRATION_CACHE[key] = (st.mean, st.std, st.autocorrelation(), key)
     return _CALIBRATION_CACHE[key]
+
+
+def _host_every(point) -> int:
+    """Samples per host step of the point's ``estimator_step`` (ValueError if not a whole multiple)."""
+    step, h = float(point.get("estimator_step", 0.000125)), 0.000125
+    every = int(round(step / h))
+    if every < 1 or abs(every * h - step) > 1e-9 * step:
+        raise ValueError(f"estimator_step {step!r} s is not a positive whole multiple of the sample time {h} s")
+    return every
 
 
 def _false_alarms(cal_key: str, rho: np.ndarray, k: float, n: int) -> float:
@@ -402,11 +414,13 @@ def _glr_calibration(point, plant, est, budget):
     """Detector 1's start values for a budget: whitening and tail fit of this configuration, cached."""
     from ..detection.budget import calibrate_budget
 
-    key = json.dumps([_idle_plant(plant), est, budget], sort_keys=True, default=float)
+    every = _host_every(point)
+    key = json.dumps([_idle_plant(plant), est, budget, every], sort_keys=True, default=float)
     if key not in _BUDGET_CACHE:
         idle_plant = _idle_plant(plant, cruise=True)
         bc = calibrate_budget(point["axis"], budget, fit_hours=0.1, check_hours=0.01, whiten_minutes=1.0,
-                              seed=int(point["seed"]), plant=idle_plant, estimator=est, check_levels=(4.75,))
+                              seed=int(point["seed"]), plant=idle_plant, estimator=est, check_levels=(4.75,),
+                              host_step=every * 0.000125 if every > 1 else None)
         _BUDGET_CACHE[key] = {k: v for k, v in bc.parameters().items() if k not in est}
     return _BUDGET_CACHE[key]
 
@@ -432,8 +446,10 @@ def _evaluate(point, duration, fmu_dir, build=None):
         v, a = point["feed_rate"], 5.0
         t_contact = 0.01 + v / a + (abs(plant["contact_position"]) - v * v / (2 * a)) / v
         duration = max(duration, round((t_contact + 0.1) / 0.000125) * 0.000125)
+    every = _host_every(point)
     sc = Scenario(name=point["id"], axis=point["axis"], duration=duration, seed=point["seed"],
-                  stop_reaction=point["stop_reaction"], plant=plant, estimator=est)
+                  stop_reaction=point["stop_reaction"], plant=plant, estimator=est,
+                  estimator_step=every * 0.000125 if every > 1 else None)
     r = _bench(fmu_dir, build).run(sc)
     out = {"idle_mean": mu, "idle_std": sigma,
            "threshold": est["glr_threshold"] if glr else est["threshold"],

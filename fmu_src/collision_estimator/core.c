@@ -100,6 +100,9 @@ static void reset_run(ModelState *s, double start_time)
     s->cutting = 0;
     s->cut_level = 0.0;
     s->cut_edge = NO_EDGE;
+    /* host_step: no communication point yet (the first step holds) */
+    s->host_primed = 0;
+    s->host_t = s->host_cur = s->host_pos = 0.0;
 }
 
 /* core.glr_bank: a unit force step and ramp through the low-pass twice, whitened; each window's norm */
@@ -189,6 +192,7 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->rule_upper = v->threshold;
     s->rule_lower = v->threshold_lower;
     s->rule_count = v->consecutive;
+    s->interpolate = v->input_interpolation == 1;
     reset_run(s, start_time);
     return 0;
 }
@@ -250,10 +254,10 @@ static double glr_step(ModelState *s, double f_col, int64_t n, int mute)
     return best;
 }
 
-static void model_step(ModelState *s, ModelVars *v)
+/* CollisionEstimator.step: one sample with these inputs (acknowledge and cutting from v) */
+static void sample(ModelState *s, ModelVars *v, double current_ref, double position)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
-    const double current_ref = v->current_ref, position = v->position;
     double f_in, f_f, vel, w, y, f_l, sgn, f_col, test, thr, thr_lo;
     int64_t n_req;
     int up_ok = 1, lo_ok = 1, paused;
@@ -347,6 +351,55 @@ static void model_step(ModelState *s, ModelVars *v)
                         : s->start_time + (double)s->detection_index * s->sample_time;
     /* an FMI Integer: saturates (2^31 detections are days of alarms) */
     v->detection_count = s->detection_count > INT32_MAX ? INT32_MAX : (int32_t)s->detection_count;
+}
+
+/* One sample with the inputs in v (the per-sample step; the FMI layer calls model_do_step). */
+static DOB_UNUSED void model_step(ModelState *s, ModelVars *v)
+{
+    sample(s, v, v->current_ref, v->position);
+}
+
+/* CollisionEstimator.host_step: the count samples of the communication step [t, t+H).  With
+ * input_interpolation = 1 sample s sees the line through the last two communication points:
+ *   u(s) = u + d (u - u_p) / (t - t_p),  d = (s - t) - (H - h),
+ * and u itself where |d| <= HOST_SNAP h (every sample when H = h: the per-sample step's numbers);
+ * t_p is the last communication point whose step ran a sample; the inputs are held before there is
+ * one, where t - t_p < H - h, and with input_interpolation = 0. */
+static int model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_t count, char *msg, size_t n_msg)
+{
+    const double h = s->sample_time, cur = v->current_ref, pos = v->position, cal = v->calibration_step;
+    const double delay = H - h, tol = EST_HOST_SNAP * h, dt = t - s->host_t;
+    double slope_c = 0.0, slope_p = 0.0, d;
+    const int64_t n = s->n;
+    int64_t j;
+    /* the line reaches back over (t_p, t] only: a t_p closer than H - h would extrapolate it */
+    if (s->interpolate && s->host_primed && dt > 0.0 && dt >= delay - tol) {
+        slope_c = (cur - s->host_cur) / dt;
+        slope_p = (pos - s->host_pos) / dt;
+    }
+    for (j = 0; j < count; ++j) {
+        d = ((s->start_time + (double)(n + j) * h) - t) - delay;
+        if (-tol <= d && d <= tol)
+            sample(s, v, cur, pos);
+        else
+            sample(s, v, cur + d * slope_c, pos + d * slope_p);
+    }
+    if (count > 0) {
+        /* this communication point is t_p of the next step (a step without a sample is none) */
+        s->host_primed = 1;
+        s->host_t = t;
+        s->host_cur = cur;
+        s->host_pos = pos;
+    }
+    /* CollisionEstimator.step_mismatch: thresholds calibrated for another communication step */
+    if (cal > 0.0 && H > 0.0 && fabs(H - cal) > EST_HOST_SNAP * h) {
+        char a[32], b[32], c[32];
+        snprintf(msg, n_msg, "communication step %s s is not the step %s s the thresholds were calibrated for "
+                 "(calibration_step): expect another false-alarm rate; calibrate with dobguard calibrate "
+                 "--host-step %s (said once per instance)", dob_repr(H, a), dob_repr(cal, b), dob_repr(H, c));
+        return 1;
+    }
+    return 0;
 }
 
 static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n)

@@ -9,6 +9,8 @@
 #define EST_GLR_WINDOWS 14
 #define EST_GLR_HISTORY 128
 #define EST_GLR_FILTERS (2 * EST_GLR_WINDOWS - 1)
+/* core.py HOST_SNAP: a sample within HOST_SNAP*h of its communication point's instant takes its inputs exactly */
+#define EST_HOST_SNAP 1e-6
 
 typedef struct {
     /* constants derived at init (Coefficients.tustin and the detector settings) */
@@ -25,6 +27,8 @@ typedef struct {
     /* cutting: level gain lam = min(1, h/tau), level mean, the paper rule's thresholds and count, pause */
     double cut_lambda, cut_mid, rule_upper, rule_lower;
     int64_t rule_count, n_cut_settle;
+    /* input_interpolation == 1 */
+    int32_t interpolate;
     /* run state (core.py _STATE_KEYS) */
     int32_t primed, latched;
     double s1, sv, s2, z_prev;
@@ -37,6 +41,9 @@ typedef struct {
     int32_t cutting;
     double cut_level;
     int64_t cut_edge;
+    /* host_step: the inputs of the last communication point t_p (once one has been stepped from) */
+    int32_t host_primed;
+    double host_t, host_cur, host_pos;
 } ModelState;
 
 #endif

@@ -123,6 +123,8 @@ if TYPE_CHECKING:  # numpy is needed by the vectorized path only, not inside the
 #: Largest cutoff*sample_time accepted: beyond ~1 rad the Tustin warping of the
 #: corner exceeds 9 % and the corner approaches the Nyquist frequency pi/h.
 MAX_CUTOFF_TIMES_STEP = 1.0
+#: host_step: a sample within HOST_SNAP*h of the communication point's own instant takes its inputs exactly.
+HOST_SNAP = 1e-6
 
 #: Windows (samples since the onset, plus one) of the GLR bank: 1 to 128, about
 #: sqrt(2) apart, so any onset is within a factor of 1.5 of a window's.
@@ -170,6 +172,8 @@ class EstimatorParameters:
     glr_threshold: float
     cutting_time_constant: float
     cutting_settle: float
+    input_interpolation: int
+    calibration_step: float
     whiten_1: float
     whiten_2: float
     whiten_3: float
@@ -363,7 +367,8 @@ class EstimatorResult:
 
 _STATE_KEYS = ("primed", "s1", "sv", "s2", "z_prev", "run_up", "run_lo", "latched",
                "detection_index", "detection_count", "sample_index", "start_time",
-               "whiten_history", "residual_history", "statistic", "cutting", "cutting_level", "cutting_edge")
+               "whiten_history", "residual_history", "statistic", "cutting", "cutting_level", "cutting_edge",
+               "host_primed", "host_time", "host_current_ref", "host_position")
 
 
 class CollisionEstimator:
@@ -390,7 +395,8 @@ class CollisionEstimator:
                  "_primed", "_s1", "_sv", "_s2", "_z_prev", "_run_up", "_run_lo", "_latched",
                  "_det_index", "_det_count", "_n", "start_time",
                  "_glr", "_whiten", "_hx", "_rbuf", "_rpos", "_stat", "bank",
-                 "_lam", "_n_cut_settle", "_cut_mid", "_rule", "_cut", "_level", "_cut_edge")
+                 "_lam", "_n_cut_settle", "_cut_mid", "_rule", "_cut", "_level", "_cut_edge",
+                 "_interp", "_host_primed", "_host_t", "_host_c", "_host_p")
 
     def __init__(self, preset: str | None = None, **parameters: Any) -> None:
         base: dict[str, Any] = {}
@@ -421,6 +427,7 @@ class CollisionEstimator:
         self._cut_mid = self.params.glr_mean if self._glr else \
             (self.params.threshold + self.params.threshold_lower) / 2.0
         self._rule = (self.params.threshold, self.params.threshold_lower, self.params.consecutive)
+        self._interp = self.params.input_interpolation == 1
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -449,6 +456,9 @@ class CollisionEstimator:
         self._cut = False
         self._level = 0.0
         self._cut_edge = NO_EDGE
+        # host_step: the inputs of the last communication point (none yet: the first step holds)
+        self._host_primed = False
+        self._host_t = self._host_c = self._host_p = 0.0
 
     def _prime(self, current_ref: float, position: float) -> None:
         # Steady state of the TDF-II filters for constant inputs, axis at rest.
@@ -468,7 +478,9 @@ class CollisionEstimator:
                 "detection_count": self._det_count, "sample_index": self._n,
                 "start_time": self.start_time, "whiten_history": list(self._hx),
                 "residual_history": self._residuals(), "statistic": self._stat,
-                "cutting": self._cut, "cutting_level": self._level, "cutting_edge": self._cut_edge}
+                "cutting": self._cut, "cutting_level": self._level, "cutting_edge": self._cut_edge,
+                "host_primed": self._host_primed, "host_time": self._host_t,
+                "host_current_ref": self._host_c, "host_position": self._host_p}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state` (values are copied)."""
@@ -493,6 +505,9 @@ class CollisionEstimator:
         self._stat = float(state["statistic"])
         self._cut, self._level = bool(state["cutting"]), float(state["cutting_level"])
         self._cut_edge = int(state["cutting_edge"])
+        self._host_primed = bool(state["host_primed"])
+        self._host_t, self._host_c = float(state["host_time"]), float(state["host_current_ref"])
+        self._host_p = float(state["host_position"])
 
     def _residuals(self) -> list[float]:
         # The last GLR_HISTORY whitened residuals, oldest first.
@@ -674,6 +689,74 @@ class CollisionEstimator:
             self._det_index = n
 
     # ------------------------------------------------------- vectorized path
+    def step_mismatch(self, step_size: float) -> str | None:
+        """What to say when a host steps by ``step_size`` but the thresholds were calibrated for
+        another ``calibration_step`` (None: the same, or not stated)."""
+        cal, h = self.params.calibration_step, self.params.sample_time
+        if cal > 0.0 and step_size > 0.0 and abs(step_size - cal) > HOST_SNAP * h:
+            return (f"communication step {step_size!r} s is not the step {cal!r} s the thresholds were "
+                    f"calibrated for (calibration_step): expect another false-alarm rate; calibrate with "
+                    f"dobguard calibrate --host-step {step_size!r} (said once per instance)")
+        return None
+
+    def host_step(self, time: float, step_size: float, count: int, current_ref: float, position: float,
+                  acknowledge: bool = False, cutting: bool = False) -> tuple[float, float, float, bool] | None:
+        """Run the ``count`` samples of a host's communication step ``[time, time + step_size)``.
+
+        The host gives the inputs at its communication points only.  With
+        ``input_interpolation = 1`` sample ``s`` of the step sees them on the line
+        through the last two communication points ``(t_p, u_p)``, ``(time, u)`` at
+        ``tau = s - (step_size - h)``::
+
+            u(s) = u + d * (u - u_p) / (time - t_p),   d = (s - time) - (step_size - h)
+
+        and exactly ``u`` where ``|d| <= 1e-6 h`` (the step's last sample when the
+        step is a multiple of h, every sample when it is h: the same numbers as
+        :meth:`step`).  A step that is not a multiple of h extrapolates the line
+        by less than one sample.  ``t_p`` is the last communication point whose
+        step ran a sample; the inputs are held before there is one, where
+        ``time - t_p < step_size - h`` (the line would be extrapolated backwards),
+        and with ``input_interpolation = 0``.  ``acknowledge`` and ``cutting`` are held.
+
+        Parameters
+        ----------
+        time, step_size : float
+            The communication point and step [s].
+        count : int
+            Samples in the step (the FMI layer's count: grid samples in
+            ``[time, time + step_size)``).
+        current_ref, position : float
+            The inputs at ``time`` [A], [m].
+        acknowledge, cutting : bool
+            Held over the step.
+
+        Returns
+        -------
+        tuple or None
+            :meth:`step`'s outputs of the last sample (None when ``count`` is 0).
+        """
+        h = self.params.sample_time
+        delay = step_size - h
+        tol = HOST_SNAP * h
+        slope_c = slope_p = 0.0
+        dt = time - self._host_t
+        # the line reaches back over (t_p, t] only: a t_p closer than H - h would extrapolate it
+        if self._interp and self._host_primed and dt > 0.0 and dt >= delay - tol:
+            slope_c = (current_ref - self._host_c) / dt
+            slope_p = (position - self._host_p) / dt
+        step, start, n = self.step, self.start_time, self._n
+        out = None
+        for j in range(count):
+            d = ((start + (n + j) * h) - time) - delay
+            if -tol <= d <= tol:
+                out = step(current_ref, position, acknowledge, cutting)
+            else:
+                out = step(current_ref + d * slope_c, position + d * slope_p, acknowledge, cutting)
+        if count > 0:  # a step without a sample (a summed-time remainder) is no t_p
+            self._host_primed = True
+            self._host_t, self._host_c, self._host_p = time, current_ref, position
+        return out
+
     def run(self, current_ref: "np.ndarray", position: "np.ndarray",
             acknowledge: "np.ndarray | None" = None, cutting: "np.ndarray | None" = None) -> EstimatorResult:
         """Process whole arrays of samples; continues from, and updates, the state.
@@ -953,3 +1036,60 @@ def check_finite_array(values: "np.ndarray", name: str, first_index: int) -> Non
     if bad.any():
         k = int(np.argmax(bad))
         raise InputError(f"input '{name}' is {float(values[k])!r} at sample {first_index + k}")
+
+
+def host_inputs(values: "np.ndarray", every: int, sample_time: float, start_time: float = 0.0,
+                interpolation: int = 1, first_index: int = 0, previous: float | None = None) -> "np.ndarray":
+    """The per-sample inputs an estimator stepped by a host every ``every`` samples sees
+    (:meth:`CollisionEstimator.host_step`, vectorized and bit-equal to it).
+
+    The host reads ``values`` (one per sample of the grid ``start_time + k*h``) at its
+    communication points ``t_i = start_time + (i*every)*h`` and steps by ``H = every*h``.
+
+    Parameters
+    ----------
+    values : array
+        The signal at every grid sample (the host sees ``values[::every]``).
+    every : int
+        Samples per host step (>= 1).
+    sample_time : float
+        h [s].
+    start_time : float
+        Time of sample 0 of the grid [s].
+    interpolation : int
+        ``input_interpolation``: 1 first-order hold, 0 held.
+    first_index : int
+        Grid index of ``values[0]``, a multiple of ``every`` (a later chunk of one run).
+    previous : float, optional
+        The value at the communication point before ``values[0]`` (the last chunk's last
+        one); None: ``values[0]``'s step is the first and holds.
+
+    Returns
+    -------
+    array
+        What each sample of ``values`` is processed with.
+    """
+    import numpy as np
+
+    if every < 1 or first_index % every:
+        raise ValueError(f"every must be >= 1 and first_index a multiple of it, got {every}, {first_index}")
+    x = np.asarray(values, dtype=float)
+    h = float(sample_time)
+    k = np.arange(x.size)
+    j0 = (k // every) * every  # index in x of the communication point of k's step
+    u = x[j0]
+    if interpolation != 1 or every == 1:
+        return u.copy()
+    i0 = first_index + j0      # its grid index
+    t_i = start_time + i0 * h
+    prev = j0 - every
+    first = prev < 0
+    u_p = np.where(first, x[0] if previous is None else float(previous), x[np.maximum(prev, 0)])
+    t_p = start_time + (i0 - every) * h
+    with np.errstate(invalid="ignore", divide="ignore"):
+        slope = (u - u_p) / (t_i - t_p)
+    if previous is None:
+        slope = np.where(first, 0.0, slope)  # no previous point: held
+    d = ((start_time + (first_index + k) * h) - t_i) - (every * h - h)
+    tol = HOST_SNAP * h
+    return np.where((d >= -tol) & (d <= tol), u, u + d * slope)

@@ -6,10 +6,12 @@ the shared ``dobguard_fmi_slave`` base) and every sample is
 is the module ``collision_estimator_fmu``, a unique name (pythonfmu FMUs share one
 interpreter and ``sys.modules``); importing it needs pythonfmu.
 
-Timing: ``doStep(t, H)`` runs every sample ``t0 + n*h`` in ``[t, t+H)`` with the
-inputs held (one sample when H = h, eight for a host's 1 ms step) and publishes
-the estimate of the last of them at ``t + H`` -- the one-sample computation
-delay of a sampled drive, and the reason the outputs have no direct feedthrough.
+Timing: ``doStep(t, H)`` runs every sample ``t0 + n*h`` in ``[t, t+H)``
+(:meth:`collision_estimator.CollisionEstimator.host_step`: one sample when H = h,
+eight for a host's 1 ms step, their inputs on the line through the last two
+communication points with ``input_interpolation = 1``) and publishes the estimate
+of the last of them at ``t + H`` -- the one-sample computation delay of a sampled
+drive, and the reason the outputs have no direct feedthrough.
 
 Errors, within what pythonfmu 0.7.0 can return: an impossible parameter is
 logged at exitInitializationMode with status fmi2Error naming it, and every
@@ -43,6 +45,7 @@ class CollisionEstimator(TableSlave):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=0.000125)
 
     def make_core(self, parameters):
+        self._warned_calibration = False
         return _Core(**parameters)
 
     def core_timing(self, core):
@@ -56,11 +59,14 @@ class CollisionEstimator(TableSlave):
         count = self.samples_in_step(current_time, step_size)
         if count is None:
             return False
-        core, step = self._core, self._core.step
-        current_ref, position, acknowledge, cutting = self.current_ref, self.position, self.acknowledge, self.cutting
-        out = None
-        for _ in range(count):
-            out = step(current_ref, position, acknowledge, cutting)
+        core = self._core
+        if not self._warned_calibration:
+            said = core.step_mismatch(step_size)
+            if said:
+                self._warned_calibration = True
+                self.log(f"fmi2DoStep: {said}", Fmi2Status.warning)
+        out = core.host_step(current_time, step_size, count, self.current_ref, self.position, self.acknowledge,
+                             self.cutting)
         if out is not None:
             self.force_disturbance, self.force_collision, self.velocity, self.collision = out
             self.exceeding = core.exceeding

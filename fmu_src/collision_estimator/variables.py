@@ -78,10 +78,10 @@ WHITEN_ORDER = 16
 VARIABLES: tuple[Variable, ...] = (
     # --- inputs -----------------------------------------------------------
     Variable("current_ref", "Real", "input", 0.0, "A",
-             "Drive current reference (q-axis, torque-producing), held over the communication step",
+             "Drive current reference (q-axis, torque-producing) at the communication point (see input_interpolation)",
              min=-1e6, max=1e6),
     Variable("position", "Real", "input", 0.0, "m",
-             "Stage position from the encoder, held over the communication step",
+             "Stage position from the encoder at the communication point (see input_interpolation)",
              min=-1000.0, max=1000.0),
     Variable("acknowledge", "Boolean", "input", False, None,
              "While true: clears the latched collision alarm and the exceedance counters"),
@@ -171,6 +171,15 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("cutting_settle", "Real", "parameter", 0.015, "s",
              "Detection pauses for this long after each change of `cutting` (cut entry and exit)",
              max=1e6),
+    Variable("input_interpolation", "Integer", "parameter", 1, None,
+             "Inputs inside a communication step [t, t+H) longer than sample_time h: 1 = first-order hold, sample s "
+             "sees current_ref and position on the line through the last two communication points at s - (H - h), "
+             "one host step late; 0 = held at the values of t. The same at H = h",
+             min=0, max=1),
+    Variable("calibration_step", "Real", "parameter", 0.0, "s",
+             "The host's communication step the thresholds were calibrated for (dobguard calibrate --host-step); "
+             "a step of another size is said once as a warning. 0: not stated",
+             max=1.0),
 ) + tuple(
     Variable(f"whiten_{i}", "Real", "parameter", 0.0, "1",
              f"Detector 1: AR coefficient a_{i} of the whitening filter e[k] = x[k] - sum_i a_i x[k-i], x = force_collision - glr_mean",

@@ -337,6 +337,7 @@ static int run_fuzz(uint64_t seed, int sequences, int calls)
         Model m;
         void *c;
         const char *name = pick(4) == 0 ? "%s%n%s%n#" : "fuzz";
+        int warned = 0; /* the layer's step warning: once per instance, kept over reset and restored states */
         fresh(&m);
         n_held = 0;
         blob_size = 0;
@@ -403,7 +404,10 @@ static int run_fuzz(uint64_t seed, int sequences, int calls)
                 double H = j == 2 ? 1e-3 : (j == 3 ? 2.45e-14 : hs[j] * h);
                 double t = pick(12) == 0 ? m.time + 0.01 : (pick(30) == 0 ? NAN : m.time);
                 int ok = p == STEP && t == m.time && isfinite(H) && H >= 0 && H <= 1e6 * h && !m.bad_input;
-                EXPECT("doStep", ok ? 0 : 3, api.do_step(c, t, H));
+                /* a step that is not a whole multiple of h: fmiWarning the first time */
+                int odd = ok && H > 0 && fabs(H - floor(H / h + 0.5) * h) > 1e-6 * h;
+                EXPECT("doStep", ok ? (odd && !warned ? 1 : 0) : 3, api.do_step(c, t, H));
+                if (odd) warned = 1;
                 if (ok) m.time = t + H;
             } else if (op < 68) { /* outputs: finite after every OK */
                 double v[4];

@@ -179,8 +179,9 @@ static Status fc_set_debug_logging(Instance *I, const char *func, int on, size_t
     if (n > 0 && !categories) return fc_fail(I, func, "categories is NULL with nCategories = %lu", (unsigned long)n);
     for (i = 0; i < n; ++i) {
         if (categories[i] && strcmp(categories[i], "logEvents") == 0) events = 1;
-        else if (!categories[i] || strcmp(categories[i], "logStatusError") != 0)
-            return fc_fail(I, func, "unknown log category '%s' (known: logEvents, logStatusError)",
+        else if (!categories[i] || (strcmp(categories[i], "logStatusError") != 0
+                                    && strcmp(categories[i], "logStatusWarning") != 0))
+            return fc_fail(I, func, "unknown log category '%s' (known: logEvents, logStatusWarning, logStatusError)",
                            categories[i] ? categories[i] : "(null)");
     }
     I->logging_on = on != 0;
@@ -438,8 +439,8 @@ static DOB_UNUSED Status fc_no_such_type(Instance *I, const char *func, const un
 static Status fc_do_step(Instance *I, const char *func, double t, double H)
 {
     char a[32], b[32];
-    double h, t0, end, tol;
-    int64_t n, count = 0, k;
+    double h, t0, end, tol, multiple;
+    int64_t n, count = 0;
     size_t i;
     Snapshot *c = &I->cur;
     if (!fc_allowed(I, func, PHASES(PH_STEP))) return ST_ERROR;
@@ -470,8 +471,31 @@ static Status fc_do_step(Instance *I, const char *func, double t, double H)
     }
     end = t + H - REMAINDER * h;
     while (t0 + (double)(n + count) * h < end) ++count;
-    for (k = 0; k < count; ++k) model_step(&c->ms, &c->vars);
+    {
+        char said[MESSAGE_LENGTH];
+        said[0] = '\0';
+        if (model_do_step(&c->ms, &c->vars, t, H, count, said, sizeof said) && !I->warned_model) {
+            char line[MESSAGE_LENGTH + 64];
+            I->warned_model = 1;
+            c->time = t + H;
+            snprintf(line, sizeof line, "%s: %s", func, said);
+            fc_emit(I, ST_WARNING, "logStatusWarning", line);
+            return ST_WARNING;
+        }
+    }
     c->time = t + H;
+    /* A step that is not a whole multiple of h is never silent: a warning, once per instance. */
+    multiple = (double)(int64_t)(H / h + 0.5); /* the nearest whole number of samples (H <= 1e6 h here) */
+    if (!I->warned_step && H > 0.0 && fabs(H - multiple * h) > STEP_MULTIPLE_TOL * h) {
+        char line[MESSAGE_LENGTH];
+        I->warned_step = 1;
+        snprintf(line, sizeof line, "%s: communication step %s s is not a whole multiple of sample_time %s s: "
+                 "the samples inside a step do not line up with the communication points (the outputs at t+H "
+                 "are the last sample's before it); step at a multiple of sample_time (said once per instance)",
+                 func, dob_repr(H, a), dob_repr(h, b));
+        fc_emit(I, ST_WARNING, "logStatusWarning", line);
+        return ST_WARNING;
+    }
     return ST_OK;
 }
 

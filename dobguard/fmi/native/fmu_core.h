@@ -16,7 +16,8 @@
 /* What the layer calls in the model (model.h; core.h defines ModelState). */
 static int model_init(ModelState *s, ModelVars *v, double start_time, const char *resource_dir,
                       char *msg, size_t n);
-static void model_step(ModelState *s, ModelVars *v);
+static int model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_t count, char *msg,
+                         size_t n_msg);
 static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n);
 
 /* Statuses, numbered as fmi2Status and fmi3Status. */
@@ -33,6 +34,8 @@ typedef enum { PH_INSTANTIATED = 0, PH_INITIALIZATION, PH_STEP, PH_TERMINATED, P
 #define REMAINDER 1e-6
 /* Most samples one communication step may run. */
 #define MAX_SAMPLES_PER_STEP 1000000.0
+/* A step within STEP_MULTIPLE_TOL*h of a whole multiple of sample_time is one (else: the warning). */
+#define STEP_MULTIPLE_TOL 1e-6
 /* The FMI 3 independent variable `time`, outside the table's references. */
 #define VR_TIME 1000000u
 /* Live FMU states one instance may hold (each is sizeof(StateNode)). */
@@ -75,6 +78,8 @@ struct Instance {
     void *host_env;
     StateNode *states;
     size_t n_states;
+    int warned_step;  /* the warning of a step that is not a multiple of sample_time: once per instance */
+    int warned_model; /* the model's own warning about a step (model_do_step): once per instance */
     Snapshot cur;
 };
 

@@ -13,6 +13,15 @@
  *        0 = ok, otherwise the reason is written into msg (n bytes).
  *   void model_step(ModelState *s, ModelVars *v);
  *        one sample with the inputs in v; writes the outputs into v; cannot fail.
+ *   int  model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_t count,
+ *                      char *msg, size_t n);
+ *        the count samples of the communication step [t, t+H) (the layer has
+ *        counted the grid samples inside it and checked the inputs in v, which
+ *        are the host's values at t); a model that holds its inputs runs
+ *        model_step count times, one that reconstructs them between
+ *        communication points keeps what it needs in its ModelState.
+ *        1 = done, with a warning about the step written into msg (the layer
+ *        says the first one of an instance, as fmiWarning); 0 = done.
  *   void model_timing(const ModelState *s, double *h, double *t0, int64_t *n);
  *        sample time, time of sample 0 and index of the next sample: the
  *        next sample runs at t0 + n*h.
