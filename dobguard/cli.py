@@ -73,6 +73,11 @@ def _cmd_calibrate(args) -> int:
 
     nominal = load_parameters(args.parameters) if args.parameters else {}
     every = _host_every(args)
+    if every > 1:  # how the estimator meets that host: its start values travel with the thresholds
+        from .detection.hoststep import default_mode, mode_parameters
+
+        args.host_mode = args.host_mode or default_mode(args.host_step, args.budget is not None)
+        nominal.update(mode_parameters(args.host_mode, args.host_step))
     if args.budget is not None:
         return _calibrate_budget(args, nominal)
     if args.trace or args.spec:
@@ -93,7 +98,11 @@ def _cmd_calibrate(args) -> int:
         from .bench.master import Bench
         from .detection.calibration import idle_estimates
         ensure_built(DIST, args.build)
-        seeds = [int(s) for s in args.seeds.split(",")]
+        if args.seeds:
+            seeds = [int(s) for s in args.seeds.split(",")]
+        else:  # the DOB at a host's rate has fewer samples a run: as many runs more (above 1 ms)
+            runs = 4 * max(1, every // 8) if every > 1 and getattr(args, "host_mode", None) == "rate" else 4
+            seeds = list(range(1, runs + 1))
         with Bench(build=args.build) as bench:
             if every > 1:
                 f = idle_estimates(bench, args.axis, seeds, None, args.host_step, nominal)
@@ -453,7 +462,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("calibrate", help="thresholds from an idle run (simulated, or a trace CSV)")
     _add_build(p)
     p.add_argument("--axis", choices=["x", "z"], default="x", help="axis preset (default x)")
-    p.add_argument("--seeds", default="1,2,3,4", help="idle-run seeds, comma-separated (simulated idle)")
+    p.add_argument("--seeds", default=None, help="idle-run seeds, comma-separated (simulated idle; default 1,2,3,4, "
+                                               "more with the DOB at a host rate above 1 ms: as many samples)")
     p.add_argument("--trace", type=Path, help="idle trace, CSV or Parquet: a servo trace, or a bench result of "
                                               "dobguard run --out (instead of simulated idle runs)")
     _add_trace_options(p)
@@ -470,6 +480,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--host-step", type=float, metavar="H", default=None,
                    help="[s] calibrate for an estimator a host steps every H (a multiple of 0.125 ms, e.g. 0.001): "
                         "idle runs stepped the same way; the file says the step (calibration_step)")
+    p.add_argument("--host-mode", choices=["foh", "rate"], default=None,
+                   help="with --host-step: 'foh' keeps the 8 kHz filters and interpolates the host's inputs, "
+                        "'rate' runs the DOB at the host's rate (sample_time = H, cutoff <= 0.9/H; written "
+                        "with the thresholds). Default: foh for the paper's rule up to 1 ms, else rate")
     p.add_argument("--deadband", type=float, default=0.02,
                    help="with --budget: velocity_deadband of the Coulomb term [m/s] (default 0.02)")
     p.add_argument("--out", type=Path, default=None,

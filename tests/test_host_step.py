@@ -312,3 +312,28 @@ def test_an_ssp_and_a_container_at_1ms_run_what_the_bench_runs(bench, native_pla
     k = np.rint(res["time"] / H).astype(int)
     np.testing.assert_array_equal(res["estimator.force_collision"][1:], ref["estimator.force_collision"][k[1:]])
     assert res["estimator.collision"].any()
+
+
+def test_calibrate_for_a_host_step_writes_the_step_and_the_estimators_configuration(tmp_path, monkeypatch, capsys):
+    """`dobguard calibrate --host-step`: the thresholds and the step they belong to (calibration_step,
+    in the JSON and the SSV), with the DOB at the host's rate above 1 ms (sample_time, cutoff); a
+    step that is not a multiple is refused naming the option, before any work."""
+    import json
+    import xml.etree.ElementTree as ET
+
+    from dobguard.cli import main as cli
+
+    monkeypatch.setattr("dobguard.fmi.builds.DIST", tmp_path / "dist")
+    monkeypatch.chdir(tmp_path)
+    assert cli(["calibrate", "--host-step", "0.0003", "--out", str(tmp_path / "bad.json")]) == 2
+    assert "--host-step: estimator_step 0.0003 s is not a positive whole multiple" in capsys.readouterr().err
+    assert not (tmp_path / "bad.json").exists()
+    assert cli(["calibrate", "--host-step", "0.001", "--out", str(tmp_path / "c1.json")]) == 0
+    p1 = json.loads((tmp_path / "c1.json").read_text())["parameters"]
+    assert p1["calibration_step"] == 0.001 and "sample_time" not in p1
+    assert cli(["calibrate", "--host-step", "0.002", "--out", str(tmp_path / "c2.json")]) == 0
+    p2 = json.loads((tmp_path / "c2.json").read_text())["parameters"]
+    assert (p2["sample_time"], p2["cutoff"], p2["calibration_step"]) == (0.002, 450.0, 0.002)
+    ssv = {p.get("name"): p[0].get("value") for p in ET.parse(tmp_path / "c2.ssv").getroot().iter()
+           if p.tag.endswith("}Parameter")}
+    assert ssv["estimator.calibration_step"] == "0.002" and ssv["estimator.sample_time"] == "0.002"

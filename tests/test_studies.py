@@ -334,3 +334,24 @@ def test_a_study_sweeps_the_detector_the_budget_and_the_cutting_level(tmp_path, 
     bad = {**DEFAULTS, "detector": "cusum", "drill_diameter": 0.007}
     bad["id"] = point_id(bad, 0.55)
     assert "detector must be 'paper' or 'glr'" in evaluate_point(bad, 0.55, str(folder), "native")["error"]
+
+
+def test_estimator_step_is_a_study_axis(tmp_path, native_plant, native_estimator):
+    """`estimator_step`: the point's estimator stepped by a host at that step, its calibration run
+    the same way; the 7 mm drill detected at 0.125 and 1 ms, later at 1 ms by more than the hold's
+    delay; a step that is not a multiple fails its point naming the step."""
+    import shutil
+    from pathlib import Path
+
+    folder = tmp_path / "fmus"
+    (folder / "native").mkdir(parents=True)
+    shutil.copy(native_plant[2], folder / "native" / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], folder / "native" / "CollisionEstimator.fmu")
+    s = StudySpec(name="step", axes={"drill_diameter": [0.007], "estimator_step": [0.000125, 0.001, 0.0003]},
+                  fmu_dir=str(folder), build="native")
+    s.validate()
+    rows = {r["estimator_step"]: r for r in read_results(run_study(s, tmp_path / "s.csv", serial=True,
+                                                                   progress=False))}
+    assert rows[0.000125]["detected"] and rows[0.001]["detected"]
+    assert rows[0.001]["latency"] > rows[0.000125]["latency"] + 0.0005
+    assert "estimator_step 0.0003 s is not a positive whole multiple" in rows[0.0003]["error"]

@@ -49,6 +49,13 @@ MODES = ("foh", "rate")
 RATE_CUTOFF_TIMES_STEP = 0.9
 
 
+def default_mode(step: float, detector_1: bool) -> str:
+    """How to meet a host at ``step`` by default (measured by :func:`host_step_study`): detector 1's
+    whitening needs the DOB at the host's rate at any step above the sample time; the paper's
+    rule keeps the 8 kHz filters with the first-order hold up to 1 ms."""
+    return "rate" if detector_1 or step > 0.001 + 1e-12 else "foh"
+
+
 def mode_parameters(mode: str, step: float) -> dict:
     """Estimator start values of ``mode`` at host step ``step`` (none at the drive's own rate)."""
     if mode == "foh" or abs(step - 0.000125) < 1e-12:
