@@ -66,7 +66,9 @@ class IdleStatistics:
 
 
 class FastIdle:
-    """Linearized closed loop at cruise feeding the estimator's vectorized path.
+    """Linearized closed loop at cruise feeding the estimator's array path (its C core where a
+    compiler is found, :mod:`dobguard.fmi.corelib`, else the Python core's vectorized path; the
+    two give the same bits).
 
     Parameters
     ----------
@@ -79,18 +81,20 @@ class FastIdle:
         Preset for both (``"x"``, ``"z"``).
     seed : int
         numpy seed of the random force.
+    host_every : int
+        A host steps the estimator every this many samples: :meth:`chunk` returns what it sees.
+    native : bool, optional
+        The estimator's C core (True), the Python core (False), or C where it builds (None).
     """
 
     def __init__(self, plant: Mapping[str, Any] | None = None, estimator: Mapping[str, Any] | None = None,
-                 axis: str | None = None, seed: int = 0, host_every: int = 1) -> None:
+                 axis: str | None = None, seed: int = 0, host_every: int = 1, native: bool | None = None) -> None:
         import warnings
 
         from scipy.linalg import expm
         from scipy.signal import BadCoefficients, ss2zpk, zpk2sos
 
         from ballscrew_axis import BallScrewAxis
-        from collision_estimator import CollisionEstimator
-
         ax = BallScrewAxis(preset=axis, **dict(plant or {}))
         p = ax.p
         self.plant = ax
@@ -143,7 +147,10 @@ class FastIdle:
         self.noise_state = 0.0
         self.rng = np.random.default_rng(seed)
         self.k = 0
-        self.est = CollisionEstimator(preset=axis, **self.estimator_params)
+        # the estimator's C core where a compiler builds it (bit-equal, 9x faster with detector 0), else Python
+        from ..fmi.corelib import offline_estimator
+
+        self.est = offline_estimator(axis, native, **self.estimator_params)
         # A host stepping the estimator every host_every samples: chunk() returns what it sees
         # (collision_estimator.core.host_inputs with the estimator's input_interpolation).
         if int(host_every) < 1:

@@ -29,6 +29,8 @@ import numpy as np
 HOST_STEPS = (0.000125, 0.00025, 0.0005, 0.001, 0.002)
 #: The moves without a collision: full strokes with start and stop, and reversals.
 MOVES = ("idle_x", "idle_z", "reversals_x", "reversals_z")
+#: Both detectors at the budget: detector 1, and the paper's rule at its k for the budget.
+DETECTORS = ("glr", "paper")
 
 
 def _seen_latency(result: np.ndarray) -> tuple[bool, float]:
@@ -128,31 +130,37 @@ def host_step_study(steps: Iterable[float] = HOST_STEPS, seeds: Iterable[int] = 
                 bc = calibrate_budget(axis, budget, fit_hours=hours * scale, check_hours=2 * hours * scale,
                                       estimator=mode_parameters(mode, step),
                                       host_step=None if abs(step - 0.000125) < 1e-12 else step)
-                params[axis] = bc.parameters()
+                params[("glr", axis)] = bc.parameters()
+                params[("paper", axis)] = bc.paper_parameters()
                 chk = bc.runs["check"]
                 row["axes"][axis] = {"idle_sigma": bc.paper_rule["std"], "glr_sigma": bc.glr_sigma,
-                                     "glr_threshold": bc.glr_threshold, "check_hours": chk["hours"],
-                                     "check_alarms": chk["glr_count"]}
-            jobs = [(name, seed) for name in ("drill_7mm_x", "long_drill_3mm_z") for seed in seeds]
-            jobs += [(name, seed) for name in MOVES for seed in motion_seeds]
+                                     "glr_threshold": bc.glr_threshold, "paper_k": bc.paper_rule["k"],
+                                     "check_hours": chk["hours"],
+                                     "check_alarms": {"glr": chk["glr_count"],
+                                                      "paper": chk["paper_counts"]["paper_budget"]}}
+            jobs = [(det, name, seed) for det in DETECTORS for name in ("drill_7mm_x", "long_drill_3mm_z")
+                    for seed in seeds]
+            jobs += [(det, name, seed) for det in DETECTORS for name in MOVES for seed in motion_seeds]
             bar = tqdm(jobs, desc=f"H = {step * 1e3:g} ms ({mode})", unit="run", disable=not progress, leave=False)
-            for name, seed in bar:
+            for det, name, seed in bar:
                 sc = replace(scenarios[name].with_seed(seed), estimator_step=step)
-                r = bench.run(sc, params[sc.axis])
+                r = bench.run(sc, params[(det, sc.axis)])
                 if name in MOVES:
-                    row["moves"].setdefault(name, []).append(int(np.count_nonzero(
+                    row["moves"].setdefault(det, {}).setdefault(name, []).append(int(np.count_nonzero(
                         np.diff(r["estimator.collision"].astype(np.int8)) == 1) + int(r["estimator.collision"][0])))
                 else:
                     detected, latency = _seen_latency(r)
-                    t = row["tests"].setdefault(name, {"detected": 0, "runs": 0, "latencies_ms": []})
+                    t = row["tests"].setdefault(det, {}).setdefault(name, {"detected": 0, "runs": 0,
+                                                                           "latencies_ms": []})
                     t["runs"] += 1
                     t["detected"] += int(detected)
                     if detected:
                         t["latencies_ms"].append(latency)
-            for t in row["tests"].values():
-                lat = np.array(t["latencies_ms"])
-                t["median_ms"] = float(np.median(lat)) if lat.size else math.nan
-                t["worst_ms"] = float(lat.max()) if lat.size else math.nan
+            for per in row["tests"].values():
+                for t in per.values():
+                    lat = np.array(t["latencies_ms"])
+                    t["median_ms"] = float(np.median(lat)) if lat.size else math.nan
+                    t["worst_ms"] = float(lat.max()) if lat.size else math.nan
             rows.append(row)
             if out is not None:  # after every row: a long study keeps what it measured
                 out = Path(out)
@@ -160,27 +168,33 @@ def host_step_study(steps: Iterable[float] = HOST_STEPS, seeds: Iterable[int] = 
                 out.write_text(json.dumps({"budget": budget, "hours": hours, "seeds": len(seeds),
                                            "motion_seeds": len(motion_seeds),
                                            "cpu_seconds": time.process_time() - t_start, "rows": rows}, indent=1))
-            say(table([row]).splitlines()[-1])
+            say("\n".join(table([row]).splitlines()[2:]))
     return rows
 
 
 def table(rows: list[dict]) -> str:
-    """The study as a Markdown table."""
-    lines = ["| host step | estimator | idle sigma x / z [N] | glr_threshold x / z [sigma] | 7 mm drill, x: detected, "
-             "median [worst] ms | z drill: detected, median [worst] ms | moves with an alarm | idle check: "
-             "alarms in hours |", "|---|---|---|---|---|---|---|---|"]
+    """The study as a Markdown table: a line per host step, estimator configuration and detector."""
+    lines = ["| host step | estimator | detector at the budget | idle sigma x / z [N] | threshold x / z | "
+             "7 mm drill, x: detected, median [worst] ms | z drill: detected, median [worst] ms | "
+             "moves with an alarm | idle check: alarms in hours |", "|---|---|---|---|---|---|---|---|---|"]
+    how = {"foh": "8 kHz, first-order hold", "rate": "DOB at the host's rate"}
     for r in rows:
-        ax, te = r["axes"], r["tests"]
-        moves = sum(sum(1 for a in v if a) for v in r["moves"].values())
-        runs = sum(len(v) for v in r["moves"].values())
+        ax = r["axes"]
+        for det in DETECTORS:
+            if det not in r["tests"]:
+                continue
+            te = r["tests"][det]
+            moves = sum(sum(1 for a in v if a) for v in r["moves"][det].values())
+            runs = sum(len(v) for v in r["moves"][det].values())
 
-        def cell(name):
-            t = te[name]
-            return f"{t['detected']}/{t['runs']}, {t['median_ms']:.2f} [{t['worst_ms']:.2f}]"
-        how = {"foh": "8 kHz, first-order hold", "rate": "DOB at the host's rate"}[r["mode"]]
-        lines.append(f"| {r['step_ms']:g} ms | {how} | {ax['x']['idle_sigma']:.1f} / {ax['z']['idle_sigma']:.1f} | "
-                     f"{ax['x']['glr_threshold']:.2f} / {ax['z']['glr_threshold']:.2f} | {cell('drill_7mm_x')} | "
-                     f"{cell('long_drill_3mm_z')} | {moves}/{runs} | "
-                     f"{ax['x']['check_alarms'] + ax['z']['check_alarms']} in "
-                     f"{ax['x']['check_hours'] + ax['z']['check_hours']:.2f} h |")
+            def cell(name):
+                t = te[name]
+                return f"{t['detected']}/{t['runs']}, {t['median_ms']:.2f} [{t['worst_ms']:.2f}]"
+            thr = (f"{ax['x']['glr_threshold']:.2f} / {ax['z']['glr_threshold']:.2f} sigma" if det == "glr"
+                   else f"k = {ax['x']['paper_k']:.2f} / {ax['z']['paper_k']:.2f}")
+            alarms = ax["x"]["check_alarms"][det] + ax["z"]["check_alarms"][det]
+            lines.append(f"| {r['step_ms']:g} ms | {how[r['mode']]} | {'detector 1' if det == 'glr' else 'paper rule'} "
+                         f"| {ax['x']['idle_sigma']:.1f} / {ax['z']['idle_sigma']:.1f} | {thr} | "
+                         f"{cell('drill_7mm_x')} | {cell('long_drill_3mm_z')} | {moves}/{runs} | {alarms} in "
+                         f"{ax['x']['check_hours'] + ax['z']['check_hours']:.2f} h |")
     return "\n".join(lines)

@@ -1,0 +1,188 @@
+"""The estimator's C core as a shared library for the offline paths, loaded with ctypes.
+
+``libdobguard_estimator`` is built from the very ``core.c`` of the native FMUs (with the generated
+``variables.h`` and ``fmu_src/collision_estimator/offline.c``: array entry points, no FMI) under the
+native build's flags, into ``dist/offline/`` (named by the sources' digest, so a changed core
+builds anew).  :class:`NativeEstimator` runs whole arrays through it and returns what
+:meth:`collision_estimator.CollisionEstimator.run` returns, bit-equal to the per-sample
+:meth:`~collision_estimator.CollisionEstimator.step` (tested).  :func:`offline_estimator` gives it
+where a C compiler is found and the Python core otherwise.
+
+Why ctypes: the library has five plain C functions over arrays, ctypes is in the standard library
+(no build step at install time, nothing to compile on a machine without a compiler, where the
+Python core serves), and the call overhead is per array, not per sample.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .nativebuild import CFLAGS, NativeBuildError, compiler, estimator_model
+from .nativegen import NATIVE_DIR, variables_header
+
+_LIBS: dict[str, ctypes.CDLL] = {}
+_F64 = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
+_U8 = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
+
+
+def _sources() -> dict[str, bytes]:
+    model = estimator_model()
+    files = {name: (Path(model.core_dir) / name).read_bytes() for name in ("core.c", "core.h", "offline.c")}
+    files["model.h"] = (NATIVE_DIR / "model.h").read_bytes()
+    files["variables.h"] = variables_header(model).encode()
+    return files
+
+
+def library_path(dest_dir: Path | None = None) -> Path:
+    """Where the library of the present sources and flags goes (``dist/offline/``)."""
+    from . import builds
+
+    h = hashlib.sha256(" ".join(CFLAGS).encode())
+    for name, data in sorted(_sources().items()):
+        h.update(name.encode() + b"\0" + data + b"\0")
+    suffix = ".dll" if os.name == "nt" else ".so"
+    return Path(dest_dir if dest_dir is not None else builds.DIST / "offline") / \
+        f"libdobguard_estimator-{h.hexdigest()[:16]}{suffix}"
+
+
+def build_library(dest_dir: Path | None = None) -> Path:
+    """Compile the library (if the present sources' one is not there yet) and return its path.
+
+    Raises
+    ------
+    NativeBuildError
+        No C compiler, or it failed.
+    """
+    out = library_path(dest_dir)
+    if out.exists():
+        return out
+    out.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="dobguard_corelib_") as tmp:
+        for name, data in _sources().items():
+            (Path(tmp) / name).write_bytes(data)
+        part = Path(tmp) / out.name
+        cmd = [compiler(), *CFLAGS, "-I.", "-shared", "-o", str(part), "offline.c", "-lm"]
+        proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise NativeBuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
+        os.replace(part, out)  # atomic: a concurrent process sees the whole library or none
+    return out
+
+
+def load_library(dest_dir: Path | None = None) -> ctypes.CDLL:
+    """The loaded library (built first where needed); one per process and sources."""
+    path = build_library(dest_dir)
+    key = str(path)
+    if key not in _LIBS:
+        lib = ctypes.CDLL(key)
+        lib.est_vars_size.restype = lib.est_state_size.restype = ctypes.c_size_t
+        lib.est_defaults.argtypes = [ctypes.c_void_p]
+        lib.est_set.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_double]
+        lib.est_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
+        lib.est_sample_index.argtypes = [ctypes.c_void_p]
+        lib.est_sample_index.restype = ctypes.c_int64
+        lib.est_run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _F64, _F64, ctypes.c_void_p, ctypes.c_void_p,
+                                ctypes.c_int64, _F64, _F64, _F64, _F64, _U8, _U8, _U8]
+        lib.est_run.restype = ctypes.c_int64
+        _LIBS[key] = lib
+    return _LIBS[key]
+
+
+class NativeEstimator:
+    """The estimator's C core over arrays: :meth:`run` as :meth:`CollisionEstimator.run`.
+
+    Parameters
+    ----------
+    preset : str, optional
+        ``"x"`` or ``"z"``.
+    **parameters
+        Any parameter of the variable table; checked by the Python core's rules first
+        (the same messages), so an impossible value never reaches C.
+    """
+
+    def __init__(self, preset: str | None = None, **parameters: Any) -> None:
+        from collision_estimator import CollisionEstimator
+        from collision_estimator.variables import VARIABLES
+
+        self._reference = CollisionEstimator(preset, **parameters)  # validates; the parameters it keeps
+        self.params = self._reference.params
+        self._lib = lib = load_library()
+        self._vars = ctypes.create_string_buffer(lib.est_vars_size())
+        self._state = ctypes.create_string_buffer(lib.est_state_size())
+        lib.est_defaults(self._vars)
+        for vr, var in enumerate(VARIABLES):
+            if var.causality == "parameter" and var.type in ("Real", "Integer"):
+                if lib.est_set(self._vars, vr, float(getattr(self.params, var.name))):
+                    raise NativeBuildError(f"the library refused parameter {var.name}")
+        self.reset()
+
+    def reset(self, start_time: float = 0.0) -> None:
+        """Forget all history (as :meth:`CollisionEstimator.reset`)."""
+        msg = ctypes.create_string_buffer(512)
+        if self._lib.est_init(self._state, self._vars, float(start_time), msg, len(msg)):
+            raise ValueError(msg.value.decode("utf-8", "replace"))
+        self.start_time = float(start_time)
+
+    @property
+    def sample_index(self) -> int:
+        """Samples processed since the last reset."""
+        return int(self._lib.est_sample_index(self._state))
+
+    def run(self, current_ref, position, acknowledge=None, cutting=None):
+        """Process whole arrays (see :meth:`CollisionEstimator.run`); continues from the state.
+
+        Raises
+        ------
+        collision_estimator.core.InputError
+            A NaN or Inf sample, naming the input and the index; the state is left as it was.
+        """
+        from collision_estimator.core import EstimatorResult, check_finite_array
+
+        cur = np.ascontiguousarray(current_ref, dtype=np.float64)
+        pos = np.ascontiguousarray(position, dtype=np.float64)
+        if cur.ndim != 1 or cur.shape != pos.shape:
+            raise ValueError(f"current_ref and position must be 1-D of one length, got {cur.shape} and {pos.shape}")
+        for name, x in (("current_ref", cur), ("position", pos)):
+            check_finite_array(x, name, self.sample_index)  # the Python core's check and message
+        n = cur.size
+        ack = None if acknowledge is None else np.ascontiguousarray(acknowledge, dtype=np.uint8)
+        cut = None if cutting is None else np.ascontiguousarray(cutting, dtype=np.uint8)
+        first = self.sample_index
+        f_dist, f_col, vel, stat = (np.empty(n) for _ in range(4))
+        col, exc, det = np.empty(n, np.uint8), np.empty(n, np.uint8), np.empty(n, np.uint8)
+        self._lib.est_run(self._state, self._vars, cur, pos,
+                          None if ack is None else ack.ctypes.data_as(ctypes.c_void_p),
+                          None if cut is None else cut.ctypes.data_as(ctypes.c_void_p),
+                          n, f_dist, f_col, vel, stat, col, exc, det)
+        return EstimatorResult(force_disturbance=f_dist, force_collision=f_col, velocity=vel,
+                               collision=col.astype(bool), exceeding=exc.astype(bool),
+                               detections=first + np.flatnonzero(det), first_index=first, statistic=stat)
+
+
+def offline_estimator(preset: str | None = None, native: bool | None = None, **parameters: Any):
+    """The fastest estimator core for arrays: :class:`NativeEstimator` where the library builds (a C
+    compiler is found), else :class:`collision_estimator.CollisionEstimator`.
+
+    Parameters
+    ----------
+    native : bool, optional
+        True: the C core or NativeBuildError; False: the Python core; None (default): C if it builds.
+    """
+    from collision_estimator import CollisionEstimator
+
+    if native is False:
+        return CollisionEstimator(preset, **parameters)
+    try:
+        return NativeEstimator(preset, **parameters)
+    except NativeBuildError:
+        if native:
+            raise
+        return CollisionEstimator(preset, **parameters)

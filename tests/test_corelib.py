@@ -1,0 +1,102 @@
+"""The estimator's C core over arrays (dobguard.fmi.corelib): the offline paths' engine.
+
+The Python core is the oracle: every output bit of the per-sample step() and of the vectorized
+run(), for both detectors, with acknowledge and cutting, across chunks; the fast path gives the
+same idle statistics through either; without a compiler the Python core serves.
+"""
+
+import numpy as np
+import pytest
+
+from collision_estimator import CollisionEstimator
+from dobguard.fmi import corelib
+from dobguard.fmi.nativebuild import NativeBuildError
+
+GLR = {"detector": 1, "velocity_deadband": 0.02, "glr_sigma": 30.0, "glr_threshold": 6.0, "glr_mean": -12.0,
+       "whiten_1": 0.9, "whiten_2": -0.2, "whiten_5": 0.05}
+
+
+def case(n=6000, seed=0):
+    rng = np.random.default_rng(seed)
+    cur = rng.normal(0, 0.4, n)
+    cur[3000:3012] += 6.0
+    cur[4500:4520] -= 5.0
+    pos = 0.2 + np.cumsum(rng.normal(1e-5, 2e-6, n))
+    ack = np.zeros(n, bool)
+    ack[3500] = True
+    cut = np.zeros(n, bool)
+    cut[4000:4800] = True
+    return cur, pos, ack, cut
+
+
+def fields(r):
+    return [r.force_disturbance, r.force_collision, r.velocity, r.collision, r.exceeding, r.statistic, r.detections]
+
+
+@pytest.fixture(scope="module")
+def lib(tmp_path_factory):
+    try:
+        return corelib.build_library(tmp_path_factory.mktemp("corelib"))
+    except NativeBuildError as exc:
+        pytest.skip(f"no C compiler: {exc}")
+
+
+@pytest.mark.parametrize("params", [{}, GLR, {"preset": "z"}], ids=("paper", "glr", "z"))
+def test_every_output_bit_is_the_python_cores(lib, monkeypatch, params):
+    monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
+    cur, pos, ack, cut = case()
+    params = dict(params)
+    preset = params.pop("preset", None)
+    native = corelib.NativeEstimator(preset, **params)
+    got = [native.run(cur[:2500], pos[:2500], ack[:2500], cut[:2500]),
+           native.run(cur[2500:], pos[2500:], ack[2500:], cut[2500:])]  # two chunks: the state carries
+    ref = CollisionEstimator(preset, **params).run(cur, pos, ack, cut)
+    step = CollisionEstimator(preset, **params)
+    per = np.array([step.step(float(c), float(p), bool(a), bool(u))[1] for c, p, a, u in zip(cur, pos, ack, cut)])
+    for a, b in zip(zip(*(fields(g) for g in got)), fields(ref)):
+        assert np.concatenate(a).tobytes() == np.asarray(b).tobytes()
+    assert np.concatenate([g.force_collision for g in got]).tobytes() == per.tobytes()
+    assert got[1].first_index == 2500 and native.sample_index == cur.size
+    assert ref.detections.size > 0  # the case detects, so the detection indices are compared
+
+
+def test_bad_parameters_and_inputs_are_refused_as_the_python_core_refuses_them(lib, monkeypatch):
+    from collision_estimator.core import InputError, ParameterError
+
+    monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
+    with pytest.raises(ParameterError, match="cutoff"):
+        corelib.NativeEstimator(cutoff=1e5)
+    est = corelib.NativeEstimator()
+    cur, pos, _, _ = case()
+    cur, pos = cur[:100], pos[:100]
+    cur[40] = np.nan
+    with pytest.raises(InputError, match="'current_ref' is nan at sample 40"):
+        est.run(cur, pos)
+    assert est.sample_index == 0  # nothing ran
+
+
+def test_the_fast_path_gives_the_same_statistics_through_either_core(lib, monkeypatch):
+    from dobguard.detection.fastpath import FastIdle
+
+    monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
+    a = FastIdle(axis="x", seed=3, native=True)
+    b = FastIdle(axis="x", seed=3, native=False)
+    assert isinstance(a.est, corelib.NativeEstimator) and isinstance(b.est, CollisionEstimator)
+    sa, sb = a.run(20.0 / 3600.0, chunk=1 << 15), b.run(20.0 / 3600.0, chunk=1 << 15)
+    assert (sa.mean, sa.std, sa.samples) == (sb.mean, sb.std, sb.samples)
+
+
+def test_without_a_compiler_the_python_core_serves(monkeypatch, tmp_path):
+    def none():
+        raise NativeBuildError("no C compiler found")
+
+    monkeypatch.setattr(corelib, "compiler", none)
+    monkeypatch.setattr(corelib, "library_path", lambda dest_dir=None: tmp_path / "absent.so")
+    assert isinstance(corelib.offline_estimator("x"), CollisionEstimator)
+    with pytest.raises(NativeBuildError):
+        corelib.offline_estimator("x", native=True)
+
+
+def test_the_library_is_named_by_its_sources(tmp_path):
+    a = corelib.library_path(tmp_path)
+    assert a.name.startswith("libdobguard_estimator-") and a == corelib.library_path(tmp_path)
