@@ -89,6 +89,9 @@ def main(argv: list[str] | None = None) -> int:
                                                  "then CollisionTestBench.ssp and .fmu)")
     parser.add_argument("--dest", type=Path, default=DIST, help="output folder (default: dist/)")
     args = parser.parse_args(argv)
+    unknown = [n for n in args.names if n not in SPECS]
+    if unknown:  # before any work: a typo builds nothing
+        raise ValueError(f"unknown FMU {', '.join(repr(n) for n in unknown)}; known: {', '.join(SPECS)}")
     for name in args.names or list(SPECS):
         path = build(name, args.dest)
         print(f"built and validated: {path}")

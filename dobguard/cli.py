@@ -234,7 +234,7 @@ def _cmd_run(args) -> int:
             sc = sc.with_seed(args.seed)
         if args.stop:
             sc = replace(sc, stop_reaction=True)
-        if args.duration:
+        if args.duration is not None:  # 0 too: the scenario refuses it, naming the duration
             sc = replace(sc, duration=args.duration)
         if args.estimator_step is not None:
             sc = replace(sc, estimator_step=args.estimator_step)
@@ -379,7 +379,19 @@ def _cmd_study(args) -> int:
     failed = [r for r in rows if r.get("error")]
     print(f"{len(rows)} points in {out}; {len(failed)} failed" + (f" (first: {failed[0]['error']})" if failed else ""))
     print(f"report: dobguard report {out}")
-    return 0
+    return 1 if failed else 0  # a failed point fails the command (a CI job must notice)
+
+
+def _seed(text: str) -> int:
+    """A plant noise seed: what the FMU's Integer variable holds, without a sign to ignore."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if not 0 <= value <= 2**31 - 1:
+        raise argparse.ArgumentTypeError(f"{value} is outside 0 to 2147483647 (the plant's seed is an FMI "
+                                         f"Integer: a larger one would wrap, a negative one alias another)")
+    return value
 
 
 def shipped(path: Path) -> Path:
@@ -503,7 +515,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="run one scenario on the bench (or an SSP) and write CSV")
     _add_build(p)
     p.add_argument("scenario", help=f"one of {', '.join(PAPER_SCENARIOS)}")
-    p.add_argument("--seed", type=int, help="noise seed of the plant (default: the scenario's)")
+    p.add_argument("--seed", type=_seed, help="noise seed of the plant, 0 to 2147483647 (an FMI Integer; "
+                                              "default: the scenario's)")
     p.add_argument("--stop", action="store_true", help="wire the alarm to the plant's stop input")
     p.add_argument("--duration", type=float, help="[s] run length, a multiple of 0.125 ms (default: the scenario's)")
     p.add_argument("--calibration", type=Path, help="calibration JSON: estimator start values")

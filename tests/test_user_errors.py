@@ -236,3 +236,64 @@ def test_a_calibration_from_a_trace_carries_the_model_its_thresholds_belong_to(t
              for p in ET.parse(tmp_path / "c.ssv").getroot().findall(".//{*}Parameter") for child in p}
     assert units["estimator.torque_constant"] == ("Real", "N.m/A")
     assert units["estimator.threshold"] == ("Real", "N") and units["estimator.consecutive"] == ("Integer", None)
+
+
+# ------------------------------------------------- issue 21: what a new user met, round 2
+def test_a_misspelt_fmu_name_is_an_error_naming_the_known_ones_before_any_build(dist, capsys):
+    assert cli(["build", "CollisionEstimater"]) == 2
+    err = capsys.readouterr().err
+    assert "unknown FMU 'CollisionEstimater'; known: CollisionEstimator, BallScrewAxis" in err
+    assert "Traceback" not in err and not dist.exists()
+
+
+def test_a_zero_duration_is_refused_not_replaced_by_the_default(dist, capsys):
+    assert cli(["run", "drill_7mm_x", "--duration", "0"]) == 2
+    assert "duration 0.0 s is not a positive multiple of the sample time" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("seed", ["-1", "4294967297", "2147483648"])
+def test_a_seed_the_fmus_integer_cannot_hold_is_refused_naming_the_option(dist, capsys, seed):
+    with pytest.raises(SystemExit) as exc:
+        cli(["run", "drill_7mm_x", "--seed", seed])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "--seed" in err and "outside 0 to 2147483647" in err and not dist.exists()
+
+
+def test_a_study_with_a_failed_point_fails_the_command(tmp_path, dist, capsys, native_plant, native_estimator):
+    import shutil
+
+    folder = tmp_path / "fmus" / "native"
+    folder.mkdir(parents=True)
+    shutil.copy(native_plant[2], folder / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], folder / "CollisionEstimator.fmu")
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'[study]\nname = "s"\nfmu_dir = "{(tmp_path / "fmus").as_posix()}"\nbuild = "native"\n'
+                    '[axes]\ndrill_diameter = [0.007]\nestimator_step = [0.000125, 0.0003]\n')
+    assert cli(["study", str(spec), "--serial", "--out", str(tmp_path / "s.csv")]) == 1
+    out = capsys.readouterr().out
+    assert "2 points in" in out and "1 failed" in out and "estimator_step 0.0003 s" in out
+
+
+def test_the_tail_fits_shortfall_names_the_option_that_helps():
+    from dobguard.detection.budget import BudgetError, TailModel
+
+    with pytest.raises(BudgetError) as exc:
+        TailModel.fit((3.5, 4.0, 4.5), (40, 12, 4), 0.01)
+    msg = str(exc.value)
+    assert "got 4 at 4.5 sigma in 0.01 idle hours" in msg and "--hours" in msg and "4.5: 4" not in msg
+
+
+def test_trace_time_errors_say_plain_numbers(tmp_path):
+    from dobguard.traces.reader import TraceError, TraceSpec, read_trace
+
+    bad = tmp_path / "t.csv"
+    bad.write_text("time,current_ref,position\n0.0,0,0\n0.000125,0,0\n0.0001,0,0\n")
+    with pytest.raises(TraceError) as exc:
+        read_trace(TraceSpec(path=bad))
+    assert "non-monotonic time stamp 0.0001" in str(exc.value) and "np.float64" not in str(exc.value)
+    gap = tmp_path / "g.csv"
+    gap.write_text("time,current_ref,position\n0.0,0,0\n0.000125,0,0\n0.0015,0,0\n")
+    with pytest.raises(TraceError) as exc:
+        read_trace(TraceSpec(path=gap))
+    assert "gap: step 0.001375 s" in str(exc.value)

@@ -163,9 +163,9 @@ class TailModel:
         u = np.asarray(levels, dtype=float)
         n = np.asarray(counts, dtype=float)
         if np.any(n < 10):
-            low = [f"{a:g}: {int(c)}" for a, c in zip(u, n) if c < 10]
-            raise BudgetError(f"the tail fit needs >= 10 alarms at each level, got {', '.join(low)}: "
-                              "run longer idle hours")
+            low = [f"{int(c)} at {a:g} sigma" for a, c in zip(u, n) if c < 10]
+            raise BudgetError(f"the tail fit needs at least 10 alarms at each level, got {', '.join(low)} in "
+                              f"{hours:.3g} idle hours: give more hours (dobguard calibrate --budget --hours)")
         z = np.log(n / hours) + u * u / 2
         design = np.column_stack([np.ones_like(u), np.log(u)])
         w = np.sqrt(n)

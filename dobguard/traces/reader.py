@@ -366,14 +366,14 @@ class _Checker:
             if nonpos.any():
                 k = int(np.argmax(nonpos)) + 1 + offset
                 kind = "duplicated" if dt[k - 1 - offset] == 0 else "non-monotonic"
-                raise TraceError(f"{where(k)}: column '{s.time_column}': {kind} time stamp {t[k]!r}")
+                raise TraceError(f"{where(k)}: column '{s.time_column}': {kind} time stamp {float(t[k])!r}")
             h = s.sample_time
             off = np.abs(dt - h) > s.rate_tolerance * h
             if off.any():
                 k = int(np.argmax(off)) + 1 + offset
                 step = float(dt[k - 1 - offset])
                 what = "gap" if step > 1.5 * h else "sample rate"
-                raise TraceError(f"{where(k)}: column '{s.time_column}': {what}: step {step!r} s, the estimator "
+                raise TraceError(f"{where(k)}: column '{s.time_column}': {what}: step {step:.9g} s, the estimator "
                                  f"runs at {h!r} s ({1 / step:.6g} Hz vs {1 / h:.6g} Hz)")
         p_all = pos if self.last_position is None else np.concatenate(([self.last_position], pos))
         dp = np.abs(np.diff(p_all))
