@@ -277,7 +277,10 @@ def _trace_spec(args):
 
     opts = {k: getattr(args, k) for k in ("time_column", "time_unit", "sample_rate", "current_column",
                                           "current_unit", "rated_current", "position_column", "position_unit",
-                                          "counts_per_rev", "lead") if getattr(args, k) is not None}
+                                          "counts_per_rev", "lead", "delimiter", "decimal", "comment")
+            if getattr(args, k) is not None}
+    if opts.get("delimiter") in ("tab", "\\t"):
+        opts["delimiter"] = "\t"
     if args.no_time_column:
         opts["time_column"] = None
     if args.spec:
@@ -425,6 +428,10 @@ def _add_trace_options(p) -> None:
     p.add_argument("--position-unit", choices=["m", "mm", "counts", "rad"],
                    help="unit of the position (default m; counts need --counts-per-rev, counts and rad --lead)")
     p.add_argument("--counts-per-rev", type=int, help="encoder counts per screw revolution (e.g. 1048576)")
+    p.add_argument("--delimiter", help="CSV cell separator: , ; tab or | (default: the one the header line holds)")
+    p.add_argument("--decimal", choices=[".", ","], help="decimal mark of the numbers (default .; , with "
+                                                         "--delimiter ; as German-locale exports write)")
+    p.add_argument("--comment", help="lines starting with this character are skipped (default #; '' for none)")
     p.add_argument("--lead", type=float, help="[m/rev] screw lead: position conversion and the estimator "
                                               "(default 0.016)")
     p.add_argument("--torque-constant", type=float,

@@ -152,7 +152,7 @@ def good_rows(n=50):
      + rows[24:], r":22: column 'current_ref': nan \(4 non-finite row\(s\) from here\)"),
     (lambda rows: ["time,current_ref,position"] + [f"{k * H!r},0.5,{k * 0.104!r}" for k in range(50)],
      r":3: column 'position': position jump of 0.104 m in one sample exceeds what 50 m/min allows"),
-    (lambda rows: ["time,current_ref,position"] + rows[:5] + ["0.000625,0.5"] + rows[6:], r":7: expected 3 cells, got 2"),
+    (lambda rows: ["time,current_ref,position"] + rows[:5] + ["0.000625,0.5"] + rows[6:], r":7: expected 3 cells separated by ',', got 2"),
 ])
 def test_bad_input_names_file_line_and_column(tmp_path, mutate, match):
     path = tmp_path / "bad.csv"
@@ -318,3 +318,83 @@ def test_huge_trace_has_bounded_memory(tmp_path):
     (small, _), (large, arrow) = _replay_memory(tmp_path, 1_000_000), _replay_memory(tmp_path, 3_000_000)
     assert large < 120.0 and arrow < 48.0
     assert large < small + 20.0
+
+
+# ------------------------------------------------- trace formats CNCs export (issue 21, item 2)
+def _reference_rows(n=40, h=0.000125):
+    t = np.arange(n) * h
+    return t.tolist(), (0.5 + 0.01 * np.sin(np.arange(n))).tolist(), (0.1 + 1e-5 * np.arange(n)).tolist()
+
+
+def _write(path, text, encoding="utf-8"):
+    path.write_bytes(text.encode(encoding))
+    return path
+
+
+@pytest.mark.parametrize("pyarrow_reader", [True, False], ids=("pyarrow", "numpy"))
+@pytest.mark.parametrize("kind", ["semicolon", "decimal_comma", "bom", "comments", "tab"])
+def test_the_formats_cnc_exports_write_read_as_the_plain_csv(tmp_path, monkeypatch, kind, pyarrow_reader):
+    from dobguard.traces import reader
+    from dobguard.traces.reader import TraceSpec, read_trace
+
+    if not pyarrow_reader:
+        monkeypatch.setitem(__import__("sys").modules, "pyarrow", None)
+    t, c, p = _reference_rows()
+    rows = [(f"{a!r}", f"{b!r}", f"{x!r}") for a, b, x in zip(t, c, p)]
+    plain = _write(tmp_path / "plain.csv", "time,current_ref,position\n" + "".join(",".join(r) + "\n" for r in rows))
+    opts = {}
+    if kind == "semicolon":
+        text = "time;current_ref;position\n" + "".join(";".join(r) + "\n" for r in rows)
+    elif kind == "decimal_comma":
+        text = "time;current_ref;position\n" + "".join(";".join(x.replace(".", ",") for x in r) + "\n" for r in rows)
+        opts["decimal"] = ","
+    elif kind == "bom":
+        text = "\ufefftime,current_ref,position\n" + "".join(",".join(r) + "\n" for r in rows)
+    elif kind == "comments":
+        text = ("# exported by the NC, axis X\n\n#  units: s, A, m\ntime,current_ref,position\n"
+                + "".join(",".join(r) + "\n" + ("# a marker\n" if i == 10 else "") for i, r in enumerate(rows)))
+    else:
+        text = "time\tcurrent_ref\tposition\n" + "".join("\t".join(r) + "\n" for r in rows)
+    got = read_trace(TraceSpec(path=_write(tmp_path / f"{kind}.csv", text), **opts))
+    ref = read_trace(TraceSpec(path=plain))
+    for k in ("time", "current_ref", "position"):
+        assert got[k].tobytes() == ref[k].tobytes(), k
+    assert reader  # the module under test
+
+
+@pytest.mark.parametrize("pyarrow_reader", [True, False], ids=("pyarrow", "numpy"))
+def test_cnc_format_errors_name_the_line_and_what_was_seen(tmp_path, monkeypatch, pyarrow_reader):
+    from dobguard.traces.reader import TraceError, TraceSpec, read_trace
+
+    if not pyarrow_reader:
+        monkeypatch.setitem(__import__("sys").modules, "pyarrow", None)
+    empty = _write(tmp_path / "empty.csv", "")
+    with pytest.raises(TraceError, match="the file is empty"):
+        read_trace(TraceSpec(path=empty))
+    only_comments = _write(tmp_path / "c.csv", "# nothing\n\n")
+    with pytest.raises(TraceError, match="the file is empty .*comment lines"):
+        read_trace(TraceSpec(path=only_comments))
+    semi = _write(tmp_path / "s.csv", "zeit;strom;lage\n0;1;2\n")
+    with pytest.raises(TraceError) as exc:
+        read_trace(TraceSpec(path=semi))
+    assert "the file has 'zeit', 'strom', 'lage' (cells separated by ';'" in str(exc.value)
+    comma = _write(tmp_path / "k.csv", "time;current_ref;position\n0;0,5;0,1\n0,000125;0,5;0,1\n")
+    with pytest.raises(TraceError) as exc:
+        read_trace(TraceSpec(path=comma))
+    assert f"{comma}:2: column 'current_ref': not a number: '0,5' (a decimal comma? give --decimal ,)" in str(exc.value)
+    with pytest.raises(TraceError, match="decimal ',' needs another delimiter"):
+        TraceSpec(path=comma, decimal=",", delimiter=",")
+    one = _write(tmp_path / "one.csv", "time current_ref position\n0 0 0\n")
+    with pytest.raises(TraceError, match="one.csv:1: the header line .* has none of the delimiters"):
+        read_trace(TraceSpec(path=one))
+
+
+def test_a_bom_header_maps_by_its_plain_name_from_the_command_line(tmp_path, capsys):
+    from dobguard.cli import main as cli
+
+    t, c, p = _reference_rows(n=800)
+    path = _write(tmp_path / "bom.csv", "\ufeffzeit;strom;lage\n" + "".join(
+        f"{a!r};{b!r};{x!r}\n".replace(".", ",") for a, b, x in zip(t, c, p)))
+    assert cli(["replay", str(path), "--time-column", "zeit", "--current-column", "strom", "--position-column",
+                "lage", "--decimal", ",", "--out", str(tmp_path / "r.csv")]) == 0
+    assert "Traceback" not in capsys.readouterr().err

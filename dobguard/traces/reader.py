@@ -11,7 +11,6 @@ it stay valid, so a caller writing results incrementally loses nothing.
 from __future__ import annotations
 
 import csv
-import io
 import itertools
 import math
 from dataclasses import dataclass, fields
@@ -62,6 +61,13 @@ class TraceSpec:
         Relative tolerance on the step.
     chunk_rows : int
         Rows per chunk (memory bound).
+    delimiter : str or None
+        CSV cell separator: ``","``, ``";"``, ``"\t"`` or ``"|"``; None: the one of these the header
+        line holds (German-locale CNC exports write ``;``).
+    decimal : str
+        Decimal mark of the numbers: ``"."`` or ``","`` (with a delimiter other than ``,``).
+    comment : str
+        Lines starting with it (after blanks) are skipped, before the header too; ``""``: none.
     """
 
     path: Path
@@ -78,6 +84,9 @@ class TraceSpec:
     sample_time: float = 0.000125
     rate_tolerance: float = 0.01
     chunk_rows: int = 1 << 17
+    delimiter: str | None = None
+    decimal: str = "."
+    comment: str = "#"
 
     def __post_init__(self) -> None:
         self.path = Path(self.path)
@@ -96,6 +105,14 @@ class TraceSpec:
             raise TraceError("a trace without a time column needs sample_rate [Hz] > 0")
         if self.lead <= 0 or self.sample_time <= 0 or self.chunk_rows < 2:
             raise TraceError("lead, sample_time must be > 0 and chunk_rows >= 2")
+        if self.delimiter is not None and self.delimiter not in DELIMITERS:
+            raise TraceError(f"delimiter must be one of {list(DELIMITERS)}, got {self.delimiter!r}")
+        if self.decimal not in (".", ","):
+            raise TraceError(f"decimal must be '.' or ',', got {self.decimal!r}")
+        if self.decimal == "," and self.delimiter == ",":
+            raise TraceError("decimal ',' needs another delimiter (';' as German-locale exports write)")
+        if len(self.comment) > 1:
+            raise TraceError(f"comment must be one character or empty, got {self.comment!r}")
 
     def _check_types(self) -> None:
         """Each option of the type it must have (a TOML ``lead = "0.016"`` is refused by name)."""
@@ -115,9 +132,9 @@ class TraceSpec:
             if isinstance(value, bool) or not isinstance(value, int):
                 raise TraceError(f"{name} must be an integer, got {value!r}")
         for name in ("time_column", "time_unit", "current_column", "current_unit", "position_column",
-                     "position_unit"):
+                     "position_unit", "delimiter", "decimal", "comment"):
             value = getattr(self, name)
-            if not isinstance(value, str) and not (value is None and name == "time_column"):
+            if not isinstance(value, str) and not (value is None and name in ("time_column", "delimiter")):
                 raise TraceError(f"{name} must be a string, got {value!r}")
 
     @classmethod
@@ -187,6 +204,47 @@ def read_trace(spec: TraceSpec | str | Path) -> dict[str, np.ndarray]:
 
 
 # ------------------------------------------------------------------ readers
+#: The cell separators a CSV trace may use (detected from the header line unless given).
+DELIMITERS = (",", ";", "\t", "|")
+_NAMES = {",": "','", ";": "';'", "\t": "tab", "|": "'|'"}
+
+
+@dataclass
+class _Layout:
+    """Where a CSV trace's header is and how its cells are written."""
+
+    header: list[str]
+    header_line: int   # 1-based line number of the header
+    delimiter: str
+    skip: int          # lines before the data: the header and what precedes it
+
+
+def _csv_layout(spec: TraceSpec) -> _Layout:
+    """The header (a UTF-8 byte-order mark, blank and comment lines before it skipped) and the delimiter.
+
+    Raises
+    ------
+    TraceError
+        An empty file, or a header with none of :data:`DELIMITERS` where one was to be detected.
+    """
+    with open(spec.path, newline="", encoding="utf-8-sig") as fh:
+        for number, line in enumerate(fh, start=1):
+            text = line.strip()
+            if not text or (spec.comment and text.startswith(spec.comment)):
+                continue
+            delimiter = spec.delimiter
+            if delimiter is None:
+                counts = {d: line.count(d) for d in DELIMITERS}
+                delimiter = max(DELIMITERS, key=lambda d: counts[d])
+                if counts[delimiter] == 0:
+                    raise TraceError(f"{spec.path}:{number}: the header line {text!r} has none of the delimiters "
+                                     f"{', '.join(_NAMES[d] for d in DELIMITERS)} (one column?): give --delimiter")
+            header = [h.strip().strip('"') for h in next(csv.reader([line], delimiter=delimiter), [])]
+            return _Layout(header, number, delimiter, number)
+    raise TraceError(f"{spec.path}: the file is empty (no header line"
+                     + (f", only blank or {spec.comment!r} comment lines)" if spec.comment else ")"))
+
+
 def _csv_chunks(spec: TraceSpec):
     """(first data row, {column: float array}, location fn) per chunk of a CSV file.
 
@@ -200,9 +258,13 @@ def _csv_chunks(spec: TraceSpec):
     except ImportError:
         yield from _csv_chunks_numpy(spec, 0)
         return
-    with open(spec.path, newline="") as fh:
-        header = [h.strip().strip('"') for h in next(csv.reader([fh.readline()]), [])]
-    _column_index(spec, header, "line 1")  # same check and message as the numpy reader
+    layout = _csv_layout(spec)
+    _column_index(spec, layout.header, f"line {layout.header_line}", layout.delimiter)  # as the numpy reader
+    if spec.comment:  # pyarrow has no comment lines: the numpy reader reads a file that has any
+        with open(spec.path, encoding="utf-8-sig") as fh:
+            if any(ln.lstrip().startswith(spec.comment) for ln in itertools.islice(fh, layout.skip, None)):
+                yield from _csv_chunks_numpy(spec, 0)
+                return
     names = spec.columns()
     n = spec.chunk_rows
     row = 0  # data rows yielded: whole chunks of n, as the numpy reader yields them
@@ -211,75 +273,96 @@ def _csv_chunks(spec: TraceSpec):
     try:
         reader = pacsv.open_csv(
             spec.path, read_options=pacsv.ReadOptions(block_size=max(1 << 16, min(48 * n, 1 << 20)),
-                                                      use_threads=False),
-            parse_options=pacsv.ParseOptions(ignore_empty_lines=False),
+                                                      use_threads=False, skip_rows=layout.skip,
+                                                      column_names=layout.header),
+            parse_options=pacsv.ParseOptions(ignore_empty_lines=False, delimiter=layout.delimiter),
             # no null values: an empty or "NA" cell is an error with its line, not a silent NaN
             convert_options=pacsv.ConvertOptions(include_columns=names, column_types={c: pa.float64() for c in names},
                                                  null_values=[], strings_can_be_null=False,
-                                                 quoted_strings_can_be_null=False))
+                                                 quoted_strings_can_be_null=False, decimal_point=spec.decimal))
         for batch in reader:
             for name in names:
                 pending[name].append(batch.column(name).to_numpy(zero_copy_only=False))
             held += batch.num_rows
             while held >= n:
-                yield from _emit(spec, pending, names, n, row)
+                yield from _emit(spec, pending, names, n, row, layout.skip)
                 row += n
                 held -= n
         if held:
-            yield from _emit(spec, pending, names, held, row)
+            yield from _emit(spec, pending, names, held, row, layout.skip)
     except pa.ArrowInvalid:
         yield from _csv_chunks_numpy(spec, row)
 
 
-def _emit(spec, pending, names, n, row):
+def _emit(spec, pending, names, n, row, skip):
     """The first ``n`` pending rows as one chunk (the rest stays pending)."""
     cols = {}
     for name in names:
         arr = np.concatenate(pending[name]) if len(pending[name]) > 1 else pending[name][0]
         cols[name], rest = arr[:n], arr[n:]
         pending[name] = [rest] if rest.size else []
-    yield row, cols, lambda k, r0=row: f"{spec.path}:{r0 + k + 2}"
+    yield row, cols, lambda k, r0=row: f"{spec.path}:{r0 + k + skip + 1}"
 
 
 def _csv_chunks_numpy(spec: TraceSpec, start_row: int):
-    """The numpy reader from data row ``start_row`` on (the rows before were read already)."""
-    with open(spec.path, newline="") as fh:
-        header_line = fh.readline()
-        header = [h.strip().strip('"') for h in next(csv.reader([header_line]), [])]
-        index = _column_index(spec, header, "line 1")
-        usecols = [index[c] for c in spec.columns()]
-        for _ in itertools.islice(fh, start_row):
+    """The numpy reader from data row ``start_row`` on (the rows before were read already).
+
+    Comment lines are skipped (they count for the line numbers of messages, not as rows).
+    """
+    layout = _csv_layout(spec)
+    header, d = layout.header, layout.delimiter
+    index = _column_index(spec, header, f"line {layout.header_line}", d)
+    usecols = [index[c] for c in spec.columns()]
+    comment = spec.comment
+
+    def is_comment(ln: str) -> bool:
+        return bool(comment) and ln.lstrip().startswith(comment)
+
+    with open(spec.path, newline="", encoding="utf-8-sig") as fh:
+        numbered = enumerate(fh, start=1)
+        for _ in itertools.islice(numbered, layout.skip):
+            pass
+        # data rows only: a chunk holds chunk_rows of them and their line numbers
+        rows = ((n, ln) for n, ln in numbered if not is_comment(ln))
+        for _ in itertools.islice(rows, start_row):
             pass
         row = start_row
         while True:
-            lines = list(itertools.islice(fh, spec.chunk_rows))
-            if not lines:
+            block = list(itertools.islice(rows, spec.chunk_rows))
+            if not block:
                 return
+            numbers = [n for n, _ in block]
+            lines = [ln if spec.decimal == "." else ln.replace(",", ".") for _, ln in block]
             try:
-                data = np.loadtxt(lines, delimiter=",", usecols=usecols, ndmin=2, dtype=float)
+                data = np.loadtxt(lines, delimiter=d, usecols=usecols, ndmin=2, dtype=float, comments=None)
             except ValueError:
-                _locate_bad_cell(spec, lines, header, usecols, row)
+                _locate_bad_cell(spec, [ln for _, ln in block], numbers, header, usecols, d)
                 raise  # unreachable: _locate_bad_cell raises
             if data.shape[0] != len([ln for ln in lines if ln.strip()]):
-                _locate_bad_cell(spec, lines, header, usecols, row)
+                _locate_bad_cell(spec, [ln for _, ln in block], numbers, header, usecols, d)
             cols = {name: data[:, i] for i, name in enumerate(spec.columns())}
-            yield row, cols, lambda k, r0=row: f"{spec.path}:{r0 + k + 2}"
-            row += len(lines)
+            yield row, cols, lambda k, nums=numbers: f"{spec.path}:{nums[k]}"
+            row += len(block)
 
 
-def _locate_bad_cell(spec, lines, header, usecols, first_row):
-    for k, cells in enumerate(csv.reader(io.StringIO("".join(lines)))):
-        line = first_row + k + 2
+def _locate_bad_cell(spec, lines, numbers, header, usecols, delimiter):
+    for line, raw in zip(numbers, lines):
+        cells = next(csv.reader([raw], delimiter=delimiter), [])
         if not cells:
             raise TraceError(f"{spec.path}:{line}: empty line")
         if len(cells) != len(header):
-            raise TraceError(f"{spec.path}:{line}: expected {len(header)} cells, got {len(cells)}")
+            raise TraceError(f"{spec.path}:{line}: expected {len(header)} cells separated by "
+                             f"{_NAMES[delimiter]}, got {len(cells)}")
         for c in usecols:
+            cell = cells[c] if spec.decimal == "." else cells[c].replace(",", ".")
             try:
-                float(cells[c])
+                float(cell)
             except ValueError:
-                raise TraceError(f"{spec.path}:{line}: column '{header[c]}': not a number: {cells[c]!r}") from None
-    raise TraceError(f"{spec.path}: unreadable rows after line {first_row + 1}")
+                hint = (" (a decimal comma? give --decimal ,)" if spec.decimal == "." and "," in cells[c]
+                        else "")
+                raise TraceError(f"{spec.path}:{line}: column '{header[c]}': not a number: {cells[c]!r}{hint}") \
+                    from None
+    raise TraceError(f"{spec.path}: unreadable rows from line {numbers[0]}")
 
 
 def _parquet_chunks(spec: TraceSpec):
@@ -307,7 +390,7 @@ def _parquet_chunks(spec: TraceSpec):
 BENCH_COLUMNS = {"current_column": "plant.current_ref", "position_column": "plant.position"}
 
 
-def _column_index(spec: TraceSpec, header: list[str], where: str) -> dict[str, int]:
+def _column_index(spec: TraceSpec, header: list[str], where: str, delimiter: str | None = None) -> dict[str, int]:
     missing = [c for c in spec.columns() if c not in header]
     defaults = spec.current_column == "current_ref" and spec.position_column == "position"
     if missing and defaults and all(c in header for c in BENCH_COLUMNS.values()):
@@ -315,8 +398,9 @@ def _column_index(spec: TraceSpec, header: list[str], where: str) -> dict[str, i
             setattr(spec, key, column)
         missing = [c for c in spec.columns() if c not in header]
     if missing:
+        seen = f" (cells separated by {_NAMES[delimiter]}: give --delimiter if that is wrong)" if delimiter else ""
         raise TraceError(f"{spec.path} ({where}): missing column(s) {', '.join(map(repr, missing))}; "
-                         f"the file has {', '.join(map(repr, header))} (map them with --time-column, "
+                         f"the file has {', '.join(map(repr, header))}{seen} (map them with --time-column, "
                          f"--current-column, --position-column, or those keys of a --spec TOML)")
     return {name: i for i, name in enumerate(header)}
 
