@@ -385,6 +385,22 @@ def _cmd_study(args) -> int:
     return 1 if failed else 0  # a failed point fails the command (a CI job must notice)
 
 
+def _check_writable(path: Path) -> None:
+    """ValueError naming ``path`` where a file cannot be written there (checked without creating anything:
+    the nearest existing folder above it must be a writable folder)."""
+    import os
+
+    if path.is_dir():
+        raise ValueError(f"{path} is a folder: give a file name for --out")
+    folder = path.parent
+    while not folder.exists() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        raise ValueError(f"{path}: cannot be written ({folder} is a file, not a folder)")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise ValueError(f"{path}: cannot be written (no write permission in {folder})")
+
+
 def _seed(text: str) -> int:
     """A plant noise seed: what the FMU's Integer variable holds, without a sign to ignore."""
     try:
@@ -585,6 +601,8 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, name, None) is not None:
             setattr(args, name, shipped(getattr(args, name)))
     try:
+        if getattr(args, "out", None) is not None:
+            _check_writable(Path(args.out))  # before the work, not after it
         return args.func(args)
     except (ScenarioError, FileNotFoundError, ValueError) as exc:  # TraceError, StudyError are ValueErrors
         print(f"dobguard {args.command}: error: {exc}", file=sys.stderr)

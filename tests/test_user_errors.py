@@ -297,3 +297,26 @@ def test_trace_time_errors_say_plain_numbers(tmp_path):
     with pytest.raises(TraceError) as exc:
         read_trace(TraceSpec(path=gap))
     assert "gap: step 0.001375 s" in str(exc.value)
+
+
+def test_a_report_of_a_csv_that_is_not_a_study_says_so(tmp_path, dist, capsys):
+    trace = tmp_path / "trace.csv"
+    trace.write_text("time,current_ref,position\n0.0,0.1,0.2\n")
+    assert cli(["report", str(trace)]) == 2
+    err = capsys.readouterr().err
+    assert f"{trace}: not a study's results file (its columns: time, current_ref, position" in err
+    assert "KeyError" not in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("command", [["calibrate"], ["identify", "--spec", str(DATA / "example_trace_x.toml")],
+                                     ["run", "drill_7mm_x"]])
+def test_an_output_that_cannot_be_written_is_refused_before_the_work(tmp_path, dist, capsys, command):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a folder")
+    out = blocker / "out.json"
+    assert cli(command + ["--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert f"{out}: cannot be written ({blocker} is a file, not a folder)" in err and "Traceback" not in err
+    assert not dist.exists()  # nothing built or run first
+    assert cli(command + ["--out", str(tmp_path)]) == 2
+    assert "is a folder: give a file name for --out" in capsys.readouterr().err

@@ -596,10 +596,22 @@ def _cell(v):
 
 
 def read_results(path: str | Path) -> list[dict[str, Any]]:
-    """Rows of a results file with numbers parsed."""
+    """Rows of a results file with numbers parsed.
+
+    Raises
+    ------
+    StudyError
+        A CSV that is not a study's results (no ``id`` and ``error`` columns), naming what it has.
+    """
     rows = []
     with open(path, newline="") as fh:
-        for row in csv.DictReader(fh):
+        reader = csv.DictReader(fh)
+        columns = reader.fieldnames or []
+        if not {"id", "error"} <= set(columns):
+            shown = ", ".join(columns[:6]) + (", ..." if len(columns) > 6 else "")
+            raise StudyError(f"{path}: not a study's results file (its columns: {shown or 'none'}; a study's "
+                             f"has id, the axes, the outputs and error, as dobguard study writes it)")
+        for row in reader:
             parsed = {}
             for k, v in row.items():
                 if k in ("id", "error", "axis", "impact"):
