@@ -190,6 +190,12 @@ def _calibrate_budget(args, nominal) -> int:
         bc = calibrate_budget(args.axis, args.budget, fit_hours=args.hours, check_hours=2 * args.hours,
                               order=args.order, deadband=args.deadband, estimator=nominal, progress=True,
                               host_step=args.host_step)
+        from .detection.hoststep import GLR_MAX_HOST_STEP
+        if args.host_step and args.host_step > GLR_MAX_HOST_STEP + 1e-12:
+            bc.primary = "paper"  # detector 1 does not hold its budget there (dobguard host-steps)
+            print(f"  at a host step of {args.host_step * 1e3:g} ms detector 1 does not hold its budget (measured "
+                  f"by dobguard host-steps; it does up to {GLR_MAX_HOST_STEP * 1e3:g} ms): the start values "
+                  f"written are the paper's rule at the budget (detector 1's under 'glr_parameters')")
     out = Path(args.out or DIST / f"budget_{args.axis}.json")
     bc.save(out)
     write_ssv(bc, out.with_suffix(".ssv"))
@@ -207,8 +213,9 @@ def _calibrate_budget(args, nominal) -> int:
     print(f"  the paper's rule at this budget: k = {pr['k']:.3f} (mu +- k sigma: {pr['threshold']:.1f} / "
           f"{pr['threshold_lower']:.1f} N, {pr['consecutive']} samples); at k = 5 it predicts "
           f"{pr['predicted_per_hour_at_5']:.3g} per hour")
-    print(f"  written: {out} and {out.with_suffix('.ssv')} (start values of detector 1; the paper rule's at "
-          f"the budget under 'paper_rule_parameters')")
+    print(f"  written: {out} and {out.with_suffix('.ssv')} (start values of "
+          f"{'detector 1' if bc.primary == 'glr' else 'the paper rule at the budget'}; the paper rule's at "
+          f"the budget under 'paper_rule_parameters', detector 1's under 'glr_parameters')")
     return 0
 
 

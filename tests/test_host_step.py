@@ -337,3 +337,20 @@ def test_calibrate_for_a_host_step_writes_the_step_and_the_estimators_configurat
     ssv = {p.get("name"): p[0].get("value") for p in ET.parse(tmp_path / "c2.ssv").getroot().iter()
            if p.tag.endswith("}Parameter")}
     assert ssv["estimator.calibration_step"] == "0.002" and ssv["estimator.sample_time"] == "0.002"
+
+
+def test_the_budget_calibration_above_a_quarter_millisecond_writes_the_paper_rule(tmp_path, monkeypatch, capsys):
+    """Detector 1 does not hold its budget at a host step above 0.25 ms (dobguard host-steps: at 1 ms with
+    the first-order hold 40 of 40 moves alarmed, the paper's rule at the budget none): the written start
+    values are the paper's rule at the budget, detector 1's kept under glr_parameters."""
+    import json
+
+    from dobguard.cli import main as cli
+
+    monkeypatch.setattr("dobguard.fmi.builds.DIST", tmp_path / "dist")
+    assert cli(["calibrate", "--budget", "--hours", "0.05", "--host-step", "0.001",
+                "--out", str(tmp_path / "b.json")]) == 0
+    data = json.loads((tmp_path / "b.json").read_text())
+    assert data["parameters"]["detector"] == 0 and data["parameters"]["calibration_step"] == 0.001
+    assert data["glr_parameters"]["detector"] == 1 and data["parameters"] == data["paper_rule_parameters"]
+    assert "does not hold its budget" in capsys.readouterr().out

@@ -270,8 +270,16 @@ class BudgetCalibration:
     model: dict = field(default_factory=dict)
     #: The host's communication step it was calibrated for [s] (0: every sample).
     host_step: float = 0.0
+    #: What :meth:`parameters` gives: ``"glr"`` (detector 1) or ``"paper"`` (the paper's rule at the
+    #: budget: the one that holds its budget at a host step above 0.25 ms, ``dobguard host-steps``).
+    primary: str = "glr"
 
     def parameters(self) -> dict[str, Any]:
+        """The start values to use: :meth:`glr_parameters`, or :meth:`paper_parameters` where
+        :attr:`primary` is ``"paper"``."""
+        return self.paper_parameters() if self.primary == "paper" else self.glr_parameters()
+
+    def glr_parameters(self) -> dict[str, Any]:
         """Estimator start values for detector 1: the nominal model, whitening, threshold, deadband, and the
         paper rule's thresholds at the budget (applied while cutting)."""
         pr = self.paper_rule
@@ -299,7 +307,7 @@ class BudgetCalibration:
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps({"parameters": self.parameters(), "paper_rule_parameters": self.paper_parameters(),
-                                    "calibration": asdict(self)}, indent=1))
+                                    "glr_parameters": self.glr_parameters(), "calibration": asdict(self)}, indent=1))
         return path
 
     @classmethod

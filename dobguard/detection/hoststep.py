@@ -51,11 +51,20 @@ MODES = ("foh", "rate")
 RATE_CUTOFF_TIMES_STEP = 0.9
 
 
+#: The largest host step at which detector 1 held its budget (the DOB at the host's rate; measured
+#: by :func:`host_step_study`: at 0.5 ms 10 of 40 moves alarmed).  Above it the budget calibration
+#: writes the paper's rule at the budget.
+GLR_MAX_HOST_STEP = 0.00025
+
+
 def default_mode(step: float, detector_1: bool) -> str:
-    """How to meet a host at ``step`` by default (measured by :func:`host_step_study`): detector 1's
-    whitening needs the DOB at the host's rate at any step above the sample time; the paper's
-    rule keeps the 8 kHz filters with the first-order hold up to 1 ms."""
-    return "rate" if detector_1 or step > 0.001 + 1e-12 else "foh"
+    """How to meet a host at ``step`` by default (measured by :func:`host_step_study`): detector 1
+    needs the DOB at the host's rate (its whitening does not survive the first-order hold); the
+    paper's rule keeps the 8 kHz filters with the first-order hold up to 1 ms, and runs at the
+    host's rate above."""
+    if detector_1 and step <= GLR_MAX_HOST_STEP + 1e-12:
+        return "rate"
+    return "rate" if step > 0.001 + 1e-12 else "foh"
 
 
 def mode_parameters(mode: str, step: float) -> dict:
@@ -130,7 +139,7 @@ def host_step_study(steps: Iterable[float] = HOST_STEPS, seeds: Iterable[int] = 
                 bc = calibrate_budget(axis, budget, fit_hours=hours * scale, check_hours=2 * hours * scale,
                                       estimator=mode_parameters(mode, step),
                                       host_step=None if abs(step - 0.000125) < 1e-12 else step)
-                params[("glr", axis)] = bc.parameters()
+                params[("glr", axis)] = bc.glr_parameters()
                 params[("paper", axis)] = bc.paper_parameters()
                 chk = bc.runs["check"]
                 row["axes"][axis] = {"idle_sigma": bc.paper_rule["std"], "glr_sigma": bc.glr_sigma,
