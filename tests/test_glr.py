@@ -283,7 +283,7 @@ def test_the_tail_model_recovers_a_known_rate():
     assert tail.c0 == pytest.approx(16.0, abs=0.05) and tail.c1 == pytest.approx(0.5, abs=0.05)
     level = tail.level(1e-3)
     assert tail.rate(level) == pytest.approx(1e-3, rel=1e-4) and 6.5 < level < 7.5
-    with pytest.raises(BudgetError, match=">= 10 alarms"):
+    with pytest.raises(BudgetError, match="at least 10 alarms at each level"):
         TailModel.fit(u, [100, 50, 20, 9, 3], 1.0)
 
 
