@@ -286,6 +286,8 @@ def _trace_spec(args):
                                           "current_unit", "rated_current", "position_column", "position_unit",
                                           "counts_per_rev", "lead", "delimiter", "decimal", "comment")
             if getattr(args, k) is not None}
+    if opts.get("current_unit") == "Nm" and args.torque_constant is not None:
+        opts["torque_constant"] = args.torque_constant  # the trace's torque to current, and the estimator's Kt
     if opts.get("delimiter") in ("tab", "\\t"):
         opts["delimiter"] = "\t"
     if args.no_time_column:
@@ -443,9 +445,10 @@ def _add_trace_options(p) -> None:
     p.add_argument("--sample-rate", type=float, help="[Hz] without a time column")
     p.add_argument("--current-column", help="current reference column (default: current_ref; a bench result's "
                                             "plant.current_ref is found by itself)")
-    p.add_argument("--current-unit", choices=["A", "%"], help="unit of the current (default A; %% needs "
-                                                              "--rated-current)")
-    p.add_argument("--rated-current", type=float, help="[A] for --current-unit %%")
+    p.add_argument("--current-unit", choices=["A", "mA", "%", "permille", "Nm"],
+                   help="unit of the current (default A; %% and permille of --rated-current; Nm: a torque, "
+                        "with --torque-constant)")
+    p.add_argument("--rated-current", type=float, help="[A] for --current-unit %% or permille")
     p.add_argument("--position-column", help="encoder position column (default: position; a bench result's "
                                              "plant.position is found by itself)")
     p.add_argument("--position-unit", choices=["m", "mm", "counts", "rad"],

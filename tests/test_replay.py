@@ -398,3 +398,37 @@ def test_a_bom_header_maps_by_its_plain_name_from_the_command_line(tmp_path, cap
     assert cli(["replay", str(path), "--time-column", "zeit", "--current-column", "strom", "--position-column",
                 "lage", "--decimal", ",", "--out", str(tmp_path / "r.csv")]) == 0
     assert "Traceback" not in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("unit,scale,extra", [("mA", 1000.0, {}), ("permille", 100.0, {"rated_current": 10.0}),
+                                              ("%", 10.0, {"rated_current": 10.0}),
+                                              ("Nm", 1.2, {"torque_constant": 1.2})])
+def test_the_current_units_servo_tools_log_convert_to_amperes(tmp_path, unit, scale, extra):
+    """A current of c A logged as c*scale in the unit: mA, permille or percent of the rated current,
+    or a torque with the torque constant; all read as the same amperes (to rounding)."""
+    from dobguard.traces.reader import TraceSpec, read_trace
+
+    t, c, p = _reference_rows()
+    plain = _write(tmp_path / "a.csv", "time,current_ref,position\n" + "".join(
+        f"{a!r},{b!r},{x!r}\n" for a, b, x in zip(t, c, p)))
+    other = _write(tmp_path / "u.csv", "time,current_ref,position\n" + "".join(
+        f"{a!r},{b * scale!r},{x!r}\n" for a, b, x in zip(t, c, p)))
+    got = read_trace(TraceSpec(path=other, current_unit=unit, **extra))["current_ref"]
+    np.testing.assert_allclose(got, read_trace(TraceSpec(path=plain))["current_ref"], rtol=1e-14)
+
+
+def test_a_current_in_milliamperes_read_as_amperes_is_caught(tmp_path, capsys):
+    """The mistake of the issue: a trace in mA replayed as A gave a 1.9 MN estimate and exit 0."""
+    from dobguard.cli import main as cli
+
+    t, c, p = _reference_rows(n=100)
+    path = _write(tmp_path / "ma.csv", "time,current_ref,position\n" + "".join(
+        f"{a!r},{b * 1000.0 + 2000.0!r},{x!r}\n" for a, b, x in zip(t, c, p)))
+    assert cli(["replay", str(path), "--out", str(tmp_path / "r.csv")]) == 2
+    err = capsys.readouterr().err
+    assert f"{path}:2: column 'current_ref': a current of 2500 A exceeds what a feed drive gives (1000 A)" in err
+    assert "--current-unit mA" in err
+    assert cli(["replay", str(path), "--current-unit", "mA", "--out", str(tmp_path / "r.csv")]) == 0
+    with pytest.raises(Exception, match="'Nm' needs torque_constant"):
+        from dobguard.traces.reader import TraceSpec
+        TraceSpec(path=path, current_unit="Nm")

@@ -20,7 +20,9 @@ from typing import Any, Iterator
 import numpy as np
 
 TIME_UNITS = {"s": 1.0, "ms": 1e-3}
-CURRENT_UNITS = ("A", "%")
+CURRENT_UNITS = ("A", "mA", "%", "permille", "Nm")
+#: The largest current a feed drive gives [A]; a larger value means a wrong current_unit (mA read as A).
+MAX_CURRENT = 1000.0
 POSITION_UNITS = ("m", "mm", "counts", "rad")
 #: The machine's top feed (50 m/min); a larger position step per sample means a wrong unit.
 MAX_FEED = 50.0 / 60.0
@@ -45,9 +47,12 @@ class TraceSpec:
     sample_rate : float or None
         [Hz] when there is no time column.
     current_column, current_unit : str
-        Current reference column, ``"A"`` or ``"%"`` (of ``rated_current``).
+        Current reference column: ``"A"``, ``"mA"``, ``"%"`` or ``"permille"`` (of
+        ``rated_current``, as servo tools log it), or ``"Nm"`` (a torque, with ``torque_constant``).
     rated_current : float or None
-        [A] for ``"%"``.
+        [A] for ``"%"`` and ``"permille"``.
+    torque_constant : float or None
+        [N.m/A] for ``"Nm"``: current = torque / torque_constant.
     position_column, position_unit : str
         Position column, ``"m"``, ``"mm"``, ``"counts"`` (encoder counts, with
         ``counts_per_rev`` and ``lead``) or ``"rad"`` (screw angle, with ``lead``).
@@ -77,6 +82,7 @@ class TraceSpec:
     current_column: str = "current_ref"
     current_unit: str = "A"
     rated_current: float | None = None
+    torque_constant: float | None = None
     position_column: str = "position"
     position_unit: str = "m"
     counts_per_rev: int | None = None
@@ -97,8 +103,10 @@ class TraceSpec:
             raise TraceError(f"current_unit must be one of {list(CURRENT_UNITS)}, got {self.current_unit!r}")
         if self.position_unit not in POSITION_UNITS:
             raise TraceError(f"position_unit must be one of {list(POSITION_UNITS)}, got {self.position_unit!r}")
-        if self.current_unit == "%" and not (self.rated_current and self.rated_current > 0):
-            raise TraceError("current_unit '%' needs rated_current [A] > 0")
+        if self.current_unit in ("%", "permille") and not (self.rated_current and self.rated_current > 0):
+            raise TraceError(f"current_unit {self.current_unit!r} needs rated_current [A] > 0")
+        if self.current_unit == "Nm" and not (self.torque_constant and self.torque_constant > 0):
+            raise TraceError("current_unit 'Nm' needs torque_constant [N.m/A] > 0")
         if self.position_unit == "counts" and not (self.counts_per_rev and self.counts_per_rev > 0):
             raise TraceError("position_unit 'counts' needs counts_per_rev > 0")
         if self.time_column is None and not (self.sample_rate and self.sample_rate > 0):
@@ -116,9 +124,9 @@ class TraceSpec:
 
     def _check_types(self) -> None:
         """Each option of the type it must have (a TOML ``lead = "0.016"`` is refused by name)."""
-        for name in ("sample_rate", "rated_current", "lead", "sample_time", "rate_tolerance"):
+        for name in ("sample_rate", "rated_current", "torque_constant", "lead", "sample_time", "rate_tolerance"):
             value = getattr(self, name)
-            if value is None and name in ("sample_rate", "rated_current"):
+            if value is None and name in ("sample_rate", "rated_current", "torque_constant"):
                 continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise TraceError(f"{name} must be a finite number, got {value!r}")
@@ -434,6 +442,18 @@ class _Checker:
         cur = cols[s.current_column]
         if s.current_unit == "%":
             cur = cur * (s.rated_current / 100.0)
+        elif s.current_unit == "permille":
+            cur = cur * (s.rated_current / 1000.0)
+        elif s.current_unit == "mA":
+            cur = cur / 1000.0
+        elif s.current_unit == "Nm":
+            cur = cur / s.torque_constant
+        big = np.abs(cur) > MAX_CURRENT
+        if big.any():
+            k = int(np.argmax(big))
+            raise TraceError(f"{where(k)}: column '{s.current_column}': a current of {float(cur[k]):.6g} A exceeds "
+                             f"what a feed drive gives ({MAX_CURRENT:g} A): check current_unit (now "
+                             f"{s.current_unit!r}; a trace in mA: --current-unit mA)")
         pos = cols[s.position_column]
         if s.position_unit == "mm":
             pos = pos / 1000.0
