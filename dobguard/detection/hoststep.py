@@ -197,8 +197,14 @@ def table(rows: list[dict]) -> str:
             runs = sum(len(v) for v in r["moves"][det].values())
 
             def cell(name):
+                # an alarm before the contact is a false alarm latched, not a detection
                 t = te[name]
-                return f"{t['detected']}/{t['runs']}, {t['median_ms']:.2f} [{t['worst_ms']:.2f}]"
+                lat = np.array(t["latencies_ms"])
+                hits = lat[lat >= 0.0]
+                text = (f"{hits.size}/{t['runs']}, {np.median(hits):.2f} [{hits.max():.2f}]" if hits.size
+                        else f"0/{t['runs']}")
+                early = int((lat < 0.0).sum())
+                return text + (f"; {early} alarmed before contact" if early else "")
             thr = (f"{ax['x']['glr_threshold']:.2f} / {ax['z']['glr_threshold']:.2f} sigma" if det == "glr"
                    else f"k = {ax['x']['paper_k']:.2f} / {ax['z']['paper_k']:.2f}")
             alarms = ax["x"]["check_alarms"][det] + ax["z"]["check_alarms"][det]
