@@ -100,3 +100,17 @@ def test_without_a_compiler_the_python_core_serves(monkeypatch, tmp_path):
 def test_the_library_is_named_by_its_sources(tmp_path):
     a = corelib.library_path(tmp_path)
     assert a.name.startswith("libdobguard_estimator-") and a == corelib.library_path(tmp_path)
+
+
+def test_a_process_whose_core_package_has_no_c_files_uses_the_python_core(monkeypatch, tmp_path):
+    """A Dask worker that loaded a pythonfmu FMU first has the FMU's copy of collision_estimator (no
+    C files): the offline paths fall back to the Python core there instead of failing every point."""
+    import collision_estimator
+
+    copy = tmp_path / "collision_estimator"
+    copy.mkdir()
+    (copy / "__init__.py").write_text("")
+    monkeypatch.setattr(collision_estimator, "__file__", str(copy / "__init__.py"))
+    with pytest.raises(NativeBuildError, match="has no core.c"):
+        corelib.library_path(tmp_path)
+    assert isinstance(corelib.offline_estimator("x"), CollisionEstimator)

@@ -35,6 +35,9 @@ _U8 = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
 
 def _sources() -> dict[str, bytes]:
     model = estimator_model()
+    missing = [name for name in ("core.c", "core.h", "offline.c") if not (Path(model.core_dir) / name).is_file()]
+    if missing:  # e.g. a process whose collision_estimator is a pythonfmu FMU's copy (no C files)
+        raise NativeBuildError(f"the collision_estimator package at {model.core_dir} has no {', '.join(missing)}")
     files = {name: (Path(model.core_dir) / name).read_bytes() for name in ("core.c", "core.h", "offline.c")}
     files["model.h"] = (NATIVE_DIR / "model.h").read_bytes()
     files["variables.h"] = variables_header(model).encode()
