@@ -4,6 +4,9 @@
 
 #include "variables.h"
 
+/* The inputs are held over a communication step: the FMI layer runs model_step per sample. */
+#define MODEL_HOLDS_INPUTS 1
+
 typedef struct {
     double sample_time, start_time;
     int64_t n;

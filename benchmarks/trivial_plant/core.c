@@ -28,18 +28,6 @@ static void model_step(ModelState *s, ModelVars *v)
     s->n += 1;
 }
 
-/* A communication step [t, t+H): its count samples, the inputs held. */
-static int model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_t count, char *msg, size_t n_msg)
-{
-    int64_t k;
-    (void)t;
-    (void)H;
-    (void)msg;
-    (void)n_msg;
-    for (k = 0; k < count; ++k) model_step(s, v);
-    return 0;
-}
-
 static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n)
 {
     *h = s->sample_time;

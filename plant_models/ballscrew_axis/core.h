@@ -4,6 +4,9 @@
 
 #include "variables.h"
 
+/* The inputs are held over a communication step: the FMI layer runs model_step per sample. */
+#define MODEL_HOLDS_INPUTS 1
+
 /* core.MAX_TABLE_ROWS: the impact table lives in the state (a snapshot is a byte copy). */
 #define MAX_TABLE_ROWS 4096
 #define MT_N 624

@@ -433,6 +433,20 @@ static DOB_UNUSED Status fc_no_such_type(Instance *I, const char *func, const un
                    MODEL_NAME, type);
 }
 
+#ifdef MODEL_HOLDS_INPUTS
+/* A model that holds its inputs over a step (MODEL_HOLDS_INPUTS in its core.h): its count samples. */
+static int model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_t count, char *msg, size_t n_msg)
+{
+    int64_t k;
+    (void)t;
+    (void)H;
+    (void)msg;
+    (void)n_msg;
+    for (k = 0; k < count; ++k) model_step(s, v);
+    return 0;
+}
+#endif
+
 /* Sampled-data stepping: [t, t+H) runs every grid sample t0 + n*h inside it with
  * the inputs held; t must be the FMU's time (the end of the previous step).  The
  * pythonfmu base (fmi_slave_base.samples_in_step) does the same arithmetic. */

@@ -21,7 +21,9 @@
  *        model_step count times, one that reconstructs them between
  *        communication points keeps what it needs in its ModelState.
  *        1 = done, with a warning about the step written into msg (the layer
- *        says the first one of an instance, as fmiWarning); 0 = done.
+ *        says the first one of an instance, as fmiWarning); 0 = done.  A model
+ *        whose core.h defines MODEL_HOLDS_INPUTS gets the layer's: model_step
+ *        count times.
  *   void model_timing(const ModelState *s, double *h, double *t0, int64_t *n);
  *        sample time, time of sample 0 and index of the next sample: the
  *        next sample runs at t0 + n*h.
