@@ -557,8 +557,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="[s] step the estimator every H, a multiple of 0.125 ms, as a slower host does "
                         "(e.g. 0.001; default: every sample); calibrate for it with calibrate --host-step H")
     p.add_argument("--ssp", type=Path, help="run this SSP's bench (its parameter set named SCENARIO)")
-    p.add_argument("--csv", type=Path, help="write the result rows as CSV (kept in memory: short runs)")
-    p.add_argument("--out", type=Path, help="stream the rows to this .csv or .parquet (bounded memory, any duration)")
+    where = p.add_mutually_exclusive_group()  # one option for one file
+    where.add_argument("--csv", type=Path, help="write the result rows as CSV (kept in memory: short runs)")
+    where.add_argument("--out", type=Path, help="stream the rows to this .csv or .parquet (bounded memory, any "
+                                                "duration; written as .NAME.part until the run ends)")
     p.add_argument("--progress", action="store_true", help="show a progress bar")
     p.set_defaults(func=_cmd_run)
     for name, helptext in (("replay", "run a logged servo trace through the estimator"),
@@ -617,6 +619,12 @@ def main(argv: list[str] | None = None) -> int:
     except (ScenarioError, FileNotFoundError, ValueError) as exc:  # TraceError, StudyError are ValueErrors
         print(f"dobguard {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: a line, not a traceback; nothing half-written under the name asked for
+        out = getattr(args, "out", None)
+        part = Path(out).with_name(f".{Path(out).name}.part") if out else None
+        kept = f"; the rows so far are in {part}" if part is not None and part.exists() else ""
+        print(f"dobguard {args.command}: interrupted{kept}", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

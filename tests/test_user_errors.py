@@ -320,3 +320,65 @@ def test_an_output_that_cannot_be_written_is_refused_before_the_work(tmp_path, d
     assert not dist.exists()  # nothing built or run first
     assert cli(command + ["--out", str(tmp_path)]) == 2
     assert "is a folder: give a file name for --out" in capsys.readouterr().err
+
+
+def test_a_second_study_on_the_same_results_refuses_naming_the_first(tmp_path):
+    """Two studies appending to one CSV interleaved their rows (97 rows for 48 points): the second
+    refuses while the first's process lives; a lock left by a killed study is taken over."""
+    import os
+    import subprocess
+    import sys
+
+    from dobguard.studies.runner import StudyError, StudySpec, run_study
+
+    out = tmp_path / "same.csv"
+    spec = StudySpec(name="s", axes={"seed": [1]}, fmu_dir=str(tmp_path))
+    lock = tmp_path / "same.csv.lock"
+    lock.write_text(f"{os.getpid()}\n")  # a live writer: this very process
+    with pytest.raises(StudyError, match=f"being written by another study \\(process {os.getpid()}"):
+        run_study(spec, out, serial=True, progress=False)
+    assert lock.exists() and not out.exists()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    lock.write_text(dead.stdout)  # its writer is gone
+    run_study(spec, out, serial=True, progress=False, limit=0)
+    assert not lock.exists() and out.exists()
+
+
+def test_a_result_file_of_an_unknown_kind_is_refused_before_the_run(tmp_path, dist, capsys):
+    assert cli(["run", "drill_7mm_x", "--out", str(tmp_path / "run.xlsx")]) == 2
+    assert "run.xlsx: a result file is .csv or .parquet, not '.xlsx'" in capsys.readouterr().err
+    assert not (tmp_path / "run.xlsx").exists()
+
+
+def test_csv_and_out_are_one_option_for_one_file(tmp_path, dist, capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli(["run", "drill_7mm_x", "--csv", str(tmp_path / "a.csv"), "--out", str(tmp_path / "b.csv")])
+    assert exc.value.code == 2 and "not allowed with argument --csv" in capsys.readouterr().err
+
+
+def test_an_interrupted_streamed_run_leaves_no_truncated_file_under_its_name(tmp_path, native_plant,
+                                                                            native_estimator, monkeypatch):
+    """Ctrl-C in a streamed run: the rows so far stay in .NAME.part, the name asked for is not written;
+    a finished run renames the part to it."""
+    from dobguard.bench import master
+    from dobguard.bench.master import Bench
+    from dobguard.bench.scenarios import PAPER_SCENARIOS
+
+    out = tmp_path / "run.csv"
+    calls = {"n": 0}
+    real = master._Sink.put
+
+    def put(self, rows):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise KeyboardInterrupt
+        real(self, rows)
+
+    with Bench(native_plant[2], native_estimator[2]) as bench:
+        monkeypatch.setattr(master._Sink, "put", put)
+        with pytest.raises(KeyboardInterrupt):
+            bench.run(PAPER_SCENARIOS["idle_x"].__class__(name="long", duration=3.0), out=out)
+        assert not out.exists() and (tmp_path / ".run.csv.part").stat().st_size > 0
+        monkeypatch.setattr(master._Sink, "put", real)
+        s = bench.run(PAPER_SCENARIOS["drill_7mm_x"], out=out)
+    assert out.exists() and not (tmp_path / ".run.csv.part").exists() and s.rows == 4401

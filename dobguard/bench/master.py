@@ -147,12 +147,18 @@ class Bench:
         est_start = scenario.estimator_parameters(calibration)
         stop_time = start_time + n * h
         sink = _Sink(out, keep)
+        kept = False
         try:
             self.plant.initialize(plant_start, start_time, stop_time)
             self.estimator.initialize(est_start, start_time, stop_time)
             self._loop(n, h, start_time, scenario.stop_reaction, progress, sink, scenario.estimator_every())
+            kept = True
+        except FmuError:
+            kept = True  # the rows before the FMU's refusal are a result: they go to the file, named so
+            raise
         finally:
-            sink.close()
+            # interrupted (Ctrl-C, any other error): the rows so far stay in the .part file only
+            sink.close(complete=kept)
         return sink.summary(scenario.name) if out is not None else sink.result()
 
     def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink",
@@ -299,9 +305,9 @@ class _Sink:
         else:
             self.parts.append(full if self.keep == DTYPE.names else _select(full, self.keep))
 
-    def close(self) -> None:
+    def close(self, complete: bool = True) -> None:
         if self.writer is not None:
-            self.writer.close()
+            self.writer.close(complete)
 
     def result(self) -> np.ndarray:
         dtype = DTYPE if self.keep == DTYPE.names else _select(np.zeros(0, DTYPE), self.keep).dtype
@@ -324,20 +330,32 @@ class ResultWriter:
 
     CSV: header = column names, Booleans as 0/1, every float in its shortest
     round-trip text (pyarrow's writer where installed, else the csv module).
-    Parquet: one row group per chunk, no dictionary encoding.
+    Parquet: one row group per chunk, no dictionary encoding.  The rows go to
+    ``.NAME.part`` beside the file, renamed to the file's name by ``close()``: a run
+    that is interrupted leaves no truncated file under the name asked for.
+
+    Raises
+    ------
+    ValueError
+        A suffix other than ``.csv``, ``.parquet`` or ``.pq``; Parquet without pyarrow.
     """
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        self.kind = "parquet" if self.path.suffix.lower() in (".parquet", ".pq") else "csv"
+        suffix = self.path.suffix.lower()
+        if suffix not in (".csv", ".parquet", ".pq"):
+            raise ValueError(f"{self.path}: a result file is .csv or .parquet, not {suffix or 'without a suffix'!r}")
+        self.kind = "parquet" if suffix in (".parquet", ".pq") else "csv"
         try:
             import pyarrow  # noqa: F401
             self.arrow = True
         except ImportError:
             if self.kind == "parquet":
-                raise ImportError("writing Parquet needs pyarrow (pip install pyarrow), or write .csv") from None
+                raise ValueError(f"{self.path}: writing Parquet needs pyarrow: python -m pip install "
+                                 f"'dobguard[parquet]' (or write .csv)") from None
             self.arrow = False
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.part = self.path.with_name(f".{self.path.name}.part")
         self._writer = None
         self._fh = None
 
@@ -351,32 +369,35 @@ class ResultWriter:
             if self._writer is None:
                 if self.kind == "parquet":
                     import pyarrow.parquet as pq
-                    self._writer = pq.ParquetWriter(self.path, table.schema, use_dictionary=False)
+                    self._writer = pq.ParquetWriter(self.part, table.schema, use_dictionary=False)
                 else:
                     import pyarrow.csv as pacsv
                     # The header as the csv module writes it (pyarrow would quote the names).
-                    self._fh = open(self.path, "wb")
+                    self._fh = open(self.part, "wb")
                     self._fh.write((",".join(table.column_names) + "\r\n").encode())
                     self._writer = pacsv.CSVWriter(self._fh, table.schema, write_options=pacsv.WriteOptions(
                         include_header=False, quoting_style="none"))
             self._writer.write_table(table)
             return
         if self._fh is None:
-            self._fh = open(self.path, "w", newline="")
+            self._fh = open(self.part, "w", newline="")
             self._csv = csv.writer(self._fh)
             self._csv.writerow(chunk.dtype.names)
         cols = [chunk[n].astype(int).tolist() if chunk.dtype[n] == bool else chunk[n].tolist()
                 for n in chunk.dtype.names]
         self._csv.writerows(zip(*cols))
 
-    def close(self) -> None:
-        """Finish the file."""
+    def close(self, complete: bool = True) -> None:
+        """Finish the file: renamed to its name, or (``complete`` False: an interrupted run) left as
+        ``.NAME.part`` with the rows so far."""
         if self._writer is not None:
             self._writer.close()
             self._writer = None
         if self._fh is not None:
             self._fh.close()
             self._fh = None
+        if complete and self.part.exists():
+            self.part.replace(self.path)
 
 
 def run_scenario(scenario: Scenario, calibration: Mapping[str, Any] | None = None,

@@ -45,6 +45,7 @@ import hashlib
 import itertools
 import json
 import math
+import os
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -522,9 +523,12 @@ def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None
         Run at most this many new points (then stop: a later call resumes).
     progress : bool
         tqdm progress bar (points done, rate, time left).
-    """
-    import os
 
+    Raises
+    ------
+    StudyError
+        A bad spec, or another study writing the same results file (its ``.lock``).
+    """
     from ..fmi.builds import BUILDS, DIST
     from ..build import ensure_built
 
@@ -537,6 +541,52 @@ def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None
     if fmu_dir is None:
         ensure_built(DIST, build)
         fmu_dir = str(DIST)
+    results.parent.mkdir(parents=True, exist_ok=True)
+    with _results_lock(results):  # two studies writing one file would interleave their rows
+        return _run_locked(spec, results, scheduler, workers, serial, limit, progress, fmu_dir, build)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class _results_lock:
+    """``RESULTS.lock`` beside the results, holding the writer's pid: a second study refuses (naming
+    it) while the first runs; a lock whose process is gone (killed) is taken over."""
+
+    def __init__(self, results: Path) -> None:
+        self.path = results.with_name(results.name + ".lock")
+
+    def __enter__(self):
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            except FileExistsError:
+                try:
+                    pid = int(self.path.read_text().split()[0])
+                except (OSError, ValueError, IndexError):
+                    pid = -1
+                if pid > 0 and _pid_alive(pid):
+                    raise StudyError(f"{self.path.with_suffix('')} is being written by another study (process "
+                                     f"{pid}, lock {self.path}): wait for it, or give another --out") from None
+                self.path.unlink(missing_ok=True)  # its writer is gone: a stale lock
+                continue
+            with os.fdopen(fd, "w") as fh:
+                fh.write(f"{os.getpid()}\n")
+            return self
+        raise StudyError(f"{self.path}: could not take the results lock")
+
+    def __exit__(self, *exc) -> None:
+        self.path.unlink(missing_ok=True)
+
+
+def _run_locked(spec, results, scheduler, workers, serial, limit, progress, fmu_dir, build) -> Path:
     points = spec.points()
     done = finished_ids(results)
     todo = [p for p in points if p["id"] not in done]
@@ -544,7 +594,6 @@ def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None
         todo = todo[:limit]
     columns = _columns(spec)
     new_file = not results.exists()
-    results.parent.mkdir(parents=True, exist_ok=True)
     bar = None
     if progress:
         from tqdm import tqdm
