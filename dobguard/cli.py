@@ -381,8 +381,16 @@ def _cmd_study(args) -> int:
 
     spec = StudySpec.from_toml(args.spec)
     from .fmi.builds import DIST
+    from .studies.runner import finished_ids
     out = args.out or DIST / "studies" / f"{spec.name}.csv"
-    print(f"study {spec.name}: {len(spec.points())} points -> {out}")
+    total = len(spec.points())
+    done = len(finished_ids(Path(out)) & {p["id"] for p in spec.points()})
+    if done == total:
+        print(f"study {spec.name}: already complete, all {total} points in {out} (nothing to run)")
+    elif done:
+        print(f"study {spec.name}: resuming, {done} of {total} points already in {out}")
+    else:
+        print(f"study {spec.name}: {total} points -> {out}")
     if args.build:
         from dataclasses import replace
         spec = replace(spec, build=args.build)
@@ -483,6 +491,7 @@ def build_parser() -> argparse.ArgumentParser:
         epilog="Results go under ./dist/ (or $DOBGUARD_DIST) unless --out says otherwise.")
     parser.add_argument("--version", action="version", version=f"dobguard {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
+    parser._subcommands = sub.choices  # name -> subparser (main() reports a subcommand's bad options there)
     p = sub.add_parser("build", help="build and validate the FMUs, the SSP and the container into dist/")
     p.add_argument("names", nargs="*", default=[],
                    help="FMUs to build: CollisionEstimator, BallScrewAxis (default: all builds, the SSP and container)")
@@ -598,7 +607,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="whose table (default estimator)")
     p.set_defaults(func=_cmd_docs)
     p = sub.add_parser("demo", help="the estimator FMU alone on synthetic signals")
-    p.add_argument("--seed", type=int, default=1, help="noise seed of the synthetic signals (default 1)")
+    p.add_argument("--seed", type=_seed, default=1, help="noise seed of the synthetic signals, 0 to 2147483647 "
+                                                       "(default 1)")
     p.add_argument("--peak-force", type=float, default=1500.0, help="[N] peak of the 3 ms half-sine impact")
     p.set_defaults(func=_cmd_demo)
     return parser
@@ -608,7 +618,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``dobguard`` console script."""
     from .bench.scenarios import ScenarioError
 
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # an unknown option of a subcommand: its own usage and options, not the top level's
+        parser._subcommands[args.command].error(f"unrecognized arguments: {' '.join(extra)}")
     for name in ("spec", "trace"):  # the README's dobguard/data/... examples work from any folder
         if getattr(args, name, None) is not None:
             setattr(args, name, shipped(getattr(args, name)))

@@ -382,3 +382,39 @@ def test_an_interrupted_streamed_run_leaves_no_truncated_file_under_its_name(tmp
         monkeypatch.setattr(master._Sink, "put", real)
         s = bench.run(PAPER_SCENARIOS["drill_7mm_x"], out=out)
     assert out.exists() and not (tmp_path / ".run.csv.part").exists() and s.rows == 4401
+
+
+def test_a_subcommands_unknown_option_shows_that_subcommands_usage(capsys):
+    with pytest.raises(SystemExit) as exc:
+        cli(["run", "drill_7mm_x", "--sed", "3"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "usage: dobguard run" in err and "unrecognized arguments: --sed 3" in err
+    with pytest.raises(SystemExit):
+        cli(["demo", "--seed=-5"])
+    assert "argument --seed: -5 is outside 0 to 2147483647" in capsys.readouterr().err
+
+
+def test_a_rerun_study_says_it_is_complete_or_resuming(tmp_path, dist, capsys, native_plant, native_estimator):
+    import shutil
+
+    folder = tmp_path / "fmus" / "native"
+    folder.mkdir(parents=True)
+    shutil.copy(native_plant[2], folder / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], folder / "CollisionEstimator.fmu")
+    spec = tmp_path / "s.toml"
+    spec.write_text(f'[study]\nname = "s"\nfmu_dir = "{(tmp_path / "fmus").as_posix()}"\nbuild = "native"\n'
+                    '[axes]\ndrill_diameter = [0.007]\nseed = [1, 2]\n')
+    out = tmp_path / "s.csv"
+    from dobguard.studies.runner import StudySpec, run_study
+    run_study(StudySpec.from_toml(spec), out, serial=True, progress=False, limit=1)
+    assert cli(["study", str(spec), "--serial", "--out", str(out)]) == 0
+    assert "resuming, 1 of 2 points already in" in capsys.readouterr().out
+    assert cli(["study", str(spec), "--serial", "--out", str(out)]) == 0
+    assert "already complete, all 2 points in" in capsys.readouterr().out
+
+
+def test_a_missing_fmu_names_the_command_that_builds_it(tmp_path):
+    from dobguard.fmi.fmurun import FmuInstance
+
+    with pytest.raises(FileNotFoundError, match="build it with `dobguard build`"):
+        FmuInstance(tmp_path / "CollisionEstimator.fmu")

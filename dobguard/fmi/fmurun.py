@@ -101,7 +101,7 @@ class FmuInstance:
 
         path = Path(path)
         if not path.is_file():
-            raise FileNotFoundError(f"FMU not found: {path} (build it with `python build_fmu.py`)")
+            raise FileNotFoundError(f"FMU not found: {path} (build it with `dobguard build`)")
         self.path = path
         self.model_description = md = read_model_description(str(path))
         self.fmi_version = int(md.fmiVersion.split(".")[0])
