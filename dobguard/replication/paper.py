@@ -18,8 +18,8 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from ..detection.calibration import (CALIBRATION_SEEDS, Calibration, calibrate, count_detections, cruise_samples,
-                                     idle_estimates, write_ssv)
+from ..detection.calibration import (CALIBRATION_SEEDS, Calibration, calibrate, count_detections, idle_estimates,
+                                     write_ssv)
 from ..bench.master import Bench
 from ..bench.scenarios import PAPER_SCENARIOS, Scenario
 
