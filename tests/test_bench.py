@@ -336,3 +336,26 @@ def test_calibrate_from_a_trace_file(tmp_path, capsys, bench):
     bad.write_text("time,current_ref,position\n0,1,0\n0.000125,x,0\n")
     assert cli(["calibrate", "--trace", str(bad)]) == 2
     assert "bad.csv:3: column 'current_ref': not a number" in capsys.readouterr().err
+
+
+def test_a_streamed_runs_summary_keeps_the_first_contact_and_detection_across_chunks(tmp_path):
+    """A run longer than one chunk: a later chunk's contact or alarm must not replace the first ones
+    (`dobguard run --out` prints the latency from them)."""
+    from dobguard.bench.master import DTYPE, RunSummary
+
+    def chunk(t0, contact_at, alarm_at):
+        c = np.zeros(10, DTYPE)
+        c["time"] = t0 + np.arange(10) * 0.001
+        if contact_at is not None:
+            c["plant.contact"][contact_at:] = True
+        if alarm_at is not None:
+            c["estimator.collision"][alarm_at:] = True
+            c["estimator.detection_time"][alarm_at:] = c["time"][alarm_at]
+        c["plant.force_collision_true"] = np.arange(10) + t0
+        return c
+
+    s = RunSummary("x", tmp_path / "r.csv")
+    s.update(chunk(0.0, 7, 9))
+    s.update(chunk(1.0, 2, 3))   # a second contact and alarm, earlier in their chunk
+    assert s.first_contact_time == pytest.approx(0.007) and s.detection_time == pytest.approx(0.009)
+    assert s.rows == 20 and s.end_time == pytest.approx(1.009) and s.peak_force_collision_true == pytest.approx(10.0)

@@ -433,3 +433,31 @@ def test_the_comparisons_offline_rules_find_the_fmus_own_alarm(glr, native_plant
             r = bench.run(sc, paper)
             row = first_rule_detection(r["estimator.force_collision"], 391.8, -421.2, 3, settle)
             assert row == int(np.flatnonzero(r["estimator.collision"])[0])
+
+
+@pytest.mark.parametrize("detector", [0, 1])
+def test_the_cutting_level_starts_from_zero_at_every_cut_entry(detector):
+    """Two cuts: at the second entry the level restarts from 0 (L = lam (x - mean) after its first
+    sample), in the per-sample path and in the vectorized one, whatever the first cut left."""
+    from collision_estimator import CollisionEstimator
+
+    params = {"detector": detector, "velocity_deadband": 0.02, "glr_mean": 5.0, "glr_sigma": 30.0}
+    rng = np.random.default_rng(4)
+    n = 3000
+    cur = rng.normal(2.0, 0.3, n)
+    pos = 0.1 + np.cumsum(rng.normal(1e-5, 1e-6, n))
+    cut = np.zeros(n, bool)
+    cut[500:1200] = True
+    cut[2000:2600] = True
+    est = CollisionEstimator(**params)
+    for k in range(2001):  # through the second entry's first sample
+        out = est.step(float(cur[k]), float(pos[k]), False, bool(cut[k]))
+        if k == 1199:
+            first_cut_level = est.get_state()["cutting_level"]
+    state = est.get_state()
+    mid = est._cut_mid
+    assert first_cut_level != 0.0
+    assert state["cutting_level"] == est._lam * (out[1] - mid - 0.0)  # from zero, not from the first cut's level
+    vec = CollisionEstimator(**params)
+    vec.run(cur[:2001], pos[:2001], cutting=cut[:2001])
+    assert vec.get_state()["cutting_level"] == state["cutting_level"]

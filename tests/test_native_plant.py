@@ -206,6 +206,7 @@ def test_bad_parameters_give_the_cores_message_at_initialization(fmu, version, p
 TABLES = [
     "time,force\n0,0\n0.001,abc\n",
     "time,force\n0,0\n0.001,5\n0.0005,2\n",
+    "time,force\n0,0\n0.001,5\n0.001,2\n",  # a repeated time stamp: a division by zero if accepted
     "time\n0\n",
     "",
     "t,f,g\n0,0\n",
