@@ -260,7 +260,8 @@ def test_a_seed_the_fmus_integer_cannot_hold_is_refused_naming_the_option(dist, 
     assert "--seed" in err and "outside 0 to 2147483647" in err and not dist.exists()
 
 
-def test_a_study_with_a_failed_point_fails_the_command(tmp_path, dist, capsys, native_plant, native_estimator):
+def _native_study(tmp_path, native_plant, native_estimator, axes: str):
+    """A study file over the native FMUs copied into a folder of their own; ``axes``: its [axes] lines."""
     import shutil
 
     folder = tmp_path / "fmus" / "native"
@@ -269,7 +270,13 @@ def test_a_study_with_a_failed_point_fails_the_command(tmp_path, dist, capsys, n
     shutil.copy(native_estimator[2], folder / "CollisionEstimator.fmu")
     spec = tmp_path / "s.toml"
     spec.write_text(f'[study]\nname = "s"\nfmu_dir = "{(tmp_path / "fmus").as_posix()}"\nbuild = "native"\n'
-                    '[axes]\ndrill_diameter = [0.007]\nestimator_step = [0.000125, 0.0003]\n')
+                    f'[axes]\n{axes}')
+    return spec
+
+
+def test_a_study_with_a_failed_point_fails_the_command(tmp_path, dist, capsys, native_plant, native_estimator):
+    spec = _native_study(tmp_path, native_plant, native_estimator,
+                         "drill_diameter = [0.007]\nestimator_step = [0.000125, 0.0003]\n")
     assert cli(["study", str(spec), "--serial", "--out", str(tmp_path / "s.csv")]) == 1
     out = capsys.readouterr().out
     assert "2 points in" in out and "1 failed" in out and "estimator_step 0.0003 s" in out
@@ -395,15 +402,7 @@ def test_a_subcommands_unknown_option_shows_that_subcommands_usage(capsys):
 
 
 def test_a_rerun_study_says_it_is_complete_or_resuming(tmp_path, dist, capsys, native_plant, native_estimator):
-    import shutil
-
-    folder = tmp_path / "fmus" / "native"
-    folder.mkdir(parents=True)
-    shutil.copy(native_plant[2], folder / "BallScrewAxis.fmu")
-    shutil.copy(native_estimator[2], folder / "CollisionEstimator.fmu")
-    spec = tmp_path / "s.toml"
-    spec.write_text(f'[study]\nname = "s"\nfmu_dir = "{(tmp_path / "fmus").as_posix()}"\nbuild = "native"\n'
-                    '[axes]\ndrill_diameter = [0.007]\nseed = [1, 2]\n')
+    spec = _native_study(tmp_path, native_plant, native_estimator, "drill_diameter = [0.007]\nseed = [1, 2]\n")
     out = tmp_path / "s.csv"
     from dobguard.studies.runner import StudySpec, run_study
     run_study(StudySpec.from_toml(spec), out, serial=True, progress=False, limit=1)
