@@ -354,3 +354,15 @@ def test_the_budget_calibration_above_a_quarter_millisecond_writes_the_paper_rul
     assert data["parameters"]["detector"] == 0 and data["parameters"]["calibration_step"] == 0.001
     assert data["glr_parameters"]["detector"] == 1 and data["parameters"] == data["paper_rule_parameters"]
     assert "does not hold its budget" in capsys.readouterr().out
+
+
+def test_the_pythonfmu_build_says_a_step_other_than_the_calibrations_once(estimator_fmu):
+    fmu = FmuInstance(estimator_fmu, "cal")
+    try:
+        fmu.initialize({"calibration_step": 0.001})
+        for k in range(3):
+            assert fmu.raw_do_step(fmu.c, k * 0.0005, 0.0005, 1) == 0  # pythonfmu 0.7.0: logged, status OK
+    finally:
+        fmu.close()
+    said = [m for m in fmu.messages if "calibrated for" in m]
+    assert len(said) == 1 and said[0].startswith("[warning]") and "0.0005 s is not the step 0.001 s" in said[0]

@@ -45,8 +45,10 @@ class CollisionEstimator(TableSlave):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=0.1, step_size=0.000125)
 
     def make_core(self, parameters):
-        self._warned_calibration = False
-        return _Core(**parameters)
+        core = _Core(**parameters)
+        # the calibration step is checked until its warning is said, and only where one is stated
+        self._check_calibration = core.params.calibration_step > 0.0
+        return core
 
     def core_timing(self, core):
         return core.params.sample_time, core.start_time, core.sample_index
@@ -60,10 +62,10 @@ class CollisionEstimator(TableSlave):
         if count is None:
             return False
         core = self._core
-        if not self._warned_calibration:
+        if self._check_calibration:
             said = core.step_mismatch(step_size)
             if said:
-                self._warned_calibration = True
+                self._check_calibration = False  # said once
                 self.log(f"fmi2DoStep: {said}", Fmi2Status.warning)
         out = core.host_step(current_time, step_size, count, self.current_ref, self.position, self.acknowledge,
                              self.cutting)
