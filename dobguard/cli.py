@@ -142,14 +142,15 @@ def _cmd_calibrate(args) -> int:
 
 def _host_every(args) -> int:
     """Samples per host step of ``--host-step`` (1 without it); ScenarioError if not a whole multiple."""
+    from dataclasses import replace
+
     from .bench.scenarios import PAPER_SCENARIOS, ScenarioError
-    from .detection.calibration import replace_step
 
     if args.host_step is None:
         return 1
     if not args.host_step > 0:
         raise ScenarioError(f"--host-step must be a positive time in s, got {args.host_step!r}")
-    sc = replace_step(PAPER_SCENARIOS[f"idle_{args.axis}"], args.host_step)
+    sc = replace(PAPER_SCENARIOS[f"idle_{args.axis}"], estimator_step=args.host_step)
     try:
         return sc.estimator_every()
     except ScenarioError as exc:

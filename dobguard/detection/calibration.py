@@ -349,6 +349,8 @@ def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None =
     estimator : dict, optional
         Estimator start values (a nominal model) for the idle runs.
     """
+    from dataclasses import replace
+
     from ..bench.scenarios import PAPER_SCENARIOS
 
     segments = []
@@ -362,7 +364,7 @@ def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None =
             from collision_estimator.core import host_inputs
 
             h = sc.sample_time()
-            m = replace_step(sc, host_step).estimator_every()
+            m = replace(sc, estimator_step=host_step).estimator_every()
             params = sc.estimator_parameters(estimator)
             mode = int(params.get("input_interpolation", 1))
             cur, pos = r["plant.current_ref"], r["plant.position"]
@@ -375,10 +377,3 @@ def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None =
         else:
             segments.append(cruise_samples(r["estimator.velocity"], r["estimator.force_collision"]))
     return np.concatenate(segments)
-
-
-def replace_step(scenario, host_step: float | None):
-    """``scenario`` with the estimator stepped every ``host_step`` (None: every sample)."""
-    from dataclasses import replace
-
-    return replace(scenario, estimator_step=host_step)

@@ -8,7 +8,7 @@ builds anew).  :class:`NativeEstimator` runs whole arrays through it and returns
 :meth:`~collision_estimator.CollisionEstimator.step` (tested).  :func:`offline_estimator` gives it
 where a C compiler is found and the Python core otherwise.
 
-Why ctypes: the library has five plain C functions over arrays, ctypes is in the standard library
+Why ctypes: the library has seven plain C functions over arrays, ctypes is in the standard library
 (no build step at install time, nothing to compile on a machine without a compiler, where the
 Python core serves), and the call overhead is per array, not per sample.
 """

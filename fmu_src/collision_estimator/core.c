@@ -365,7 +365,9 @@ static DOB_UNUSED void model_step(ModelState *s, ModelVars *v)
  * and u itself where |d| <= HOST_SNAP h (every sample when H = h: the per-sample step's numbers);
  * t_p is the last communication point whose step ran a sample; the inputs are held before there is
  * one, where t - t_p < H - h, and with input_interpolation = 0. */
-static int model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_t count, char *msg, size_t n_msg)
+/* (unused where the core is built without the FMI layer: the offline library) */
+static DOB_UNUSED int model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_t count, char *msg,
+                                    size_t n_msg)
 {
     const double h = s->sample_time, cur = v->current_ref, pos = v->position, cal = v->calibration_step;
     const double delay = H - h, tol = EST_HOST_SNAP * h, dt = t - s->host_t;

@@ -75,19 +75,3 @@ EST_EXPORT int64_t est_run(ModelState *s, ModelVars *v, const double *cur, const
     }
     return s->detection_count - before;
 }
-
-/* A host's steps: m steps of H from t0 (a step's inputs at its communication point), count[i] samples
- * each; the outputs after each step.  Exactly the FMU's doStep path (model_do_step). */
-EST_EXPORT void est_host_run(ModelState *s, ModelVars *v, const double *t, double H, const int64_t *count,
-                             const double *cur, const double *pos, int64_t m, double *f_col, uint8_t *collision)
-{
-    char msg[256];
-    int64_t i;
-    for (i = 0; i < m; ++i) {
-        v->current_ref = cur[i];
-        v->position = pos[i];
-        (void)model_do_step(s, v, t[i], H, count[i], msg, sizeof msg);
-        f_col[i] = v->force_collision;
-        collision[i] = (uint8_t)(v->collision != 0);
-    }
-}
