@@ -366,3 +366,11 @@ def test_the_pythonfmu_build_says_a_step_other_than_the_calibrations_once(estima
         fmu.close()
     said = [m for m in fmu.messages if "calibrated for" in m]
     assert len(said) == 1 and said[0].startswith("[warning]") and "0.0005 s is not the step 0.001 s" in said[0]
+
+
+def test_the_study_scores_an_alarm_before_contact_as_no_detection():
+    from dobguard.detection.hoststep import score
+
+    assert score([-3.0, 2.0, 4.0]) == {"detected": 2, "alarmed_before_contact": 1, "median_ms": 3.0, "worst_ms": 4.0}
+    none = score([-1.0])
+    assert none["detected"] == 0 and math.isnan(none["median_ms"])

@@ -34,7 +34,7 @@ DETECTORS = ("glr", "paper")
 
 
 def _seen_latency(result: np.ndarray) -> tuple[bool, float]:
-    """(detected, ms from the first contact to the first row the host reads the alarm in)."""
+    """(alarmed, ms from the first contact to the first row the host reads the alarm in; < 0: before it)."""
     contact = np.flatnonzero(result["plant.contact"])
     alarm = np.flatnonzero(result["estimator.collision"])
     if contact.size == 0:
@@ -74,6 +74,16 @@ def mode_parameters(mode: str, step: float) -> dict:
     if mode == "rate":
         return {"sample_time": step, "cutoff": min(1500.0, RATE_CUTOFF_TIMES_STEP / step)}
     raise ValueError(f"unknown mode {mode!r}; known: {', '.join(MODES)}")
+
+
+def score(latencies_ms) -> dict:
+    """Detections, alarms before the contact, median and worst latency [ms] of one test's alarmed runs
+    (an alarm before the contact is a false alarm that latched, not a detection)."""
+    lat = np.asarray(latencies_ms, dtype=float)
+    hits = lat[lat >= 0.0]
+    return {"detected": int(hits.size), "alarmed_before_contact": int((lat < 0.0).sum()),
+            "median_ms": float(np.median(hits)) if hits.size else math.nan,
+            "worst_ms": float(hits.max()) if hits.size else math.nan}
 
 
 def host_step_study(steps: Iterable[float] = HOST_STEPS, seeds: Iterable[int] = range(1, 21),
@@ -158,18 +168,14 @@ def host_step_study(steps: Iterable[float] = HOST_STEPS, seeds: Iterable[int] = 
                     row["moves"].setdefault(det, {}).setdefault(name, []).append(int(np.count_nonzero(
                         np.diff(r["estimator.collision"].astype(np.int8)) == 1) + int(r["estimator.collision"][0])))
                 else:
-                    detected, latency = _seen_latency(r)
-                    t = row["tests"].setdefault(det, {}).setdefault(name, {"detected": 0, "runs": 0,
-                                                                           "latencies_ms": []})
+                    alarmed, latency = _seen_latency(r)
+                    t = row["tests"].setdefault(det, {}).setdefault(name, {"runs": 0, "latencies_ms": []})
                     t["runs"] += 1
-                    t["detected"] += int(detected)
-                    if detected:
+                    if alarmed:
                         t["latencies_ms"].append(latency)
             for per in row["tests"].values():
                 for t in per.values():
-                    lat = np.array(t["latencies_ms"])
-                    t["median_ms"] = float(np.median(lat)) if lat.size else math.nan
-                    t["worst_ms"] = float(lat.max()) if lat.size else math.nan
+                    t.update(score(t["latencies_ms"]))
             rows.append(row)
             if out is not None:  # after every row: a long study keeps what it measured
                 out = Path(out)
@@ -197,13 +203,10 @@ def table(rows: list[dict]) -> str:
             runs = sum(len(v) for v in r["moves"][det].values())
 
             def cell(name):
-                # an alarm before the contact is a false alarm latched, not a detection
                 t = te[name]
-                lat = np.array(t["latencies_ms"])
-                hits = lat[lat >= 0.0]
-                text = (f"{hits.size}/{t['runs']}, {np.median(hits):.2f} [{hits.max():.2f}]" if hits.size
+                text = (f"{t['detected']}/{t['runs']}, {t['median_ms']:.2f} [{t['worst_ms']:.2f}]" if t["detected"]
                         else f"0/{t['runs']}")
-                early = int((lat < 0.0).sum())
+                early = t["alarmed_before_contact"]
                 return text + (f"; {early} alarmed before contact" if early else "")
             thr = (f"{ax['x']['glr_threshold']:.2f} / {ax['z']['glr_threshold']:.2f} sigma" if det == "glr"
                    else f"k = {ax['x']['paper_k']:.2f} / {ax['z']['paper_k']:.2f}")
