@@ -62,20 +62,39 @@ static void fc_info(const Instance *I, const char *fmt, ...)
     fc_emit(I, ST_OK, "logEvents", text);
 }
 
+/* "<function>: <text>", bounded by the buffer. */
+static void fc_line(char line[MESSAGE_LENGTH], const char *func, const char *fmt, va_list ap)
+{
+    int k = snprintf(line, MESSAGE_LENGTH, "%s: ", func);
+    if (k < 0 || k >= MESSAGE_LENGTH) k = 0;
+    vsnprintf(line + k, MESSAGE_LENGTH - (size_t)k, fmt, ap);
+}
+
 /* Log "<function>: <reason>" as an error (always, when the host gave a logger),
  * move to the Error phase, return ST_ERROR. */
 static Status fc_fail(Instance *I, const char *func, const char *fmt, ...)
 {
     char line[MESSAGE_LENGTH];
-    int k = snprintf(line, sizeof line, "%s: ", func);
     va_list ap;
-    if (k < 0 || (size_t)k >= sizeof line) k = 0;
     va_start(ap, fmt);
-    vsnprintf(line + k, sizeof line - (size_t)k, fmt, ap);
+    fc_line(line, func, fmt, ap);
     va_end(ap);
     I->cur.phase = PH_ERROR;
     fc_emit(I, ST_ERROR, "logStatusError", line);
     return ST_ERROR;
+}
+
+/* Log "<function>: <text>" as a warning (when the host gave a logger) and return ST_WARNING: the call
+ * did its work, the phase stays. */
+static Status fc_warn(Instance *I, const char *func, const char *fmt, ...)
+{
+    char line[MESSAGE_LENGTH];
+    va_list ap;
+    va_start(ap, fmt);
+    fc_line(line, func, fmt, ap);
+    va_end(ap);
+    fc_emit(I, ST_WARNING, "logStatusWarning", line);
+    return ST_WARNING;
 }
 
 /* 1 if the call is allowed in the current phase, else log, move to Error, 0. */
@@ -453,8 +472,10 @@ static int model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_
 static Status fc_do_step(Instance *I, const char *func, double t, double H)
 {
     char a[32], b[32];
+    char said[MESSAGE_LENGTH];
     double h, t0, end, tol, multiple;
     int64_t n, count = 0;
+    int model_warns;
     size_t i;
     Snapshot *c = &I->cur;
     if (!fc_allowed(I, func, PHASES(PH_STEP))) return ST_ERROR;
@@ -485,30 +506,21 @@ static Status fc_do_step(Instance *I, const char *func, double t, double H)
     }
     end = t + H - REMAINDER * h;
     while (t0 + (double)(n + count) * h < end) ++count;
-    {
-        char said[MESSAGE_LENGTH];
-        said[0] = '\0';
-        if (model_do_step(&c->ms, &c->vars, t, H, count, said, sizeof said) && !I->warned_model) {
-            char line[MESSAGE_LENGTH + 64];
-            I->warned_model = 1;
-            c->time = t + H;
-            snprintf(line, sizeof line, "%s: %s", func, said);
-            fc_emit(I, ST_WARNING, "logStatusWarning", line);
-            return ST_WARNING;
-        }
-    }
+    said[0] = '\0';
+    model_warns = model_do_step(&c->ms, &c->vars, t, H, count, said, sizeof said);
     c->time = t + H;
-    /* A step that is not a whole multiple of h is never silent: a warning, once per instance. */
+    /* Each warning once per instance: the model's about this step, then a step that is not a multiple of h. */
+    if (model_warns && !I->warned_model) {
+        I->warned_model = 1;
+        return fc_warn(I, func, "%s", said);
+    }
     multiple = (double)(int64_t)(H / h + 0.5); /* the nearest whole number of samples (H <= 1e6 h here) */
     if (!I->warned_step && H > 0.0 && fabs(H - multiple * h) > STEP_MULTIPLE_TOL * h) {
-        char line[MESSAGE_LENGTH];
         I->warned_step = 1;
-        snprintf(line, sizeof line, "%s: communication step %s s is not a whole multiple of sample_time %s s: "
-                 "the samples inside a step do not line up with the communication points (the outputs at t+H "
-                 "are the last sample's before it); step at a multiple of sample_time (said once per instance)",
-                 func, dob_repr(H, a), dob_repr(h, b));
-        fc_emit(I, ST_WARNING, "logStatusWarning", line);
-        return ST_WARNING;
+        return fc_warn(I, func, "communication step %s s is not a whole multiple of sample_time %s s: the samples "
+                                "inside a step do not line up with the communication points (the outputs at t+H "
+                                "are the last sample's before it); step at a multiple of sample_time (said once "
+                                "per instance)", dob_repr(H, a), dob_repr(h, b));
     }
     return ST_OK;
 }
