@@ -19,6 +19,21 @@ class ScenarioError(ValueError):
     """A scenario cannot be built; the message names what is wrong."""
 
 
+def samples_per_step(step: float, h: float = SAMPLE_TIME, name: str = "estimator_step") -> int:
+    """Samples of sample time ``h`` in a host step ``step``: a whole number >= 1.
+
+    Raises
+    ------
+    ScenarioError
+        ``step`` is not a positive whole multiple of ``h`` (to 1e-9 relative), naming it as ``name``.
+    """
+    step = float(step)
+    m = int(round(step / h)) if step == step and abs(step) < 1e6 else 0
+    if m < 1 or abs(m * h - step) > 1e-9 * step:
+        raise ScenarioError(f"{name} {step!r} s is not a positive whole multiple of the sample time {h} s")
+    return m
+
+
 @dataclass(frozen=True)
 class Scenario:
     """Start values for the plant and the estimator, and how to run them.
@@ -115,15 +130,12 @@ class Scenario:
         ScenarioError
             A step that is not a positive whole multiple of the sample time.
         """
-        h = self.sample_time()
         if self.estimator_step is None:
             return 1
-        step = float(self.estimator_step)
-        m = int(round(step / h)) if step == step and abs(step) < 1e6 else 0
-        if m < 1 or abs(m * h - step) > 1e-9 * step:
-            raise ScenarioError(f"scenario '{self.name}': estimator_step {step!r} s is not a positive whole "
-                                f"multiple of the sample time {h} s (the bench steps the plant every sample)")
-        return m
+        try:
+            return samples_per_step(self.estimator_step, self.sample_time())
+        except ScenarioError as exc:
+            raise ScenarioError(f"scenario '{self.name}': {exc} (the bench steps the plant every sample)") from None
 
     def with_seed(self, seed: int) -> "Scenario":
         """The same scenario with another noise seed."""

@@ -392,10 +392,12 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
     h_plant = float((plant or {}).get("sample_time", 0.000125))
     every = 1
     if host_step:
-        every = int(round(host_step / h_plant))
-        if every < 1 or abs(every * h_plant - host_step) > 1e-9 * host_step:
-            raise BudgetError(f"host step {host_step!r} s is not a positive whole multiple of the sample time "
-                              f"{h_plant} s")
+        from ..bench.scenarios import ScenarioError, samples_per_step
+
+        try:
+            every = samples_per_step(host_step, h_plant, "host step")
+        except ScenarioError as exc:
+            raise BudgetError(str(exc)) from None
     say(f"whitening: AR({order}) fit to {whiten_minutes:g} idle minutes (seed {seed}) ...")
     x_fit = idle_estimates(axis, base, whiten_minutes, seed, plant, host_every=every)
     mean, a, sigma = fit_whitening([x_fit], order)

@@ -391,11 +391,9 @@ def _calibration(point, plant, est):
 
 def _host_every(point) -> int:
     """Samples per host step of the point's ``estimator_step`` (ValueError if not a whole multiple)."""
-    step, h = float(point.get("estimator_step", 0.000125)), 0.000125
-    every = int(round(step / h))
-    if every < 1 or abs(every * h - step) > 1e-9 * step:
-        raise ValueError(f"estimator_step {step!r} s is not a positive whole multiple of the sample time {h} s")
-    return every
+    from ..bench.scenarios import samples_per_step
+
+    return samples_per_step(point.get("estimator_step", 0.000125))
 
 
 def _false_alarms(cal_key: str, rho: np.ndarray, k: float, n: int) -> float:
