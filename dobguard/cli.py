@@ -142,19 +142,14 @@ def _cmd_calibrate(args) -> int:
 
 def _host_every(args) -> int:
     """Samples per host step of ``--host-step`` (1 without it); ScenarioError if not a whole multiple."""
-    from dataclasses import replace
-
-    from .bench.scenarios import PAPER_SCENARIOS, ScenarioError
+    from .bench.scenarios import ScenarioError, samples_per_step
 
     if args.host_step is None:
         return 1
-    if not args.host_step > 0:
-        raise ScenarioError(f"--host-step must be a positive time in s, got {args.host_step!r}")
-    sc = replace(PAPER_SCENARIOS[f"idle_{args.axis}"], estimator_step=args.host_step)
     try:
-        return sc.estimator_every()
+        return samples_per_step(args.host_step)
     except ScenarioError as exc:
-        raise ScenarioError(f"--host-step: {str(exc).split(': ', 1)[1]}") from None
+        raise ScenarioError(f"--host-step: {exc}") from None
 
 
 def _cmd_host_steps(args) -> int:
