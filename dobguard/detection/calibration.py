@@ -349,9 +349,7 @@ def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None =
     estimator : dict, optional
         Estimator start values (a nominal model) for the idle runs.
     """
-    from dataclasses import replace
-
-    from ..bench.scenarios import PAPER_SCENARIOS
+    from ..bench.scenarios import PAPER_SCENARIOS, samples_per_step
 
     segments = []
     for seed in seeds:
@@ -361,18 +359,14 @@ def idle_estimates(bench, axis: str, seeds: Iterable[int], traces: dict | None =
             traces[f"idle_{axis}"] = r
         if host_step:
             from collision_estimator import CollisionEstimator
-            from collision_estimator.core import host_inputs
+            from collision_estimator.core import host_view
 
             h = sc.sample_time()
-            m = replace(sc, estimator_step=host_step).estimator_every()
-            params = sc.estimator_parameters(estimator)
-            mode = int(params.get("input_interpolation", 1))
-            cur, pos = r["plant.current_ref"], r["plant.position"]
-            if abs(float(params.get("sample_time", h)) - m * h) <= 1e-9 * m * h:  # the DOB at the host's rate
-                est = CollisionEstimator(**params).run(cur[::m].copy(), pos[::m].copy())
-            else:
-                est = CollisionEstimator(**params).run(host_inputs(cur, m, h, 0.0, mode),
-                                                       host_inputs(pos, m, h, 0.0, mode))
+            m = samples_per_step(host_step, h)
+            core = CollisionEstimator(**sc.estimator_parameters(estimator))
+            hp = core.params
+            est = core.run(host_view(r["plant.current_ref"], m, h, hp.sample_time, hp.input_interpolation),
+                           host_view(r["plant.position"], m, h, hp.sample_time, hp.input_interpolation))
             segments.append(cruise_samples(est.velocity, est.force_collision))
         else:
             segments.append(cruise_samples(r["estimator.velocity"], r["estimator.force_collision"]))

@@ -179,18 +179,15 @@ class FastIdle:
         m = self.host_every
         if m == 1:
             return current, position
-        from collision_estimator.core import host_inputs
+        from collision_estimator.core import host_view
 
         if n % m:
             raise ValueError(f"with host_every = {m} a chunk is a whole number of host steps, got {n} samples")
-        h = self.plant.h
-        if abs(self.est.params.sample_time - m * h) <= 1e-9 * m * h:  # the DOB at the host's rate
-            return current[::m].copy(), position[::m].copy()
-        mode = self.est.params.input_interpolation
+        h, ep = self.plant.h, self.est.params
         prev = self._host_last or (None, None)
         self._host_last = (float(current[-m]), float(position[-m]))  # the last communication point
-        return (host_inputs(current, m, h, 0.0, mode, first, prev[0]),
-                host_inputs(position, m, h, 0.0, mode, first, prev[1]))
+        return (host_view(current, m, h, ep.sample_time, ep.input_interpolation, first, prev[0]),
+                host_view(position, m, h, ep.sample_time, ep.input_interpolation, first, prev[1]))
 
     def run(self, hours: float, threshold_factors: Iterable[float] = (2.0, 3.0, 4.0, 5.0),
             chunk: int = 1 << 20, settle: float = 0.05) -> IdleStatistics:

@@ -1093,3 +1093,17 @@ def host_inputs(values: "np.ndarray", every: int, sample_time: float, start_time
     d = ((start_time + (first_index + k) * h) - t_i) - (every * h - h)
     tol = HOST_SNAP * h
     return np.where((d >= -tol) & (d <= tol), u, u + d * slope)
+
+
+def host_view(values: "np.ndarray", every: int, grid_time: float, sample_time: float, interpolation: int = 1,
+              first_index: int = 0, previous: float | None = None) -> "np.ndarray":
+    """What an estimator of ``sample_time`` processes when a host reads ``values`` (a signal on the grid
+    ``k*grid_time``) every ``every`` samples and steps it by ``every*grid_time``: every ``every``-th
+    value where the estimator runs at the host's rate (``sample_time = every*grid_time``: one sample a
+    step), else :func:`host_inputs` (the samples inside each step, as ``input_interpolation`` makes them).
+    """
+    import numpy as np
+
+    if abs(sample_time - every * grid_time) <= 1e-9 * every * grid_time:
+        return np.asarray(values, dtype=float)[::every].copy()
+    return host_inputs(values, every, grid_time, 0.0, interpolation, first_index, previous)
