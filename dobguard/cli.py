@@ -82,14 +82,17 @@ def _cmd_calibrate(args) -> int:
         return _calibrate_budget(args, nominal)
     if args.trace or args.spec:
         from collision_estimator import CollisionEstimator
-        from collision_estimator.core import host_inputs
+        from collision_estimator.core import host_view
 
         from .traces.reader import read_trace
         nominal.update(_gains(args))
-        tr = read_trace(_trace_spec(args))
+        spec = _trace_spec(args)
+        tr = read_trace(spec)
         est = CollisionEstimator(preset=args.axis, **nominal)
-        h, mode = est.params.sample_time, est.params.input_interpolation
-        r = est.run(host_inputs(tr["current_ref"], every, h, 0.0, mode), host_inputs(tr["position"], every, h, 0.0, mode))
+        # the trace is on its own grid (spec.sample_time); the estimator may run at the host's rate
+        ep = est.params
+        r = est.run(host_view(tr["current_ref"], every, spec.sample_time, ep.sample_time, ep.input_interpolation),
+                    host_view(tr["position"], every, spec.sample_time, ep.sample_time, ep.input_interpolation))
         f = cruise_samples(r.velocity, r.force_collision, args.fraction)
         source = f"trace {args.trace or args.spec}"
     else:

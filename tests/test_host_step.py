@@ -374,3 +374,22 @@ def test_the_study_scores_an_alarm_before_contact_as_no_detection():
     assert score([-3.0, 2.0, 4.0]) == {"detected": 2, "alarmed_before_contact": 1, "median_ms": 3.0, "worst_ms": 4.0}
     none = score([-1.0])
     assert none["detected"] == 0 and math.isnan(none["median_ms"])
+
+
+def test_a_trace_calibration_at_a_host_step_sees_what_the_bench_calibration_sees(tmp_path, monkeypatch, bench):
+    """`calibrate --trace idle.csv --host-step 0.002`: the trace on its 8 kHz grid, the DOB at the host's
+    rate reading every 16th sample, as on the bench: the idle spread agrees with the bench's calibration
+    at that step (within 25 %; other seeds and samples)."""
+    import json
+
+    from dobguard.cli import main as cli
+
+    from dobguard.bench.scenarios import Scenario
+
+    monkeypatch.setattr("dobguard.fmi.builds.DIST", tmp_path / "dist")
+    idle = tmp_path / "idle.csv"  # a 2 m stroke: enough cruise for a calibration at 2 ms (>= 1000 samples)
+    bench.run(Scenario("long_idle_x", "x", None, duration=3.0, seed=7, plant={"end_position": 2.0}), out=idle)
+    assert cli(["calibrate", "--trace", str(idle), "--host-step", "0.002", "--out", str(tmp_path / "t.json")]) == 0
+    assert cli(["calibrate", "--host-step", "0.002", "--out", str(tmp_path / "b.json")]) == 0
+    t, b = (json.loads((tmp_path / n).read_text())["calibration"] for n in ("t.json", "b.json"))
+    assert t["std"] == pytest.approx(b["std"], rel=0.25) and 30.0 < b["std"] < 70.0
