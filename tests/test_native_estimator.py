@@ -128,8 +128,8 @@ def test_binary_needs_no_python(native_estimator, version, tmp_path):
     undefined = [line.split()[-1] for line in nm.stdout.splitlines()]
     assert undefined and not [s for s in undefined if s.startswith(("Py", "_Py"))]
     assert {s.split("@")[0] for s in undefined if not s.startswith(("_", "__"))} <= {
-        "calloc", "ceil", "free", "malloc", "memcpy", "memmove", "snprintf", "sqrt", "strcmp", "strlen", "strncmp",
-        "strtod", "strtol", "vsnprintf"}
+        "calloc", "ceil", "free", "malloc", "memchr", "memcmp", "memcpy", "memmove", "snprintf", "sqrt", "strcmp",
+        "strlen", "strncmp", "strtod", "strtol", "vsnprintf"}
 
 
 # ----------------------------------------------------------------- equality

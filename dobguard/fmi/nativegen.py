@@ -27,7 +27,7 @@ from .fmubuild import format_number, unit_definitions
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
 #: The shared FMI layer (model.h is the contract a model's core.c implements).
-LAYER_FILES = ("model.h", "fmu_core.h", "fmu_core.c")
+LAYER_FILES = ("model.h", "fmu_state.h", "fmu_core.h", "fmu_core.c")
 API_FILE = {2: "fmi2_api.c", 3: "fmi3_api.c"}
 #: Value reference of FMI 3's independent variable ``time``, outside the table's.
 VR_TIME = 1000000

@@ -410,3 +410,81 @@ static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n)
     *t0 = s->start_time;
     *n = s->n;
 }
+
+/* A derived constant: its name, place and size (model_check_state compares each with its re-derivation). */
+typedef struct {
+    const char *name;
+    size_t offset, size;
+} EstConstant;
+#define EST_CONSTANT(f) {#f, offsetof(ModelState, f), sizeof(((ModelState *)0)->f)}
+
+/* ModelState's constants, in its order: everything before the run state (primed). */
+static const EstConstant EST_CONSTANTS[] = {
+    EST_CONSTANT(alpha), EST_CONSTANT(beta), EST_CONSTANT(gamma), EST_CONSTANT(thrust_gain),
+    EST_CONSTANT(g_mass), EST_CONSTANT(force_gravity), EST_CONSTANT(damping), EST_CONSTANT(coulomb),
+    EST_CONSTANT(threshold), EST_CONSTANT(threshold_lower), EST_CONSTANT(deadband), EST_CONSTANT(sample_time),
+    EST_CONSTANT(n_required), EST_CONSTANT(n_settle), EST_CONSTANT(start_time), EST_CONSTANT(glr),
+    EST_CONSTANT(glr_mean), EST_CONSTANT(glr_sigma), EST_CONSTANT(whiten), EST_CONSTANT(shape),
+    EST_CONSTANT(filter_window), EST_CONSTANT(filter_ramp), EST_CONSTANT(filter_norm), EST_CONSTANT(cut_lambda),
+    EST_CONSTANT(cut_mid), EST_CONSTANT(rule_upper), EST_CONSTANT(rule_lower), EST_CONSTANT(rule_count),
+    EST_CONSTANT(n_cut_settle), EST_CONSTANT(interpolate),
+};
+
+/* CollisionEstimator.set_state's checks, in its order and with its messages (sample_index first: the
+ * counters are bounded by it); then what only the C state holds: the residual ring and the constants. */
+static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *v, double start_time, char *msg,
+                                        size_t n)
+{
+    const int64_t k = s->n;
+    ModelState derived;
+    ModelVars vars;
+    size_t i;
+    int j;
+    if (dob_check_within(msg, n, "sample_index", k, 0, DOB_MAX_SAMPLE_INDEX)) return 1;
+    if (dob_check_within(msg, n, "primed", s->primed, 0, 1) || dob_check_finite(msg, n, "s1", s->s1)
+        || dob_check_finite(msg, n, "sv", s->sv) || dob_check_finite(msg, n, "s2", s->s2)
+        || dob_check_finite(msg, n, "z_prev", s->z_prev) || dob_check_within(msg, n, "run_up", s->run_up, 0, k)
+        || dob_check_within(msg, n, "run_lo", s->run_lo, 0, k) || dob_check_within(msg, n, "latched", s->latched, 0, 1))
+        return 1;
+    /* the latched alarm's sample, -1 with none */
+    if (s->latched ? dob_check_within(msg, n, "detection_index", s->detection_index, 0, k - 1)
+                   : dob_check_within(msg, n, "detection_index", s->detection_index, -1, -1))
+        return 1;
+    if (dob_check_within(msg, n, "detection_count", s->detection_count, 0, k)
+        || dob_check_finite(msg, n, "start_time", s->start_time)
+        || dob_check_finite_array(msg, n, "whiten_history", s->hx, EST_WHITEN_ORDER))
+        return 1;
+    /* the residuals twice over (a window is one contiguous read), the last write at rpos */
+    if (dob_check_within(msg, n, "rpos", s->rpos, 0, EST_GLR_HISTORY - 1)) return 1;
+    for (j = 0; j < EST_GLR_HISTORY; ++j) {
+        if (memcmp(&s->rbuf[j], &s->rbuf[j + EST_GLR_HISTORY], sizeof(double)) != 0) {
+            snprintf(msg, n, "%s: the residual ring's two copies differ at %d", MODEL_STATE_LABEL, j);
+            return 1;
+        }
+    }
+    if (dob_check_finite_array(msg, n, "residual_history", s->rbuf + s->rpos + 1, EST_GLR_HISTORY)
+        || dob_check_finite(msg, n, "statistic", s->statistic)
+        || dob_check_within(msg, n, "cutting", s->cutting, 0, 1)
+        || dob_check_finite(msg, n, "cutting_level", s->cut_level))
+        return 1;
+    /* the sample of the last change of cutting, NO_EDGE before the first */
+    if (s->cut_edge != NO_EDGE && dob_check_within(msg, n, "cutting_edge", s->cut_edge, 0, k - 1)) return 1;
+    if (dob_check_within(msg, n, "host_primed", s->host_primed, 0, 1)
+        || dob_check_finite(msg, n, "host_time", s->host_t)
+        || dob_check_finite(msg, n, "host_current_ref", s->host_cur)
+        || dob_check_finite(msg, n, "host_position", s->host_pos))
+        return 1;
+    /* the constants: what model_init derives from these parameters and start time, bit for bit (sqrt and
+     * arithmetic only: IEEE-exact wherever the state is restored) */
+    memset(&derived, 0, sizeof derived);
+    memcpy(&vars, v, sizeof vars);
+    if (model_init(&derived, &vars, start_time, NULL, msg, n)) return 1;
+    for (i = 0; i < sizeof EST_CONSTANTS / sizeof EST_CONSTANTS[0]; ++i) {
+        const EstConstant *c = &EST_CONSTANTS[i];
+        if (memcmp((const char *)s + c->offset, (const char *)&derived + c->offset, c->size) != 0) {
+            snprintf(msg, n, "%s: constant '%s' is not the one its parameters give", MODEL_STATE_LABEL, c->name);
+            return 1;
+        }
+    }
+    return 0;
+}

@@ -2,6 +2,9 @@
 #ifndef COLLISION_ESTIMATOR_CORE_H
 #define COLLISION_ESTIMATOR_CORE_H
 
+/* The prefix of the restore checks' messages (model.h; core.py set_state writes the same). */
+#define MODEL_STATE_LABEL "estimator state"
+
 #include "variables.h"
 
 /* core.py WHITEN_ORDER, GLR_WINDOWS, GLR_HISTORY; filters: a step per window, a ramp for L >= 2 */

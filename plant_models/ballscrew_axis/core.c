@@ -881,9 +881,9 @@ static void reset_run(ModelState *s, ModelVars *p, double start_time)
     outputs(s, p, 0.0, 0.0);
 }
 
-/* BallScrewAxis.__init__: derived constants, the table, the trajectory; then reset */
-static int model_init(ModelState *s, ModelVars *p, double start_time, const char *resource_dir, char *msg,
-                      size_t n)
+/* BallScrewAxis.__init__: derived constants, the table (where load_table: model_check_state
+ * re-derives the rest without reading files), the trajectory */
+static int derive(ModelState *s, const ModelVars *p, const char *resource_dir, int load_table, char *msg, size_t n)
 {
     double dur[7], jerk[7], distance, direction, de, inertia, a_stop, limit, wdt, x;
     int n_fwd, n_back;
@@ -907,7 +907,7 @@ static int model_init(ModelState *s, ModelVars *p, double start_time, const char
         s->tool_stiffness = p->tool_modulus * area / p->tool_overhang;
         s->tool_break_force = pow(PLANT_PI, 2.0) * p->tool_modulus * inertia / pow(0.7 * p->tool_overhang, 2.0);
     }
-    if (p->impact_type == 5 && load_profile(s, p->impact_table, resource_dir, msg, n)) return 1;
+    if (load_table && p->impact_type == 5 && load_profile(s, p->impact_table, resource_dir, msg, n)) return 1;
     distance = p->end_position - p->start_position;
     x = fabs(distance);
     n_fwd = s_curve(x, p->feed_rate, p->acceleration, p->jerk, dur, jerk, msg, n);
@@ -943,6 +943,13 @@ static int model_init(ModelState *s, ModelVars *p, double start_time, const char
     s->ripple_k = 2.0 * PLANT_PI / p->ripple_period;
     s->impact_on = p->impact_type != 0;
     s->cut_on = p->cutting_mean != 0.0 || p->cutting_amplitude != 0.0;
+    return 0;
+}
+
+static int model_init(ModelState *s, ModelVars *p, double start_time, const char *resource_dir, char *msg,
+                      size_t n)
+{
+    if (derive(s, p, resource_dir, 1, msg, n)) return 1;
     reset_run(s, p, start_time);
     return 0;
 }
@@ -1026,4 +1033,125 @@ static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n)
     *h = s->h;
     *t0 = s->start_time;
     *n = s->n;
+}
+
+/* A derived constant: its name, place and doubles (0: one int32_t), for model_check_state. */
+typedef struct {
+    const char *name;
+    size_t offset;
+    int doubles;
+} PlantConstant;
+#define PLANT_DOUBLES(f) {#f, offsetof(ModelState, f), (int)(sizeof(((ModelState *)0)->f) / sizeof(double))}
+#define PLANT_INT(f) {#f, offsetof(ModelState, f), 0}
+#define PLANT_PROFILE(f) PLANT_INT(f.n_segments), PLANT_DOUBLES(f.t), PLANT_DOUBLES(f.p), PLANT_DOUBLES(f.v), \
+    PLANT_DOUBLES(f.a), PLANT_DOUBLES(f.j), PLANT_DOUBLES(f.end), PLANT_DOUBLES(f.duration)
+
+/* ModelState's constants, in its order, up to the impact table (checked on its own: it comes from a file). */
+static const PlantConstant PLANT_CONSTANTS[] = {
+    PLANT_DOUBLES(kf), PLANT_DOUBLES(mass_screw), PLANT_DOUBLES(mass_stage), PLANT_DOUBLES(mass_total),
+    PLANT_DOUBLES(h), PLANT_DOUBLES(dt), PLANT_DOUBLES(tool_stiffness), PLANT_DOUBLES(tool_break_force),
+    PLANT_DOUBLES(counts_per_meter), PLANT_DOUBLES(kp_v), PLANT_DOUBLES(ki_v), PLANT_DOUBLES(force_gravity),
+    PLANT_DOUBLES(stop_current), PLANT_DOUBLES(stop_deceleration), PLANT_DOUBLES(noise_a), PLANT_DOUBLES(noise_b),
+    PLANT_DOUBLES(lag), PLANT_DOUBLES(lag_avg), PLANT_DOUBLES(f_tooth), PLANT_DOUBLES(ripple_k),
+    PLANT_INT(impact_on), PLANT_INT(cut_on), PLANT_PROFILE(fwd), PLANT_PROFILE(back),
+};
+
+/* Relative difference a constant may have from its re-derivation: exp, pow and sin are the C
+ * library's, which may round the last bit otherwise where the state is restored. */
+#define PLANT_CONSTANT_RTOL 1e-12
+
+/* The impact table as load_profile leaves it: 2..MAX_TABLE_ROWS rows of finite values at increasing
+ * times with impact_type 5, none otherwise, zeros after the last row. */
+static int check_table(const ModelState *s, const ModelVars *p, char *msg, size_t n)
+{
+    const int32_t rows = s->n_table;
+    int32_t k;
+    if (p->impact_type == 5 ? dob_check_within(msg, n, "n_table", rows, 2, MAX_TABLE_ROWS)
+                            : dob_check_within(msg, n, "n_table", rows, 0, 0))
+        return 1;
+    if (dob_check_finite_array(msg, n, "table_time", s->table_time, rows)
+        || dob_check_finite_array(msg, n, "table_force", s->table_force, rows))
+        return 1;
+    for (k = 1; k < rows; ++k) {
+        if (!(s->table_time[k] > s->table_time[k - 1])) {
+            snprintf(msg, n, "%s: table_time[%d] does not increase", MODEL_STATE_LABEL, (int)k);
+            return 1;
+        }
+    }
+    for (k = rows; k < MAX_TABLE_ROWS; ++k) {
+        if (s->table_time[k] != 0.0 || s->table_force[k] != 0.0) {
+            snprintf(msg, n, "%s: table row %d is after the last (n_table = %d) but not empty", MODEL_STATE_LABEL,
+                     (int)k, (int)rows);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* BallScrewAxis.set_state's checks, in its order and with its messages (n first: the counters are bounded
+ * by it); then what only the C state holds: the impact table and the constants. */
+static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *p, double start_time, char *msg,
+                                        size_t n)
+{
+    const char *name[] = {"z", "v", "zs", "vs", "i_act", "i_ref", "integ", "pos_prev", "noise", "pen_ref",
+                          "pen_break", "offset", "stop_t", "stop_direction", "hold_position", "position",
+                          "position_reference", "start_time"};
+    const double value[] = {s->z, s->v, s->zs, s->vs, s->i_act, s->i_ref, s->integ, s->pos_prev, s->noise,
+                            s->pen_ref, s->pen_break, s->offset, s->stop_t, s->stop_direction, s->hold_position,
+                            s->position, s->position_reference, s->start_time};
+    ModelState *derived;
+    size_t i;
+    int failed = 0;
+    (void)start_time; /* the layer holds the run's start against it */
+    if (dob_check_within(msg, n, "n", s->n, 0, DOB_MAX_SAMPLE_INDEX)) return 1;
+    for (i = 0; i < sizeof value / sizeof value[0]; ++i)
+        if (dob_check_finite(msg, n, name[i], value[i])) return 1;
+    if (s->stop_direction != 0.0 && s->stop_direction != 1.0 && s->stop_direction != -1.0) {
+        char a[32];
+        snprintf(msg, n, "%s: stop_direction = %s is not -1, 0 or 1", MODEL_STATE_LABEL, dob_repr(s->stop_direction, a));
+        return 1;
+    }
+    /* tool_force's phases: intact, buckled, broken; a broken tool's second hit */
+    if (dob_check_within(msg, n, "phase", s->phase, 0, 2) || dob_check_within(msg, n, "hits", s->hits, 1, 2)
+        || dob_check_within(msg, n, "broken", s->broken, 0, 1)
+        || dob_check_within(msg, n, "stop_prev", s->stop_prev, 0, 1)
+        || dob_check_within(msg, n, "stopping", s->stopping, 0, 1)
+        || dob_check_within(msg, n, "contact", s->contact, 0, 1)
+        || dob_check_within(msg, n, "stopped", s->stopped, 0, 1))
+        return 1;
+    /* random.getstate(): MT19937's position 0..624 (624: regenerate first), gauss()'s cached value */
+    if (dob_check_within(msg, n, "rng.index", s->rng.index, 0, MT_N)
+        || dob_check_within(msg, n, "rng.has_gauss_next", s->rng.has_gauss_next, 0, 1)
+        || (s->rng.has_gauss_next && dob_check_finite(msg, n, "rng.gauss_next", s->rng.gauss_next)))
+        return 1;
+    if (check_table(s, p, msg, n)) return 1;
+    /* the constants: what derive gives for these parameters (the table is not re-read), integers exactly */
+    derived = (ModelState *)malloc(sizeof *derived);
+    if (!derived) {
+        snprintf(msg, n, "%s: out of memory to check it", MODEL_STATE_LABEL);
+        return 1;
+    }
+    if (derive(derived, p, NULL, 0, msg, n)) {
+        free(derived);
+        return 1;
+    }
+    for (i = 0; i < sizeof PLANT_CONSTANTS / sizeof PLANT_CONSTANTS[0] && !failed; ++i) {
+        const PlantConstant *c = &PLANT_CONSTANTS[i];
+        const char *got = (const char *)s + c->offset, *want = (const char *)derived + c->offset;
+        int k;
+        if (c->doubles == 0) {
+            failed = memcmp(got, want, sizeof(int32_t)) != 0;
+        }
+        for (k = 0; k < c->doubles && !failed; ++k) {
+            double x, y;
+            memcpy(&x, got + k * sizeof(double), sizeof x);
+            memcpy(&y, want + k * sizeof(double), sizeof y);
+            /* written as !(ok): NaN fails */
+            failed = !(fabs(x - y) <= PLANT_CONSTANT_RTOL * (fabs(x) > fabs(y) ? fabs(x) : fabs(y)));
+        }
+        if (failed)
+            snprintf(msg, n, "%s: constant '%s' is not the one its parameters give", MODEL_STATE_LABEL, c->name);
+    }
+    free(derived);
+    return failed;
 }

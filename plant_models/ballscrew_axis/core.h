@@ -2,6 +2,9 @@
 #ifndef BALLSCREW_AXIS_CORE_H
 #define BALLSCREW_AXIS_CORE_H
 
+/* The prefix of the restore checks' messages (model.h; core.py set_state writes the same). */
+#define MODEL_STATE_LABEL "plant state"
+
 #include "variables.h"
 
 /* The inputs are held over a communication step: the FMI layer runs model_step per sample. */

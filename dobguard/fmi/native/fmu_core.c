@@ -240,38 +240,50 @@ static const char *fc_value_text(VarType type, double value, char buf[32])
     return buf;
 }
 
-/* The parameters' declared ranges in table order (EstimatorParameters.from_values),
- * then the model's own checks and derivations. */
-static Status fc_exit_initialization(Instance *I, const char *func)
+/* The parameters' declared ranges in table order (EstimatorParameters.from_values): 0, or the
+ * first parameter outside them named in msg. */
+static int fc_check_parameters(const ModelVars *vars, char *msg, size_t n)
 {
-    char msg[MESSAGE_LENGTH], a[32], b[32];
+    char a[32], b[32];
     size_t i;
-    if (!fc_allowed(I, func, PHASES(PH_INITIALIZATION))) return ST_ERROR;
-    msg[0] = '\0';
-    for (i = 0; i < N_VARS && msg[0] == '\0'; ++i) {
+    for (i = 0; i < N_VARS; ++i) {
         const VarInfo *var = &VAR_INFO[i];
-        const char *base = (const char *)&I->cur.vars + var->offset;
+        const char *base = (const char *)vars + var->offset;
         double value;
         if (var->causality != CA_PARAMETER || var->type == VT_BOOLEAN || var->type == VT_STRING) continue;
         if (var->type == VT_REAL) {
             memcpy(&value, base, sizeof value);
             if (!(value - value == 0.0)) {
-                snprintf(msg, sizeof msg, "parameter '%s' must be finite, got %s", var->name, dob_repr(value, a));
-                break;
+                snprintf(msg, n, "parameter '%s' must be finite, got %s", var->name, dob_repr(value, a));
+                return 1;
             }
         } else {
             int32_t iv;
             memcpy(&iv, base, sizeof iv);
             value = iv;
         }
-        if (var->has_min && value < var->min)
-            snprintf(msg, sizeof msg, "parameter '%s' must be >= %s, got %s", var->name,
-                     fc_value_text(var->type, var->min, a), fc_value_text(var->type, value, b));
-        else if (var->has_max && value > var->max)
-            snprintf(msg, sizeof msg, "parameter '%s' must be <= %s, got %s", var->name,
-                     fc_value_text(var->type, var->max, a), fc_value_text(var->type, value, b));
+        if (var->has_min && value < var->min) {
+            snprintf(msg, n, "parameter '%s' must be >= %s, got %s", var->name, fc_value_text(var->type, var->min, a),
+                     fc_value_text(var->type, value, b));
+            return 1;
+        }
+        if (var->has_max && value > var->max) {
+            snprintf(msg, n, "parameter '%s' must be <= %s, got %s", var->name, fc_value_text(var->type, var->max, a),
+                     fc_value_text(var->type, value, b));
+            return 1;
+        }
     }
-    if (msg[0] == '\0' && model_init(&I->cur.ms, &I->cur.vars, I->cur.start_time, I->resource_dir, msg, sizeof msg)
+    return 0;
+}
+
+/* The declared ranges, then the model's own checks and derivations. */
+static Status fc_exit_initialization(Instance *I, const char *func)
+{
+    char msg[MESSAGE_LENGTH], a[32], b[32];
+    if (!fc_allowed(I, func, PHASES(PH_INITIALIZATION))) return ST_ERROR;
+    msg[0] = '\0';
+    if (!fc_check_parameters(&I->cur.vars, msg, sizeof msg)
+        && model_init(&I->cur.ms, &I->cur.vars, I->cur.start_time, I->resource_dir, msg, sizeof msg)
         && msg[0] == '\0')
         snprintf(msg, sizeof msg, "the model refused its parameters");
     if (msg[0] != '\0') return fc_fail(I, func, "%s not initialized: %s", MODEL_NAME, msg);
@@ -527,6 +539,75 @@ static Status fc_do_step(Instance *I, const char *func, double t, double H)
 
 /* ---------------------------------------------------------------- FMU states */
 
+/* A state being restored is input (a host's file, or memory it holds): 0 if every field is one
+ * a run of this FMU produces, else the first that is not, named in msg.  The layer's own fields
+ * and the variables here; in Step Mode and Terminated, where the model's state will be stepped or
+ * read, the parameters as at initialization, the model's fields (model_check_state) and its next
+ * sample against the FMU's time, so that no step can run past its samples or forever. */
+static int fc_check_snapshot(const Snapshot *s, char *msg, size_t n)
+{
+    char a[32], b[32];
+    size_t i;
+    const int stepped = s->phase == PH_STEP || s->phase == PH_TERMINATED;
+    if (s->phase < 0 || s->phase >= PH_COUNT) {
+        snprintf(msg, n, "phase = %d is outside [0, %d]", (int)s->phase, PH_COUNT - 1);
+        return 1;
+    }
+    if (s->stop_time_defined != 0 && s->stop_time_defined != 1) {
+        snprintf(msg, n, "stop_time_defined = %d is not 0 or 1", (int)s->stop_time_defined);
+        return 1;
+    }
+    if (!(s->start_time - s->start_time == 0.0) || !(s->time - s->time == 0.0)
+        || (s->stop_time_defined && !(s->stop_time >= s->start_time && s->stop_time - s->stop_time == 0.0))) {
+        snprintf(msg, n, "start time %s, time %s or stop time not finite or out of order",
+                 dob_repr(s->start_time, a), dob_repr(s->time, b));
+        return 1;
+    }
+    for (i = 0; i < N_VARS; ++i) {
+        const VarInfo *var = &VAR_INFO[i];
+        const char *base = (const char *)&s->vars + var->offset;
+        if (var->type == VT_STRING) {
+            /* a get returns the buffer: its NUL must be inside it */
+            if (!memchr(base, '\0', DOB_STRING_LENGTH)) {
+                snprintf(msg, n, "%s: '%s' has no terminating NUL within its %d bytes", MODEL_STATE_LABEL, var->name,
+                         DOB_STRING_LENGTH);
+                return 1;
+            }
+        } else if (var->type == VT_BOOLEAN) {
+            int32_t flag;
+            memcpy(&flag, base, sizeof flag);
+            if (dob_check_within(msg, n, var->name, flag, 0, 1)) return 1;
+        } else if (var->type == VT_REAL && var->causality == CA_OUTPUT) {
+            /* outputs are finite after every OK (inputs may hold what a host set: the step checks them) */
+            double value;
+            memcpy(&value, base, sizeof value);
+            if (dob_check_finite(msg, n, var->name, value)) return 1;
+        }
+    }
+    if (!stepped) return 0; /* parameters are the host's to set still; the model is not initialized */
+    if (!(s->time >= s->start_time)) {
+        snprintf(msg, n, "time %s is before the start time %s", dob_repr(s->time, a), dob_repr(s->start_time, b));
+        return 1;
+    }
+    if (fc_check_parameters(&s->vars, msg, n)) return 1;
+    if (model_check_state(&s->ms, &s->vars, s->start_time, msg, n)) return 1;
+    {
+        /* the next sample t0 + n*h is the first at or after time - REMAINDER*h (fc_do_step's count) */
+        double h, t0, next, tol;
+        int64_t k;
+        model_timing(&s->ms, &h, &t0, &k);
+        next = t0 + (double)k * h;
+        tol = STEP_RTOL * (h > fabs(s->time) ? h : fabs(s->time));
+        if (!(h > 0.0) || t0 != s->start_time || k < 0 || !(next >= s->time - REMAINDER * h - tol)
+            || !(next - h < s->time - REMAINDER * h + tol)) {
+            snprintf(msg, n, "%s: next sample %lld at %.17g s does not follow the FMU's time %.17g s", MODEL_STATE_LABEL,
+                     (long long)k, next, s->time);
+            return 1;
+        }
+    }
+    return 0;
+}
+
 /* The registered node of a state pointer, or NULL: pointers are only compared,
  * never dereferenced, so a freed or foreign pointer is refused safely. */
 static StateNode *fc_find_state(const Instance *I, const void *state)
@@ -567,7 +648,10 @@ static Status fc_get_state(Instance *I, const char *func, void **state)
 static Status fc_set_state(Instance *I, const char *func, const void *state)
 {
     StateNode *node = fc_find_state(I, state);
+    char why[MESSAGE_LENGTH];
     if (!node) return fc_fail(I, func, "FMUstate %p is not a live state of this instance (freed, or another's?)", state);
+    /* a held state is host memory: checked again, the instance unchanged when it fails */
+    if (fc_check_snapshot(&node->snap, why, sizeof why)) return fc_fail(I, func, "state refused: %s", why);
     memcpy(&I->cur, &node->snap, sizeof(Snapshot));
     return ST_OK;
 }
@@ -616,6 +700,7 @@ static Status fc_deserialize(Instance *I, const char *func, const unsigned char 
 {
     Snapshot copy;
     const char *why = NULL;
+    char check[MESSAGE_LENGTH];
     if (!state) return fc_fail(I, func, "FMUstate pointer is NULL");
     if (!bytes) return fc_fail(I, func, "serializedState is NULL");
     if (size != sizeof(Snapshot))
@@ -627,8 +712,8 @@ static Status fc_deserialize(Instance *I, const char *func, const unsigned char 
     else if (copy.fmi_version != (uint32_t)I->fmi_version) why = "state of the other FMI version";
     else if (copy.token_hash != token_hash(I->fmi_version)) why = "state of another build or model (token)";
     else if (copy.checksum != fnv1a(&copy, offsetof(Snapshot, checksum))) why = "checksum mismatch (corrupted)";
-    else if (copy.phase < 0 || copy.phase >= PH_COUNT) why = "invalid phase";
     if (why) return fc_fail(I, func, "serialized state refused: %s", why);
+    if (fc_check_snapshot(&copy, check, sizeof check)) return fc_fail(I, func, "serialized state refused: %s", check);
     copy.checksum = 0; /* live states carry none, as fc_get_state's copies */
     return fc_store(I, func, state, &copy);
 }

@@ -9,7 +9,7 @@
 #ifndef DOBGUARD_FMU_CORE_H
 #define DOBGUARD_FMU_CORE_H
 
-#include "core.h"
+#include "fmu_state.h"
 
 #include <stdarg.h>
 
@@ -19,6 +19,8 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
 static int model_do_step(ModelState *s, ModelVars *v, double t, double H, int64_t count, char *msg,
                          size_t n_msg);
 static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n);
+static int model_check_state(const ModelState *s, const ModelVars *v, double start_time, char *msg,
+                             size_t n);
 
 /* Statuses, numbered as fmi2Status and fmi3Status. */
 typedef enum { ST_OK = 0, ST_WARNING = 1, ST_DISCARD = 2, ST_ERROR = 3, ST_FATAL = 4 } Status;
@@ -43,21 +45,6 @@ typedef enum { PH_INSTANTIATED = 0, PH_INITIALIZATION, PH_STEP, PH_TERMINATED, P
 #define MESSAGE_LENGTH 1024
 #define NAME_LENGTH 256
 #define PATH_LENGTH 4096
-
-#define SNAPSHOT_MAGIC 0x53474244u /* "DBGS" */
-#define SNAPSHOT_LAYOUT 1u
-
-/* Everything a run changes: get/set FMU state copies it, serialize writes it. */
-typedef struct {
-    uint32_t magic, layout, size, fmi_version;
-    uint64_t token_hash;
-    int32_t phase, stop_time_defined;
-    double start_time, stop_time;
-    double time; /* the FMU's time: the end of the last communication step */
-    ModelVars vars;
-    ModelState ms;
-    uint64_t checksum; /* FNV-1a over the bytes before it; written by serialize */
-} Snapshot;
 
 typedef struct StateNode {
     struct StateNode *next;

@@ -27,6 +27,19 @@
  *   void model_timing(const ModelState *s, double *h, double *t0, int64_t *n);
  *        sample time, time of sample 0 and index of the next sample: the
  *        next sample runs at t0 + n*h.
+ *   int  model_check_state(const ModelState *s, const ModelVars *v, double start_time,
+ *                          char *msg, size_t n);
+ *        a state being restored (set or deserialized in Step Mode or
+ *        Terminated; the layer has checked its own fields and the variables):
+ *        0 if every field is one the model can produce from the parameters in
+ *        v and start_time (derived constants re-derived, indices and counts
+ *        within their arrays, counters non-negative, doubles finite, flags 0
+ *        or 1), else the first field that is not, named in msg with the
+ *        dob_check_* helpers below.  A state is input: a crafted one must not
+ *        reach memory out of bounds or make a step run forever.
+ *
+ * core.h defines MODEL_STATE_LABEL ("estimator state", ...), the prefix of the
+ * restore checks' messages, which the Python core's set_state writes alike.
  *
  * The whole native FMU is one translation unit (all.c includes every .c), so
  * everything but the FMI entry points is static: nothing else is exported.
@@ -83,5 +96,42 @@ static DOB_UNUSED const char *dob_repr(double x, char buf[32])
     }
     return buf;
 }
+
+#ifndef MODEL_STATE_LABEL /* core.h defines it; a host including variables.h alone gets this */
+#define MODEL_STATE_LABEL "model state"
+#endif
+
+/* The restore checks: each writes "<label>: <field> ..." into msg and returns 1 when the field is
+ * not one the model produces (the Python cores' set_state raise the same text). */
+static DOB_UNUSED int dob_check_finite(char *msg, size_t n, const char *field, double x)
+{
+    char a[32];
+    if (x - x == 0.0) return 0;
+    snprintf(msg, n, "%s: %s = %s is not finite", MODEL_STATE_LABEL, field, dob_repr(x, a));
+    return 1;
+}
+
+static DOB_UNUSED int dob_check_finite_array(char *msg, size_t n, const char *field, const double *x, int count)
+{
+    char a[32];
+    int i;
+    for (i = 0; i < count; ++i) {
+        if (x[i] - x[i] == 0.0) continue;
+        snprintf(msg, n, "%s: %s[%d] = %s is not finite", MODEL_STATE_LABEL, field, i, dob_repr(x[i], a));
+        return 1;
+    }
+    return 0;
+}
+
+static DOB_UNUSED int dob_check_within(char *msg, size_t n, const char *field, int64_t x, int64_t lo, int64_t hi)
+{
+    if (lo <= x && x <= hi) return 0;
+    snprintf(msg, n, "%s: %s = %lld is outside [%lld, %lld]", MODEL_STATE_LABEL, field, (long long)x,
+             (long long)lo, (long long)hi);
+    return 1;
+}
+
+/* Most samples a restored counter may hold: sample times t0 + n*h stay exact integers times h. */
+#define DOB_MAX_SAMPLE_INDEX 9007199254740992LL /* 2^53 */
 
 #endif
