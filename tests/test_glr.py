@@ -189,7 +189,7 @@ def test_chunks_and_a_restored_state_continue_the_same_run(glr):
     assert np.array_equal(np.concatenate(parts + [np.array(rest)]), whole.statistic)
     assert other.detection_index == int(whole.detections[0])
     bad = dict(saved, residual_history=saved["residual_history"][:-1])
-    with pytest.raises(ValueError, match="residual_history 128"):
+    with pytest.raises(ValueError, match="residual_history needs 128 values, got 127"):
         other.set_state(bad)
 
 

@@ -233,14 +233,15 @@ class TableSlave(Fmi2Slave):
         return state
 
     def _set_fmu_state(self, state):
+        # the core first: a state it refuses (StateError, naming the field) leaves the instance as it was
+        core = None
+        if state["__core"] is not None:
+            core = self.make_core({name: state[name] for name in self._parameters})
+            core.set_state(dict(state["__core"]))
         for var in self.VARIABLES:
             setattr(self, var.name, state[var.name])
         self._start_time = state["__start_time"]
         self._error = state["__error"]
         self._time = state["__time"]
         self._terminated = state["__terminated"]
-        if state["__core"] is None:
-            self._core = None
-        else:
-            self._core = self.make_core({name: state[name] for name in self._parameters})
-            self._core.set_state(dict(state["__core"]))
+        self._core = core

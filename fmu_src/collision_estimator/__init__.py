@@ -5,10 +5,10 @@ Plain Python, no FMI: the FMU wrapper ``fmu_wrapper.py`` (module
 :class:`CollisionEstimator`.
 """
 
-from .core import (CollisionEstimator, Coefficients, EstimatorParameters, EstimatorResult,
+from .core import (CollisionEstimator, Coefficients, EstimatorParameters, EstimatorResult, StateError,
                    InputError, ParameterError)
 from .variables import DEFAULTS, PARAMETERS, PRESETS, VARIABLES, Variable
 
 __all__ = ["CollisionEstimator", "Coefficients", "EstimatorParameters", "EstimatorResult",
-           "InputError", "ParameterError", "DEFAULTS", "PARAMETERS", "PRESETS",
+           "InputError", "ParameterError", "StateError", "DEFAULTS", "PARAMETERS", "PRESETS",
            "VARIABLES", "Variable"]

@@ -148,6 +148,51 @@ class InputError(ValueError):
     """An input sample is not finite; the message names the input and sample."""
 
 
+class StateError(ValueError):
+    """A state given to :meth:`CollisionEstimator.set_state` is not one the estimator produces; the
+    message names the field (the C twin's restore check, model_check_state, says the same)."""
+
+
+#: Most samples a restored counter may hold (model.h DOB_MAX_SAMPLE_INDEX): 2**53.
+MAX_SAMPLE_INDEX = 1 << 53
+
+
+class _StateCheck:
+    # model.h's dob_check_* helpers: the same tests, the same messages.
+    def __init__(self, label: str, state: dict[str, Any]):
+        self.label, self.state = label, state
+
+    def within(self, field: str, lo: int, hi: int, value: Any = None) -> int:
+        x = self.state[field] if value is None else value
+        if isinstance(x, float) and x.is_integer():
+            x = int(x)
+        if not isinstance(x, int):
+            raise StateError(f"{self.label}: {field} = {x!r} is not an integer")
+        if not lo <= x <= hi:
+            raise StateError(f"{self.label}: {field} = {int(x)} is outside [{lo}, {hi}]")
+        return int(x)
+
+    def finite(self, field: str) -> float:
+        x = self.state[field]
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            raise StateError(f"{self.label}: {field} = {x!r} is not a number")
+        if not math.isfinite(x):
+            raise StateError(f"{self.label}: {field} = {float(x)!r} is not finite")
+        return float(x)
+
+    def finite_list(self, field: str, length: int) -> list[float]:
+        xs = self.state[field]
+        if not isinstance(xs, (list, tuple)) or len(xs) != length:
+            n = len(xs) if isinstance(xs, (list, tuple)) else "no"
+            raise StateError(f"{self.label}: {field} needs {length} values, got {n}")
+        for i, x in enumerate(xs):
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise StateError(f"{self.label}: {field}[{i}] = {x!r} is not a number")
+            if not math.isfinite(x):
+                raise StateError(f"{self.label}: {field}[{i}] = {float(x)!r} is not finite")
+        return [float(x) for x in xs]
+
+
 @dataclass(frozen=True)
 class EstimatorParameters:
     """Validated nominal model and detector settings (see ``variables.py`` for units)."""
@@ -483,31 +528,50 @@ class CollisionEstimator:
                 "host_current_ref": self._host_c, "host_position": self._host_p}
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore a state from :meth:`get_state` (values are copied)."""
+        """Restore a state from :meth:`get_state` (values are copied).
+
+        A state is input (a host's checkpoint file): every field is checked against what the
+        estimator produces, in the order and with the messages of the C twin's restore check.
+
+        Raises
+        ------
+        StateError
+            Naming the first field that is not one a run produces; the estimator is unchanged.
+        """
         missing = set(_STATE_KEYS) - set(state)
         if missing:
-            raise ValueError(f"estimator state lacks {', '.join(sorted(missing))}")
-        self._primed = bool(state["primed"])
-        self._s1, self._sv, self._s2 = float(state["s1"]), float(state["sv"]), float(state["s2"])
-        self._z_prev = float(state["z_prev"])
-        self._run_up, self._run_lo = int(state["run_up"]), int(state["run_lo"])
-        self._latched = bool(state["latched"])
-        self._det_index, self._det_count = int(state["detection_index"]), int(state["detection_count"])
-        self._n = int(state["sample_index"])
-        self.start_time = float(state["start_time"])
-        hx, rh = [float(x) for x in state["whiten_history"]], [float(x) for x in state["residual_history"]]
-        if len(hx) != WHITEN_ORDER or len(rh) != GLR_HISTORY:
-            raise ValueError(f"estimator state: whiten_history needs {WHITEN_ORDER} values and "
-                             f"residual_history {GLR_HISTORY}, got {len(hx)} and {len(rh)}")
+            raise StateError(f"estimator state lacks {', '.join(sorted(missing))}")
+        check = _StateCheck("estimator state", state)
+        # sample_index first: the counters are bounded by it
+        n = check.within("sample_index", 0, MAX_SAMPLE_INDEX)
+        primed = check.within("primed", 0, 1)
+        s1, sv, s2, z_prev = check.finite("s1"), check.finite("sv"), check.finite("s2"), check.finite("z_prev")
+        run_up, run_lo = check.within("run_up", 0, n), check.within("run_lo", 0, n)
+        latched = check.within("latched", 0, 1)
+        # the latched alarm's sample, -1 with none
+        det_index = check.within("detection_index", 0, n - 1) if latched else check.within("detection_index", -1, -1)
+        det_count = check.within("detection_count", 0, n)
+        start_time = check.finite("start_time")
+        hx = check.finite_list("whiten_history", WHITEN_ORDER)
+        rh = check.finite_list("residual_history", GLR_HISTORY)
+        stat = check.finite("statistic")
+        cutting, level = check.within("cutting", 0, 1), check.finite("cutting_level")
+        edge = state["cutting_edge"]
+        # the sample of the last change of cutting, NO_EDGE before the first
+        edge = NO_EDGE if edge == NO_EDGE else check.within("cutting_edge", 0, n - 1)
+        host_primed = check.within("host_primed", 0, 1)
+        host_t, host_c = check.finite("host_time"), check.finite("host_current_ref")
+        host_p = check.finite("host_position")
+        # all checked: now the estimator changes
+        self._primed, self._s1, self._sv, self._s2, self._z_prev = bool(primed), s1, sv, s2, z_prev
+        self._run_up, self._run_lo, self._latched = run_up, run_lo, bool(latched)
+        self._det_index, self._det_count, self._n, self.start_time = det_index, det_count, n, start_time
         self._hx = hx
         self._rbuf = rh + rh
         self._rpos = GLR_HISTORY - 1
-        self._stat = float(state["statistic"])
-        self._cut, self._level = bool(state["cutting"]), float(state["cutting_level"])
-        self._cut_edge = int(state["cutting_edge"])
-        self._host_primed = bool(state["host_primed"])
-        self._host_t, self._host_c = float(state["host_time"]), float(state["host_current_ref"])
-        self._host_p = float(state["host_position"])
+        self._stat = stat
+        self._cut, self._level, self._cut_edge = bool(cutting), level, edge
+        self._host_primed, self._host_t, self._host_c, self._host_p = bool(host_primed), host_t, host_c, host_p
 
     def _residuals(self) -> list[float]:
         # The last GLR_HISTORY whitened residuals, oldest first.

@@ -67,7 +67,7 @@ import os
 import random
 from typing import Any
 
-from .errors import ParameterError, ProfileError
+from .errors import ParameterError, ProfileError, StateError
 from .presets import preset_parameters
 from .variables import DEFAULTS, IMPACT_TYPES, PARAMETERS
 
@@ -628,15 +628,62 @@ class BallScrewAxis:
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
-        """Restore a state from :meth:`get_state`."""
-        for k in _STATE_FLOATS:
-            setattr(self, k, float(state[k]))
-        for k in ("n", "phase", "hits"):
-            setattr(self, k, int(state[k]))
-        for k in ("broken", "stop_prev", "stopping", "contact", "stopped"):
-            setattr(self, k, bool(state[k]))
-        version, internal, gauss_next = state["rng"]
-        self.rng.setstate((version, tuple(internal), gauss_next))
+        """Restore a state from :meth:`get_state`.
+
+        A state is input (a host's checkpoint file): every field is checked against what the
+        plant produces, in the order and with the messages of the C twin's restore check.
+
+        Raises
+        ------
+        StateError
+            Naming the first field that is not one a run produces; the plant is unchanged.
+        """
+        missing = set(_STATE_FLOATS + _STATE_OTHER + ("rng",)) - set(state)
+        if missing:
+            raise StateError(f"plant state lacks {', '.join(sorted(missing))}")
+        label = "plant state"
+
+        def within(field, x, lo, hi):
+            if isinstance(x, float) and x.is_integer():
+                x = int(x)
+            if not isinstance(x, int):
+                raise StateError(f"{label}: {field} = {x!r} is not an integer")
+            if not lo <= x <= hi:
+                raise StateError(f"{label}: {field} = {int(x)} is outside [{lo}, {hi}]")
+            return int(x)
+
+        def finite(field, x):
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise StateError(f"{label}: {field} = {x!r} is not a number")
+            if not math.isfinite(x):
+                raise StateError(f"{label}: {field} = {float(x)!r} is not finite")
+            return float(x)
+
+        # n first: the sample counter bounds the run (model.h DOB_MAX_SAMPLE_INDEX)
+        ints = {"n": within("n", state["n"], 0, 1 << 53)}
+        floats = {k: finite(k, state[k]) for k in _STATE_FLOATS}
+        if floats["stop_direction"] not in (-1.0, 0.0, 1.0):
+            raise StateError(f"{label}: stop_direction = {floats['stop_direction']!r} is not -1, 0 or 1")
+        # _tool's phases: intact, buckled, broken; a broken tool's second hit
+        ints["phase"], ints["hits"] = within("phase", state["phase"], 0, 2), within("hits", state["hits"], 1, 2)
+        flags = {k: bool(within(k, state[k], 0, 1)) for k in ("broken", "stop_prev", "stopping", "contact", "stopped")}
+        # random.getstate(): (3, 624 words and MT19937's position 0..624, gauss()'s cached value or None)
+        try:
+            version, internal, gauss_next = state["rng"]
+            internal = tuple(internal)
+        except (TypeError, ValueError):
+            raise StateError(f"{label}: rng is not (version, internal state, gauss_next)") from None
+        within("rng.version", version, 3, 3)
+        if len(internal) != 625:
+            raise StateError(f"{label}: rng has {len(internal)} internal values, not 625")
+        words = tuple(within(f"rng.mt[{i}]", w, 0, 0xFFFFFFFF) for i, w in enumerate(internal[:624]))
+        index = within("rng.index", internal[624], 0, 624)
+        if gauss_next is not None:
+            gauss_next = finite("rng.gauss_next", gauss_next)
+        # all checked: now the plant changes
+        for k, x in {**floats, **ints, **flags}.items():
+            setattr(self, k, x)
+        self.rng.setstate((3, words + (index,), gauss_next))
 
     # ------------------------------------------------------------- offline
     OUTPUTS = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",

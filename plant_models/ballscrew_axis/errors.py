@@ -8,3 +8,8 @@ class ParameterError(ValueError):
 
 class ProfileError(ValueError):
     """A tabulated impact profile is missing or malformed; the message names file and line."""
+
+
+class StateError(ValueError):
+    """A state given to ``BallScrewAxis.set_state`` is not one the plant produces; the message names
+    the field (the C twin's restore check, model_check_state, says the same)."""
