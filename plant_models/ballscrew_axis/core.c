@@ -1146,8 +1146,8 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *p,
             double x, y;
             memcpy(&x, got + k * sizeof(double), sizeof x);
             memcpy(&y, want + k * sizeof(double), sizeof y);
-            /* written as !(ok): NaN fails */
-            failed = !(fabs(x - y) <= PLANT_CONSTANT_RTOL * (fabs(x) > fabs(y) ? fabs(x) : fabs(y)));
+            /* finite and within the tolerance (an infinity would be within any relative one) */
+            failed = !(x - x == 0.0 && fabs(x - y) <= PLANT_CONSTANT_RTOL * (fabs(x) > fabs(y) ? fabs(x) : fabs(y)));
         }
         if (failed)
             snprintf(msg, n, "%s: constant '%s' is not the one its parameters give", MODEL_STATE_LABEL, c->name);

@@ -600,8 +600,8 @@ static int fc_check_snapshot(const Snapshot *s, char *msg, size_t n)
         tol = STEP_RTOL * (h > fabs(s->time) ? h : fabs(s->time));
         if (!(h > 0.0) || t0 != s->start_time || k < 0 || !(next >= s->time - REMAINDER * h - tol)
             || !(next - h < s->time - REMAINDER * h + tol)) {
-            snprintf(msg, n, "%s: next sample %lld at %.17g s does not follow the FMU's time %.17g s", MODEL_STATE_LABEL,
-                     (long long)k, next, s->time);
+            snprintf(msg, n, "%s: next sample %lld at %s s does not follow the FMU's time %s s", MODEL_STATE_LABEL,
+                     (long long)k, dob_repr(next, a), dob_repr(s->time, b));
             return 1;
         }
     }
