@@ -247,3 +247,37 @@ def test_fuzz_the_plant_with_forged_states_under_address_sanitizer(drivers, vers
     forged, refused = (int(x) for x in run.stdout.split(" calls: ")[1].split(", ")[2].split(" forged states (")[:1]
                        + [run.stdout.split(" forged states (")[1].split(" refused")[0]])
     assert forged > 1000 and 0 < refused < forged
+
+
+def _members(header, struct):
+    """Member names of `typedef struct {...} struct;` in a C header (comments dropped)."""
+    import re
+    text = re.sub(r"/\*.*?\*/", "", header.read_text(), flags=re.S)
+    body = re.search(r"typedef struct \{([^{}]*)\}\s*" + struct + ";", text)[1]
+    names = []
+    for decl in body.split(";"):
+        decl = decl.strip()
+        if not decl:
+            continue
+        for part in decl.split(" ", 1)[1].split(","):
+            names.append(re.sub(r"\[.*", "", part.strip()).lstrip("*"))
+    return names
+
+
+@pytest.mark.parametrize("package", ("fmu_src/collision_estimator", "plant_models/ballscrew_axis"))
+def test_every_field_of_the_c_state_is_checked_on_restore(package):
+    """The restore check stays in step with the state's declaration: every member of ModelState
+    (and of the plant's generator and profile) is named in model_check_state or its constants
+    table.  The only exemption: the generator's 624 words, each of which any 32-bit value is."""
+    import re
+    root = Path(__file__).resolve().parent.parent / package
+    source = (root / "core.c").read_text()
+    check = source[source.index("/* A derived constant"):]
+    unchecked = [m for m in _members(root / "core.h", "ModelState") if not re.search(rf"\b{m}\b", check)]
+    if "ballscrew" in package:
+        unchecked += [f"rng.{m}" for m in _members(root / "core.h", "PyRandom")
+                      if not re.search(rf"rng\.{m}\b", check)]
+        unchecked += [f"profile.{m}" for m in _members(root / "core.h", "Profile")
+                      if not re.search(rf"f\.{m}\b", check)]
+        unchecked.remove("rng.mt")
+    assert unchecked == []
