@@ -60,14 +60,11 @@ def ensure_built(dest_dir: Path = DIST, build_name: str | None = None) -> bool:
     The FMUs of ``build_name`` (default :func:`default_build`), and the SSP and
     container from the default build.
     """
-    from .fmi.nativebuild import NativeBuildError, compiler
+    from .fmi.builds import natives_available
 
     dest_dir = Path(dest_dir)
-    try:  # the SSP and container carry the native FMUs wherever they can be built
-        compiler()
-        bench_build = "native"
-    except NativeBuildError:
-        bench_build = "python"
+    # the SSP and container carry the native FMUs wherever they can be built or are shipped
+    bench_build = "native" if natives_available() else "python"
     built = ensure_components(build_name or bench_build, dest_dir)
     if build_name and build_name != bench_build:
         built = ensure_components(bench_build, dest_dir) or built
@@ -82,23 +79,42 @@ def ensure_built(dest_dir: Path = DIST, build_name: str | None = None) -> bool:
 
 def main(argv: list[str] | None = None) -> int:
     """Command line: build the named FMUs (default all, and the bench SSP and container)."""
-    from .fmi.nativebuild import MODELS, NativeBuildError
+    from .fmi.builds import PREBUILT, prebuilt_current
+    from .fmi.nativebuild import MODELS, TARGETS, NativeBuildError, parse_platforms, stamp_platforms
 
     parser = argparse.ArgumentParser(description="Build and validate the dobguard FMUs and the bench.")
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default all: {', '.join(SPECS)}, "
                                                  "then CollisionTestBench.ssp and .fmu)")
     parser.add_argument("--dest", type=Path, default=DIST, help="output folder (default: dist/)")
+    parser.add_argument("--platforms", default=None,
+                        help="binaries of the native FMUs: 'all' or a comma list of "
+                             f"{', '.join(TARGETS)} (default: this machine's)")
+    parser.add_argument("--prebuilt", action="store_true",
+                        help="write the native FMUs (for --platforms) into the package, where a wheel built "
+                             "after it ships them; nothing else is built")
     args = parser.parse_args(argv)
     unknown = [n for n in args.names if n not in SPECS]
     if unknown:  # before any work: a typo builds nothing
         raise ValueError(f"unknown FMU {', '.join(repr(n) for n in unknown)}; known: {', '.join(SPECS)}")
+    platforms = parse_platforms(args.platforms) if args.platforms else ()
+    natives = [n for n in (args.names or list(MODELS)) if n in MODELS]
+    if args.prebuilt:
+        try:
+            for path in build_natives(PREBUILT, natives, platforms, prebuilt=False):
+                print(f"built and validated: {path} (native, {', '.join(stamp_platforms(path))}; shipped in a wheel)")
+        except NativeBuildError as exc:
+            print(f"native FMUs not built: {exc}", file=sys.stderr)
+            return 1
+        return 0
     for name in args.names or list(SPECS):
         path = build(name, args.dest)
         print(f"built and validated: {path}")
-    natives = [n for n in (args.names or list(MODELS)) if n in MODELS]
     try:
-        for path in build_natives(args.dest, natives):
-            print(f"built and validated: {path} (native)")
+        for name in natives:
+            shipped = [prebuilt_current(name, v, platforms) for v in (2, 3)]
+            for path, copied in zip(build_natives(args.dest, [name], platforms), shipped):
+                how = "copied, as shipped in the package" if copied else "built and validated"
+                print(f"{how}: {path} (native, {', '.join(stamp_platforms(path))})")
     except NativeBuildError as exc:
         print(f"native FMUs not built: {exc}", file=sys.stderr)
         return 1

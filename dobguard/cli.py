@@ -10,7 +10,8 @@ from pathlib import Path
 
 def _cmd_build(args) -> int:
     from .build import main
-    return main(args.names + (["--dest", str(args.dest)] if args.dest else []))
+    return main(args.names + (["--dest", str(args.dest)] if args.dest else [])
+                + (["--platforms", args.platforms] if args.platforms else []) + (["--prebuilt"] if args.prebuilt else []))
 
 
 def _cmd_docs(args) -> int:
@@ -495,6 +496,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("names", nargs="*", default=[],
                    help="FMUs to build: CollisionEstimator, BallScrewAxis (default: all builds, the SSP and container)")
     p.add_argument("--dest", default=None, help="output folder (default: ./dist)")
+    p.add_argument("--platforms", default=None,
+                   help="binaries in the native FMUs: 'all' or a comma list of linux64, win64, aarch64-linux, "
+                        "darwin64, aarch64-darwin (default: this machine's; cross compilers: docs/native.md)")
+    p.add_argument("--prebuilt", action="store_true",
+                   help="write the native FMUs into the package (a wheel built after it ships them), nothing else")
     p.set_defaults(func=_cmd_build)
     p = sub.add_parser("replicate", help="the main job: the paper replication (build if needed, calibrate, "
                                          "collision tests, table, figures)")

@@ -17,6 +17,11 @@ from typing import Callable
 DIST = Path(os.environ.get("DOBGUARD_DIST") or Path.cwd() / "dist").resolve()
 
 
+#: The native FMUs a wheel ships, for every platform (``dobguard build --platforms all --prebuilt``
+#: writes them; a checkout has none): ``native/`` and ``fmi3/`` as under the dist folder.
+PREBUILT = Path(__file__).resolve().parent.parent / "data" / "fmus"
+
+
 def _package_dir(package: str) -> Path:
     """Folder of an importable package (the source tree's or the installed one)."""
     import importlib
@@ -135,24 +140,58 @@ BUILDS = ("native", "fmi3", "python")
 _NATIVE_VERSION = {"native": 2, "fmi3": 3}
 
 
+def prebuilt_current(name: str, fmi_version: int, platforms: tuple = ()) -> bool:
+    """The package ships a native FMU of ``name`` built from the present sources (with ``platforms``)."""
+    from .nativebuild import is_current
+
+    return is_current(name, fmi_version, PREBUILT, platforms)
+
+
+def install_prebuilt(name: str, fmi_version: int, dest_dir: Path, platforms: tuple = ()) -> Path | None:
+    """Copy the shipped native FMU (and its stamp) into ``dest_dir`` where it matches the present sources.
+
+    Returns
+    -------
+    Path or None
+        The copy, or None where the package ships none that is current.
+    """
+    import shutil
+
+    from .nativebuild import fmu_path
+
+    if not prebuilt_current(name, fmi_version, platforms):
+        return None
+    src, dest = fmu_path(name, fmi_version, PREBUILT), fmu_path(name, fmi_version, dest_dir)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(src, dest)
+    shutil.copyfile(src.with_suffix(".fmu.sources"), dest.with_suffix(".fmu.sources"))
+    return dest
+
+
+def natives_available() -> bool:
+    """Native FMUs can be had here: a C compiler, or current prebuilt ones in the package."""
+    from .nativebuild import MODELS, NativeBuildError, compiler
+
+    try:
+        compiler()
+        return True
+    except NativeBuildError:
+        return all(prebuilt_current(name, 2) for name in MODELS)
+
+
 def default_build(dest_dir: Path | None = None) -> str:
     """The build used where none is asked for: the native one where it is built.
 
     ``"native"`` if ``dest_dir`` (default ``dist/``) holds both native FMI 2.0
     FMUs; else ``"python"`` if it holds both pythonfmu FMUs; else ``"native"``
-    if a C compiler is found (so :func:`ensure_built` builds them), else ``"python"``.
+    if a C compiler is found or the package ships current native FMUs (so
+    :func:`ensure_built` builds or copies them), else ``"python"``.
     """
-    from .nativebuild import NativeBuildError, compiler
-
     dest_dir = Path(dest_dir) if dest_dir is not None else DIST
     for name in ("native", "python"):
         if all(p.exists() for p in fmu_paths(name, dest_dir)):
             return name
-    try:
-        compiler()
-    except NativeBuildError:
-        return "python"
-    return "native"
+    return "native" if natives_available() else "python"
 
 
 def fmu_paths(build: str, dest_dir: Path = DIST) -> tuple[Path, Path]:
@@ -187,12 +226,14 @@ def ensure_components(build_name: str, dest_dir: Path) -> bool:
     v = _NATIVE_VERSION[build_name]
     stale = [name for name in ("BallScrewAxis", "CollisionEstimator") if not native_current(name, v, dest_dir)]
     for name in stale:
-        build_native(name, v, dest_dir)
+        if install_prebuilt(name, v, dest_dir) is None:
+            build_native(name, v, dest_dir)
     return bool(stale)
 
 
-def build_natives(dest_dir: Path = DIST, names=None) -> list[Path]:
-    """Build the native FMI 2.0 and 3.0 FMUs (``dest_dir/native/``, ``dest_dir/fmi3/``).
+def build_natives(dest_dir: Path = DIST, names=None, platforms: tuple = (), prebuilt: bool = True) -> list[Path]:
+    """The native FMI 2.0 and 3.0 FMUs (``dest_dir/native/``, ``dest_dir/fmi3/``): the package's
+    prebuilt ones where they match the present sources and carry ``platforms``, else built here.
 
     Parameters
     ----------
@@ -200,13 +241,22 @@ def build_natives(dest_dir: Path = DIST, names=None) -> list[Path]:
         The dist folder.
     names : iterable of str, optional
         Native models to build (default: all of :data:`dobguard.fmi.nativebuild.MODELS`).
+    platforms : tuple of Target, optional
+        The binaries each carries (default: the host's; see
+        :func:`dobguard.fmi.nativebuild.parse_platforms`).
+    prebuilt : bool
+        Take the shipped FMUs where they are current (False: always compile).
 
     Raises
     ------
     dobguard.fmi.nativebuild.NativeBuildError
-        No C compiler, or it failed.
+        No C compiler for a platform (naming what installs it), or it failed.
     """
     from .nativebuild import MODELS, build_native
 
-    return [build_native(name, version, dest_dir)
-            for name in (names if names is not None else MODELS) for version in (2, 3)]
+    out = []
+    for name in (names if names is not None else MODELS):
+        for version in (2, 3):
+            copied = install_prebuilt(name, version, dest_dir, platforms) if prebuilt else None
+            out.append(copied or build_native(name, version, dest_dir, platforms=platforms))
+    return out

@@ -181,12 +181,12 @@ def _start_text(var) -> str:
     return format_number(int(var.start) if var.type == "Integer" else float(var.start))
 
 
-def _common_root(model: NativeModel, fmi_version: int) -> ET.Element:
+def _common_root(model: NativeModel, fmi_version: int, note: str = "") -> ET.Element:
     from .. import __version__
 
     attrib = {"fmiVersion": f"{fmi_version}.0", "modelName": model.name}
     attrib["guid" if fmi_version == 2 else "instantiationToken"] = model.token(fmi_version)
-    attrib.update(description=model.description, author="dobguard", version=__version__,
+    attrib.update(description=model.description + (" " + note if note else ""), author="dobguard", version=__version__,
                   generationTool="dobguard.fmi.nativegen", variableNamingConvention="structured")
     return ET.Element("fmiModelDescription", attrib)
 
@@ -217,9 +217,9 @@ def _typed_attributes(var, output_initial: str) -> dict[str, str]:
     return attrib
 
 
-def model_description(model: NativeModel, fmi_version: int) -> bytes:
-    """The FMI 2.0 or 3.0 model description of the native build."""
-    root = _common_root(model, fmi_version)
+def model_description(model: NativeModel, fmi_version: int, note: str = "") -> bytes:
+    """The FMI 2.0 or 3.0 model description of the native build (``note`` ends its description)."""
+    root = _common_root(model, fmi_version, note)
     cs = {"modelIdentifier": model.name, "needsExecutionTool": "false",
           "canHandleVariableCommunicationStepSize": "true", "canBeInstantiatedOnlyOncePerProcess": "false"}
     if fmi_version == 2:

@@ -17,12 +17,11 @@
  * plant's stop (with STOP_REACTION); step both from t_k to t_k+1 (Jacobi).
  */
 #define _POSIX_C_SOURCE 199309L
-#include <dlfcn.h>
+#include "dl.h"
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "fmi2FunctionTypes.h"
 
@@ -147,7 +146,7 @@ int main(int argc, char **argv)
     int stop_reaction, stop_state = 0, cut_state = 0, pb[N_PB];
     size_t i, j;
     FILE *out;
-    struct timespec t0, t1;
+    double t0, t1;
     if (argc != 10) die("usage: cosim PLANT_LIB PLANT_GUID EST_LIB EST_GUID PARAMS STEPS H STOP_REACTION OUT");
     n = atol(argv[6]);
     h = strtod(argv[7], NULL);
@@ -163,7 +162,7 @@ int main(int argc, char **argv)
           "estimator exitInitializationMode", 0.0);
     out = fopen(argv[9], "wb");
     if (!out) die("cosim: cannot write %s", argv[9]);
-    clock_gettime(CLOCK_MONOTONIC, &t0);
+    t0 = seconds_now();
     for (k = 0;; ++k) {
         double t = (double)k * h; /* t_k = t0 + k h, never summed */
         int alarm;
@@ -193,9 +192,9 @@ int main(int argc, char **argv)
         check(plant.do_step(plant.c, t, h, fmi2True), "plant doStep", t);
         check(est.do_step(est.c, t, h, fmi2True), "estimator doStep", t);
     }
-    clock_gettime(CLOCK_MONOTONIC, &t1);
+    t1 = seconds_now();
     fclose(out);
-    elapsed = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+    elapsed = t1 - t0;
     printf("%ld steps in %.6f s\n", n, elapsed);
     plant.free_instance(plant.c);
     est.free_instance(est.c);

@@ -7,6 +7,7 @@ runs without Python.  Value references and GUIDs come from the model description
 from __future__ import annotations
 
 import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
@@ -14,9 +15,10 @@ import numpy as np
 from fmpy import read_model_description
 
 from dobguard.bench.wiring import EST_REAL, PLANT_BOOL, PLANT_REAL
-from dobguard.fmi.nativebuild import compiler, fmi_headers
+from dobguard.fmi.nativebuild import fmi_headers
 
 SOURCE = Path(__file__).with_name("cosim.c")
+sys.path.insert(0, str(Path(__file__).parent))  # cross.py beside it
 COLUMNS = 1 + len(PLANT_REAL) + len(PLANT_BOOL) + len(EST_REAL) + 1
 
 
@@ -25,25 +27,29 @@ def _vrs(md, names):
     return ",".join(str(by_name[n]) for n in names)
 
 
-def build(plant_fmu: Path, estimator_fmu: Path, dest: Path, extra_flags: tuple = ()) -> dict:
-    """Extract both binaries and compile the master against their value references."""
+def build(plant_fmu: Path, estimator_fmu: Path, dest: Path, extra_flags: tuple = (), target=None) -> dict:
+    """Extract both binaries of ``target`` (default: the host's) and compile the master for it against
+    their value references."""
+    from cross import compile_host, exe_name
+
+    from dobguard.fmi.nativebuild import host_target
+
+    target = target or host_target()
     dest.mkdir(parents=True, exist_ok=True)
-    out = {}
+    out = {"target": target}
     for key, fmu in (("plant", plant_fmu), ("estimator", estimator_fmu)):
         md = read_model_description(str(fmu))
+        folder = f"binaries/{target.folder(2)}/"
         with zipfile.ZipFile(fmu) as z:
-            lib = next(n for n in z.namelist() if n.startswith("binaries/linux64/") and n.endswith(".so"))
+            lib = next(n for n in z.namelist() if n.startswith(folder) and n.endswith(target.suffix))
             z.extract(lib, dest / key)
         out[key] = {"md": md, "lib": dest / key / lib, "guid": md.guid}
     pmd, emd = out["plant"]["md"], out["estimator"]["md"]
-    exe = dest / "cosim"
-    cmd = [compiler(), "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror", *extra_flags, f"-I{fmi_headers()}",
-           f"-DP_REAL={_vrs(pmd, PLANT_REAL)}", f"-DP_BOOL={_vrs(pmd, PLANT_BOOL)}", f"-DP_STOP={_vrs(pmd, ['stop'])}",
-           f"-DE_IN={_vrs(emd, ['current_ref', 'position'])}", f"-DE_REAL={_vrs(emd, EST_REAL)}",
-           f"-DE_CUT={_vrs(emd, ['cutting'])}", f"-DI_CUT={PLANT_BOOL.index('cutting')}",
-           str(SOURCE), "-o", str(exe), "-ldl"]
-    subprocess.run(cmd, check=True, capture_output=True, text=True)
-    out["exe"] = exe
+    defines = (f"P_REAL={_vrs(pmd, PLANT_REAL)}", f"P_BOOL={_vrs(pmd, PLANT_BOOL)}", f"P_STOP={_vrs(pmd, ['stop'])}",
+               f"E_IN={_vrs(emd, ['current_ref', 'position'])}", f"E_REAL={_vrs(emd, EST_REAL)}",
+               f"E_CUT={_vrs(emd, ['cutting'])}", f"I_CUT={PLANT_BOOL.index('cutting')}")
+    out["exe"] = compile_host(SOURCE, dest / exe_name(target, "cosim"), target, includes=(fmi_headers(),),
+                              defines=defines, flags=("-O2", *extra_flags))
     return out
 
 

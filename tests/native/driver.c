@@ -28,7 +28,7 @@
  * resources folder (default: none).
  */
 #define _POSIX_C_SOURCE 200809L
-#include <dlfcn.h>
+#include "dl.h"
 #include <math.h>
 #include <stdarg.h>
 #include <stdbool.h>

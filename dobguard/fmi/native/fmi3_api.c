@@ -2,7 +2,16 @@
  * fmi3Functions.h is exported (3.0.2, 2.5: an importer may resolve them all);
  * what a co-simulation FMU without event mode does not support logs and
  * returns fmi3Error. */
+/* The standard's header declares fmi3LockPreemptionCallback as "()": clang (the macOS builds)
+ * warns of it under -Wstrict-prototypes; that one warning off for that header only. */
+#ifdef __clang__
+#pragma clang diagnostic push
+#pragma clang diagnostic ignored "-Wstrict-prototypes"
+#endif
 #include "fmi3Functions.h"
+#ifdef __clang__
+#pragma clang diagnostic pop
+#endif
 
 #include "fmu_core.h"
 
