@@ -143,8 +143,33 @@ def test_the_ssp_carries_its_step_where_omsimulator_reads_it(native_ssp, referen
     assert master is not None and float(master.get("stepSize")) == H
     exp = root.find("ssd:DefaultExperiment", NS)
     assert float(exp.get("startTime")) == 0.0 and float(exp.get("stopTime")) == 0.55
+    # OMSimulator 3.0.0 reads the first annotation of DefaultExperiment only: its own
+    assert [a.get("type") for a in exp.findall("ssd:Annotations/ssc:Annotation", NS)] == \
+        ["org.openmodelica", "org.dobguard.bench"]
     got = run_ssp(native_ssp)
     assert got.tobytes() == reference["drill_7mm_x"].tobytes()
+
+
+def test_the_ssp_has_no_string_where_no_scenario_sets_one(native_ssp, native_plant, native_estimator, tmp_path):
+    """OMSimulator 3.0.0 has no String connectors or parameters (it reports each as an error): the
+    paper's SSP carries none; one whose scenario sets an impact table carries the table's."""
+    from dataclasses import replace
+
+    from dobguard.bench.scenarios import PAPER_SCENARIOS
+    from dobguard.bench.ssp import scenario_from_ssp, write_ssp
+
+    def strings(ssp):
+        with zipfile.ZipFile(ssp) as z:
+            texts = [z.read(n).decode() for n in z.namelist() if n.endswith((".ssd", ".ssv"))]
+        return [t.count("<ssc:String") + t.count("<ssv:String") for t in texts]
+
+    assert sum(strings(native_ssp)) == 0
+    table = replace(PAPER_SCENARIOS["drill_7mm_x"], name="table_hit",
+                    plant={**PAPER_SCENARIOS["drill_7mm_x"].plant, "impact_type": 5, "impact_table": "double_hit.csv"})
+    ssp = write_ssp(tmp_path / "t.ssp", native_plant[2], native_estimator[2], {**PAPER_SCENARIOS, "table_hit": table})
+    assert sum(strings(ssp)) == 1 + len(PAPER_SCENARIOS) + 1  # the connector, and the parameter in each set
+    assert scenario_from_ssp(ssp, "table_hit").plant_parameters()["impact_table"] == "double_hit.csv"
+    assert scenario_from_ssp(native_ssp).plant_parameters().get("impact_table", "") == ""
 
 
 @pytest.fixture(scope="module")

@@ -64,8 +64,21 @@ def _value_element(parent: ET.Element, var, value: Any) -> None:
     ET.SubElement(parent, _q("ssv", var.type), attrib)
 
 
-def parameter_set(scenario: Scenario, calibration: Mapping[str, Any] | None = None) -> ET.Element:
-    """SSV ParameterSet with every start value of both FMUs for ``scenario``."""
+def _sets_strings(scenarios: Mapping[str, Scenario]) -> bool:
+    """Some scenario sets a String parameter (the plant's impact_table) away from its default."""
+    tables = _tables()
+    for sc in scenarios.values():
+        for comp, values in (("plant", sc.plant_parameters()), ("estimator", sc.estimator_parameters())):
+            for var in tables[comp]:
+                if var.type == "String" and values.get(var.name, var.start) not in (None, var.start):
+                    return True
+    return False
+
+
+def parameter_set(scenario: Scenario, calibration: Mapping[str, Any] | None = None,
+                  strings: bool = True) -> ET.Element:
+    """SSV ParameterSet with every start value of both FMUs for ``scenario`` (the String ones only
+    with ``strings``: OMSimulator 3.0.0 has no String parameters)."""
     tables = _tables()
     values = {"plant": scenario.plant_parameters(), "estimator": scenario.estimator_parameters(calibration)}
     root = ET.Element(_q("ssv", "ParameterSet"), {"version": "1.0", "name": scenario.name})
@@ -74,15 +87,16 @@ def parameter_set(scenario: Scenario, calibration: Mapping[str, Any] | None = No
         from_table = {v.name: v.start for v in tables[comp] if v.causality == "parameter"}
         from_table.update(values[comp])
         for var in tables[comp]:
-            if var.causality != "parameter":
+            if var.causality != "parameter" or (var.type == "String" and not strings):
                 continue
             p = ET.SubElement(params, _q("ssv", "Parameter"), {"name": f"{comp}.{var.name}"})
             _value_element(p, var, from_table[var.name])
     return root
 
 
-def system_structure(duration: float, default_ssv: str, step: float = SAMPLE_TIME) -> ET.Element:
-    """The SystemStructure.ssd tree."""
+def system_structure(duration: float, default_ssv: str, step: float = SAMPLE_TIME, strings: bool = True) -> ET.Element:
+    """The SystemStructure.ssd tree (String connectors only with ``strings``: OMSimulator 3.0.0 refuses
+    them, and no paper scenario sets one)."""
     from ..fmi.fmubuild import BASE_UNITS
 
     tables = _tables()
@@ -101,6 +115,8 @@ def system_structure(duration: float, default_ssv: str, step: float = SAMPLE_TIM
             "name": comp, "type": "application/x-fmu-sharedlibrary", "source": f"resources/{fmu}.fmu"})
         connectors = ET.SubElement(c, _q("ssd", "Connectors"))
         for var in tables[comp]:
+            if var.type == "String" and not strings:
+                continue
             conn = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": var.name, "kind": var.causality})
             _type_element(conn, var, "ssc")
             if var.type == "Real" and var.unit:
@@ -123,11 +139,12 @@ def system_structure(duration: float, default_ssv: str, step: float = SAMPLE_TIM
                                                  for k, v in BASE_UNITS[unit].items()})
     exp = ET.SubElement(root, _q("ssd", "DefaultExperiment"), {"startTime": "0.0", "stopTime": repr(duration)})
     ann = ET.SubElement(exp, _q("ssd", "Annotations"))
-    a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.dobguard.bench"})
-    ET.SubElement(a, "FixedStep", {"stepSize": repr(step)})
+    # OMSimulator 3.0.0 reads the first annotation only: its own first
     a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.openmodelica"})
     ET.SubElement(ET.SubElement(a, f"{{{OMS_NS}}}Annotations"), f"{{{OMS_NS}}}SimulationInformation",
                   {"resultFile": "CollisionTestBench_res.csv", "loggingInterval": "0.0", "bufferSize": "10"})
+    a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.dobguard.bench"})
+    ET.SubElement(a, "FixedStep", {"stepSize": repr(step)})
     return root
 
 
@@ -177,15 +194,16 @@ def write_ssp(path: str | Path, plant_fmu: str | Path, estimator_fmu: str | Path
     scenarios = dict(scenarios or PAPER_SCENARIOS)
     if DEFAULT_SCENARIO not in scenarios:
         raise ScenarioError(f"the SSP needs the default scenario '{DEFAULT_SCENARIO}'")
+    strings = _sets_strings(scenarios)
     entries = {
         "resources/BallScrewAxis.fmu": Path(plant_fmu).read_bytes(),
         "resources/CollisionEstimator.fmu": Path(estimator_fmu).read_bytes(),
         "SystemStructure.ssd": _xml_bytes(system_structure(
             scenarios[DEFAULT_SCENARIO].duration, f"resources/{DEFAULT_SCENARIO}.ssv",
-            _system_step(scenarios[DEFAULT_SCENARIO]))),
+            _system_step(scenarios[DEFAULT_SCENARIO]), strings)),
     }
     for name, sc in scenarios.items():
-        entries[f"resources/{name}.ssv"] = _xml_bytes(parameter_set(sc, calibration))
+        entries[f"resources/{name}.ssv"] = _xml_bytes(parameter_set(sc, calibration, strings))
     from ..fmi.fmubuild import write_zip
     return write_zip(Path(path), entries)
 
