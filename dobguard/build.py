@@ -122,4 +122,6 @@ def main(argv: list[str] | None = None) -> int:
         ssp, container = build_bench(args.dest, "native")
         print(f"written: {ssp}")
         print(f"built and validated: {container}")
+    print("(each FMU's .fmu.sources beside it records what it was built from: the digest of its sources and "
+          "the compiler flags; a later build or run rebuilds an FMU whose record no longer matches)")
     return 0

@@ -355,8 +355,10 @@ def _cmd_identify(args) -> int:
         print(f"  warning: {w}")
     from .fmi.builds import DIST
     out = Path(args.out or DIST / (spec.path.stem + "_identified.json"))
+    replaced = out.exists()
     idn.save(out)
-    print(f"  written: {out} (estimator start values: {', '.join(idn.parameters())})")
+    print(f"  written: {out} (estimator start values: {', '.join(idn.parameters())})"
+          + ("; it replaced the previous result there" if replaced else ""))
     return 0
 
 
@@ -369,8 +371,18 @@ def _cmd_report(args) -> int:
         from .studies.report import study_report
         paths = study_report(args.dir, args.figures)
     else:
+        from .replication.paper import load, table
         from .replication.report import figures
+
+        if (Path(args.dir) / "replication.json").exists():
+            # the table again, and as Markdown beside the results
+            text = table(load(args.dir)[0])
+            print(text)
+            md = Path(args.dir) / "replication.md"
+            md.write_text(text + "\n")
+            print(f"\ntable: {md}")
         paths = figures(args.dir, args.figures)
+        print("figures:")
     for p in paths:
         print(p)
     return 0
@@ -583,8 +595,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("trace", nargs="?", type=Path, help="CSV or Parquet trace (or a bench result of dobguard run)")
         _add_trace_options(p)
         p.add_argument("--preset", choices=["x", "z"], default="x", help="nominal axis model / filter settings")
-        p.add_argument("--out", type=Path, help="result file (default ./dist/TRACE_replay.parquet or "
-                                                "TRACE_identified.json)")
+        p.add_argument("--out", type=Path, help="result file (default ./dist/TRACE_replay.parquet, .csv without "
+                                                "pyarrow)" if name == "replay" else
+                       "result file (default ./dist/TRACE_identified.json; an existing one is replaced, and said)")
         if name == "replay":
             p.add_argument("--parameters", type=Path, help="JSON from calibrate or identify: estimator start values")
             p.add_argument("--fmu", action="store_true", help="run CollisionEstimator.fmu instead of the core")

@@ -355,3 +355,42 @@ def test_estimator_step_is_a_study_axis(tmp_path, native_plant, native_estimator
     assert rows[0.000125]["detected"] and rows[0.001]["detected"]
     assert rows[0.001]["latency"] > rows[0.000125]["latency"] + 0.0005
     assert "estimator_step 0.0003 s is not a positive whole multiple" in rows[0.0003]["error"]
+
+
+def test_the_report_gives_false_alarms_per_detector_setting_and_units_in_every_header(tmp_path):
+    """A drill-size level over two thresholds (292/h at k = 4, 2.92/h at k = 5) is reported as both
+    rates, never their mean (147/h, no setting's rate); every factor's heading names its unit and its
+    levels are in it (feeds in m/min, drills in mm)."""
+    from dobguard.studies.analysis import aggregate
+    from dobguard.studies.report import _markdown
+
+    rows = []
+    for k, fa in ((4.0, 292.0), (5.0, 2.92)):
+        for d in (0.003, 0.005, 0.007):
+            for feed in (0.5, 50.0 / 60.0):
+                for seed in range(3):
+                    rows.append({"id": f"{k}{d}{feed}{seed}", "k": k, "consecutive": 3, "cutoff": 1500.0,
+                                 "drill_diameter": d, "feed_rate": feed, "seed": seed, "detected": 1.0,
+                                 "latency": 0.003, "false_alarms_per_hour": fa, "error": ""})
+    by_size = {a["level"]: a for a in aggregate(rows, "drill_diameter")}
+    assert [s for s, _ in by_size["0.003"]["false_alarms_by_setting"]] == [{"k": 4.0}, {"k": 5.0}]
+    assert [v for _, v in by_size["0.003"]["false_alarms_by_setting"]] == [292.0, 2.92]
+    assert math.isnan(by_size["0.003"]["false_alarms_per_hour"])
+    by_k = {a["level"]: a for a in aggregate(rows, "k")}
+    assert by_k["4"]["false_alarms_per_hour"] == 292.0  # one setting per level: its rate
+    text = _markdown(rows, rows, "drill_diameter", 1e3, tmp_path, []).read_text()
+    assert "## drill_diameter [mm]" in text and "## feed_rate [m/min]" in text and "## k [sigma]" in text
+    size_rows = [line for line in text.splitlines() if line.startswith("| 3 |")]
+    assert size_rows and "292 (k=4); 2.92 (k=5)" in size_rows[0] and "147" not in text
+    assert any(line.startswith("| 30 |") for line in text.splitlines())  # 0.5 m/s
+    assert any(line.startswith("| 50 |") for line in text.splitlines())  # 0.8333 m/s
+
+
+def test_a_study_row_says_what_hit_the_axis():
+    """The impact column of a drill or pulse point names it (it said 'none', the idle preset)."""
+    from dobguard.studies.runner import DEFAULTS, evaluate_point
+
+    bad = {**DEFAULTS, "drill_diameter": 0.007, "id": "x", "axis": "no-such-axis"}  # fails at once
+    assert evaluate_point(bad, 0.1)["impact"] == "drill"
+    assert evaluate_point({**DEFAULTS, "peak_force": 500.0, "id": "y", "axis": "w"}, 0.1)["impact"] == "half_sine"
+    assert evaluate_point({**DEFAULTS, "id": "z", "axis": "w"}, 0.1)["impact"] == "none"

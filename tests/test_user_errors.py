@@ -417,3 +417,59 @@ def test_a_missing_fmu_names_the_command_that_builds_it(tmp_path):
 
     with pytest.raises(FileNotFoundError, match="build it with `dobguard build`"):
         FmuInstance(tmp_path / "CollisionEstimator.fmu")
+
+
+def test_a_time_column_in_ms_declared_as_s_names_the_unit_not_a_gap(tmp_path):
+    from dobguard.traces.reader import TraceError, TraceSpec, read_trace
+
+    ms = tmp_path / "ms.csv"
+    ms.write_text("time,current_ref,position\n" + "".join(f"{k * 0.125!r},0,0\n" for k in range(20)))
+    with pytest.raises(TraceError) as exc:
+        read_trace(TraceSpec(path=ms))
+    assert "a time column in ms? set time_unit = 'ms' (--time-unit ms)" in str(exc.value)
+    assert len(read_trace(TraceSpec(path=ms, time_unit="ms"))["time"]) == 20  # and then it reads
+    gap = tmp_path / "g.csv"  # a real gap is not a unit
+    gap.write_text("time,current_ref,position\n0.0,0,0\n0.000125,0,0\n0.0015,0,0\n")
+    with pytest.raises(TraceError) as exc:
+        read_trace(TraceSpec(path=gap))
+    assert "gap" in str(exc.value) and "time_unit" not in str(exc.value)
+
+
+def test_identify_says_its_default_file_and_that_it_replaced_one(tmp_path, dist, capsys):
+    import argparse
+
+    from dobguard.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    helps = {name: next(a.help for a in sub.choices[name]._actions if "--out" in a.option_strings)
+             for name in ("identify", "replay")}
+    assert "TRACE_identified.json" in helps["identify"] and "replay" not in helps["identify"]
+    assert "TRACE_replay.parquet" in helps["replay"] and "identified" not in helps["replay"]
+    spec, out = str(DATA / "example_trace_x.toml"), tmp_path / "id.json"
+    assert cli(["identify", "--spec", spec, "--out", str(out)]) == 0
+    assert "replaced" not in capsys.readouterr().out
+    assert cli(["identify", "--spec", spec, "--out", str(out)]) == 0
+    assert "it replaced the previous result there" in capsys.readouterr().out
+
+
+def test_a_report_of_a_replication_prints_its_table_and_saves_it(tmp_path, dist, capsys, native_plant,
+                                                                  native_estimator):
+    from dobguard.replication.paper import load, replicate, table
+
+    replicate(tmp_path / "rep", seeds=range(1, 3), progress=False, plant_fmu=native_plant[2],
+              estimator_fmu=native_estimator[2])
+    capsys.readouterr()
+    assert cli(["report", str(tmp_path / "rep")]) == 0
+    printed = capsys.readouterr().out
+    want = table(load(tmp_path / "rep")[0])
+    assert want in printed and (tmp_path / "rep" / "replication.md").read_text() == want + "\n"
+    assert "| 7 mm drill, x |" in want
+
+
+def test_build_says_what_its_sources_files_are(tmp_path, capsys):
+    from dobguard.build import main
+
+    assert main(["CollisionEstimator", "--dest", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert ".fmu.sources beside it records what it was built from" in out
+    assert (tmp_path / "CollisionEstimator.fmu.sources").exists()

@@ -58,13 +58,27 @@ def levels(rows: Sequence[dict], factor: str, max_levels: int = 8, bins: int = 5
     return out
 
 
+#: What sets a point's false-alarm rate besides the plant: a mean over rows of several of these
+#: settings is no rate of any (292/h at k = 4 and 2.9/h at k = 5 average to 147/h).
+SETTINGS = DETECTOR + ("detector", "budget", "estimator_step")
+
+
+def detector_settings(rows: Sequence[dict]) -> list[str]:
+    """The detector settings that vary over ``rows``."""
+    return [k for k in SETTINGS if rows and k in rows[0] and len({str(r[k]) for r in rows}) > 1]
+
+
 def aggregate(rows: Sequence[dict], factor: str, **level_options) -> list[dict[str, Any]]:
     """Per level (or bin) of ``factor``: runs, detection rate with its Wilson interval, latency
-    median and quartiles [s] over the detected runs, undetected runs, mean predicted false alarms
-    per hour.  Rows without a collision (no ``detected`` value) count only for the false alarms."""
+    median and quartiles [s] over the detected runs, undetected runs, and the mean predicted false
+    alarms per hour of each detector setting in the level (``false_alarms_by_setting``: (setting,
+    mean) pairs; ``false_alarms_per_hour`` is the mean only where the level holds one setting, NaN
+    where it holds several).  Rows without a collision (no ``detected`` value) count only for the
+    false alarms."""
     ok = _ok(rows)
     if not ok:
         return []
+    settings = [k for k in detector_settings(ok) if k != factor]
     x = np.array([r[factor] for r in ok], dtype=float)
     det = np.array([r.get("detected", math.nan) for r in ok], dtype=float)
     lat = np.array([r.get("latency", math.nan) for r in ok], dtype=float)
@@ -77,10 +91,16 @@ def aggregate(rows: Sequence[dict], factor: str, **level_options) -> list[dict[s
         lo, hi = wilson_interval(k, n)
         lats = lat[has & (det == 1.0)]
         q = np.quantile(lats, [0.25, 0.5, 0.75]) if lats.size else [math.nan] * 3
+        groups: dict[tuple, list[float]] = {}
+        for i in np.flatnonzero(m):
+            groups.setdefault(tuple((s, ok[i][s]) for s in settings), []).append(fa[i])
+        by_setting = [(dict(key), float(np.nanmean(v)) if not np.all(np.isnan(v)) else math.nan)
+                      for key, v in sorted(groups.items(), key=lambda kv: str(kv[0]))]
+        single = by_setting[0][1] if len(by_setting) == 1 else math.nan
         out.append({"level": label, "runs": int(m.sum()), "collision_runs": n, "detected": k,
                     "rate": k / n if n else math.nan, "rate_low": lo, "rate_high": hi,
                     "latency_q1": float(q[0]), "latency_median": float(q[1]), "latency_q3": float(q[2]),
-                    "undetected": n - k, "false_alarms_per_hour": float(np.nanmean(fa[m])) if m.any() else math.nan})
+                    "undetected": n - k, "false_alarms_per_hour": single, "false_alarms_by_setting": by_setting})
     return out
 
 

@@ -203,6 +203,29 @@ def _feed_label(label: str) -> str:
     return _scaled(label, 60.0) + " m/min"
 
 
+#: How the report writes each factor: its unit and the scale from the study's own unit.
+FACTOR_UNITS = {"feed_rate": ("m/min", 60.0), "drill_diameter": ("mm", 1e3), "peak_force": ("N", 1.0),
+                "k": ("sigma", 1.0), "consecutive": ("samples", 1.0), "cutoff": ("rad/s", 1.0),
+                "mass_mismatch": ("relative error", 1.0), "damping_mismatch": ("relative error", 1.0),
+                "coulomb_mismatch": ("relative error", 1.0), "noise_level": ("x nominal", 1.0),
+                "stop_reaction": ("0/1", 1.0), "cutting_level": ("N", 1.0), "estimator_step": ("ms", 1e3),
+                "budget": ("per h", 1.0)}
+
+
+def _heading(factor: str) -> str:
+    unit = FACTOR_UNITS.get(factor, ("", 1.0))[0]
+    return f"{factor} [{unit}]" if unit else factor
+
+
+def _false_alarms(a: dict) -> str:
+    """One rate, or one per detector setting of the level (never their mean)."""
+    pairs = a["false_alarms_by_setting"]
+    if len(pairs) == 1:
+        return f"{pairs[0][1]:.3g}"
+    return "; ".join(f"{v:.3g} ({', '.join(f'{k}={s[k]:g}' if isinstance(s[k], (int, float)) else f'{k}={s[k]}' for k in s)})"
+                     for s, v in pairs)
+
+
 def _markdown(rows, ok, size, scale, out, figures) -> Path:
     """Aggregated tables only: per factor level or bin, the sensitivity ranking and the trade-off."""
     from .analysis import aggregate, first_order_sensitivity, tradeoff
@@ -214,16 +237,16 @@ def _markdown(rows, ok, size, scale, out, figures) -> Path:
     for f in factors:
         if f == "seed":
             continue
-        lines += [f"## {f}", "", "| level | runs | detected (Wilson 95 %) | latency median [q1, q3] [ms] | "
-                  "undetected | false alarms per hour |", "|---|---|---|---|---|---|"]
+        lines += [f"## {_heading(f)}", "", "| level | runs | detected (Wilson 95 %) | latency median [q1, q3] [ms] | "
+                  "undetected | false alarms per hour (per detector setting) |", "|---|---|---|---|---|---|"]
         for a in aggregate(ok, f):
             rate = ("-" if not a["collision_runs"] else
                     f"{a['detected']}/{a['collision_runs']} = {a['rate'] * 100:.0f} % "
                     f"[{a['rate_low'] * 100:.0f}, {a['rate_high'] * 100:.0f}]")
             lat = ("-" if math.isnan(a["latency_median"]) else
                    f"{a['latency_median'] * 1e3:.2f} [{a['latency_q1'] * 1e3:.2f}, {a['latency_q3'] * 1e3:.2f}]")
-            lines.append(f"| {a['level']} | {a['runs']} | {rate} | {lat} | {a['undetected']} | "
-                         f"{a['false_alarms_per_hour']:.3g} |")
+            level = _scaled(a["level"], FACTOR_UNITS.get(f, ("", 1.0))[1])
+            lines.append(f"| {level} | {a['runs']} | {rate} | {lat} | {a['undetected']} | {_false_alarms(a)} |")
         lines.append("")
     outputs = [o for o in ("detected", "latency", "false_alarms_per_hour") if ok and o in ok[0]]
     # The false-alarm rate spans decades: its sensitivity is of log10 of it (a variance of the

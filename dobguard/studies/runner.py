@@ -344,11 +344,22 @@ def configuration(point: Mapping[str, Any]) -> tuple[dict, dict]:
     return plant, est
 
 
+def impact_label(point: Mapping[str, Any]) -> str:
+    """What hits the axis at a point: ``drill`` or ``half_sine`` where ``drill_diameter`` or ``peak_force``
+    sets it, else the ``impact`` preset (``none``: idle)."""
+    if "drill_diameter" in point:
+        return "drill"
+    if "peak_force" in point:
+        return "half_sine"
+    return str(point["impact"])
+
+
 def evaluate_point(point: Mapping[str, Any], duration: float, fmu_dir: str | None = None,
                    build: str | None = None) -> dict[str, Any]:
     """Run one point; never raises: an exception becomes the row's ``error``."""
     t0 = time.perf_counter()
     row: dict[str, Any] = dict(point)
+    row["impact"] = impact_label(point)
     try:
         row.update(_evaluate(point, duration, fmu_dir, build))
         row["error"] = ""

@@ -477,8 +477,14 @@ class _Checker:
                 k = int(np.argmax(off)) + 1 + offset
                 step = float(dt[k - 1 - offset])
                 what = "gap" if step > 1.5 * h else "sample rate"
-                raise TraceError(f"{where(k)}: column '{s.time_column}': {what}: step {step:.9g} s, the estimator "
-                                 f"runs at {h!r} s ({1 / step:.6g} Hz vs {1 / h:.6g} Hz)")
+                hint = ""
+                for factor, unit in ((1000.0, "ms"), (0.001, "s")):
+                    # the whole column a thousand times too coarse or fine: the unit, not a gap
+                    if unit != s.time_unit and np.all(np.abs(dt - factor * h) <= s.rate_tolerance * factor * h):
+                        hint = (f"; every step is {factor:g} times the sample time: a time column in {unit}? "
+                                f"set time_unit = '{unit}' (--time-unit {unit})")
+                raise TraceError(f"{where(k)}: column '{s.time_column}': {what}: step {float(step):.9g} s, the "
+                                 f"estimator runs at {h!r} s ({1 / step:.6g} Hz vs {1 / h:.6g} Hz){hint}")
         p_all = pos if self.last_position is None else np.concatenate(([self.last_position], pos))
         dp = np.abs(np.diff(p_all))
         if dp.size and (dp > self.max_step).any():
