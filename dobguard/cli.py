@@ -495,7 +495,7 @@ def _add_build(p) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The ``dobguard`` argument parser: every subcommand and its options."""
     from . import __version__
-    from .bench.scenarios import PAPER_SCENARIOS
+    from .bench.scenarios import PAPER_SCENARIOS, scenario_names
 
     parser = argparse.ArgumentParser(
         prog="dobguard", description="Sensorless tool-collision detection for machine-tool feed axes: build the "
@@ -573,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_host_steps)
     p = sub.add_parser("run", help="run one scenario on the bench (or an SSP) and write CSV")
     _add_build(p)
-    p.add_argument("scenario", help=f"one of {', '.join(PAPER_SCENARIOS)}")
+    p.add_argument("scenario", help=f"a scenario name ({scenario_names()})")
     p.add_argument("--seed", type=_seed, help="noise seed of the plant, 0 to 2147483647 (an FMI Integer; "
                                               "default: the scenario's)")
     p.add_argument("--stop", action="store_true", help="wire the alarm to the plant's stop input")

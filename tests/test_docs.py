@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import pytest
+
 from dobguard.fmi.docs import estimator_table, plant_table
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -54,3 +56,30 @@ def test_every_python_name_the_guide_gives_exists():
             break
         else:
             raise AssertionError(f"the docs name {name}, which does not import")
+
+
+def test_the_docs_name_every_scenario_run_takes_and_run_says_the_same():
+    """README's command table, `dobguard run --help` and the unknown-name error list the same names:
+    every scenario get_scenario knows (they said 8, the error 18)."""
+    import argparse
+
+    from dobguard.bench.scenarios import SCENARIO_GROUPS, ScenarioError, get_scenario
+    from dobguard.cli import build_parser
+
+    names = [n for group in SCENARIO_GROUPS.values() for n in group]
+    readme = (ROOT / "README.md").read_text()
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    run_help = next(a.help for a in sub.choices["run"]._actions if a.dest == "scenario")
+    with pytest.raises(ScenarioError) as exc:
+        get_scenario("no-such-scenario")
+    for name in names:
+        assert f"`{name}`" in readme and name in run_help and name in str(exc.value), name
+
+
+def test_the_docs_speak_to_a_reader_not_to_the_issue_tracker():
+    """No 'issue 23', 'issue's targets': words that mean nothing to a reader of the docs."""
+    import re
+
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        for n, line in enumerate(path.read_text().splitlines(), 1):
+            assert not re.search(r"\bissues? \d+|\bissue's\b|the issue\b", line, re.I), f"{path.name}:{n}: {line}"

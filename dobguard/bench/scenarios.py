@@ -191,15 +191,25 @@ CUTTING_SCENARIOS: dict[str, Scenario] = {s.name: s for s in (
     [cutting_scenario(m) for m in CUTTING_LEVELS] + [cutting_scenario(m, "drill_7mm_x") for m in CUTTING_LEVELS])}
 
 
+#: Every named scenario, by group (what ``dobguard run`` takes, its help and its error list them).
+SCENARIO_GROUPS = {"the paper's": PAPER_SCENARIOS, "full strokes and reversals": MOTION_SCENARIOS,
+                   "cutting, and drills while cutting": CUTTING_SCENARIOS}
+
+
+def scenario_names() -> str:
+    """Every scenario name, grouped: ``the paper's: idle_x, ...; full strokes and reversals: ...``."""
+    return "; ".join(f"{group}: {', '.join(names)}" for group, names in SCENARIO_GROUPS.items())
+
+
 def get_scenario(name: str) -> Scenario:
-    """A paper scenario by name.
+    """A named scenario (paper, motion or cutting).
 
     Raises
     ------
     ScenarioError
-        Unknown name (the message lists the known ones).
+        Unknown name (the message lists the known ones, grouped).
     """
-    known = {**PAPER_SCENARIOS, **MOTION_SCENARIOS, **CUTTING_SCENARIOS}
+    known = {k: v for group in SCENARIO_GROUPS.values() for k, v in group.items()}
     if name not in known:
-        raise ScenarioError(f"unknown scenario '{name}'; known: {', '.join(known)}")
+        raise ScenarioError(f"unknown scenario '{name}'; known: {scenario_names()}")
     return known[name]
