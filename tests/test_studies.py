@@ -121,7 +121,7 @@ def test_study_report_plots_from_results(tmp_path, fmu_dir):
     for d in (0.005, 0.007):
         sub = [r for r in rows if r["drill_diameter"] == d]
         k = int(sum(r["detected"] for r in sub))
-        assert f"| {d:g} | 4 | {k}/4 = {k * 25:.0f} % [" in text
+        assert f"| {d * 1e3:g} | 4 | {k}/4 = {k * 25:.0f} % [" in text  # drills in mm
     assert "## Sensitivity" in text and "## Trade-off of the detector settings" in text
     assert text.count("\n| ") < 40  # no row per point
 
@@ -394,3 +394,20 @@ def test_a_study_row_says_what_hit_the_axis():
     assert evaluate_point(bad, 0.1)["impact"] == "drill"
     assert evaluate_point({**DEFAULTS, "peak_force": 500.0, "id": "y", "axis": "w"}, 0.1)["impact"] == "half_sine"
     assert evaluate_point({**DEFAULTS, "id": "z", "axis": "w"}, 0.1)["impact"] == "none"
+
+
+def test_the_mismatch_figure_joins_bin_means_in_order_not_the_random_points():
+    """A random design's points joined in the order of x drew a tangle (the other factors vary
+    too): the line now goes through at most 8 bin means, increasing in x, each the mean of its bin."""
+    from dobguard.studies.report import binned_means
+
+    rng = np.random.default_rng(3)
+    rows = [{"mass_mismatch": float(m), "idle_mean": float(-100 * m + 20 * rng.standard_normal())}
+            for m in rng.uniform(-0.15, 0.15, 300)]
+    centres, means = binned_means(rows, "mass_mismatch", "idle_mean")
+    assert 2 <= len(centres) <= 8 and all(a < b for a, b in zip(centres, centres[1:]))
+    x = np.array([r["mass_mismatch"] for r in rows])
+    y = np.array([r["idle_mean"] for r in rows])
+    first = x <= np.quantile(x, 1 / 8)
+    assert centres[0] == pytest.approx(x[first].mean()) and means[0] == pytest.approx(y[first].mean())
+    assert means[0] > means[-1] + 15  # the trend shows through the noise: slope -100 N per unit

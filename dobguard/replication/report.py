@@ -232,7 +232,9 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
     ax.set_xlabel("time after first contact [ms]")
     ax.set_ylabel("force [N]")
     ax.set_title("3 mm long drill, z axis feeding down (forces against the motion are negative)", fontsize=9)
-    ax.legend(loc="lower left", fontsize=7)
+    # beside the axes: inside, any corner covers a threshold line or the estimate
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=7, borderaxespad=0.0)
+    fig.set_size_inches(9.6, 3.4)
     save(fig, "fig7_z_collision")
 
     # Fig. 8: zoom on the 7 mm detection.
@@ -257,27 +259,37 @@ def figures(out_dir: str | Path | None = None, fig_dir: str | Path | None = None
     ax.legend(loc="upper left", fontsize=7)
     save(fig, "fig8_zoom_7mm")
 
-    # Obstacle with and without the stop reaction.
-    fig, axes = plt.subplots(2, 1, figsize=(8, 5), sharex=True)
-    for name, label in (("obstacle_x", "no stop"), ("obstacle_x_stop", "stop reaction")):
+    # Obstacle with and without the stop reaction: the impact, the rebound, and what the drive does
+    # next (without the stop it drives back into the obstacle at its current limit; with the
+    # torque-off stop the axis coasts back against friction alone).
+    window = [-2.0, 0.0]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 6.6), sharex=True)
+    in_view = []
+    for name, label in (("obstacle_x", "no stop"), ("obstacle_x_stop", "stop reaction (category 1: torque off)")):
         r = traces[name]
-        t0 = r["time"][np.flatnonzero(r["plant.contact"])[0]]
+        contact = np.flatnonzero(r["plant.contact"])
+        t0 = r["time"][contact[0]]
         t = (r["time"] - t0) * 1e3
         axes[0].plot(t, r["plant.force_collision_true"] / 1e3, lw=1, label=label)
         axes[1].plot(t, (r["plant.position_true"] - 0.3) * 1e3, lw=1, label=label)
+        axes[2].plot(t, r["plant.current_ref"], lw=1, label=label)
+        window[1] = max(window[1], float(t[-1]))  # to the end of the run
+        in_view.append((r["plant.position_true"][t >= window[0]] - 0.3) * 1e3)
+        again = contact[np.flatnonzero(np.diff(contact) > 1)[:1] + 1]  # the first contact after a release
+        if again.size:
+            t_again = (r["time"][again[0]] - t0) * 1e3
+            axes[0].annotate(f"contact again at {t_again:.0f} ms", (t_again, 0.0), xytext=(t_again - 30, 50),
+                             fontsize=7, arrowprops={"arrowstyle": "->", "lw": 0.6})
     axes[0].set_ylabel("impact force [kN]")
     axes[1].set_ylabel("position - contact [mm]")
-    axes[1].set_xlabel("time after first contact [ms]")
-    axes[0].set_title("rigid obstacle (5e7 N/m) at 50 m/min, x axis", fontsize=9)
+    axes[2].set_ylabel("current reference [A]")
+    axes[2].set_xlabel("time after first contact [ms]")
+    axes[0].set_title("rigid obstacle (5e7 N/m) at 50 m/min, x axis: the impact is over in 7 ms; then the "
+                      "drive pushes again, or, stopped, lets the axis coast", fontsize=8)
     for ax in axes:
-        ax.set_xlim(-2, 25)
-        ax.legend(fontsize=7)
+        ax.set_xlim(*window)
+    axes[2].legend(fontsize=7, loc="center right")  # one legend, where no line runs
     # y limits from what is in the time window (autoscaling would span the whole 300 mm approach)
-    in_view = []
-    for name in ("obstacle_x", "obstacle_x_stop"):
-        r = traces[name]
-        t = (r["time"] - r["time"][np.flatnonzero(r["plant.contact"])[0]]) * 1e3
-        in_view.append((r["plant.position_true"][(t >= -2) & (t <= 25)] - 0.3) * 1e3)
     lo, hi = min(v.min() for v in in_view), max(v.max() for v in in_view)
     axes[1].set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
     save(fig, "obstacle_stop")

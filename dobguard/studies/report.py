@@ -48,8 +48,8 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
     scale = 1e3 if size == "drill_diameter" else 1.0
     size_label = "drill diameter [mm]" if size == "drill_diameter" else "peak force [N]"
 
-    def save(fig, name):
-        fig.tight_layout()
+    def save(fig, name, rect=None):
+        fig.tight_layout(rect=rect)
         path = out / f"{name}.png"
         fig.savefig(path, dpi=110)
         plt.close(fig)
@@ -121,13 +121,19 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
             ax.semilogx(fa[~on], rate[~on], "o", color="tab:gray", ms=4, label="detector settings")
             order = np.argsort(fa[on])
             ax.semilogx(fa[on][order], rate[on][order], "o-", color="tab:red", label="Pareto front")
+            positive = fa[fa > 0]
+            mid = float(np.sqrt(positive.min() * positive.max())) if positive.size else 1.0
             for f in (f for f in front if f["pareto"]):
+                # labels point inwards: right of the left half's points, left of the right half's
+                right = f["false_alarms_per_hour"] > mid
                 ax.annotate(", ".join(f"{k}={f[k]:g}" for k in ("k", "consecutive", "cutoff") if k in f),
-                            (f["false_alarms_per_hour"], f["rate"]), fontsize=6, xytext=(3, 3),
-                            textcoords="offset points")
+                            (f["false_alarms_per_hour"], f["rate"]), fontsize=6, xytext=(-3, 5) if right else (3, -9),
+                            textcoords="offset points", ha="right" if right else "left")
+            if positive.size:
+                ax.set_xlim(positive.min() / 3, positive.max() * 3)
             ax.set_xlabel("predicted false alarms per hour of idle feeding")
             ax.set_ylabel("detection rate of the study's collisions")
-            ax.set_ylim(-0.05, 1.05)
+            ax.set_ylim(-0.05, 1.08)
             ax.legend(fontsize=7)
             ax.set_title("trade-off of the detector settings (k, consecutive, cutoff)", fontsize=9)
             save(fig, "tradeoff")
@@ -152,19 +158,25 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
         save(fig, "latency_vs_cutoff")
     mism = [m for m in ("mass_mismatch", "damping_mismatch", "coulomb_mismatch") if _varies(rows, m)]
     if mism:
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
-        for m in mism:
-            mean = _group(ok, [m], "idle_mean")
-            thr = _group(ok, [m], "threshold")
-            xs = sorted(mean)
-            axes[0].plot([x[0] * 100 for x in xs], [mean[x] for x in xs], "o-", label=m)
-            axes[1].plot([x[0] * 100 for x in xs], [thr[x] for x in xs], "o-", label=m)
+        # each point a dot (the other factors vary too: joining them would draw a tangle); the line
+        # is the mean per level, or per quantile bin of a continuous factor, at the bin's centre
+        fig, axes = plt.subplots(1, 2, figsize=(9, 4.0))
+        colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+        for m, color in zip(mism, colors):
+            x = np.array([r[m] for r in ok], dtype=float) * 100
+            for ax, key in zip(axes, ("idle_mean", "threshold")):
+                y = np.array([r.get(key, math.nan) for r in ok], dtype=float)
+                ax.scatter(x, y, s=6, alpha=0.3, color=color, linewidths=0)
+                centres, means = binned_means(ok, m, key)
+                ax.plot([c * 100 for c in centres], means, "o-", color=color, lw=1.5, ms=4,
+                        label=f"{m}: mean per bin")
         axes[0].set_ylabel("idle mean of F_col^ [N]")
         axes[1].set_ylabel("threshold mu + k sigma [N]")
         for ax in axes:
             ax.set_xlabel("nominal parameter error [%]")
-            ax.legend(fontsize=7)
-        save(fig, "mismatch")
+        handles, labels = axes[0].get_legend_handles_labels()
+        fig.legend(handles, labels, loc="lower center", ncol=len(mism), fontsize=7, frameon=False)
+        save(fig, "mismatch", rect=(0, 0.07, 1, 1))  # the legend below the axes, over no data
     if _varies(rows, "stop_reaction"):
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
         for flag, label in ((0.0, "no stop"), (1.0, "stop reaction")):
@@ -180,6 +192,22 @@ def study_report(results: str | Path, out_dir: str | Path | None = None) -> list
         save(fig, "stop_reaction")
     written.append(_markdown(rows, ok, size, scale, out, written))
     return written
+
+
+def binned_means(rows, factor: str, key: str, bins: int = 8) -> tuple[list[float], list[float]]:
+    """(centre, mean of ``key``) per level of ``factor``, or per quantile bin where it takes more than
+    ``bins`` values, in increasing order: what a line through a random design's points may join."""
+    from .analysis import levels
+
+    x = np.array([r[factor] for r in rows], dtype=float)
+    y = np.array([r.get(key, math.nan) for r in rows], dtype=float)
+    centres, means = [], []
+    for _, member in levels(rows, factor, max_levels=bins, bins=bins):
+        sel = member(x) & ~np.isnan(y)
+        if sel.any():
+            centres.append(float(x[sel].mean()))
+            means.append(float(y[sel].mean()))
+    return centres, means
 
 
 def _centre(rows, factor, label):
