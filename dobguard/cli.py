@@ -654,6 +654,8 @@ def main(argv: list[str] | None = None) -> int:
         out = getattr(args, "out", None)
         part = Path(out).with_name(f".{Path(out).name}.part") if out else None
         kept = f"; the rows so far are in {part}" if part is not None and part.exists() else ""
+        if args.command == "study":  # its rows are whole points, appended as each ends
+            kept = "; the points finished so far are in its results file: the same command resumes"
         print(f"dobguard {args.command}: interrupted{kept}", file=sys.stderr)
         return 130
 

@@ -411,3 +411,46 @@ def test_the_mismatch_figure_joins_bin_means_in_order_not_the_random_points():
     first = x <= np.quantile(x, 1 / 8)
     assert centres[0] == pytest.approx(x[first].mean()) and means[0] == pytest.approx(y[first].mean())
     assert means[0] > means[-1] + 15  # the trend shows through the noise: slope -100 N per unit
+
+
+def test_a_point_no_fmu_accepts_is_refused_before_any_run(tmp_path, fmu_dir):
+    """A drill of -5 mm (the plant's tool_diameter has a declared range) or a missing fmu_dir made
+    every point fail and the study exit 0: now the study refuses before it starts, naming why."""
+    out = tmp_path / "s.csv"
+    with pytest.raises(StudyError, match=r"the point with drill_diameter = -0.005.*plant parameter 'tool_diameter' "
+                                         r"= -0.005 is outside its declared range"):
+        run_study(spec({"drill_diameter": [0.007, -0.005]}, fmu_dir=fmu_dir), out, serial=True, progress=False)
+    assert not out.exists()
+    with pytest.raises(StudyError, match="fmu_dir '/no/such/folder' is not a folder"):
+        run_study(spec(fmu_dir="/no/such/folder"), out, serial=True, progress=False)
+    assert not out.exists()
+
+
+def test_ctrl_c_in_a_dask_study_is_one_line_and_the_study_resumes(tmp_path, fmu_dir):
+    """Ctrl-C at a terminal reaches the whole process group: the workers printed five tracebacks.
+    Now: one line, exit 130, the finished points kept, and the same command resumes."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    toml = tmp_path / "s.toml"
+    toml.write_text(f'[study]\nname = "ctrl_c"\nduration = 0.55\nfmu_dir = "{fmu_dir}"\n[axes]\n'
+                    'drill_diameter = [0.005, 0.006, 0.007]\nseed = [1, 2, 3, 4, 5, 6, 7, 8]\n')
+    out = tmp_path / "s.csv"
+    cmd = [sys.executable, "-m", "dobguard.cli", "study", str(toml), "--workers", "2", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and (not out.exists() or len(out.read_text().splitlines()) < 3):
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does: every process of the group
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-3000:]
+    assert "interrupted; the points finished so far are in its results file" in err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
+    kept = read_results(out)
+    assert 1 <= len(kept) < 24 and all(r["error"] == "" for r in kept)
+    again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert f"resuming, {len(kept)} of 24 points" in again.stdout and len(read_results(out)) == 24

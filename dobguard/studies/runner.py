@@ -542,17 +542,58 @@ def run_study(spec: StudySpec, results: str | Path, scheduler: str | None = None
     from ..build import ensure_built
 
     spec.validate()
+    check_points(spec)
     results = Path(results)
     fmu_dir = spec.fmu_dir
     build = spec.build
     if build is not None and build not in BUILDS:
         raise StudyError(f"build {build!r} is not one of {', '.join(BUILDS)}")
+    if fmu_dir is not None and not Path(fmu_dir).is_dir():
+        raise StudyError(f"fmu_dir {str(fmu_dir)!r} is not a folder: every point would fail")
     if fmu_dir is None:
         ensure_built(DIST, build)
         fmu_dir = str(DIST)
     results.parent.mkdir(parents=True, exist_ok=True)
     with _results_lock(results):  # two studies writing one file would interleave their rows
         return _run_locked(spec, results, scheduler, workers, serial, limit, progress, fmu_dir, build)
+
+
+def check_points(spec: "StudySpec") -> None:
+    """Every point's plant and estimator start values, against what the FMUs accept, before any run:
+    a value outside a variable's declared range, or one the cores refuse (a feed above 50 m/min), is
+    a StudyError naming the point's axis values, instead of a study whose points all fail.
+
+    Raises
+    ------
+    StudyError
+        The first point that cannot run, and why.
+    """
+    from ballscrew_axis.core import validate as validate_plant
+    from ballscrew_axis.variables import VARIABLES as PLANT
+    from collision_estimator.variables import VARIABLES as ESTIMATOR
+
+    tables = {"plant": {v.name: v for v in PLANT}, "estimator": {v.name: v for v in ESTIMATOR}}
+    seen = set()
+    for point in spec.points():
+        plant, est = configuration(point)
+        key = json.dumps([plant, est], sort_keys=True, default=str)
+        if key in seen:
+            continue
+        seen.add(key)
+        where = ", ".join(f"{k} = {point[k]!r}" for k in spec.axes)
+        for comp, values in (("plant", plant), ("estimator", est)):
+            for name, value in values.items():
+                var = tables[comp].get(name)
+                if var is None or var.type == "String" or isinstance(value, str):
+                    continue
+                lo, hi = var.min, var.max
+                if (lo is not None and value < lo) or (hi is not None and value > hi) or value != value:
+                    raise StudyError(f"the point with {where}: {comp} parameter '{name}' = {value!r} is outside "
+                                     f"its declared range [{lo}, {hi}]: no point of it could run")
+        try:
+            validate_plant(plant)
+        except ValueError as exc:
+            raise StudyError(f"the point with {where}: the plant refuses it: {exc}") from None
 
 
 def _pid_alive(pid: int) -> bool:
@@ -632,10 +673,17 @@ def _run_locked(spec, results, scheduler, workers, serial, limit, progress, fmu_
                 n = workers or os.cpu_count() or 1
                 cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
                 client = Client(cluster)
+                # a Ctrl-C reaches every process of the terminal's group: the workers leave it to this
+                # one, which stops them (else each prints its own traceback)
+                client.run(_ignore_interrupts)
+            futures = []
             try:
                 futures = [client.submit(evaluate_point, p, spec.duration, fmu_dir, build, pure=False) for p in todo]
                 for fut in as_completed(futures):
                     write(fut.result())
+            except KeyboardInterrupt:
+                client.cancel(futures)
+                raise
             finally:
                 client.close()
                 if cluster is not None:
@@ -643,6 +691,13 @@ def _run_locked(spec, results, scheduler, workers, serial, limit, progress, fmu_
     if bar is not None:
         bar.close()
     return results
+
+
+def _ignore_interrupts() -> None:
+    """In a Dask worker: SIGINT ignored (the client's process handles Ctrl-C and stops the cluster)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _cell(v):
