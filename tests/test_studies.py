@@ -106,12 +106,28 @@ def test_study_files_ship_and_validate(tmp_path):
         StudySpec.from_toml(bad)
 
 
-def test_study_report_plots_from_results(tmp_path, fmu_dir):
+def test_study_report_plots_from_results(tmp_path, fmu_dir, monkeypatch):
+    import matplotlib.figure
+
     from dobguard.studies.report import study_report
     s = spec({"drill_diameter": [0.005, 0.007], "feed_rate": [0.5, 0.8333333333333334], "k": [4.0, 5.0],
               "seed": [1]}, fmu_dir=fmu_dir)
     out = run_study(s, tmp_path / "s.csv", serial=True, progress=False)
+    seen, original = {}, matplotlib.figure.Figure.savefig
+
+    def savefig(self, fname, *args, **kwargs):
+        seen[Path(str(fname)).stem] = self
+        self.canvas.draw()
+        return original(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
     paths = study_report(out, tmp_path / "report")
+    # the trade-off's setting labels inside its axes (the k=4 one ran off the right edge)
+    ax = seen["tradeoff"].axes[0]
+    assert len(ax.texts) >= 2
+    for text in ax.texts:
+        extent, frame = text.get_window_extent(), ax.get_window_extent()
+        assert frame.x0 <= extent.x0 and extent.x1 <= frame.x1 and extent.y1 <= frame.y1, text.get_text()
     names = {p.name for p in paths}
     assert {"detection_probability.png", "latency_map.png", "false_alarms.png", "report.md"} <= names
     assert "tradeoff.png" in names

@@ -473,3 +473,49 @@ def test_build_says_what_its_sources_files_are(tmp_path, capsys):
     out = capsys.readouterr().out
     assert ".fmu.sources beside it records what it was built from" in out
     assert (tmp_path / "CollisionEstimator.fmu.sources").exists()
+
+
+def _captured_figures(monkeypatch):
+    """Every matplotlib figure saved from now on, by file stem, drawn (so extents are known)."""
+    import matplotlib.figure
+
+    seen = {}
+    original = matplotlib.figure.Figure.savefig
+
+    def savefig(self, fname, *args, **kwargs):
+        seen[Path(str(fname)).stem] = self
+        self.canvas.draw()
+        return original(self, fname, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", savefig)
+    return seen
+
+
+def test_the_replication_figures_show_what_their_captions_say(tmp_path, monkeypatch, native_plant, native_estimator):
+    """Fig. 7's legend lies beside the axes (it covered the lower threshold line); the obstacle
+    figure runs to the end of the run (it stopped at 25 ms, before the no-stop drive's second hit)
+    and marks that hit; every figure's texts stay inside the figure."""
+    from dobguard.replication.paper import load, replicate
+    from dobguard.replication.report import figures
+
+    replicate(tmp_path / "rep", seeds=range(1, 3), progress=False, plant_fmu=native_plant[2],
+              estimator_fmu=native_estimator[2])
+    seen = _captured_figures(monkeypatch)
+    figures(tmp_path / "rep", tmp_path / "fig")
+    fig7 = seen["fig7_z_collision"]
+    ax = fig7.axes[0]
+    legend = ax.get_legend().get_window_extent()
+    assert legend.x0 >= ax.get_window_extent().x1  # beside the axes, over no line
+    obstacle = seen["obstacle_stop"]
+    traces = load(tmp_path / "rep")[1]
+    r = traces["obstacle_x"]
+    contact = np.flatnonzero(r["plant.contact"])
+    end_ms = (r["time"][-1] - r["time"][contact[0]]) * 1e3
+    second = (r["time"][contact[np.flatnonzero(np.diff(contact) > 1)[0] + 1]] - r["time"][contact[0]]) * 1e3
+    assert obstacle.axes[0].get_xlim()[1] >= end_ms > second  # the whole run, the second hit in it
+    assert any(f"contact again at {second:.0f} ms" in t.get_text() for t in obstacle.axes[0].texts)
+    for name, fig in seen.items():
+        box = fig.bbox
+        for text in [t for a in fig.axes for t in a.texts]:
+            extent = text.get_window_extent()
+            assert box.x0 <= extent.x0 and extent.x1 <= box.x1 and extent.y1 <= box.y1, (name, text.get_text())
