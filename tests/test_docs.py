@@ -83,3 +83,16 @@ def test_the_docs_speak_to_a_reader_not_to_the_issue_tracker():
     for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
         for n, line in enumerate(path.read_text().splitlines(), 1):
             assert not re.search(r"\bissues? \d+|\bissue's\b|the issue\b", line, re.I), f"{path.name}:{n}: {line}"
+
+
+def test_the_small_studys_tables_in_the_docs_are_its_reports():
+    """docs/bench.md quotes the small study's report: each quoted table row is a row of the committed
+    report (docs/figures/study_small/report.md, written by `dobguard report`), so neither can move
+    alone (the docs still said 147 false alarms per hour, the mean over two settings)."""
+    bench = (ROOT / "docs" / "bench.md").read_text()
+    report = set((ROOT / "docs" / "figures" / "study_small" / "report.md").read_text().splitlines())
+    start = bench.index("From the small study's [report]")
+    quoted = [line for line in bench[start:bench.index("![detection probability]", start)].splitlines()
+              if line.startswith("| ") and not line.startswith("|---")]
+    assert len(quoted) >= 10
+    assert [line for line in quoted if line not in report] == []
