@@ -208,7 +208,7 @@ def _calibrate_budget(args, nominal) -> int:
           f"{bc.tail.hours:.2f} idle hours; glr_threshold = {bc.glr_threshold:.3f} sigma")
     for row in bc.check:
         print(f"    check at {row['level']:g} sigma over {row['hours']:.2f} h: counted {row['counted']}, "
-              f"predicted {row['predicted']:.1f} (ratio {row['ratio']:.2f})")
+              f"predicted {row['predicted']:.1f} (predicted/counted {row['ratio']:.2f})")
     pr = bc.paper_rule
     print(f"  the paper's rule at this budget: k = {pr['k']:.3f} (mu +- k sigma: {pr['threshold']:.1f} / "
           f"{pr['threshold_lower']:.1f} N, {pr['consecutive']} samples); at k = 5 it predicts "

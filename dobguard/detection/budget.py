@@ -416,8 +416,7 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
     chk = idle_counts(axis, glr, check_hours, tuple(check_levels) + (u_star,), seed + 2, plant, rules=rules,
                       host_every=every)
     hours = chk.samples * h / SECONDS_PER_HOUR
-    check = [{"level": u, "counted": c, "hours": hours, "predicted": tail.rate(u) * hours,
-              "ratio": (tail.rate(u) * hours / c) if c else math.inf} for u, c in zip(check_levels, chk.counts)]
+    check = check_rows(tail, check_levels, chk.counts, hours)
     paper["consecutive"] = int(paper["consecutive"])
     return BudgetCalibration(
         axis=axis, budget=budget, sample_time=h, order=order, glr_mean=mean, glr_sigma=sigma, whitening=a,
@@ -431,11 +430,39 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
         model=model)
 
 
+def check_rows(tail: "TailModel", levels: Sequence[float], counts: Sequence[int], hours: float) -> list[dict]:
+    """The check's rows: per level the alarms counted, those the tail model predicts for these hours,
+    and ``ratio`` = predicted / counted (above 1: the model overestimates, the budget errs safe;
+    inf where none was counted)."""
+    rows = []
+    for u, c in zip(levels, counts):
+        predicted = tail.rate(u) * hours
+        rows.append({"level": u, "counted": c, "hours": hours, "predicted": predicted,
+                     "ratio": predicted / c if c else math.inf})
+    return rows
+
+
 def _segments(mask: np.ndarray, min_length: int) -> list[tuple[int, int]]:
     """(start, end) of the runs of True in ``mask`` at least ``min_length`` long."""
     b = np.concatenate(([0], mask.astype(np.int8), [0]))
     starts, ends = np.flatnonzero(np.diff(b) == 1), np.flatnonzero(np.diff(b) == -1)
     return [(int(s), int(e)) for s, e in zip(starts, ends) if e - s >= min_length]
+
+
+def split_halves(segments: Sequence[tuple[int, int]]) -> tuple[list[tuple[int, int]], list[tuple[int, int]]]:
+    """The samples of ``segments`` (sorted, disjoint (start, end) ranges) cut at half their count, by
+    time: the fit's half first, the check's after it.  The two never share a sample (independent
+    data for the check), and together they are every sample of ``segments``."""
+    total = sum(e - s for s, e in segments)
+    fit, check, seen = [], [], 0
+    for s, e in segments:
+        cut = min(e, s + max(0, total // 2 - seen))
+        if cut > s:
+            fit.append((s, cut))
+        if e > cut:
+            check.append((cut, e))
+        seen += e - s
+    return fit, check
 
 
 def calibrate_budget_trace(current_ref: np.ndarray, position: np.ndarray, budget: float = DEFAULT_BUDGET,
@@ -477,15 +504,7 @@ def calibrate_budget_trace(current_ref: np.ndarray, position: np.ndarray, budget
     total = sum(e - s for s, e in segs)
     if total == 0:
         raise BudgetError("the trace has no cruise stretch of 0.25 s or more at constant speed")
-    # the first half of the cruise samples (by time) fits, the second checks
-    fit_segs, chk_segs, seen = [], [], 0
-    for s, e in segs:
-        cut = min(e, s + max(0, total // 2 - seen))
-        if cut > s:
-            fit_segs.append((s, cut))
-        if e > cut:
-            chk_segs.append((cut, e))
-        seen += e - s
+    fit_segs, chk_segs = split_halves(segs)
     f = r0.force_collision
     mean, a, sigma = fit_whitening([f[s:e] for s, e in fit_segs], order)
     rho = autocorrelation(np.concatenate([residuals(f[s:e], mean, a) for s, e in chk_segs]), 10)[1:]
@@ -507,8 +526,7 @@ def calibrate_budget_trace(current_ref: np.ndarray, position: np.ndarray, budget
     u_star = tail.level(budget)
     chk = count(chk_segs, tuple(check_levels) + (u_star,))
     hours = chk.samples * h / SECONDS_PER_HOUR
-    check = [{"level": u, "counted": c, "hours": hours, "predicted": tail.rate(u) * hours,
-              "ratio": (tail.rate(u) * hours / c) if c else math.inf} for u, c in zip(check_levels, chk.counts)]
+    check = check_rows(tail, check_levels, chk.counts, hours)
     paper = paper_rule_at_budget(np.concatenate([f[s:e] for s, e in fit_segs]), budget,
                                  int(model.get("consecutive", 3)), h)
     paper["consecutive"] = int(paper["consecutive"])
@@ -517,6 +535,7 @@ def calibrate_budget_trace(current_ref: np.ndarray, position: np.ndarray, budget
         velocity_deadband=deadband, glr_threshold=u_star, whiteness=[float(r) for r in rho], tail=tail, check=check,
         paper_rule=paper,
         runs={"trace": {"cruise_samples": total, "stretches": len(segs)},
-              "fit": {"hours": fit.samples * h / SECONDS_PER_HOUR},
-              "check": {"hours": hours, "glr_count": chk.counts[-1], "paper_counts": {}}},
+              "fit": {"hours": fit.samples * h / SECONDS_PER_HOUR, "samples": [list(s) for s in fit_segs]},
+              "check": {"hours": hours, "glr_count": chk.counts[-1], "paper_counts": {},
+                        "samples": [list(s) for s in chk_segs]}},
         model=model)

@@ -1,0 +1,191 @@
+"""Semantic bugs a single-token mutation does not make, each pinned by a test against an independent
+computation: the budget check's ratio, the independence of the budget's fit and check data, the
+comparison's latency and its detection rules, and the oracle's statistic."""
+import math
+
+import numpy as np
+import pytest
+
+from dobguard.detection import budget as B
+from dobguard.detection.budget import TailModel, check_rows, split_halves
+from dobguard.detection.detectors import _latency, _oracle, first_glr_detection, first_rule_detection
+
+H = 0.000125
+
+
+# ------------------------------------------------------------------ the budget
+def test_the_check_ratio_is_predicted_over_counted():
+    """calibrate --budget prints it and the result keeps it: predicted / counted, so above 1 the
+    model overestimates and the budget errs on the safe side (inverted, it says the opposite)."""
+    tail = TailModel(c0=16.0, c1=0.4, levels=[3.5, 4.5], counts=[100, 20], hours=1.0)
+    rows = check_rows(tail, [4.75, 5.0, 5.5], [532, 144, 0], 2.0)
+    for row in rows:
+        assert row["predicted"] == pytest.approx(tail.rate(row["level"]) * 2.0, rel=1e-12)
+    assert rows[0]["ratio"] == pytest.approx(rows[0]["predicted"] / 532, rel=1e-12)
+    assert rows[1]["ratio"] == pytest.approx(rows[1]["predicted"] / 144, rel=1e-12)
+    assert rows[2]["ratio"] == math.inf  # nothing counted
+
+
+class _Recorder:
+    """Fakes of the fast-path idle runs: what each step of calibrate_budget asks for, and data that
+    tells the steps apart (each seed's own noise level and counts)."""
+
+    def __init__(self):
+        self.estimates, self.counts = {}, {}
+
+    def idle_estimates(self, axis, estimator, minutes, seed, plant=None, settle=0.05, host_every=1):
+        x = -14.0 + (4.0 + seed) * np.random.default_rng(seed).standard_normal(int(minutes * 60 / H) // 20)
+        self.estimates[seed] = x
+        return x
+
+    def idle_counts(self, axis, estimator, hours, levels, seed, plant=None, rules=None, host_every=1, **kw):
+        counter = B.UpcrossingCounter(levels)
+        # a Gaussian-like tail, scaled by the seed so each run's counts are its own
+        counter.counts = [int(round(seed * 3e5 * hours * math.exp(-u * u / 2))) for u in counter.levels]
+        counter.samples = int(round(hours * 3600 / H))
+        counter.rule_counts = {name: 10 * seed for name in (rules or {})}
+        self.counts[seed] = (tuple(counter.levels), list(counter.counts))
+        return counter
+
+
+def test_the_budgets_four_steps_use_four_independent_runs(monkeypatch):
+    """Whitening fit, whiteness check, tail fit and counted check each on their own seed (the docs
+    call the checks independent), and each step gets its own run's data."""
+    rec = _Recorder()
+    monkeypatch.setattr(B, "idle_estimates", rec.idle_estimates)
+    monkeypatch.setattr(B, "idle_counts", rec.idle_counts)
+    seen = {}
+    fit_whitening, residuals = B.fit_whitening, B.residuals
+
+    def spy_fit(segments, order=12):
+        seen["fit"] = [id(s) for s in segments]
+        return fit_whitening(segments, order)
+
+    def spy_residuals(values, mean, coefficients):
+        seen["whiteness"] = id(values)
+        return residuals(values, mean, coefficients)
+
+    monkeypatch.setattr(B, "fit_whitening", spy_fit)
+    monkeypatch.setattr(B, "residuals", spy_residuals)
+    bc = B.calibrate_budget("x", 1e-3, fit_hours=0.5, check_hours=1.0, seed=7, whiten_minutes=1.0)
+    seeds = {step: bc.runs[step]["seed"] for step in ("whitening", "whiteness", "fit", "check")}
+    assert seeds == {"whitening": 7, "whiteness": 10, "fit": 8, "check": 9}
+    assert len(set(seeds.values())) == 4 and set(rec.estimates) == {7, 10} and set(rec.counts) == {8, 9}
+    assert seen["fit"] == [id(rec.estimates[7])] and seen["whiteness"] == id(rec.estimates[10])
+    assert bc.tail.counts == rec.counts[8][1]  # the tail is fitted to the fit run's counts ...
+    levels, counted = rec.counts[9]
+    assert [r["counted"] for r in bc.check] == counted[:len(bc.check)]  # ... and checked on the check run's
+    assert bc.runs["check"]["glr_count"] == counted[-1] and levels[-1] == pytest.approx(bc.glr_threshold)
+    for row in bc.check:
+        assert row["ratio"] == pytest.approx(row["predicted"] / row["counted"], rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_a_traces_fit_and_check_halves_share_no_sample(seed):
+    """calibrate --budget --trace: the cruise samples cut at half their count, by time; the check
+    half never overlaps the fit half and together they are every cruise sample."""
+    rng = np.random.default_rng(seed)
+    edges = np.sort(rng.choice(np.arange(1, 100_000), size=2 * int(rng.integers(1, 8)), replace=False))
+    segments = [(int(a), int(b)) for a, b in zip(edges[::2], edges[1::2])]
+    fit, check = split_halves(segments)
+    covered = lambda parts: set().union(*(range(a, b) for a, b in parts)) if parts else set()
+    total = sum(b - a for a, b in segments)
+    assert covered(fit) & covered(check) == set()
+    assert covered(fit) | covered(check) == covered(segments)
+    assert sum(b - a for a, b in fit) == total // 2
+    assert not fit or not check or max(b for _, b in fit) <= min(a for a, _ in check)  # fit first, by time
+
+
+# ------------------------------------------------------------------ the comparison's rules
+def test_the_paper_rule_reports_the_first_side_to_detect_after_the_settling():
+    f = np.zeros(200)
+    f[40:45] = -10.0   # lower side: 5 samples from 40 -> the third is row 42
+    f[60:63] = 10.0    # upper side: 3 samples from 60 -> row 62
+    f[5:8] = 10.0      # inside the settling: not counted
+    assert first_rule_detection(f, 5.0, -5.0, 3, settle=10) == 42
+    assert first_rule_detection(-f, 5.0, -5.0, 3, settle=10) == 42   # the sides swapped: the same row
+    assert first_rule_detection(f, 5.0, -5.0, 6, settle=10) == -1    # no run of 6
+    f[90:92] = 10.0
+    assert first_rule_detection(f[80:], 5.0, -5.0, 3, settle=0) == -1  # two samples are not three
+
+
+def test_detector_1_is_one_sided_by_the_direction_of_motion_in_the_comparison():
+    stat = np.zeros(100)
+    stat[30] = 8.0     # a positive statistic
+    stat[50] = -8.0    # a negative one
+    v = np.full(100, 0.5)  # moving in +
+    assert first_glr_detection(stat, v, 0.01, 6.0, settle=0) == 30
+    assert first_glr_detection(stat, -v, 0.01, 6.0, settle=0) == 50  # moving in -: the negative one
+    assert first_glr_detection(stat, np.zeros(100), 0.01, 6.0, settle=0) == 30  # at rest: either side
+    assert first_glr_detection(stat, v, 0.01, 6.0, settle=31) == -1  # settling hides the first
+
+
+def test_the_latency_is_the_detected_samples_time_minus_the_contact():
+    """Row i of the bench holds the estimator's outputs of the sample at time[i] - h: a latency one
+    sample too long is what a missing '- h' gives."""
+    rows = np.zeros(100, dtype=[("time", float)])
+    rows["time"] = np.arange(100) * H
+    assert _latency(60, rows, 40, H) == (True, pytest.approx(19 * H, abs=1e-15), False)
+    assert _latency(40, rows, 40, H) == (False, pytest.approx(math.nan, nan_ok=True), True)  # before contact
+    assert _latency(-1, rows, 40, H)[0] is False
+
+
+def test_the_latency_agrees_with_the_fmus_own_detection_time(native_plant, native_estimator):
+    """On a bench run of the 7 mm drill: the comparison's latency of the first alarm row equals the
+    FMU's detection_time output (start + index * h, computed inside the estimator) minus the time of
+    the first contact."""
+    from dobguard.bench.master import Bench
+    from dobguard.bench.scenarios import get_scenario
+
+    sc = get_scenario("drill_7mm_x")
+    with Bench(native_plant[2], native_estimator[2], "native") as bench:
+        r = bench.run(sc, {})
+    k0 = int(np.flatnonzero(r["plant.contact"])[0])
+    row = int(np.flatnonzero(r["estimator.collision"])[0])
+    detected, latency, early = _latency(row, r, k0, H)
+    assert detected and not early
+    assert latency == pytest.approx(float(r["estimator.detection_time"][row]) - float(r["time"][k0]), abs=1e-12)
+    assert 0.0015 < latency < 0.0045  # the paper's 2.9 ms, within the seeds' spread
+
+
+# ------------------------------------------------------------------ the oracle
+class _Calibration:
+    whitening = []
+    glr_mean = 0.0
+
+    def __init__(self, sigma):
+        self.glr_sigma = sigma
+
+
+def _rows(force, contact_from):
+    rows = np.zeros(force.size, dtype=[("plant.contact", bool), ("estimator.force_collision", float)])
+    rows["estimator.force_collision"] = force
+    rows["plant.contact"][contact_from:] = True
+    return rows
+
+
+def test_the_oracle_statistic_is_in_sigmas_and_crosses_where_its_closed_form_says():
+    """T_k = sum s_j r_j / sqrt(sum s_j^2): on the expected response itself (no noise) T_k is
+    sqrt(sum s_j^2), the detection the first k with it above the level; on white noise of sigma,
+    a one-sample response detects noise of any sigma at the standard normal's rate."""
+    sigma = 7.0
+    s = np.r_[np.zeros(50), np.linspace(0.0, 60.0, 150)]
+    move = np.zeros(200)
+    hit = _rows(s, 50)
+    level = 3.0
+    row = _oracle(hit, hit, _rows(move, 50), _Calibration(sigma), level)
+    energy = np.sqrt(np.cumsum((s[50:] / sigma) ** 2))
+    assert row == 50 + int(np.flatnonzero(energy > level)[0])
+    # a one-sample response: T at that sample is the whitened residual there, in sigmas, so the
+    # oracle detects white noise of any sigma with the standard normal's tail probability
+    one = np.zeros(200)
+    one[60] = 25.0
+    rng = np.random.default_rng(5)
+    detections = 0
+    for _ in range(4000):
+        noise = _rows(sigma * rng.standard_normal(200), 50)
+        found = _oracle(noise, _rows(one, 50), _rows(move, 50), _Calibration(sigma), 1.0)
+        assert found in (-1, 60)
+        detections += found == 60
+        assert _oracle(noise, hit, _rows(move, 50), _Calibration(sigma), math.inf) == -1
+    assert detections / 4000 == pytest.approx(0.158655, abs=0.02)  # P(N(0,1) > 1)
