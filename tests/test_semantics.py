@@ -189,3 +189,73 @@ def test_the_oracle_statistic_is_in_sigmas_and_crosses_where_its_closed_form_say
         detections += found == 60
         assert _oracle(noise, hit, _rows(move, 50), _Calibration(sigma), math.inf) == -1
     assert detections / 4000 == pytest.approx(0.158655, abs=0.02)  # P(N(0,1) > 1)
+
+
+# ------------------------------------------------------------------ compare() end to end
+@pytest.fixture(scope="module")
+def small_comparison(tmp_path_factory, native_plant, native_estimator):
+    """detectors.compare on one seed, one motion seed and 0.05 budget hours (the CI smoke's size)."""
+    import shutil
+
+    from dobguard.detection.detectors import compare
+    from dobguard.fmi import builds
+
+    dist = tmp_path_factory.mktemp("cmp_dist")
+    for fmu in (native_plant[2], native_estimator[2]):
+        (dist / "native").mkdir(exist_ok=True)
+        shutil.copy(fmu, dist / "native" / fmu.name)
+        shutil.copy(fmu.with_suffix(".fmu.sources"), dist / "native" / f"{fmu.stem}.fmu.sources")
+    saved = builds.DIST
+    builds.DIST = dist
+    try:
+        out = dist / "detectors"
+        comp = compare(out, seeds=[1], hours=0.05, motion_seeds=[1], build="native", progress=False)
+    finally:
+        builds.DIST = saved
+    return comp, out, native_plant[2], native_estimator[2]
+
+
+def test_the_comparisons_latencies_and_counts_are_what_the_runs_give(small_comparison):
+    """Each detector's latency in the table is the FMU's own detection_time of the first alarm minus
+    the first contact of a bench run with that detector's parameters (rerun here); the counted and
+    predicted false alarms are the budget calibration's; the latency sweep at the calibrated
+    budget finds detector 1's alarm where the FMU raised it."""
+    from dobguard.bench.master import Bench
+    from dobguard.bench.scenarios import PAPER_SCENARIOS
+    from dobguard.detection.budget import BudgetCalibration
+    from dobguard.detection.detectors import COLLISIONS, SWEEP
+
+    comp, out, plant, est = small_comparison
+    bcs = {a: BudgetCalibration.load(out / f"budget_{a}.json") for a in ("x", "z")}
+    with Bench(plant, est, "native") as bench:
+        for name in COLLISIONS:
+            sc = PAPER_SCENARIOS[name].with_seed(1)
+            bc = bcs[sc.axis]
+            cal5 = comp.calibrations[sc.axis]["paper_5sigma"]
+            params = {"paper_5sigma": {"threshold": cal5["threshold"], "threshold_lower": cal5["threshold_lower"],
+                                       "consecutive": cal5["consecutive"], "detector": 0},
+                      "paper_budget": bc.paper_parameters(), "glr_budget": bc.parameters()}
+            for det, p in params.items():
+                r = bench.run(sc, p)
+                got = comp.runs[name][det][0]
+                alarm = np.flatnonzero(r["estimator.collision"])
+                t_contact = float(r["time"][np.flatnonzero(r["plant.contact"])[0]])
+                if alarm.size and float(r["estimator.detection_time"][alarm[0]]) >= t_contact:
+                    assert got["detected"] and not got["early"], (name, det)
+                    want = float(r["estimator.detection_time"][alarm[0]]) - t_contact
+                    assert got["latency"] == pytest.approx(want, abs=1e-12), (name, det)
+                else:
+                    assert not got["detected"], (name, det)
+            glr = comp.runs[name]["glr_budget"][0]
+            at_budget = comp.sweep[name]["glr_budget"][SWEEP.index(1e-3)]
+            if glr["detected"]:
+                assert at_budget == pytest.approx(glr["latency"], abs=1e-12), name
+    for axis, bc in bcs.items():
+        fa = comp.false_alarms[axis]
+        assert fa["glr_budget"]["counted"] == bc.runs["check"]["glr_count"]
+        assert fa["glr_budget"]["predicted_per_hour"] == pytest.approx(bc.tail.rate(bc.glr_threshold), rel=1e-12)
+        assert fa["paper_budget"]["counted"] == bc.runs["check"]["paper_counts"]["paper_budget"]
+        assert fa["paper_5sigma"]["hours"] == pytest.approx(bc.runs["check"]["hours"])
+    # the 7 mm drill: every detector finds it, the oracle (which knows the onset) no later than detector 1
+    assert all(comp.runs["drill_7mm_x"][d][0]["detected"] for d in comp.runs["drill_7mm_x"])
+    assert comp.runs["drill_7mm_x"]["oracle"][0]["latency"] <= comp.runs["drill_7mm_x"]["glr_budget"][0]["latency"]
