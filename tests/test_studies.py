@@ -442,7 +442,7 @@ def test_a_point_no_fmu_accepts_is_refused_before_any_run(tmp_path, fmu_dir):
     assert not out.exists()
 
 
-def test_ctrl_c_in_a_dask_study_is_one_line_and_the_study_resumes(tmp_path, fmu_dir):
+def test_ctrl_c_in_a_dask_study_is_one_line_and_the_study_resumes(tmp_path, native_plant, native_estimator):
     """Ctrl-C at a terminal reaches the whole process group: the workers printed five tracebacks.
     Now: one line, exit 130, the finished points kept, and the same command resumes."""
     import os
@@ -451,9 +451,15 @@ def test_ctrl_c_in_a_dask_study_is_one_line_and_the_study_resumes(tmp_path, fmu_
     import sys
     import time
 
+    import shutil
+
+    fmu_dir = tmp_path / "fmus"  # the native FMUs under the pythonfmu names the study loads
+    fmu_dir.mkdir()
+    shutil.copy(native_plant[2], fmu_dir / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], fmu_dir / "CollisionEstimator.fmu")
     toml = tmp_path / "s.toml"
-    toml.write_text(f'[study]\nname = "ctrl_c"\nduration = 0.55\nfmu_dir = "{fmu_dir}"\n[axes]\n'
-                    'drill_diameter = [0.005, 0.006, 0.007]\nseed = [1, 2, 3, 4, 5, 6, 7, 8]\n')
+    toml.write_text(f'[study]\nname = "ctrl_c"\nduration = 0.1\nfmu_dir = "{fmu_dir}"\n[axes]\n'
+                    'drill_diameter = [0.005, 0.006, 0.007]\nseed = {start = 1, stop = 40, num = 40}\n')
     out = tmp_path / "s.csv"
     cmd = [sys.executable, "-m", "dobguard.cli", "study", str(toml), "--workers", "2", "--out", str(out)]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -466,7 +472,7 @@ def test_ctrl_c_in_a_dask_study_is_one_line_and_the_study_resumes(tmp_path, fmu_
     assert "interrupted; the points finished so far are in its results file" in err
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err[-3000:]
     kept = read_results(out)
-    assert 1 <= len(kept) < 24 and all(r["error"] == "" for r in kept)
+    assert 1 <= len(kept) < 120 and all(r["error"] == "" for r in kept)
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert f"resuming, {len(kept)} of 24 points" in again.stdout and len(read_results(out)) == 24
+    assert f"resuming, {len(kept)} of 120 points" in again.stdout and len(read_results(out)) == 120

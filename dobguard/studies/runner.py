@@ -46,6 +46,7 @@ import itertools
 import json
 import math
 import os
+import signal
 import time
 import tomllib
 from dataclasses import dataclass, field
@@ -677,20 +678,41 @@ def _run_locked(spec, results, scheduler, workers, serial, limit, progress, fmu_
                 # one, which stops them (else each prints its own traceback)
                 client.run(_ignore_interrupts)
             futures = []
+            # Ctrl-C: our own handler sets a flag the loop polls, so it is seen wherever the main
+            # thread waits (Dask's threads and handlers never see it)
+            interrupted: list[int] = []
+            previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(1)) if _main_thread() else None
             try:
                 futures = [client.submit(evaluate_point, p, spec.duration, fmu_dir, build, pure=False) for p in todo]
-                for fut in as_completed(futures):
-                    write(fut.result())
+                finished = as_completed(futures)
+                while not finished.is_empty():
+                    if interrupted:
+                        raise KeyboardInterrupt
+                    batch = finished.next_batch(block=False)
+                    if not batch:
+                        time.sleep(0.05)
+                    for fut in batch:
+                        write(fut.result())
+                if interrupted:
+                    raise KeyboardInterrupt
             except KeyboardInterrupt:
                 client.cancel(futures)
                 raise
             finally:
+                if previous is not None:
+                    signal.signal(signal.SIGINT, previous)
                 client.close()
                 if cluster is not None:
                     cluster.close()
     if bar is not None:
         bar.close()
     return results
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
 
 
 def _ignore_interrupts() -> None:

@@ -52,14 +52,15 @@ def catalogue() -> list[dict]:
     return entries
 
 
-def judge(mutant: dict, copy: Path, timeout: float) -> dict:
-    """Apply ``mutant`` in ``copy``, run its tests, restore; the verdict and the time."""
+def judge(mutant: dict, copy: Path, timeout: float, exclude: tuple = ()) -> dict:
+    """Apply ``mutant`` in ``copy``, run its tests (less ``exclude``), restore; the verdict and the time."""
     path = copy / MODULES[mutant["module"]]
     original = path.read_text()
     path.write_text(original.replace(mutant["old"], mutant["new"], 1))
     started = time.monotonic()
     deselect = " --deselect tests/test_replay.py::test_huge_trace_has_bounded_memory"
-    cmd = f"{PYTEST}{deselect} {' '.join(TESTS[mutant['module']])}"
+    tests = [t for t in TESTS[mutant["module"]] if t not in exclude]
+    cmd = f"{PYTEST}{deselect} {' '.join(tests)}"
     try:
         proc = subprocess.run(cmd, shell=True, cwd=copy, env=worker_env(copy), capture_output=True, text=True,
                               timeout=timeout)
@@ -92,6 +93,9 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds before a run counts as killed")
     parser.add_argument("--out", type=Path, default=ROOT / "dist" / "mutation", help="report folder")
     parser.add_argument("--list", action="store_true", help="print the catalogue and exit")
+    parser.add_argument("--exclude", action="append", default=[],
+                        help="a test file left out (to measure what it adds: the 'before')")
+    parser.add_argument("--name", default="semantic", help="report name (default semantic: semantic.md)")
     args = parser.parse_args(argv)
     mutants = [m for m in catalogue() if not args.module or m["module"] in args.module]
     if args.list:
@@ -99,7 +103,7 @@ def main(argv=None) -> int:
             print(f"{m['id']}: {m['why']}")
         return 0
     args.out.mkdir(parents=True, exist_ok=True)
-    copies = [args.out / f"semantic-copy-{i}" for i in range(args.workers)]
+    copies = [args.out / f"{args.name}-copy-{i}" for i in range(args.workers)]
     for c in copies:
         make_copy(c)
     results: list[dict] = []
@@ -110,7 +114,7 @@ def main(argv=None) -> int:
             while pending and len(running) < len(copies):
                 copy = next(c for c in copies if c not in running.values())
                 m = pending.pop(0)
-                running[pool.submit(judge, m, copy, args.timeout)] = copy
+                running[pool.submit(judge, m, copy, args.timeout, tuple(args.exclude))] = copy
             done, _ = concurrent.futures.wait(running, return_when=concurrent.futures.FIRST_COMPLETED)
             for fut in done:
                 running.pop(fut)
@@ -119,7 +123,7 @@ def main(argv=None) -> int:
                 print(f"{r['id']}: {r['verdict']} ({r['seconds']:.0f} s) {r['last']}", flush=True)
     results.sort(key=lambda r: r["id"])
     text = report(results)
-    (args.out / "semantic.md").write_text(text)
+    (args.out / f"{args.name}.md").write_text(text)
     print(text)
     return 0
 
