@@ -256,6 +256,70 @@ def test_the_comparisons_latencies_and_counts_are_what_the_runs_give(small_compa
         assert fa["glr_budget"]["predicted_per_hour"] == pytest.approx(bc.tail.rate(bc.glr_threshold), rel=1e-12)
         assert fa["paper_budget"]["counted"] == bc.runs["check"]["paper_counts"]["paper_budget"]
         assert fa["paper_5sigma"]["hours"] == pytest.approx(bc.runs["check"]["hours"])
+    # the oracle, recomputed from its definition: the whitened residual of F_col^ - mean in sigmas
+    # against the whitened expected response, T_k = sum s r / sqrt(sum s^2) from the contact on, at
+    # the standard-normal level of budget * h per sample
+    from dataclasses import asdict
+
+    from scipy.signal import lfilter
+    from scipy.stats import norm
+
+    sc, bc = PAPER_SCENARIOS["drill_7mm_x"], bcs["x"]
+    quiet = {"noise_force_std": 0.0, "encoder_bits": 32}
+    with Bench(plant, est, "native") as bench:
+        noisy = bench.run(sc.with_seed(1), bc.parameters())
+        hit = bench.run(sc.__class__(**{**asdict(sc), "plant": {**sc.plant, **quiet}}), bc.parameters())
+        move = bench.run(sc.__class__(**{**asdict(sc), "impact": None, "plant": {**sc.plant, **quiet}}),
+                         bc.parameters())
+    a = np.r_[1.0, -np.asarray(bc.whitening)]
+    k0, c0 = (int(np.flatnonzero(x["plant.contact"])[0]) for x in (noisy, hit))
+    r = lfilter(a, [1.0], noisy["estimator.force_collision"] - bc.glr_mean) / bc.glr_sigma
+    s = lfilter(a, [1.0], hit["estimator.force_collision"] - move["estimator.force_collision"]) / bc.glr_sigma
+    n = min(r.size - k0, s.size - c0)
+    t = np.cumsum(s[c0:c0 + n] * r[k0:k0 + n]) / np.sqrt(np.maximum(np.cumsum(s[c0:c0 + n] ** 2), 1e-300))
+    row = k0 + int(np.flatnonzero(t > norm.isf(1e-3 * H / 3600.0))[0])
+    want = float(noisy["time"][row]) - H - float(noisy["time"][k0])
+    assert comp.runs["drill_7mm_x"]["oracle"][0]["latency"] == pytest.approx(want, abs=1e-12)
     # the 7 mm drill: every detector finds it, the oracle (which knows the onset) no later than detector 1
     assert all(comp.runs["drill_7mm_x"][d][0]["detected"] for d in comp.runs["drill_7mm_x"])
     assert comp.runs["drill_7mm_x"]["oracle"][0]["latency"] <= comp.runs["drill_7mm_x"]["glr_budget"][0]["latency"]
+
+
+def test_the_tail_fit_is_weighted_least_squares_with_the_counts_as_weights():
+    """ln(count/hours) + u^2/2 = c0 + c1 ln u, each level weighted by its count (a count's Poisson
+    variance makes ln(count) vary as 1/count): against numpy's weighted polyfit, on counts the model
+    does not fit exactly (so the weights matter)."""
+    levels = [3.5, 3.75, 4.0, 4.25, 4.5]
+    counts = [4000, 1500, 300, 120, 15]
+    hours = 1.0
+    tail = TailModel.fit(levels, counts, hours)
+    u, n = np.array(levels), np.array(counts, float)
+    c1, c0 = np.polyfit(np.log(u), np.log(n / hours) + u * u / 2, 1, w=np.sqrt(n))  # minimizes sum n r^2
+    assert (tail.c0, tail.c1) == (pytest.approx(c0, rel=1e-9), pytest.approx(c1, rel=1e-9))
+    c1_flat, c0_flat = np.polyfit(np.log(u), np.log(n / hours) + u * u / 2, 1)
+    assert abs(c1_flat - c1) > 0.05  # the weights change the fit here: the test can tell them apart
+
+
+def test_whitening_residuals_start_where_the_filter_has_its_history():
+    """e[k] = (x[k] - m) - sum_i a_i (x[k-i] - m), from k = order on (before it the filter has no
+    history: those samples are left out of the whiteness check)."""
+    rng = np.random.default_rng(2)
+    x = rng.standard_normal(500) * 30 - 14
+    a = [0.5, -0.2, 0.1]
+    e = B.residuals(x, -14.0, a)
+    want = [(x[k] + 14) - sum(a[i] * (x[k - 1 - i] + 14) for i in range(3)) for k in range(3, 500)]
+    assert e.size == 497 and np.allclose(e, want, rtol=0, atol=1e-9)
+
+
+def test_the_paper_rule_at_the_budget_sits_k_sigma_either_side_of_the_mean():
+    """mu +- k sigma with k such that the Gaussian-orthant prediction is the budget."""
+    from dobguard.detection.calibration import autocorrelation, false_alarms_per_hour
+
+    rng = np.random.default_rng(4)
+    x = np.convolve(rng.standard_normal(200_000), np.ones(8) / 8, mode="valid") * 80 - 14.0  # correlated
+    rule = B.paper_rule_at_budget(x, 1e-3, 3, H)
+    mu, sigma = float(x.mean()), float(x.std())
+    assert rule["threshold"] == pytest.approx(mu + rule["k"] * sigma, rel=1e-12)
+    assert rule["threshold_lower"] == pytest.approx(mu - rule["k"] * sigma, rel=1e-12)
+    rho = autocorrelation(x, 4)
+    assert false_alarms_per_hour(rule["k"], rule["k"], rho, 3, H) == pytest.approx(1e-3, rel=0.01)
