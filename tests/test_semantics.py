@@ -127,6 +127,7 @@ def test_the_latency_is_the_detected_samples_time_minus_the_contact():
     rows["time"] = np.arange(100) * H
     assert _latency(60, rows, 40, H) == (True, pytest.approx(19 * H, abs=1e-15), False)
     assert _latency(40, rows, 40, H) == (False, pytest.approx(math.nan, nan_ok=True), True)  # before contact
+    assert _latency(41, rows, 40, H) == (True, 0.0, False)  # the contact's own sample: detected, not early
     assert _latency(-1, rows, 40, H)[0] is False
 
 
@@ -194,7 +195,8 @@ def test_the_oracle_statistic_is_in_sigmas_and_crosses_where_its_closed_form_say
 # ------------------------------------------------------------------ compare() end to end
 @pytest.fixture(scope="module")
 def small_comparison(tmp_path_factory, native_plant, native_estimator):
-    """detectors.compare on one seed, one motion seed and 0.05 budget hours (the CI smoke's size)."""
+    """detectors.compare on one seed, one motion seed and 0.05 budget hours (the CI smoke's size), at a
+    budget of 100 false alarms per hour."""
     import shutil
 
     from dobguard.detection.detectors import compare
@@ -209,7 +211,9 @@ def small_comparison(tmp_path_factory, native_plant, native_estimator):
     builds.DIST = dist
     try:
         out = dist / "detectors"
-        comp = compare(out, seeds=[1], hours=0.05, motion_seeds=[1], build="native", progress=False)
+        # a budget of 100 per hour: the check hours then count alarms of every detector (at one per
+        # 1000 h they all count 0, and a count taken from the wrong detector would go unseen)
+        comp = compare(out, seeds=[1], budget=100.0, hours=0.05, motion_seeds=[1], build="native", progress=False)
     finally:
         builds.DIST = saved
     return comp, out, native_plant[2], native_estimator[2]
@@ -247,15 +251,19 @@ def test_the_comparisons_latencies_and_counts_are_what_the_runs_give(small_compa
                 else:
                     assert not got["detected"], (name, det)
             glr = comp.runs[name]["glr_budget"][0]
-            at_budget = comp.sweep[name]["glr_budget"][SWEEP.index(1e-3)]
-            if glr["detected"]:
-                assert at_budget == pytest.approx(glr["latency"], abs=1e-12), name
+            tighter = comp.sweep[name]["glr_budget"][SWEEP.index(1e-1)]  # a higher threshold: no earlier
+            if glr["detected"] and tighter is not None:
+                assert tighter >= glr["latency"] - 1e-12, name
+    counts = []
     for axis, bc in bcs.items():
         fa = comp.false_alarms[axis]
+        counts += [fa["glr_budget"]["counted"], fa["paper_budget"]["counted"], fa["paper_5sigma"]["counted"]]
+        assert fa["paper_5sigma"]["counted"] == bc.runs["check"]["paper_counts"]["paper_5sigma"]
         assert fa["glr_budget"]["counted"] == bc.runs["check"]["glr_count"]
         assert fa["glr_budget"]["predicted_per_hour"] == pytest.approx(bc.tail.rate(bc.glr_threshold), rel=1e-12)
         assert fa["paper_budget"]["counted"] == bc.runs["check"]["paper_counts"]["paper_budget"]
         assert fa["paper_5sigma"]["hours"] == pytest.approx(bc.runs["check"]["hours"])
+    assert len(set(counts)) > 2  # the counts differ: a count taken from the wrong detector shows
     # the oracle, recomputed from its definition: the whitened residual of F_col^ - mean in sigmas
     # against the whitened expected response, T_k = sum s r / sqrt(sum s^2) from the contact on, at
     # the standard-normal level of budget * h per sample
@@ -277,7 +285,7 @@ def test_the_comparisons_latencies_and_counts_are_what_the_runs_give(small_compa
     s = lfilter(a, [1.0], hit["estimator.force_collision"] - move["estimator.force_collision"]) / bc.glr_sigma
     n = min(r.size - k0, s.size - c0)
     t = np.cumsum(s[c0:c0 + n] * r[k0:k0 + n]) / np.sqrt(np.maximum(np.cumsum(s[c0:c0 + n] ** 2), 1e-300))
-    row = k0 + int(np.flatnonzero(t > norm.isf(1e-3 * H / 3600.0))[0])
+    row = k0 + int(np.flatnonzero(t > norm.isf(comp.budget * H / 3600.0))[0])
     want = float(noisy["time"][row]) - H - float(noisy["time"][k0])
     assert comp.runs["drill_7mm_x"]["oracle"][0]["latency"] == pytest.approx(want, abs=1e-12)
     # the 7 mm drill: every detector finds it, the oracle (which knows the onset) no later than detector 1
