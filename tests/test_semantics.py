@@ -331,3 +331,17 @@ def test_the_paper_rule_at_the_budget_sits_k_sigma_either_side_of_the_mean():
     assert rule["threshold_lower"] == pytest.approx(mu - rule["k"] * sigma, rel=1e-12)
     rho = autocorrelation(x, 4)
     assert false_alarms_per_hour(rule["k"], rule["k"], rho, 3, H) == pytest.approx(1e-3, rel=0.01)
+
+
+def test_the_comparisons_summary_counts_the_detections_within_7_ms():
+    """summary(): latencies in ms, the 7 ms window in ms too (in seconds it would count none)."""
+    from dobguard.detection.detectors import Comparison
+
+    runs = [{"seed": s, "detected": d, "latency": lat, "early": e}
+            for s, (d, lat, e) in enumerate([(True, 0.003, False), (True, 0.0069, False), (True, 0.008, False),
+                                             (False, math.nan, True), (False, math.nan, False)])]
+    comp = Comparison(seeds=list(range(5)), budget=1e-3, calibrations={}, runs={"drill_5mm_x": {"glr_budget": runs}},
+                      motions={}, motion_seeds=[], false_alarms={}, sweep={})
+    s = comp.summary("drill_5mm_x", "glr_budget")
+    assert (s["detected"], s["runs"], s["within_7ms"], s["early"]) == (3, 5, 2, 1)
+    assert s["latency_ms"] == (pytest.approx(6.9), pytest.approx(3.0), pytest.approx(8.0))
