@@ -359,3 +359,20 @@ def test_a_streamed_runs_summary_keeps_the_first_contact_and_detection_across_ch
     s.update(chunk(1.0, 2, 3))   # a second contact and alarm, earlier in their chunk
     assert s.first_contact_time == pytest.approx(0.007) and s.detection_time == pytest.approx(0.009)
     assert s.rows == 20 and s.end_time == pytest.approx(1.009) and s.peak_force_collision_true == pytest.approx(10.0)
+
+
+def test_the_master_clears_the_cutting_signal_when_the_cut_ends(bench):
+    """The NC's cutting signal goes to the estimator when it changes, both ways: after the cut ends
+    (0.5 s) detector 1's bank, muted while cutting, hears the residuals again.  Against the offline
+    core fed the plant's own cutting output (row k of the bench = the estimate of sample k-1)."""
+    glr = {"detector": 1, "glr_mean": -14.0, "glr_sigma": 5.0, "glr_threshold": 1e3, "velocity_deadband": 0.01}
+    sc = get_scenario("cutting_200N_x")
+    r = bench.run(sc, glr)
+    n = sc.steps()
+    core = BallScrewAxis(**sc.plant_parameters()).simulate(n)
+    assert core["cutting"].any() and not core["cutting"][-1]  # the cut starts and ends inside the run
+    est = CollisionEstimator(**{**sc.estimator_parameters(), **glr}).run(core["current_ref"], core["position"],
+                                                                         cutting=core["cutting"])
+    np.testing.assert_array_equal(r["estimator.glr_statistic"][1:], est.statistic[:-1])
+    after = np.flatnonzero(core["cutting"])[-1] + 200  # past the pause, the bank's windows refilled
+    assert np.abs(est.statistic[after:]).max() > 0.5  # the bank hears the residuals again
