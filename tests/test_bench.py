@@ -351,14 +351,15 @@ def test_a_streamed_runs_summary_keeps_the_first_contact_and_detection_across_ch
         if alarm_at is not None:
             c["estimator.collision"][alarm_at:] = True
             c["estimator.detection_time"][alarm_at:] = c["time"][alarm_at]
-        c["plant.force_collision_true"] = np.arange(10) + t0
+        # the first chunk holds the run's peak (-100 N: the largest magnitude), the last a smaller one
+        c["plant.force_collision_true"] = -(np.arange(10) + 1.0) * (10.0 if t0 == 0.0 else 1.0)
         return c
 
     s = RunSummary("x", tmp_path / "r.csv")
     s.update(chunk(0.0, 7, 9))
     s.update(chunk(1.0, 2, 3))   # a second contact and alarm, earlier in their chunk
     assert s.first_contact_time == pytest.approx(0.007) and s.detection_time == pytest.approx(0.009)
-    assert s.rows == 20 and s.end_time == pytest.approx(1.009) and s.peak_force_collision_true == pytest.approx(10.0)
+    assert s.rows == 20 and s.end_time == pytest.approx(1.009) and s.peak_force_collision_true == pytest.approx(100.0)
 
 
 def test_the_master_clears_the_cutting_signal_when_the_cut_ends(bench):

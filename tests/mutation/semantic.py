@@ -33,7 +33,8 @@ CATALOGUE = Path(__file__).resolve().parent / "semantic.toml"
 TESTS = {
     "budget": ["tests/test_semantics.py", "tests/test_glr.py", "tests/test_user_errors.py"],
     "detectors": ["tests/test_semantics.py", "tests/test_glr.py"],
-    "master": ["tests/test_bench.py", "tests/test_fastpath.py", "tests/test_replay.py", "tests/test_user_errors.py"],
+    "master": ["tests/test_bench.py", "tests/test_host_step.py", "tests/test_fastpath.py", "tests/test_replay.py",
+               "tests/test_user_errors.py"],
     "analysis": ["tests/test_studies.py"],
 }
 MODULES = {"budget": "dobguard/detection/budget.py", "detectors": "dobguard/detection/detectors.py",
