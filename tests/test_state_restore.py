@@ -152,7 +152,7 @@ def _forge(drivers, model, version, cases, tmp_path):
     exe, lib, resources = drivers[model, version]
     params = "-"
     if model == "BallScrewAxis":
-        from plant_models.ballscrew_axis.variables import VARIABLES
+        from ballscrew_axis.variables import VARIABLES
         vr = {v.name: i for i, v in enumerate(VARIABLES)}
         params = tmp_path / "params.txt"
         params.write_text(f"I {vr['impact_type']} 5\nS {vr['impact_table']} double_hit.csv\n")
