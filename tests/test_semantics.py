@@ -272,22 +272,29 @@ def test_the_comparisons_latencies_and_counts_are_what_the_runs_give(small_compa
     from scipy.signal import lfilter
     from scipy.stats import norm
 
-    sc, bc = PAPER_SCENARIOS["drill_7mm_x"], bcs["x"]
     quiet = {"noise_force_std": 0.0, "encoder_bits": 32}
-    with Bench(plant, est, "native") as bench:
-        noisy = bench.run(sc.with_seed(1), bc.parameters())
-        hit = bench.run(sc.__class__(**{**asdict(sc), "plant": {**sc.plant, **quiet}}), bc.parameters())
-        move = bench.run(sc.__class__(**{**asdict(sc), "impact": None, "plant": {**sc.plant, **quiet}}),
-                         bc.parameters())
-    a = np.r_[1.0, -np.asarray(bc.whitening)]
-    k0, c0 = (int(np.flatnonzero(x["plant.contact"])[0]) for x in (noisy, hit))
-    r = lfilter(a, [1.0], noisy["estimator.force_collision"] - bc.glr_mean) / bc.glr_sigma
-    s = lfilter(a, [1.0], hit["estimator.force_collision"] - move["estimator.force_collision"]) / bc.glr_sigma
-    n = min(r.size - k0, s.size - c0)
-    t = np.cumsum(s[c0:c0 + n] * r[k0:k0 + n]) / np.sqrt(np.maximum(np.cumsum(s[c0:c0 + n] ** 2), 1e-300))
-    row = k0 + int(np.flatnonzero(t > norm.isf(comp.budget * H / 3600.0))[0])
-    want = float(noisy["time"][row]) - H - float(noisy["time"][k0])
-    assert comp.runs["drill_7mm_x"]["oracle"][0]["latency"] == pytest.approx(want, abs=1e-12)
+    for name in COLLISIONS:  # the weak drills too: there a wrong centring or level moves the detection
+        sc = PAPER_SCENARIOS[name]
+        bc = bcs[sc.axis]
+        with Bench(plant, est, "native") as bench:
+            noisy = bench.run(sc.with_seed(1), bc.parameters())
+            hit = bench.run(sc.__class__(**{**asdict(sc), "plant": {**sc.plant, **quiet}}), bc.parameters())
+            move = bench.run(sc.__class__(**{**asdict(sc), "impact": None, "plant": {**sc.plant, **quiet}}),
+                             bc.parameters())
+        a = np.r_[1.0, -np.asarray(bc.whitening)]
+        k0, c0 = (int(np.flatnonzero(x["plant.contact"])[0]) for x in (noisy, hit))
+        r = lfilter(a, [1.0], noisy["estimator.force_collision"] - bc.glr_mean) / bc.glr_sigma
+        s = lfilter(a, [1.0], hit["estimator.force_collision"] - move["estimator.force_collision"]) / bc.glr_sigma
+        n = min(r.size - k0, s.size - c0)
+        t = np.cumsum(s[c0:c0 + n] * r[k0:k0 + n]) / np.sqrt(np.maximum(np.cumsum(s[c0:c0 + n] ** 2), 1e-300))
+        crossed = np.flatnonzero(t > norm.isf(comp.budget * H / 3600.0))
+        got = comp.runs[name]["oracle"][0]
+        if crossed.size:
+            row = k0 + int(crossed[0])
+            want = float(noisy["time"][row]) - H - float(noisy["time"][k0])
+            assert got["detected"] and got["latency"] == pytest.approx(want, abs=1e-12), name
+        else:
+            assert not got["detected"], name
     # the 7 mm drill: every detector finds it, the oracle (which knows the onset) no later than detector 1
     assert all(comp.runs["drill_7mm_x"][d][0]["detected"] for d in comp.runs["drill_7mm_x"])
     assert comp.runs["drill_7mm_x"]["oracle"][0]["latency"] <= comp.runs["drill_7mm_x"]["glr_budget"][0]["latency"]
