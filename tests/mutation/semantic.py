@@ -94,11 +94,13 @@ def main(argv=None) -> int:
     parser.add_argument("--timeout", type=float, default=900.0, help="seconds before a run counts as killed")
     parser.add_argument("--out", type=Path, default=ROOT / "dist" / "mutation", help="report folder")
     parser.add_argument("--list", action="store_true", help="print the catalogue and exit")
+    parser.add_argument("--only", action="append", help="only these mutant ids (as --list prints them)")
     parser.add_argument("--exclude", action="append", default=[],
                         help="a test file left out (to measure what it adds: the 'before')")
     parser.add_argument("--name", default="semantic", help="report name (default semantic: semantic.md)")
     args = parser.parse_args(argv)
-    mutants = [m for m in catalogue() if not args.module or m["module"] in args.module]
+    mutants = [m for m in catalogue() if (not args.module or m["module"] in args.module)
+               and (not args.only or m["id"] in args.only)]
     if args.list:
         for m in mutants:
             print(f"{m['id']}: {m['why']}")
