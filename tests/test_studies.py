@@ -476,3 +476,23 @@ def test_ctrl_c_in_a_dask_study_is_one_line_and_the_study_resumes(tmp_path, nati
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode == 0, again.stderr[-3000:]
     assert f"resuming, {len(kept)} of 120 points" in again.stdout and len(read_results(out)) == 120
+
+
+def test_latency_quartiles_are_over_the_detected_runs_of_a_level():
+    """A level with undetected runs (latency NaN): the quartiles are the detected runs' (with the
+    undetected ones in, they were NaN and the report showed none)."""
+    from dobguard.studies.analysis import aggregate
+
+    rng = np.random.default_rng(8)
+    rows = []
+    for i in range(60):
+        det = float(i % 3 != 0)  # a third undetected at every level
+        rows.append({"id": str(i), "level_x": float(i % 2), "detected": det, "error": "",
+                     "latency": float(0.002 + 0.004 * rng.uniform()) if det else math.nan,
+                     "false_alarms_per_hour": 1.0})
+    for a in aggregate(rows, "level_x"):
+        lats = [r["latency"] for r in rows if r["level_x"] == float(a["level"]) and r["detected"] == 1.0]
+        assert a["undetected"] == 10 and a["detected"] == 20
+        assert a["latency_median"] == pytest.approx(float(np.median(lats)))
+        assert a["latency_q1"] == pytest.approx(float(np.quantile(lats, 0.25)))
+        assert a["latency_q3"] == pytest.approx(float(np.quantile(lats, 0.75)))
