@@ -496,3 +496,31 @@ def test_latency_quartiles_are_over_the_detected_runs_of_a_level():
         assert a["latency_median"] == pytest.approx(float(np.median(lats)))
         assert a["latency_q1"] == pytest.approx(float(np.quantile(lats, 0.25)))
         assert a["latency_q3"] == pytest.approx(float(np.quantile(lats, 0.75)))
+
+
+def test_equal_detector_settings_both_stay_on_the_pareto_front():
+    """Dominated means another setting is at least as good in both and better in one: two settings
+    with the same rate and false alarms do not knock each other off the front."""
+    from dobguard.studies.analysis import tradeoff
+
+    rows = []
+    for k, fa, hits in ((4.0, 3.0, 9), (4.5, 3.0, 9), (5.0, 3.0, 5), (6.0, 0.1, 2)):
+        for i in range(10):
+            rows.append({"k": k, "consecutive": 3, "cutoff": 1500.0, "detected": float(i < hits),
+                         "false_alarms_per_hour": fa, "error": ""})
+    front = {f["k"]: f["pareto"] for f in tradeoff(rows)}
+    assert front == {4.0: True, 4.5: True, 5.0: False, 6.0: True}
+
+
+def test_quantile_bins_hold_each_value_once():
+    """A continuous factor's bins are [lo, hi) but the last [lo, hi]: the quantile edges are values
+    of the rows themselves, and a bin closed on both sides counted an edge's rows twice."""
+    from dobguard.studies.analysis import levels
+
+    rng = np.random.default_rng(9)
+    rows = [{"x": float(v)} for v in rng.uniform(0, 1, 101)]
+    x = np.array([r["x"] for r in rows])
+    bins = levels(rows, "x", max_levels=8, bins=5)
+    assert len(bins) == 5
+    counts = np.sum([member(x) for _, member in bins], axis=0)
+    assert counts.min() == 1 and counts.max() == 1  # every row in exactly one bin
