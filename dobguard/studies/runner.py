@@ -697,6 +697,13 @@ def _run_locked(spec, results, scheduler, workers, serial, limit, progress, fmu_
                     raise KeyboardInterrupt
             except KeyboardInterrupt:
                 client.cancel(futures)
+                # the cluster's shutdown after a cancel logs heartbeat errors with tracebacks in the
+                # workers and here: not the user's business after a Ctrl-C
+                try:
+                    client.run(_quiet_logs)
+                except Exception:  # a worker already gone: nothing to quiet
+                    pass
+                _quiet_logs()
                 raise
             finally:
                 if previous is not None:
@@ -713,6 +720,14 @@ def _main_thread() -> bool:
     import threading
 
     return threading.current_thread() is threading.main_thread()
+
+
+def _quiet_logs() -> None:
+    """Dask's loggers at CRITICAL (in a worker, or in this process)."""
+    import logging
+
+    for name in ("distributed", "tornado"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def _ignore_interrupts() -> None:
