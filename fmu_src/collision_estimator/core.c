@@ -411,15 +411,11 @@ static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n)
     *n = s->n;
 }
 
-/* A derived constant: its name, place and size (model_check_state compares each with its re-derivation). */
-typedef struct {
-    const char *name;
-    size_t offset, size;
-} EstConstant;
-#define EST_CONSTANT(f) {#f, offsetof(ModelState, f), sizeof(((ModelState *)0)->f)}
+/* A derived constant of the state, for model_check_state (model.h DobConstant). */
+#define EST_CONSTANT(f) DOB_EXACT(ModelState, f)
 
 /* ModelState's constants, in its order: everything before the run state (primed). */
-static const EstConstant EST_CONSTANTS[] = {
+static const DobConstant EST_CONSTANTS[] = {
     EST_CONSTANT(alpha), EST_CONSTANT(beta), EST_CONSTANT(gamma), EST_CONSTANT(thrust_gain),
     EST_CONSTANT(g_mass), EST_CONSTANT(force_gravity), EST_CONSTANT(damping), EST_CONSTANT(coulomb),
     EST_CONSTANT(threshold), EST_CONSTANT(threshold_lower), EST_CONSTANT(deadband), EST_CONSTANT(sample_time),
@@ -438,7 +434,6 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *v,
     const int64_t k = s->n;
     ModelState derived;
     ModelVars vars;
-    size_t i;
     int j;
     if (dob_check_within(msg, n, "sample_index", k, 0, DOB_MAX_SAMPLE_INDEX)) return 1;
     if (dob_check_within(msg, n, "primed", s->primed, 0, 1) || dob_check_finite(msg, n, "s1", s->s1)
@@ -479,12 +474,6 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *v,
     memset(&derived, 0, sizeof derived);
     memcpy(&vars, v, sizeof vars);
     if (model_init(&derived, &vars, start_time, NULL, msg, n)) return 1;
-    for (i = 0; i < sizeof EST_CONSTANTS / sizeof EST_CONSTANTS[0]; ++i) {
-        const EstConstant *c = &EST_CONSTANTS[i];
-        if (memcmp((const char *)s + c->offset, (const char *)&derived + c->offset, c->size) != 0) {
-            snprintf(msg, n, "%s: constant '%s' is not the one its parameters give", MODEL_STATE_LABEL, c->name);
-            return 1;
-        }
-    }
-    return 0;
+    return dob_check_constants(msg, n, s, &derived, EST_CONSTANTS, sizeof EST_CONSTANTS / sizeof EST_CONSTANTS[0],
+                               0.0);
 }

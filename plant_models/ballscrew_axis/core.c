@@ -1035,19 +1035,14 @@ static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n)
     *n = s->n;
 }
 
-/* A derived constant: its name, place and doubles (0: one int32_t), for model_check_state. */
-typedef struct {
-    const char *name;
-    size_t offset;
-    int doubles;
-} PlantConstant;
-#define PLANT_DOUBLES(f) {#f, offsetof(ModelState, f), (int)(sizeof(((ModelState *)0)->f) / sizeof(double))}
-#define PLANT_INT(f) {#f, offsetof(ModelState, f), 0}
+/* A derived constant of the state, for model_check_state (model.h DobConstant). */
+#define PLANT_DOUBLES(f) DOB_REAL(ModelState, f)
+#define PLANT_INT(f) DOB_EXACT(ModelState, f)
 #define PLANT_PROFILE(f) PLANT_INT(f.n_segments), PLANT_DOUBLES(f.t), PLANT_DOUBLES(f.p), PLANT_DOUBLES(f.v), \
     PLANT_DOUBLES(f.a), PLANT_DOUBLES(f.j), PLANT_DOUBLES(f.end), PLANT_DOUBLES(f.duration)
 
 /* ModelState's constants, in its order, up to the impact table (checked on its own: it comes from a file). */
-static const PlantConstant PLANT_CONSTANTS[] = {
+static const DobConstant PLANT_CONSTANTS[] = {
     PLANT_DOUBLES(kf), PLANT_DOUBLES(mass_screw), PLANT_DOUBLES(mass_stage), PLANT_DOUBLES(mass_total),
     PLANT_DOUBLES(h), PLANT_DOUBLES(dt), PLANT_DOUBLES(tool_stiffness), PLANT_DOUBLES(tool_break_force),
     PLANT_DOUBLES(counts_per_meter), PLANT_DOUBLES(kp_v), PLANT_DOUBLES(ki_v), PLANT_DOUBLES(force_gravity),
@@ -1135,23 +1130,8 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *p,
         free(derived);
         return 1;
     }
-    for (i = 0; i < sizeof PLANT_CONSTANTS / sizeof PLANT_CONSTANTS[0] && !failed; ++i) {
-        const PlantConstant *c = &PLANT_CONSTANTS[i];
-        const char *got = (const char *)s + c->offset, *want = (const char *)derived + c->offset;
-        int k;
-        if (c->doubles == 0) {
-            failed = memcmp(got, want, sizeof(int32_t)) != 0;
-        }
-        for (k = 0; k < c->doubles && !failed; ++k) {
-            double x, y;
-            memcpy(&x, got + k * sizeof(double), sizeof x);
-            memcpy(&y, want + k * sizeof(double), sizeof y);
-            /* finite and within the tolerance (an infinity would be within any relative one) */
-            failed = !(x - x == 0.0 && fabs(x - y) <= PLANT_CONSTANT_RTOL * (fabs(x) > fabs(y) ? fabs(x) : fabs(y)));
-        }
-        if (failed)
-            snprintf(msg, n, "%s: constant '%s' is not the one its parameters give", MODEL_STATE_LABEL, c->name);
-    }
+    failed = dob_check_constants(msg, n, s, derived, PLANT_CONSTANTS, sizeof PLANT_CONSTANTS / sizeof PLANT_CONSTANTS[0],
+                                 PLANT_CONSTANT_RTOL);
     free(derived);
     return failed;
 }

@@ -131,6 +131,46 @@ static DOB_UNUSED int dob_check_within(char *msg, size_t n, const char *field, i
     return 1;
 }
 
+/* A constant a model derives at initialization (model_check_state compares each with its
+ * re-derivation): its name, place and size; ``real``: doubles, compared within a relative
+ * tolerance where one is given, else every byte exactly. */
+typedef struct {
+    const char *name;
+    size_t offset, size;
+    int real;
+} DobConstant;
+#define DOB_REAL(type, f) {#f, offsetof(type, f), sizeof(((type *)0)->f), 1}
+#define DOB_EXACT(type, f) {#f, offsetof(type, f), sizeof(((type *)0)->f), 0}
+
+/* 0 if each constant of ``state`` is the one of ``derived`` (doubles within ``rtol`` where it is
+ * above 0 and finite, all else byte for byte), else 1 naming the first that is not. */
+static DOB_UNUSED int dob_check_constants(char *msg, size_t n, const void *state, const void *derived,
+                                          const DobConstant *constants, size_t count, double rtol)
+{
+    size_t i, k;
+    for (i = 0; i < count; ++i) {
+        const DobConstant *c = &constants[i];
+        const char *got = (const char *)state + c->offset, *want = (const char *)derived + c->offset;
+        int failed = 0;
+        if (!c->real || rtol <= 0.0) {
+            failed = memcmp(got, want, c->size) != 0;
+        } else {
+            for (k = 0; k < c->size / sizeof(double) && !failed; ++k) {
+                double x, y;
+                memcpy(&x, got + k * sizeof(double), sizeof x);
+                memcpy(&y, want + k * sizeof(double), sizeof y);
+                /* finite and within the tolerance (an infinity would be within any relative one) */
+                failed = !(x - x == 0.0 && fabs(x - y) <= rtol * (fabs(x) > fabs(y) ? fabs(x) : fabs(y)));
+            }
+        }
+        if (failed) {
+            snprintf(msg, n, "%s: constant '%s' is not the one its parameters give", MODEL_STATE_LABEL, c->name);
+            return 1;
+        }
+    }
+    return 0;
+}
+
 /* Most samples a restored counter may hold: sample times t0 + n*h stay exact integers times h. */
 #define DOB_MAX_SAMPLE_INDEX 9007199254740992LL /* 2^53 */
 
