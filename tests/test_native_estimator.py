@@ -7,6 +7,7 @@ import ctypes
 import os
 import shutil
 import subprocess
+import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -18,12 +19,14 @@ from fmpy.validation import validate_fmu
 
 from collision_estimator import VARIABLES, CollisionEstimator
 from dobguard.fmi.fmurun import FmuError, FmuInstance, run_estimator_fmu
-from dobguard.fmi.nativebuild import SANITIZE, build_native, compiler, fmi_headers
+from dobguard.fmi.nativebuild import SANITIZE, build_native, host_target
 from dobguard.bench.scenarios import PAPER_SCENARIOS
+
+sys.path.insert(0, str(Path(__file__).parent / "native"))
+from cross import build_driver, runner_env  # noqa: E402
 
 H = 1.25e-4
 VERSIONS = (2, 3)
-DRIVER = Path(__file__).parent / "native" / "driver.c"
 OUT_REAL = ("force_disturbance", "force_collision", "velocity", "collision", "exceeding", "detection_time",
             "detection_count", "glr_statistic")
 
@@ -538,22 +541,12 @@ def test_the_source_fmu_builds_with_fmpys_cmake_route_and_stays_bit_equal(native
 
 # ----------------------------------------------- the project's C host: no Python
 def _compile_driver(fmu_path, dest, sanitize=False):
-    src = dest / "src"
-    with zipfile.ZipFile(fmu_path) as z:
-        z.extractall(src)
-    exe = dest / "driver"
-    flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"] if sanitize else ["-g"]
-    subprocess.run([compiler(), "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", *flags,
-                    f"-I{src / 'sources'}", f"-I{fmi_headers()}", str(DRIVER), "-o", str(exe), "-ldl", "-lm"],
-                   check=True, capture_output=True)
-    lib = next((src / "binaries").rglob("*.so"))
+    exe, lib, _ = build_driver(fmu_path, dest, sanitize=sanitize)
     return exe, lib
 
 
 def _clean_env():
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "LD_PRELOAD"))}
-    env.pop("ASAN_OPTIONS", None)
-    return env
+    return runner_env(host_target())
 
 
 def test_a_c_host_without_python_reproduces_the_core(native_estimator, version, tmp_path):

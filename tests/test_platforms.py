@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 from dobguard.bench.scenarios import get_scenario
-from dobguard.fmi.nativebuild import TARGETS, NativeBuildError, build_native, fmi_headers, target_compiler
+from dobguard.fmi.nativebuild import TARGETS, NativeBuildError, build_native, target_compiler
 
 sys.path.insert(0, str(Path(__file__).parent / "native"))
 import cosim_host  # noqa: E402
-from cross import compile_host, exe_name, extract, runner, runner_env  # noqa: E402
-from test_native_estimator import DRIVER, core_outputs, plant_trace  # noqa: E402
+from cross import build_driver, extract, runner, runner_env  # noqa: E402
+from test_native_estimator import core_outputs, plant_trace  # noqa: E402
 
 lief = pytest.importorskip("lief")
 lief.logging.disable()  # its notes on Mach-O stubs are not findings
@@ -124,7 +124,7 @@ def test_the_all_platform_build_is_reproducible(fmus, tmp_path):
 
 
 # ------------------------------------------------------------------ where they run
-RUNNABLE = [n for n in ("win64", "aarch64-linux")]
+RUNNABLE = ["win64", "aarch64-linux"]
 
 
 def _can_run(name):
@@ -147,10 +147,7 @@ def drivers(fmus, tmp_path_factory):
         for model in MODELS:
             for version in (2, 3):
                 dest = tmp_path_factory.mktemp(f"{name}-{model}{version}")
-                lib = extract(fmus[model, version], dest / "fmu", version, target)
-                exe = compile_host(DRIVER, dest / exe_name(target, "driver"), target,
-                                   includes=(dest / "fmu" / "sources", fmi_headers()))
-                out[name, model, version] = exe, lib, dest / "fmu" / "resources"
+                out[name, model, version] = build_driver(fmus[model, version], dest, target)
     return out
 
 

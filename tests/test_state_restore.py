@@ -8,7 +8,7 @@ plant's random call sequences with forged states among them."""
 import math
 import os
 import subprocess
-import zipfile
+import sys
 from pathlib import Path
 
 import pytest
@@ -16,11 +16,13 @@ import pytest
 from ballscrew_axis import BallScrewAxis
 from ballscrew_axis.errors import StateError as PlantStateError
 from collision_estimator import CollisionEstimator, StateError
-from dobguard.fmi.nativebuild import SANITIZE, build_native, compiler, fmi_headers
+from dobguard.fmi.nativebuild import SANITIZE, build_native, host_target
 
 from conftest import native_or_skip
 
-DRIVER = Path(__file__).parent / "native" / "driver.c"
+sys.path.insert(0, str(Path(__file__).parent / "native"))
+from cross import build_driver, runner_env  # noqa: E402
+
 PROFILES = Path(__file__).resolve().parent.parent / "plant_models" / "ballscrew_axis" / "profiles"
 STEPS = 50
 FUZZ_SEEDS = int(os.environ.get("DOBGUARD_FUZZ_SEEDS", "2"))
@@ -117,17 +119,6 @@ PLANT_LAYER_CASES = [
 ]
 
 
-def _driver(fmu_path, dest, sanitize):
-    src = dest / "src"
-    with zipfile.ZipFile(fmu_path) as z:
-        z.extractall(src)
-    exe = dest / "driver"
-    flags = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g"] if sanitize else ["-g"]
-    subprocess.run([compiler(), "-std=c99", "-O1", "-Wall", "-Wextra", "-Werror", *flags, f"-I{src / 'sources'}",
-                    f"-I{fmi_headers()}", str(DRIVER), "-o", str(exe), "-ldl", "-lm"], check=True, capture_output=True)
-    return exe, next((src / "binaries").rglob("*.so")), src / "resources"
-
-
 @pytest.fixture(scope="module")
 def drivers(tmp_path_factory):
     """Both models, both versions, built with AddressSanitizer and UBSan, and the driver for each."""
@@ -137,13 +128,12 @@ def drivers(tmp_path_factory):
             dest = tmp_path_factory.mktemp(f"{model}{version}")
             fmu = native_or_skip(lambda: build_native(model, version, dest, validate=False, extra_flags=SANITIZE,
                                                       dest=dest / f"{model}.fmu"))
-            out[model, version] = _driver(fmu, dest, sanitize=True)
+            out[model, version] = build_driver(fmu, dest, sanitize=True)
     return out
 
 
 def _env(resources):
-    env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "LD_PRELOAD"))}
-    env.pop("ASAN_OPTIONS", None)
+    env = runner_env(host_target())
     env["DRIVER_RESOURCES"] = str(resources)
     return env
 

@@ -48,7 +48,7 @@ class Target:
     cc : tuple of str
         The cross compiler's command; empty: the host's (:func:`compiler`).
     flags : tuple of str
-        Linker flags of the target (after :data:`CFLAGS`).
+        Linker flags of the target (after :data:`CFLAGS`); ``{library}`` stands for the library's file name.
     provider : str
         What installs the compiler (said when it is missing).
     """
@@ -71,7 +71,7 @@ def _zig(triple: str) -> tuple:
 
 _ELF = ("-Wl,-z,defs",)
 #: Mach-O: the install name is the file's own, no debug map (it would carry the build folder).
-_MACHO = ("-Wl,-install_name,@rpath", "-Wl,-S")
+_MACHO = ("-Wl,-install_name,@rpath/{library}", "-Wl,-S")
 #: Every platform a build can carry; each links to a library that depends on nothing of its build
 #: folder (PE: no time stamp, a fixed image base; ELF, Mach-O: no debug information).
 TARGETS = {
@@ -231,9 +231,7 @@ def compile_shared(src_dir: Path, out: Path, fmi_version: int, extra_flags: tupl
     across build folders.
     """
     target = target or host_target()
-    flags = list(target.flags)
-    if "-Wl,-install_name,@rpath" in flags:
-        flags[flags.index("-Wl,-install_name,@rpath")] = f"-Wl,-install_name,@rpath/{out.name}"
+    flags = [f.format(library=out.name) for f in target.flags]  # {library}: the file's own name
     cmd = [*target_compiler(target), *CFLAGS, *extra_flags, f"-DFMI_VERSION={fmi_version}", f"-I{fmi_headers()}",
            "-I.", "-shared", "-o", str(out.resolve()), "all.c", "-lm", *flags]
     env = dict(os.environ)

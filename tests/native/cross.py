@@ -13,7 +13,11 @@ import tempfile
 import zipfile
 from pathlib import Path
 
-from dobguard.fmi.nativebuild import NativeBuildError, Target, host_target, target_compiler
+from dobguard.fmi.nativebuild import NativeBuildError, Target, fmi_headers, host_target, target_compiler
+
+#: The project's fuzz and trace host (either model, either FMI version).
+DRIVER = Path(__file__).resolve().parent / "driver.c"
+SANITIZE_HOST = ("-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-g")
 
 #: Where the aarch64 C library lives for qemu-user (Debian's libc6-dev-arm64-cross).
 AARCH64_SYSROOT = Path("/usr/aarch64-linux-gnu")
@@ -63,3 +67,16 @@ def extract(fmu: Path, dest: Path, fmi_version: int, target: Target) -> Path:
     if not binary.exists():
         raise FileNotFoundError(f"{fmu} has no {target.folder(fmi_version)} binary")
     return binary
+
+
+def build_driver(fmu: Path, dest: Path, target: Target | None = None, sanitize: bool = False) -> tuple[Path, Path, Path]:
+    """``driver.c`` compiled for ``target`` (default: the host) against ``fmu``'s own sources:
+    (the program, the FMU's binary for that target, its resources folder)."""
+    target = target or host_target()
+    with zipfile.ZipFile(fmu) as z:
+        z.extractall(dest / "fmu")
+    binaries = dest / "fmu" / "binaries"
+    binary = next(p for v in (2, 3) for p in [binaries / target.folder(v) / (fmu.stem + target.suffix)] if p.exists())
+    exe = compile_host(DRIVER, dest / exe_name(target, "driver"), target,
+                       includes=(dest / "fmu" / "sources", fmi_headers()), flags=SANITIZE_HOST if sanitize else ("-g",))
+    return exe, binary, dest / "fmu" / "resources"
