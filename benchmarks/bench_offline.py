@@ -1,9 +1,13 @@
-"""Idle hours per CPU-minute of the offline paths, side by side in one run: the fast-path plant
-alone, and with the estimator's Python core (numpy) or its C core (dobguard.fmi.corelib), for
-the paper's rule (detector 0) and detector 1 (the budget calibration's configuration).
+"""Idle hours per CPU-minute of the offline paths, side by side in one run, for the paper's rule
+(detector 0) and detector 1 (the budget calibration's configuration):
 
-Usage: ``python benchmarks/bench_offline.py [--minutes M]`` (idle minutes per path, default 10).
-CPU time of this process (``time.process_time``), BLAS limited to one thread: the figure is per core.
+- Python: the fast-path plant in numpy/scipy and the estimator's Python core (vectorized);
+- C estimator: the same plant, the estimator's C core over the arrays (``NativeEstimator.run``);
+- C: generator, estimator and counters in C (``NativeIdle.count``: what ``idle_counts`` runs).
+
+Usage: ``python benchmarks/bench_offline.py [--minutes M]`` (idle minutes per path and detector,
+default 10). CPU time of this process (``time.process_time``), BLAS limited to one thread: the
+figure is per core.  The counts of the paths are printed too: they are equal (the same bits).
 """
 
 from __future__ import annotations
@@ -19,24 +23,40 @@ for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models"):
 
 from threadpoolctl import threadpool_limits  # noqa: E402
 
+from dobguard.detection.budget import RuleCounter, UpcrossingCounter, directional  # noqa: E402
 from dobguard.detection.fastpath import FastIdle  # noqa: E402
 
-GLR = {"detector": 1, "velocity_deadband": 0.02, "glr_sigma": 30.0, "glr_threshold": 7.0, "whiten_1": 0.9}
+#: detector 1 as calibrate --budget writes it for x (whitening AR(12), threshold at 1/1000 h)
+GLR = {"detector": 1, "velocity_deadband": 0.02, "glr_mean": -14.7, "glr_sigma": 35.0, "glr_threshold": 6.9,
+       "whiten_1": 0.9, "whiten_2": -0.2, "whiten_3": 0.05}
+LEVELS = (3.5, 4.0, 4.5, 5.0, 5.5)
+RULES = ((320.0, -350.0, 3),)
+CHUNK = 1 << 18
 
 
-def rate(minutes: float, estimator: dict, native: bool | None, plant_only: bool = False) -> float:
-    fast = FastIdle(axis="x", seed=1, estimator=estimator, native=native)
-    n_total, chunk = int(minutes * 60 / 0.000125), 1 << 18
+def rate(minutes: float, estimator: dict, path: str) -> tuple[float, list[int]]:
+    """Idle hours per CPU-minute of one path, and its counts (levels, then rules)."""
+    fast = FastIdle(axis="x", seed=1, estimator=estimator, native=path != "python")
+    n_total = int(minutes * 60 / 0.000125)
     t0 = time.process_time()
-    done = 0
-    while done < n_total:
-        n = min(chunk, n_total - done)
-        cur, pos = fast.chunk(n)
-        if not plant_only:
-            fast.est.run(cur, pos)
-        done += n
+    if path == "c":
+        c = fast._native.count(n_total, LEVELS, RULES, 0, GLR["velocity_deadband"])
+        counts = list(c.counts[:len(LEVELS)]) + list(c.rule_counts[:len(RULES)])
+    else:
+        if path == "c-estimator":
+            fast._native = None  # the numpy generator, the C estimator
+        up, rules = UpcrossingCounter(LEVELS), [RuleCounter(*r) for r in RULES]
+        done = 0
+        while done < n_total:
+            n = min(CHUNK, n_total - done)
+            res = fast.est.run(*fast.chunk(n))
+            up.add(directional(res.statistic, res.velocity, GLR["velocity_deadband"]))
+            for r in rules:
+                r.add(res.force_collision)
+            done += n
+        counts = up.counts + [r.count for r in rules]
     cpu = time.process_time() - t0
-    return (n_total * 0.000125 / 3600.0) / (cpu / 60.0)
+    return (n_total * 0.000125 / 3600.0) / (cpu / 60.0), counts
 
 
 def main() -> None:
@@ -44,12 +64,12 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=10.0)
     args = parser.parse_args()
     with threadpool_limits(limits=1, user_api="blas"):
-        plant = rate(args.minutes, {}, False, plant_only=True)
-        print(f"fast-path plant alone: {plant:.1f} idle h per CPU-minute")
         for label, est in (("detector 0 (paper rule)", {}), ("detector 1 (GLR bank)", GLR)):
-            py = rate(args.minutes, est, False)
-            c = rate(args.minutes, est, True)
-            print(f"{label}: Python core {py:.1f}, C core {c:.1f} idle h per CPU-minute ({c / py:.1f}x)")
+            rates = {path: rate(args.minutes, est, path) for path in ("python", "c-estimator", "c")}
+            same = len({tuple(c) for _, c in rates.values()}) == 1
+            print(f"{label}: " + ", ".join(f"{p} {r:.1f}" for p, (r, _) in rates.items())
+                  + f" idle h per CPU-minute; C/Python {rates['c'][0] / rates['python'][0]:.1f}x; "
+                  + f"counts {'equal' if same else 'DIFFER'}: {rates['c'][1]}")
 
 
 if __name__ == "__main__":

@@ -114,3 +114,96 @@ def test_a_process_whose_core_package_has_no_c_files_uses_the_python_core(monkey
     with pytest.raises(NativeBuildError, match="has no core.c"):
         corelib.library_path(tmp_path)
     assert isinstance(corelib.offline_estimator("x"), CollisionEstimator)
+
+
+@pytest.mark.parametrize("splits", [(1, 1023, 1024, 1025, 2927), (4096, 1904)], ids=("odd", "long"))
+def test_the_block_schedule_is_the_per_sample_bank_at_any_chunk_boundary(lib, monkeypatch, splits):
+    """Detector 1's bank runs by blocks of 1024 samples in C: chunks that start and end anywhere
+    in a block give the Python core's bits (statistic, detections)."""
+    monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
+    cur, pos, ack, cut = case()
+    native = corelib.NativeEstimator(**GLR)
+    got, at = [], 0
+    for n in splits:
+        got.append(native.run(cur[at:at + n], pos[at:at + n], ack[at:at + n], cut[at:at + n]))
+        at += n
+    ref = CollisionEstimator(**GLR).run(cur, pos, ack, cut)
+    for a, b in zip(zip(*(fields(g) for g in got)), fields(ref)):
+        assert np.concatenate(a).tobytes() == np.asarray(b).tobytes()
+
+
+@pytest.mark.parametrize("axis", ["x", "z"])
+def test_the_c_generator_draws_fastidles_samples_bit_for_bit(lib, monkeypatch, axis):
+    """NativeIdle.chunk against FastIdle's numpy/scipy path: the same normal deviates (numpy's own
+    generator through its C API), sosfilt's and lfilter's recursions, the ripple, the encoder;
+    chunks of any length, and the Python path continues where C stopped."""
+    from dobguard.detection.fastpath import FastIdle
+
+    monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
+    a, b = FastIdle(axis=axis, seed=5, native=True), FastIdle(axis=axis, seed=5, native=False)
+    assert a.native and not b.native
+    for n in (1, 255, 1000, 70001):
+        for x, y in zip(a.chunk(n), b.chunk(n)):
+            assert x.tobytes() == y.tobytes()
+    a._native = None  # the state C left behind, on in numpy
+    for x, y in zip(a.chunk(3000), b.chunk(3000)):
+        assert x.tobytes() == y.tobytes()
+
+
+def test_the_ripple_is_the_sine_of_the_reference_position():
+    """FastIdle.ripple's angle addition against numpy's sine of 2 pi p_ref / period: exact at each
+    block's first sample, within 1e-9 N elsewhere (the rounding of a 1e6 rad angle)."""
+    import math
+
+    from dobguard.detection.fastpath import RIPPLE_BLOCK, FastIdle
+
+    fast = FastIdle(axis="z", seed=1, native=False)
+    p = fast.plant.p
+    k = np.arange(0, 2_000_000, 13)
+    ref = p["ripple_amplitude"] * np.sin(2 * math.pi * (p["start_position"] + fast.v_ref * (k * fast.plant.h))
+                                         / p["ripple_period"]) * fast.direction
+    got = fast.ripple(k)
+    assert np.max(np.abs(got - ref)) < 1e-9
+    first = k % RIPPLE_BLOCK == 0
+    assert first.sum() > 100 and np.array_equal(got[first], ref[first])
+
+
+def test_idle_counts_in_c_are_the_python_paths_counts(lib, monkeypatch):
+    """idle_counts through generator, estimator and counters in C, and through numpy with the Python
+    core: the same alarms at every level, the same paper-rule detections, the same estimator
+    detections, over the same counted samples (settle skipped)."""
+    from dobguard.detection import budget, fastpath
+
+    monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
+    est = {**GLR, "glr_sigma": 45.0, "glr_threshold": 4.2}
+    rules = {"tight": (150.0, -160.0, 3), "one": (200.0, -210.0, 1)}
+    args = dict(axis="x", estimator=est, hours=1.5 / 60, levels=(3.0, 3.5, 4.0), seed=4, rules=rules)
+    c = budget.idle_counts(**args)
+    original = fastpath.FastIdle.__init__
+
+    def python_only(self, *a, **k):
+        original(self, *a, **{**k, "native": False})
+
+    monkeypatch.setattr(fastpath.FastIdle, "__init__", python_only)
+    p = budget.idle_counts(**args, chunk=100_003)  # chunk boundaries anywhere
+    assert (c.counts, c.rule_counts, c.detections, c.samples) == (p.counts, p.rule_counts, p.detections, p.samples)
+    assert min(c.counts) > 10 and min(c.rule_counts.values()) > 5 and c.detections > 5  # all of it is compared
+    assert c.samples == int(round(1.5 * 60 / 0.000125)) - int(round(0.05 / 0.000125))
+
+
+def test_the_rule_counter_counts_a_run_once_across_chunks():
+    """RuleCounter fed in chunks cut anywhere (inside runs too) against count_detections over the
+    whole array (runs beyond either threshold reaching the count)."""
+    from dobguard.detection.budget import RuleCounter
+    from dobguard.detection.calibration import count_detections
+
+    rng = np.random.default_rng(2)
+    x = np.convolve(rng.standard_normal(200_000), np.ones(4) / 2.0, mode="same")
+    for consecutive in (1, 3, 7):
+        ref = count_detections(x, 1.2, -1.3, consecutive)
+        rc, at = RuleCounter(1.2, -1.3, consecutive), 0
+        for n in rng.integers(1, 9, size=100_000):
+            rc.add(x[at:at + n])
+            at += n
+        rc.add(x[at:])
+        assert rc.count == ref and ref > 100

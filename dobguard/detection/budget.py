@@ -59,6 +59,8 @@ CHECK_LEVELS = (4.75, 5.0, 5.25, 5.5)
 #: Half-width of the Coulomb term's linear zone written with detector 1 [m/s]:
 #: 2.4 % of the 50 m/min feed; starts and stops then raise nothing (tested).
 DEFAULT_DEADBAND = 0.02
+#: Samples per call of the C path (a few seconds each: the bar moves, Ctrl-C is heard).
+C_CHUNK = 1 << 23
 
 
 class BudgetError(ValueError):
@@ -133,6 +135,8 @@ class UpcrossingCounter:
         self._above = [False] * len(self.levels)
         self.samples = 0
         self.rule_counts: dict[str, int] = {}
+        #: the estimator's own detections over the counted samples
+        self.detections = 0
 
     def add(self, statistic: np.ndarray) -> None:
         """Count the run starts in the next chunk (a run continuing across chunks counts once)."""
@@ -145,6 +149,37 @@ class UpcrossingCounter:
             self.counts[i] += starts
             self._above[i] = bool(beyond[-1])
         self.samples += a.size
+
+
+class RuleCounter:
+    """Detections of the paper's rule (runs beyond ``upper`` or below ``lower`` reaching ``consecutive``
+    samples, each side), fed chunk by chunk: a run continuing across chunks counts once, when it
+    reaches the count (:func:`dobguard.detection.calibration.count_detections` over the whole run)."""
+
+    def __init__(self, upper: float, lower: float, consecutive: int) -> None:
+        self.upper, self.lower, self.consecutive = float(upper), float(lower), int(consecutive)
+        self.count = 0
+        self._runs = [0, 0]  # the runs beyond upper and below lower at the last sample
+
+    def add(self, values: np.ndarray) -> None:
+        """Count the detections in the next chunk."""
+        x = np.asarray(values, dtype=float)
+        if x.size == 0:
+            return
+        for side, beyond in enumerate((x > self.upper, x < self.lower)):
+            b = np.concatenate(([False], beyond, [False])).astype(np.int8)
+            starts, ends = np.flatnonzero(np.diff(b) == 1), np.flatnonzero(np.diff(b) == -1)
+            lengths = ends - starts
+            carried = np.zeros(lengths.size, dtype=np.int64)
+            if starts.size and starts[0] == 0:
+                carried[0] = self._runs[side]  # the run before this chunk goes on
+            # a run counts in the chunk where its length reaches the count
+            self.count += int(np.count_nonzero((carried < self.consecutive)
+                                               & (carried + lengths >= self.consecutive)))
+            if starts.size and ends[-1] == x.size:
+                self._runs[side] = int(carried[-1] + lengths[-1])
+            else:
+                self._runs[side] = 0
 
 
 @dataclass
@@ -193,16 +228,16 @@ class TailModel:
 def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, levels: Sequence[float],
                 seed: int, plant: Mapping[str, Any] | None = None, settle: float = 0.05,
                 chunk: int = 1 << 18, rules: Mapping[str, tuple] | None = None,
-                host_every: int = 1) -> UpcrossingCounter:
+                host_every: int = 1, progress: bool = False) -> UpcrossingCounter:
     """Alarms of detector 1 at ``levels`` over ``hours`` of idle cruise on the fast path.
 
     ``rules`` (name -> (upper, lower, consecutive)): the paper rule's detections
-    on the same F_col^ are counted too, into ``counter.rule_counts`` (a run cut by
-    a chunk boundary counts in both halves if both reach the count: far below
-    the Poisson spread at these chunk lengths).  ``host_every``: the estimator as a host
-    stepping it every that many samples runs it (:class:`FastIdle`).
+    on the same F_col^ are counted too, into ``counter.rule_counts`` (:class:`RuleCounter`: a run
+    counts once, across chunks), and the estimator's own detections into
+    ``counter.detections``.  ``host_every``: the estimator as a host
+    stepping it every that many samples runs it (:class:`FastIdle`).  Where the C library builds,
+    generator, estimator and counters run in C (the same counts bit for bit); ``progress``: a bar.
     """
-    from .calibration import count_detections
     from threadpoolctl import threadpool_limits
 
     from .fastpath import FastIdle
@@ -212,9 +247,26 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
     n_total = int(round(hours * SECONDS_PER_HOUR / h))
     n_total -= n_total % host_every  # whole host steps
     skip = int(round(settle / fast.est.params.sample_time))  # in estimator samples
-    counter = UpcrossingCounter(levels)
-    counter.rule_counts = {name: 0 for name in (rules or {})}
     deadband = float(fast.est.params.velocity_deadband)
+    names = list(rules or {})
+    counter = UpcrossingCounter(levels)
+    bar = _progress(hours, progress)
+    if fast.native and host_every == 1:
+        # generator, estimator and counters in C, the same bits (dobguard.fmi.corelib.NativeIdle)
+        c = None
+        done = 0
+        while done < n_total:
+            n = min(C_CHUNK, n_total - done)
+            c = fast._native.count(n, counter.levels, [rules[k] for k in names], skip, deadband, c)
+            done += n
+            bar.update(n * h / SECONDS_PER_HOUR)
+        bar.close()
+        counter.counts = [int(v) for v in c.counts[:len(counter.levels)]]
+        counter.samples = int(c.samples)
+        counter.rule_counts = {k: int(c.rule_counts[i]) for i, k in enumerate(names)}
+        counter.detections = int(c.detections)
+        return counter
+    rule_counters = {k: RuleCounter(*rules[k]) for k in names}
     done = done_est = 0
     with threadpool_limits(limits=1, user_api="blas"):
         while done < n_total:
@@ -223,14 +275,28 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
             res = fast.est.run(cur, pos)
             stat = directional(res.statistic, res.velocity, deadband)
             force = res.force_collision
+            detections = res.detections
             if done_est < skip:
                 stat, force = stat[skip - done_est:], force[skip - done_est:]
+                detections = detections[detections >= skip]
             done += n
             done_est += res.force_collision.size
             counter.add(stat)
-            for name, (upper, lower, consecutive) in (rules or {}).items():
-                counter.rule_counts[name] += count_detections(force, upper, lower, consecutive)
+            counter.detections += int(detections.size)
+            for k, rc in rule_counters.items():
+                rc.add(force)
+            bar.update(n * h / SECONDS_PER_HOUR)
+    bar.close()
+    counter.rule_counts = {k: rc.count for k, rc in rule_counters.items()}
     return counter
+
+
+def _progress(hours: float, enabled: bool):
+    """A tqdm bar over idle hours (disabled: a bar that shows nothing)."""
+    from tqdm import tqdm
+
+    return tqdm(total=hours, unit="idle h", disable=not enabled, leave=False,
+                bar_format="{l_bar}{bar}| {n:.2f}/{total:.2f} idle h [{elapsed}<{remaining}]")
 
 
 def idle_estimates(axis: str | None, estimator: Mapping[str, Any], minutes: float, seed: int,

@@ -35,6 +35,8 @@ import numpy as np
 
 H = 0.000125
 SECONDS_PER_HOUR = 3600.0
+#: Samples per block of the ripple's angle addition (FastIdle.ripple; offline.c IDLE_RIPPLE_BLOCK).
+RIPPLE_BLOCK = 256
 
 
 @dataclass
@@ -144,6 +146,9 @@ class FastIdle:
             self.sos.append(zpk2sos(zeros, poles, gain))
         self.zi = [np.zeros((s.shape[0], 2)) for s in self.sos]
         self.noise_a, self.noise_b = ax.noise_a, ax.noise_b
+        # the ripple's phase steps phi_j (ripple()): sin and cos of 2 pi v j h / period, j < RIPPLE_BLOCK
+        phi = [2 * math.pi * (self.v_ref * (float(j) * h)) / p["ripple_period"] for j in range(RIPPLE_BLOCK)]
+        self.ripple_table = (np.array([math.sin(x) for x in phi]), np.array([math.cos(x) for x in phi]))
         self.noise_state = 0.0
         self.rng = np.random.default_rng(seed)
         self.k = 0
@@ -157,25 +162,66 @@ class FastIdle:
             raise ValueError(f"host_every must be >= 1, got {host_every!r}")
         self.host_every = int(host_every)
         self._host_last: tuple[float, float] | None = None
+        # the generator in C too where the estimator is (numpy's own normal deviates: the same run)
+        self._native = None
+        from ..fmi.corelib import NativeEstimator, NativeIdle
+        from ..fmi.nativebuild import NativeBuildError
 
-    def chunk(self, n: int) -> tuple[np.ndarray, np.ndarray]:
-        """The next ``n`` samples of (current_ref [A], encoder position [m])."""
+        if isinstance(self.est, NativeEstimator):
+            try:
+                self._native = NativeIdle(self)
+            except NativeBuildError:
+                if native:
+                    raise
+
+    @property
+    def native(self) -> bool:
+        """Whether the generator and the estimator run in C (:mod:`dobguard.fmi.corelib`)."""
+        return self._native is not None
+
+    def ripple(self, k: np.ndarray) -> np.ndarray:
+        """The friction ripple at samples ``k`` [N]: ``A sin(theta_k) dir``, theta_k = 2 pi p_ref,k / period.
+
+        The sine by angle addition from the sample's block of ``RIPPLE_BLOCK``: sin(theta_b + phi_j) =
+        sin(theta_b) cos(phi_j) + cos(theta_b) sin(phi_j), theta_b at the block's first sample (exact
+        there), phi_j = 2 pi v j h / period; both sines from ``math`` (the C library's, as the C
+        generator's): one library sine per block, not per sample.
+        """
+        p = self.plant.p
+        j = k % RIPPLE_BLOCK
+        first = k - j
+        bases = np.unique(first)
+        theta = [2 * math.pi * (p["start_position"] + self.v_ref * (float(b) * self.plant.h)) / p["ripple_period"]
+                 for b in bases]
+        at = np.searchsorted(bases, first)
+        sin_b = np.array([math.sin(x) for x in theta])[at]
+        cos_b = np.array([math.cos(x) for x in theta])[at]
+        sin_t, cos_t = self.ripple_table
+        return p["ripple_amplitude"] * (sin_b * cos_t[j] + cos_b * sin_t[j]) * self.direction
+
+    def _generate(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``n`` plant samples (current_ref, position): numpy and scipy, over whole arrays."""
         from scipy.signal import lfilter, sosfilt
 
         p = self.plant.p
         white = self.rng.standard_normal(n) * self.noise_b
         noise, zf = lfilter([1.0], [1.0, -self.noise_a], white, zi=[self.noise_a * self.noise_state])
         self.noise_state = float(noise[-1])
-        t = (self.k + np.arange(n)) * self.plant.h
-        p_ref = p["start_position"] + self.v_ref * t
-        ripple = p["ripple_amplitude"] * np.sin(2 * math.pi * p_ref / p["ripple_period"]) * self.direction
-        u = -(noise + ripple)
+        k = self.k + np.arange(n)
+        p_ref = p["start_position"] + self.v_ref * (k * self.plant.h)
+        u = -(noise + self.ripple(k))
         di, self.zi[0] = sosfilt(self.sos[0], u, zi=self.zi[0])
         err, self.zi[1] = sosfilt(self.sos[1], u, zi=self.zi[1])
         cpm = self.plant.counts_per_meter
         position = np.floor((p_ref + err) * cpm) / cpm
         current = self.i_ss + di
-        first, self.k = self.k, self.k + n
+        self.k += n
+        return current, position
+
+    def chunk(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``n`` samples of (current_ref [A], encoder position [m])."""
+        first = self.k
+        current, position = self._native.chunk(n) if self._native else self._generate(n)
         m = self.host_every
         if m == 1:
             return current, position

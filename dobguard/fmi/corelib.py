@@ -8,7 +8,12 @@ builds anew).  :class:`NativeEstimator` runs whole arrays through it and returns
 :meth:`~collision_estimator.CollisionEstimator.step` (tested).  :func:`offline_estimator` gives it
 where a C compiler is found and the Python core otherwise.
 
-Why ctypes: the library has seven plain C functions over arrays, ctypes is in the standard library
+The library also links numpy's ``libnpyrandom`` (numpy's C API for extensions: its distributions on a
+Generator's bit generator), so :class:`NativeIdle` generates idle cruise
+(:class:`dobguard.detection.fastpath.FastIdle`) with the very normal deviates numpy would draw, and
+:meth:`NativeIdle.count` runs generator, estimator and counters in C over hours without arrays.
+
+Why ctypes: the library has a few plain C functions over arrays, ctypes is in the standard library
 (no build step at install time, nothing to compile on a machine without a compiler, where the
 Python core serves), and the call overhead is per array, not per sample.
 """
@@ -29,6 +34,35 @@ from .nativebuild import CFLAGS, NativeBuildError, compiler, estimator_model
 from .nativegen import NATIVE_DIR, variables_header
 
 _LIBS: dict[str, ctypes.CDLL] = {}
+#: offline.c's IDLE_MAX_SECTIONS, IDLE_MAX_LEVELS, IDLE_MAX_RULES, IDLE_RIPPLE_BLOCK
+MAX_SECTIONS, MAX_LEVELS, MAX_RULES, RIPPLE_BLOCK = 8, 32, 8, 256
+
+
+class IdleGen(ctypes.Structure):
+    """offline.c's IdleGen: FastIdle's state (closed loop as second-order sections, random force, cruise)."""
+
+    _fields_ = [("n_sections", ctypes.c_int32 * 2),
+                ("sos", ((ctypes.c_double * 6) * MAX_SECTIONS) * 2),
+                ("zi", ((ctypes.c_double * 2) * MAX_SECTIONS) * 2),
+                ("noise_a", ctypes.c_double), ("noise_b", ctypes.c_double), ("noise_state", ctypes.c_double),
+                ("i_ss", ctypes.c_double), ("start_position", ctypes.c_double), ("v_ref", ctypes.c_double),
+                ("h", ctypes.c_double), ("ripple_amplitude", ctypes.c_double), ("ripple_period", ctypes.c_double),
+                ("direction", ctypes.c_double), ("counts_per_meter", ctypes.c_double),
+                ("ripple_sin", ctypes.c_double * RIPPLE_BLOCK), ("ripple_cos", ctypes.c_double * RIPPLE_BLOCK),
+                ("k", ctypes.c_int64)]
+
+
+class IdleCounters(ctypes.Structure):
+    """offline.c's IdleCounters: upcrossings of the directional statistic, the paper rule's detections."""
+
+    _fields_ = [("n_levels", ctypes.c_int32), ("n_rules", ctypes.c_int32), ("deadband", ctypes.c_double),
+                ("skip", ctypes.c_int64), ("samples", ctypes.c_int64),
+                ("levels", ctypes.c_double * MAX_LEVELS), ("counts", ctypes.c_int64 * MAX_LEVELS),
+                ("above", ctypes.c_int32 * MAX_LEVELS),
+                ("upper", ctypes.c_double * MAX_RULES), ("lower", ctypes.c_double * MAX_RULES),
+                ("consecutive", ctypes.c_int64 * MAX_RULES), ("run_up", ctypes.c_int64 * MAX_RULES),
+                ("run_lo", ctypes.c_int64 * MAX_RULES), ("rule_counts", ctypes.c_int64 * MAX_RULES),
+                ("detections", ctypes.c_int64)]
 _F64 = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _U8 = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
 
@@ -44,6 +78,15 @@ def _sources() -> dict[str, bytes]:
     return files
 
 
+def numpy_random_library() -> Path | None:
+    """numpy's ``npyrandom`` static library (``numpy/random/lib``), or None where this numpy has none."""
+    folder = Path(np.random.__file__).parent / "lib"
+    for name in ("libnpyrandom.a", "npyrandom.lib"):
+        if (folder / name).is_file():
+            return folder / name
+    return None
+
+
 def library_path(dest_dir: Path | None = None) -> Path:
     """Where the library of the present sources and flags goes (``dist/offline/``)."""
     from . import builds
@@ -51,6 +94,8 @@ def library_path(dest_dir: Path | None = None) -> Path:
     h = hashlib.sha256(" ".join(CFLAGS).encode())
     for name, data in sorted(_sources().items()):
         h.update(name.encode() + b"\0" + data + b"\0")
+    npr = numpy_random_library()  # linked in: numpy's version is part of the library
+    h.update(npr.read_bytes() if npr else b"no npyrandom")
     suffix = ".dll" if os.name == "nt" else ".so"
     return Path(dest_dir if dest_dir is not None else builds.DIST / "offline") / \
         f"libdobguard_estimator-{h.hexdigest()[:16]}{suffix}"
@@ -72,7 +117,10 @@ def build_library(dest_dir: Path | None = None) -> Path:
         for name, data in _sources().items():
             (Path(tmp) / name).write_bytes(data)
         part = Path(tmp) / out.name
-        cmd = [compiler(), *CFLAGS, "-I.", "-shared", "-o", str(part), "offline.c", "-lm"]
+        npr = numpy_random_library()
+        defines = ["-DOFF_NUMPY_RANDOM"] if npr else []
+        cmd = [compiler(), *CFLAGS, *defines, "-I.", "-shared", "-o", str(part), "offline.c",
+               *([str(npr)] if npr else []), "-lm"]
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0:
             raise NativeBuildError(f"compiling {out.name} failed:\n{' '.join(cmd)}\n{proc.stdout}{proc.stderr}")
@@ -95,6 +143,11 @@ def load_library(dest_dir: Path | None = None) -> ctypes.CDLL:
         lib.est_run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _F64, _F64, ctypes.c_void_p, ctypes.c_void_p,
                                 ctypes.c_int64, _F64, _F64, _F64, _F64, _U8, _U8, _U8]
         lib.est_run.restype = ctypes.c_int64
+        if hasattr(lib, "idle_count"):  # built with numpy's random library
+            lib.idle_chunk.argtypes = [ctypes.POINTER(IdleGen), ctypes.c_void_p, ctypes.c_int64, _F64, _F64]
+            lib.idle_count.argtypes = [ctypes.POINTER(IdleGen), ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                       ctypes.c_int64, ctypes.POINTER(IdleCounters)]
+            lib.idle_chunk.restype = lib.idle_count.restype = ctypes.c_int
         _LIBS[key] = lib
     return _LIBS[key]
 
@@ -161,13 +214,105 @@ class NativeEstimator:
         first = self.sample_index
         f_dist, f_col, vel, stat = (np.empty(n) for _ in range(4))
         col, exc, det = np.empty(n, np.uint8), np.empty(n, np.uint8), np.empty(n, np.uint8)
-        self._lib.est_run(self._state, self._vars, cur, pos,
-                          None if ack is None else ack.ctypes.data_as(ctypes.c_void_p),
-                          None if cut is None else cut.ctypes.data_as(ctypes.c_void_p),
-                          n, f_dist, f_col, vel, stat, col, exc, det)
+        if self._lib.est_run(self._state, self._vars, cur, pos,
+                             None if ack is None else ack.ctypes.data_as(ctypes.c_void_p),
+                             None if cut is None else cut.ctypes.data_as(ctypes.c_void_p),
+                             n, f_dist, f_col, vel, stat, col, exc, det) < 0:
+            raise MemoryError("the estimator's C core could not allocate its work arrays")
         return EstimatorResult(force_disturbance=f_dist, force_collision=f_col, velocity=vel,
                                collision=col.astype(bool), exceeding=exc.astype(bool),
                                detections=first + np.flatnonzero(det), first_index=first, statistic=stat)
+
+
+class NativeIdle:
+    """FastIdle's generator in C (``idle_chunk``), and generator, estimator and counters over hours
+    (``idle_count``); the state lives here, the normal deviates come from ``fast.rng`` (numpy's own
+    generator, so the Python path draws the same).
+
+    Parameters
+    ----------
+    fast : dobguard.detection.fastpath.FastIdle
+        Its closed loop, noise and cruise, at its present state; its estimator must be a
+        :class:`NativeEstimator` for :meth:`count`.
+
+    Raises
+    ------
+    NativeBuildError
+        The library was built without numpy's random library, or the loop has too many sections.
+    """
+
+    def __init__(self, fast) -> None:
+        self._lib = lib = load_library()
+        if not hasattr(lib, "idle_count"):
+            raise NativeBuildError("the offline library was built without numpy's random library (npyrandom)")
+        self.fast = fast
+        g = IdleGen()
+        for out, (sos, zi) in enumerate(zip(fast.sos, fast.zi)):
+            if sos.shape[0] > MAX_SECTIONS:
+                raise NativeBuildError(f"the idle loop has {sos.shape[0]} sections, the C generator {MAX_SECTIONS}")
+            g.n_sections[out] = sos.shape[0]
+            for i in range(sos.shape[0]):
+                g.sos[out][i][:] = [float(c) for c in sos[i]]
+                g.zi[out][i][:] = [float(c) for c in zi[i]]
+        p = fast.plant.p
+        g.noise_a, g.noise_b, g.noise_state = float(fast.noise_a), float(fast.noise_b), float(fast.noise_state)
+        g.i_ss, g.start_position, g.v_ref = float(fast.i_ss), float(p["start_position"]), float(fast.v_ref)
+        g.h, g.ripple_amplitude = float(fast.plant.h), float(p["ripple_amplitude"])
+        g.ripple_period, g.direction = float(p["ripple_period"]), float(fast.direction)
+        g.counts_per_meter, g.k = float(fast.plant.counts_per_meter), int(fast.k)
+        g.ripple_sin[:] = [float(v) for v in fast.ripple_table[0]]
+        g.ripple_cos[:] = [float(v) for v in fast.ripple_table[1]]
+        self.gen = g
+        self._bitgen = fast.rng.bit_generator
+
+    def _sync(self) -> None:
+        """Write the C state back into the FastIdle (its Python path continues from there)."""
+        g, fast = self.gen, self.fast
+        for out in range(2):
+            for i in range(g.n_sections[out]):
+                fast.zi[out][i] = list(g.zi[out][i])
+        fast.noise_state, fast.k = g.noise_state, g.k
+
+    def chunk(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The next ``n`` samples of (current_ref [A], encoder position [m]), as FastIdle.chunk."""
+        cur, pos = np.empty(n), np.empty(n)
+        with self._bitgen.lock:
+            rc = self._lib.idle_chunk(ctypes.byref(self.gen), self._bitgen.ctypes.bit_generator.value, n, cur, pos)
+        if rc:
+            raise NativeBuildError(f"idle_chunk refused the generator's state ({rc})")
+        self._sync()
+        return cur, pos
+
+    def count(self, n: int, levels, rules, skip: int, deadband: float, counters: "IdleCounters | None" = None
+              ) -> IdleCounters:
+        """Generate ``n`` samples, run the estimator on them and count (``counters`` carried on, or new).
+
+        ``levels``: upcrossing levels of the directional statistic; ``rules``: (upper, lower,
+        consecutive) of the paper rule on F_col^; ``skip``: samples not counted at the start.
+        """
+        est = self.fast.est
+        if not isinstance(est, NativeEstimator):
+            raise NativeBuildError("NativeIdle.count needs the estimator's C core")
+        c = counters
+        if c is None:
+            levels, rules = list(levels), list(rules)
+            if len(levels) > MAX_LEVELS or len(rules) > MAX_RULES:
+                raise ValueError(f"at most {MAX_LEVELS} levels and {MAX_RULES} rules, got {len(levels)}, {len(rules)}")
+            c = IdleCounters()
+            c.n_levels, c.n_rules, c.deadband, c.skip = len(levels), len(rules), float(deadband), int(skip)
+            for i, u in enumerate(levels):
+                c.levels[i] = float(u)
+            for i, (upper, lower, consecutive) in enumerate(rules):
+                c.upper[i], c.lower[i], c.consecutive[i] = float(upper), float(lower), int(consecutive)
+        with self._bitgen.lock:
+            rc = self._lib.idle_count(ctypes.byref(self.gen), self._bitgen.ctypes.bit_generator.value, est._state,
+                                      est._vars, n, ctypes.byref(c))
+        if rc == -1:
+            raise MemoryError("the idle generator could not allocate its work arrays")
+        if rc:
+            raise NativeBuildError(f"idle_count refused its state ({rc})")
+        self._sync()
+        return c
 
 
 def offline_estimator(preset: str | None = None, native: bool | None = None, **parameters: Any):

@@ -218,50 +218,77 @@ static void detect(ModelState *s, int64_t n)
     }
 }
 
-/* CollisionEstimator._glr_step: whiten, push the residual, the bank's signed statistic of largest magnitude */
-static double glr_step(ModelState *s, double f_col, int64_t n, int mute)
+/* CollisionEstimator._glr_step, first half: whiten x = value - mean against its history (the history starts
+ * at the first sample's x) and push x into it; the residual r, 0 where muted */
+static double glr_whiten(ModelState *s, double value, int64_t n, int mute)
 {
-    /* x = F_col - mean; the history starts at the first sample's value */
-    const double x = f_col - s->glr_mean;
-    double acc = 0.0, r, best = 0.0;
-    int i, j, f, p, end;
+    const double x = value - s->glr_mean;
+    double acc = 0.0;
+    int i;
     if (n == 0) {
         for (i = 0; i < EST_WHITEN_ORDER; ++i) s->hx[i] = x;
     }
     /* r = (x - sum_i a_i x[k-i]) / sigma */
     for (i = 0; i < EST_WHITEN_ORDER; ++i) acc += s->whiten[i] * s->hx[i];
-    /* muted (while cutting and in the pause after it): the residual enters the bank as no evidence */
-    r = mute ? 0.0 : (x - acc) / s->glr_sigma;
     for (i = EST_WHITEN_ORDER - 1; i > 0; --i) s->hx[i] = s->hx[i - 1];
     s->hx[0] = x;
-    p = s->rpos + 1;
+    /* muted (while cutting and in the pause after it): the residual enters the bank as no evidence */
+    return mute ? 0.0 : (x - acc) / s->glr_sigma;
+}
+
+/* The residual ring: r written twice (a window is one contiguous read), rpos its slot */
+static void glr_push(ModelState *s, double r)
+{
+    int p = s->rpos + 1;
     if (p == EST_GLR_HISTORY) p = 0;
     s->rbuf[p] = s->rbuf[p + EST_GLR_HISTORY] = r;
     s->rpos = p;
-    /* T = the filter output (sum_j q_j r[k-L+1+j]) / norm of largest |T|, first on ties */
-    end = p + EST_GLR_HISTORY + 1;
+}
+
+/* T = the filter output (sum_j q_j r[k-L+1+j]) / norm of largest |T|, first on ties; end[-1] is the newest
+ * residual (offline.c computes the same sums for a block of samples at once) */
+static double glr_statistic(const ModelState *s, const double *end)
+{
+    double best = 0.0, acc, t;
+    int f, j;
     for (f = 0; f < EST_GLR_FILTERS; ++f) {
         const int32_t w = s->filter_window[f];
         const double *q = s->shape[s->filter_ramp[f]];
-        const double *rw = s->rbuf + (end - w);
-        double t;
+        const double *rw = end - w;
         acc = 0.0;
         for (j = 0; j < w; ++j) acc += q[j] * rw[j];
         t = acc / s->filter_norm[f];
         if (fabs(t) > fabs(best)) best = t;
     }
-    s->statistic = best;
     return best;
 }
 
-/* CollisionEstimator.step: one sample with these inputs (acknowledge and cutting from v) */
-static void sample(ModelState *s, ModelVars *v, double current_ref, double position)
+/* CollisionEstimator._glr_step: whiten, push the residual, the bank's signed statistic of largest magnitude */
+static double glr_step(ModelState *s, double value, int64_t n, int mute)
+{
+    glr_push(s, glr_whiten(s, value, n, mute));
+    s->statistic = glr_statistic(s, s->rbuf + s->rpos + EST_GLR_HISTORY + 1);
+    return s->statistic;
+}
+
+/* One sample of CollisionEstimator.step up to its decision: the estimate, the cutting state and the value
+ * the detector tests (detector 1 outside a cut: the bank's statistic, which sample() or offline.c adds) */
+typedef struct {
+    double f_l, f_col, vel;
+    /* the tested value, its thresholds and count, the sides allowed (detector 1: by the direction of motion) */
+    double test, thr, thr_lo;
+    int64_t n, n_req;
+    int up_ok, lo_ok, paused;
+    /* detector 1: the value whitened into the bank, muted or not; bank: the test is the statistic */
+    double bank_in;
+    int mute, bank;
+} SampleFront;
+
+/* CollisionEstimator.step, first part: the DOB, the nominal model and the cutting level */
+static void sample_front(ModelState *s, int32_t cutting, double current_ref, double position, SampleFront *o)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
-    double f_in, f_f, vel, w, y, f_l, sgn, f_col, test, thr, thr_lo;
-    int64_t n_req;
-    int up_ok = 1, lo_ok = 1, paused;
-    const int32_t cutting = v->cutting != 0;
+    double f_in, f_f, vel, w, y, f_l, sgn, f_col;
     int64_t n;
 
     if (!s->primed) prime(s, current_ref, position);
@@ -288,14 +315,21 @@ static void sample(ModelState *s, ModelVars *v, double current_ref, double posit
     }
     /* F_col = ((F_l - Mzn g) - Dan v) - Can sgn(v) */
     f_col = f_l - s->force_gravity - s->damping * vel - s->coulomb * sgn;
+    o->f_l = f_l;
+    o->f_col = f_col;
+    o->vel = vel;
 
     /* detector: acknowledge > settle > upper > lower > reset */
     n = s->n;
     s->n = n + 1;
+    o->n = n;
     /* detector 1 tests the statistic, detector 0 (and both while cutting) the force */
-    thr = s->threshold;
-    thr_lo = s->threshold_lower;
-    n_req = s->n_required;
+    o->thr = s->threshold;
+    o->thr_lo = s->threshold_lower;
+    o->n_req = s->n_required;
+    o->up_ok = o->lo_ok = 1;
+    o->bank = o->mute = 0;
+    o->bank_in = 0.0;
     /* cut entry or exit: the level starts again from zero */
     if (cutting != s->cutting) {
         s->cutting = cutting;
@@ -303,46 +337,56 @@ static void sample(ModelState *s, ModelVars *v, double current_ref, double posit
         s->cut_level = 0.0;
     }
     /* the pause after a change of cutting */
-    paused = n - s->cut_edge < s->n_cut_settle;
+    o->paused = n - s->cut_edge < s->n_cut_settle;
     if (cutting) {
         /* L += lam ((F_col - mean) - L): the cutting level; the paper's rule on F_col - L */
         s->cut_level = s->cut_level + s->cut_lambda * ((f_col - s->cut_mid) - s->cut_level);
-        test = f_col - s->cut_level;
-        thr = s->rule_upper;
-        thr_lo = s->rule_lower;
-        n_req = s->rule_count;
+        o->test = f_col - s->cut_level;
+        o->thr = s->rule_upper;
+        o->thr_lo = s->rule_lower;
+        o->n_req = s->rule_count;
         /* the bank keeps its histories, muted: the cut's harmonics are not idle noise */
-        if (s->glr) (void)glr_step(s, test, n, 1);
+        o->bank_in = o->test;
+        o->mute = 1;
     } else if (s->glr) {
-        test = glr_step(s, f_col, n, paused);
+        o->bank_in = f_col;
+        o->mute = o->paused;
+        o->bank = 1;
+        o->test = 0.0;
         /* one-sided by the direction of motion (a collision opposes it); both sides near rest */
-        up_ok = vel >= -s->deadband;
-        lo_ok = vel <= s->deadband;
+        o->up_ok = vel >= -s->deadband;
+        o->lo_ok = vel <= s->deadband;
     } else {
-        test = f_col;
+        o->test = f_col;
     }
+}
+
+/* CollisionEstimator.step, last part: the decision on the tested value, and the outputs */
+static void sample_back(ModelState *s, ModelVars *v, const SampleFront *o)
+{
+    const int64_t n = o->n;
     if (v->acknowledge) {
         s->latched = 0;
         s->detection_index = -1;
         s->run_up = s->run_lo = 0;
-    } else if (n < s->n_settle || paused) {
+    } else if (n < s->n_settle || o->paused) {
         /* settling after the start or a change of cutting: counters at zero */
         s->run_up = s->run_lo = 0;
-    } else if (up_ok && test > thr) {
+    } else if (o->up_ok && o->test > o->thr) {
         s->run_lo = 0;
         s->run_up += 1;
-        if (s->run_up == n_req) detect(s, n);
-    } else if (lo_ok && test < thr_lo) {
+        if (s->run_up == o->n_req) detect(s, n);
+    } else if (o->lo_ok && o->test < o->thr_lo) {
         s->run_up = 0;
         s->run_lo += 1;
-        if (s->run_lo == n_req) detect(s, n);
+        if (s->run_lo == o->n_req) detect(s, n);
     } else {
         s->run_up = s->run_lo = 0;
     }
 
-    v->force_disturbance = f_l;
-    v->force_collision = f_col;
-    v->velocity = vel;
+    v->force_disturbance = o->f_l;
+    v->force_collision = o->f_col;
+    v->velocity = o->vel;
     v->glr_statistic = s->statistic;
     v->collision = s->latched;
     v->exceeding = s->run_up > 0 || s->run_lo > 0;
@@ -351,6 +395,18 @@ static void sample(ModelState *s, ModelVars *v, double current_ref, double posit
                         : s->start_time + (double)s->detection_index * s->sample_time;
     /* an FMI Integer: saturates (2^31 detections are days of alarms) */
     v->detection_count = s->detection_count > INT32_MAX ? INT32_MAX : (int32_t)s->detection_count;
+}
+
+/* CollisionEstimator.step: one sample with these inputs (acknowledge and cutting from v) */
+static void sample(ModelState *s, ModelVars *v, double current_ref, double position)
+{
+    SampleFront o;
+    sample_front(s, v->cutting != 0, current_ref, position, &o);
+    if (s->glr) {
+        const double t = glr_step(s, o.bank_in, o.n, o.mute);
+        if (o.bank) o.test = t;
+    }
+    sample_back(s, v, &o);
 }
 
 /* One sample with the inputs in v (the per-sample step; the FMI layer calls model_do_step). */

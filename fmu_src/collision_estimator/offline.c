@@ -1,9 +1,26 @@
 /* The estimator's C core over whole arrays, for dobguard's offline paths (long idle runs, budget
  * calibrations, studies): the same core.c as the native FMUs, no FMI layer, called through ctypes
- * (dobguard.fmi.corelib).  Every sample is core.c's, so the results are CollisionEstimator.step()'s
- * bit for bit; the per-sample Python core stays the oracle and the fallback where no compiler is.
+ * (dobguard.fmi.corelib).  Every sample's arithmetic is core.c's, in its order, so the results are
+ * CollisionEstimator.step()'s bit for bit; the per-sample Python core stays the oracle and the fallback
+ * where no compiler is.
+ *
+ * What differs is the schedule.  Detector 1's bank (27 windowed sums over the last 128 residuals, 887
+ * multiply-adds a sample in sample()) is computed for a block of samples at once: each onset's running
+ * sum acc_{j+1} = acc_j + q_j r_{onset+j} is the very sum sample() forms for the window that starts
+ * there, read off when j + 1 is a window length, so one pass over the 128 taps serves all 14 windows
+ * (256 multiply-adds a sample), with 16 onsets side by side in vector lanes (IEEE operations per lane:
+ * the same bits at any vector width).  The serial parts (the DOB, the cutting level, the decision) run
+ * per sample as in sample().
+ *
+ * The idle generator (dobguard.detection.fastpath.FastIdle.chunk) is here too, for hours of idle cruise
+ * without arrays in Python: numpy's own standard normal generator (libnpyrandom, numpy's C API for
+ * extensions, on the caller's numpy Generator), scipy's sosfilt and lfilter recursions written out in
+ * their order, the ripple and the encoder's quantization; then the estimator and the counters of
+ * dobguard.detection.budget (upcrossings of the directional statistic, the paper rule's detections).
  */
 #include "core.c"
+
+#include <stdlib.h>
 
 #if defined(__GNUC__) || defined(__clang__)
 #define EST_EXPORT __attribute__((visibility("default")))
@@ -52,26 +69,519 @@ EST_EXPORT int64_t est_sample_index(const ModelState *s)
     return next;
 }
 
+/* ------------------------------------------------------------------------------------------------ */
+/* Detector 1's bank for a block of samples                                                          */
+
+/* Samples per block (the work arrays are a few hundred kB: they stay in the cache) and onsets per pass. */
+#define OFF_BLOCK 1024
+#define OFF_LANES 16
+/* the residuals a block reads: the 127 before it, its own, and zeros for the last onsets' unused taps */
+#define OFF_EXT (EST_GLR_HISTORY - 1 + OFF_BLOCK + EST_GLR_HISTORY + OFF_LANES)
+
+typedef struct {
+    SampleFront front[OFF_BLOCK];
+    /* whitening input x with its 16 predecessors first; residuals with their 127 predecessors first */
+    double x[EST_WHITEN_ORDER + OFF_BLOCK];
+    double ext[OFF_EXT];
+    /* each filter's sum at each sample of the block, then the statistic */
+    double sums[EST_GLR_FILTERS][OFF_BLOCK];
+    double stat[OFF_BLOCK];
+    /* a generated block's inputs, and what the counters read */
+    double cur[OFF_BLOCK], pos[OFF_BLOCK], f_col[OFF_BLOCK], vel[OFF_BLOCK];
+} Work;
+
+#if defined(__GNUC__) || defined(__clang__)
+#define OFF_STORE static inline __attribute__((always_inline))
+#else
+#define OFF_STORE static
+#endif
+
+/* The filter index of window number w's step (its ramp is the next; window 1 has no ramp). */
+static int filter_of_window(int w) { return w == 0 ? 0 : 2 * w - 1; }
+
+/* Store lane sums acc[0..OFF_LANES) as filter f's sums at samples k0.. (those inside [0, m)). */
+OFF_STORE void store_lanes(double sums[][OFF_BLOCK], int f, const double *acc, int k0, int m)
+{
+    int i;
+    if (k0 >= 0 && k0 + OFF_LANES <= m) {
+        memcpy(&sums[f][k0], acc, OFF_LANES * sizeof(double));
+        return;
+    }
+    for (i = 0; i < OFF_LANES; ++i) {
+        if (k0 + i >= 0 && k0 + i < m) sums[f][k0 + i] = acc[i];
+    }
+}
+
+/* The windowed sums of samples [0, m) from ext (ext[127 + k] is sample k's residual): for each onset o,
+ * acc_0 = 0, acc_{j+1} = acc_j + q_j ext[o + j], which at j + 1 = L is glr_statistic()'s sum for the
+ * window of length L ending at sample o + L - 128. */
+#if defined(__GNUC__) || defined(__clang__)
+/* four lanes an operation (SSE2 does them two by two); each lane's arithmetic is the scalar one */
+typedef double Lanes __attribute__((vector_size(4 * sizeof(double))));
+#define OFF_INLINE static inline __attribute__((always_inline))
+#else
+#define OFF_INLINE static
+#endif
+
+OFF_INLINE void bank_sums_body(const ModelState *s, Work *wk, const double *ext, int m)
+{
+    int o0, j, w;
+    for (o0 = 0; o0 < EST_GLR_HISTORY - 1 + m; o0 += OFF_LANES) {
+        double out_s[OFF_LANES], out_r[OFF_LANES];
+#if defined(__GNUC__) || defined(__clang__)
+        /* 16 onsets as four vectors a shape, written out so they stay in registers at -O2 */
+        const Lanes zero = {0.0, 0.0, 0.0, 0.0};
+        Lanes s0 = zero, s1 = zero, s2 = zero, s3 = zero, r0 = zero, r1 = zero, r2 = zero, r3 = zero;
+#else
+        double acc_s[OFF_LANES] = {0.0}, acc_r[OFF_LANES] = {0.0};
+        int i;
+#endif
+        for (j = 0, w = 0; j < EST_GLR_HISTORY; ++j) {
+            const double qs = s->shape[0][j], qr = s->shape[1][j];
+#if defined(__GNUC__) || defined(__clang__)
+            const Lanes vs = {qs, qs, qs, qs}, vr = {qr, qr, qr, qr};
+            Lanes e0, e1, e2, e3;
+            memcpy(&e0, ext + o0 + j, sizeof e0);
+            memcpy(&e1, ext + o0 + j + 4, sizeof e1);
+            memcpy(&e2, ext + o0 + j + 8, sizeof e2);
+            memcpy(&e3, ext + o0 + j + 12, sizeof e3);
+            /* acc += q_j r: the product rounded, then the sum (no fused multiply-add) */
+            s0 = s0 + vs * e0; s1 = s1 + vs * e1; s2 = s2 + vs * e2; s3 = s3 + vs * e3;
+            r0 = r0 + vr * e0; r1 = r1 + vr * e1; r2 = r2 + vr * e2; r3 = r3 + vr * e3;
+#else
+            for (i = 0; i < OFF_LANES; ++i) {
+                acc_s[i] = acc_s[i] + qs * ext[o0 + j + i];
+                acc_r[i] = acc_r[i] + qr * ext[o0 + j + i];
+            }
+#endif
+            if (j + 1 == GLR_WINDOWS[w]) {
+                const int f = filter_of_window(w), k0 = o0 + j + 1 - EST_GLR_HISTORY;
+#if defined(__GNUC__) || defined(__clang__)
+                memcpy(out_s, &s0, sizeof s0); memcpy(out_s + 4, &s1, sizeof s1);
+                memcpy(out_s + 8, &s2, sizeof s2); memcpy(out_s + 12, &s3, sizeof s3);
+                memcpy(out_r, &r0, sizeof r0); memcpy(out_r + 4, &r1, sizeof r1);
+                memcpy(out_r + 8, &r2, sizeof r2); memcpy(out_r + 12, &r3, sizeof r3);
+#else
+                memcpy(out_s, acc_s, sizeof out_s);
+                memcpy(out_r, acc_r, sizeof out_r);
+#endif
+                store_lanes(wk->sums, f, out_s, k0, m);
+                if (w > 0) store_lanes(wk->sums, f + 1, out_r, k0, m);
+                ++w;
+            }
+        }
+    }
+}
+
+static void bank_sums_generic(const ModelState *s, Work *wk, const double *ext, int m)
+{
+    bank_sums_body(s, wk, ext, m);
+}
+
+#if (defined(__GNUC__) || defined(__clang__)) && (defined(__x86_64__) || defined(__i386__))
+/* The same code for AVX2, chosen where the CPU has it (FMA is a separate extension and stays off) */
+__attribute__((target("avx2"))) static void bank_sums_avx2(const ModelState *s, Work *wk, const double *ext, int m)
+{
+    bank_sums_body(s, wk, ext, m);
+}
+#define OFF_HAVE_AVX2 1
+#endif
+
+static void bank_sums(const ModelState *s, Work *wk, const double *ext, int m)
+{
+#ifdef OFF_HAVE_AVX2
+    if (__builtin_cpu_supports("avx2")) {
+        bank_sums_avx2(s, wk, ext, m);
+        return;
+    }
+#endif
+    bank_sums_generic(s, wk, ext, m);
+}
+
+/* glr_whiten()'s sums for samples [0, m): acc_k = sum_j a_j x_{k-1-j}, j in order, into acc. */
+OFF_INLINE void whiten_sums_body(const ModelState *s, const Work *wk, double *acc, int m)
+{
+    int i, j;
+    for (i = 0; i < m; ++i) acc[i] = 0.0;
+    for (j = 0; j < EST_WHITEN_ORDER; ++j) {
+        const double a = s->whiten[j];
+        const double *xj = wk->x + EST_WHITEN_ORDER - 1 - j;
+#if defined(__GNUC__) || defined(__clang__)
+        const Lanes va = {a, a, a, a};
+        for (i = 0; i + 4 <= m; i += 4) {
+            Lanes acc4, x4;
+            memcpy(&acc4, acc + i, sizeof acc4);
+            memcpy(&x4, xj + i, sizeof x4);
+            acc4 = acc4 + va * x4;
+            memcpy(acc + i, &acc4, sizeof acc4);
+        }
+#else
+        i = 0;
+#endif
+        for (; i < m; ++i) acc[i] = acc[i] + a * xj[i];
+    }
+}
+
+/* glr_statistic()'s selection for samples [0, m): the filters in order, t = sum / norm, kept where
+ * |t| > |best| (so the first on ties, and +0 where every sum is 0), into wk->stat. */
+OFF_INLINE void select_statistic_body(const ModelState *s, Work *wk, int m)
+{
+    int i, f;
+    for (i = 0; i < m; ++i) wk->stat[i] = 0.0;
+    for (f = 0; f < EST_GLR_FILTERS; ++f) {
+        const double norm = s->filter_norm[f];
+        const double *sum = wk->sums[f];
+#if defined(__GNUC__) || defined(__clang__)
+        typedef int64_t Mask __attribute__((vector_size(4 * sizeof(int64_t))));
+        const Lanes vn = {norm, norm, norm, norm};
+        const Mask magnitude = {INT64_MAX, INT64_MAX, INT64_MAX, INT64_MAX};
+        for (i = 0; i + 4 <= m; i += 4) {
+            Lanes t, best;
+            Mask keep;
+            memcpy(&t, sum + i, sizeof t);
+            memcpy(&best, wk->stat + i, sizeof best);
+            t = t / vn;
+            /* |t| > |best| on the magnitudes' bits: the comparison fabs() would make */
+            keep = (Lanes)((Mask)t & magnitude) > (Lanes)((Mask)best & magnitude);
+            best = (Lanes)(((Mask)t & keep) | ((Mask)best & ~keep));
+            memcpy(wk->stat + i, &best, sizeof best);
+        }
+#else
+        i = 0;
+#endif
+        for (; i < m; ++i) {
+            const double t = sum[i] / norm;
+            if (fabs(t) > fabs(wk->stat[i])) wk->stat[i] = t;
+        }
+    }
+}
+
+static void whiten_sums_generic(const ModelState *s, const Work *wk, double *acc, int m)
+{
+    whiten_sums_body(s, wk, acc, m);
+}
+
+static void select_statistic_generic(const ModelState *s, Work *wk, int m) { select_statistic_body(s, wk, m); }
+
+#ifdef OFF_HAVE_AVX2
+__attribute__((target("avx2"))) static void whiten_sums_avx2(const ModelState *s, const Work *wk, double *acc, int m)
+{
+    whiten_sums_body(s, wk, acc, m);
+}
+
+__attribute__((target("avx2"))) static void select_statistic_avx2(const ModelState *s, Work *wk, int m)
+{
+    select_statistic_body(s, wk, m);
+}
+#endif
+
+static void whiten_sums(const ModelState *s, const Work *wk, double *acc, int m)
+{
+#ifdef OFF_HAVE_AVX2
+    if (__builtin_cpu_supports("avx2")) {
+        whiten_sums_avx2(s, wk, acc, m);
+        return;
+    }
+#endif
+    whiten_sums_generic(s, wk, acc, m);
+}
+
+static void select_statistic(const ModelState *s, Work *wk, int m)
+{
+#ifdef OFF_HAVE_AVX2
+    if (__builtin_cpu_supports("avx2")) {
+        select_statistic_avx2(s, wk, m);
+        return;
+    }
+#endif
+    select_statistic_generic(s, wk, m);
+}
+
+/* sample() for m <= OFF_BLOCK samples, detector 1 scheduled by block (see the top); outputs per sample
+ * into the arrays given (NULL: not wanted), and f_col, vel and the statistic into wk. */
+static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, const double *pos,
+                      const uint8_t *ack, const uint8_t *cut, int m, double *f_dist, double *f_col, double *vel,
+                      double *stat, uint8_t *collision, uint8_t *exceeding, uint8_t *detected)
+{
+    int i, j;
+    if (!s->glr) {
+        for (i = 0; i < m; ++i) {
+            const int64_t count = s->detection_count;
+            v->acknowledge = ack ? ack[i] != 0 : 0;
+            v->cutting = cut ? cut[i] != 0 : 0;
+            sample(s, v, cur[i], pos[i]);
+            wk->f_col[i] = v->force_collision;
+            wk->vel[i] = v->velocity;
+            wk->stat[i] = v->glr_statistic;
+            if (f_dist) f_dist[i] = v->force_disturbance;
+            if (f_col) f_col[i] = v->force_collision;
+            if (vel) vel[i] = v->velocity;
+            if (stat) stat[i] = v->glr_statistic;
+            if (collision) collision[i] = (uint8_t)(v->collision != 0);
+            if (exceeding) exceeding[i] = (uint8_t)(v->exceeding != 0);
+            if (detected) detected[i] = (uint8_t)(s->detection_count != count);
+        }
+        return;
+    }
+    /* 1. the DOB and the cutting state, sample by sample; x = value - mean (glr_whiten) */
+    for (i = 0; i < m; ++i) {
+        SampleFront *o = &wk->front[i];
+        sample_front(s, cut ? cut[i] != 0 : 0, cur[i], pos[i], o);
+        wk->x[EST_WHITEN_ORDER + i] = o->bank_in - s->glr_mean;
+    }
+    /* 2. whitening, x's history oldest first (filled with the first x at the first sample) */
+    for (j = 0; j < EST_WHITEN_ORDER; ++j)
+        wk->x[EST_WHITEN_ORDER - 1 - j] = wk->front[0].n == 0 ? wk->x[EST_WHITEN_ORDER] : s->hx[j];
+    {
+        double *ext = wk->ext + EST_GLR_HISTORY - 1;
+        /* acc = sum_j a_j x[k-1-j] in j's order, for all samples side by side */
+        whiten_sums(s, wk, ext, m);
+        /* r = (x - acc) / sigma, 0 where muted */
+        for (i = 0; i < m; ++i)
+            ext[i] = wk->front[i].mute ? 0.0 : (wk->x[EST_WHITEN_ORDER + i] - ext[i]) / s->glr_sigma;
+        for (i = m; i < OFF_EXT - (EST_GLR_HISTORY - 1); ++i) ext[i] = 0.0;
+    }
+    for (j = 0; j < EST_WHITEN_ORDER; ++j) s->hx[j] = wk->x[EST_WHITEN_ORDER + m - 1 - j];
+    /* the 127 residuals before the block, oldest first (the ring's newest is rbuf[rpos + 128]) */
+    memcpy(wk->ext, s->rbuf + s->rpos + 2, (EST_GLR_HISTORY - 1) * sizeof(double));
+    /* 3. the bank's sums, then glr_statistic()'s selection: largest |sum / norm|, first on ties */
+    bank_sums(s, wk, wk->ext, m);
+    select_statistic(s, wk, m);
+    for (i = 0; i < m; ++i) glr_push(s, wk->ext[EST_GLR_HISTORY - 1 + i]);
+    /* 4. the decisions and outputs, sample by sample */
+    for (i = 0; i < m; ++i) {
+        SampleFront *o = &wk->front[i];
+        const int64_t count = s->detection_count;
+        s->statistic = wk->stat[i];
+        if (o->bank) o->test = wk->stat[i];
+        v->acknowledge = ack ? ack[i] != 0 : 0;
+        v->cutting = cut ? cut[i] != 0 : 0;
+        sample_back(s, v, o);
+        wk->f_col[i] = o->f_col;
+        wk->vel[i] = o->vel;
+        if (f_dist) f_dist[i] = o->f_l;
+        if (f_col) f_col[i] = o->f_col;
+        if (vel) vel[i] = o->vel;
+        if (stat) stat[i] = wk->stat[i];
+        if (collision) collision[i] = (uint8_t)(v->collision != 0);
+        if (exceeding) exceeding[i] = (uint8_t)(v->exceeding != 0);
+        if (detected) detected[i] = (uint8_t)(s->detection_count != count);
+    }
+}
+
 /* n samples: inputs per sample (ack and cut may be NULL: never), outputs per sample, detected[k] = 1
- * where sample k is a detection; returns the detections in these samples.  Exactly the per-sample
- * path of model_do_step. */
+ * where sample k is a detection; returns the detections in these samples, or -1 where the work arrays
+ * could not be allocated (nothing processed). */
 EST_EXPORT int64_t est_run(ModelState *s, ModelVars *v, const double *cur, const double *pos, const uint8_t *ack,
                            const uint8_t *cut, int64_t n, double *f_dist, double *f_col, double *vel, double *stat,
                            uint8_t *collision, uint8_t *exceeding, uint8_t *detected)
 {
-    int64_t k, before = s->detection_count, count;
-    for (k = 0; k < n; ++k) {
-        v->acknowledge = ack ? ack[k] != 0 : 0;
-        v->cutting = cut ? cut[k] != 0 : 0;
-        count = s->detection_count;
-        sample(s, v, cur[k], pos[k]);
-        detected[k] = (uint8_t)(s->detection_count != count);
-        f_dist[k] = v->force_disturbance;
-        f_col[k] = v->force_collision;
-        vel[k] = v->velocity;
-        stat[k] = v->glr_statistic;
-        collision[k] = (uint8_t)(v->collision != 0);
-        exceeding[k] = (uint8_t)(v->exceeding != 0);
+    const int64_t before = s->detection_count;
+    int64_t k;
+    Work *wk = (Work *)malloc(sizeof(Work));
+    if (!wk) return -1;
+    for (k = 0; k < n; k += OFF_BLOCK) {
+        const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
+        run_block(s, v, wk, cur + k, pos + k, ack ? ack + k : NULL, cut ? cut + k : NULL, m, f_dist + k, f_col + k,
+                  vel + k, stat + k, collision + k, exceeding + k, detected + k);
     }
+    free(wk);
     return s->detection_count - before;
 }
+
+/* ------------------------------------------------------------------------------------------------ */
+/* The idle generator and the counters (where numpy's random library is linked: OFF_NUMPY_RANDOM)    */
+
+#ifdef OFF_NUMPY_RANDOM
+/* numpy's C API (numpy/random/bitgen.h, libnpyrandom): the caller's Generator's bit generator */
+typedef struct bitgen {
+    void *state;
+    uint64_t (*next_uint64)(void *st);
+    uint32_t (*next_uint32)(void *st);
+    double (*next_double)(void *st);
+    uint64_t (*next_raw)(void *st);
+} bitgen_t;
+double random_standard_normal(bitgen_t *bitgen_state);
+
+#define IDLE_MAX_SECTIONS 8
+/* fastpath.RIPPLE_BLOCK */
+#define IDLE_RIPPLE_BLOCK 256
+
+/* FastIdle's state: the closed loop's two outputs as second-order sections, the random force, the cruise */
+typedef struct {
+    int32_t n_sections[2];
+    double sos[2][IDLE_MAX_SECTIONS][6];
+    double zi[2][IDLE_MAX_SECTIONS][2];
+    double noise_a, noise_b, noise_state;
+    double i_ss, start_position, v_ref, h, ripple_amplitude, ripple_period, direction, counts_per_meter;
+    /* FastIdle.ripple_table: sin and cos of the phase steps phi_j */
+    double ripple_sin[IDLE_RIPPLE_BLOCK], ripple_cos[IDLE_RIPPLE_BLOCK];
+    int64_t k;
+} IdleGen;
+
+static int sections_ok(const IdleGen *g)
+{
+    return g->n_sections[0] >= 1 && g->n_sections[0] <= IDLE_MAX_SECTIONS && g->n_sections[1] >= 1
+           && g->n_sections[1] <= IDLE_MAX_SECTIONS;
+}
+
+/* FastIdle.chunk for m samples: current reference [A] and encoder position [m] */
+OFF_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
+{
+    const double two_pi = 2.0 * EST_PI;
+    double z = g->noise_a * g->noise_state, noise = g->noise_state, sin_b = 0.0, cos_b = 1.0;
+    /* the sections' states and coefficients here, not behind g (the compiler keeps them close) */
+    double zl[2][IDLE_MAX_SECTIONS][2], c[2][IDLE_MAX_SECTIONS][6];
+    const int n0 = g->n_sections[0], n1 = g->n_sections[1];
+    int i, sec;
+    memcpy(zl, g->zi, sizeof zl);
+    memcpy(c, g->sos, sizeof c);
+    for (i = 0; i < m; ++i) {
+        /* white = N(0,1) noise_b;  lfilter([1], [1, -a]): y = z + 1 x;  z = x 0 - y (-a) */
+        const double white = random_standard_normal(bitgen) * g->noise_b;
+        const int64_t k = g->k + i;
+        const int j = (int)(k % IDLE_RIPPLE_BLOCK);
+        double p_ref, ripple, u, x0, x1;
+        noise = z + 1.0 * white;
+        z = white * 0.0 - noise * (-g->noise_a);
+        /* p_ref = start + v (k h) */
+        p_ref = g->start_position + g->v_ref * ((double)k * g->h);
+        /* FastIdle.ripple: A (sin(theta_b) cos(phi_j) + cos(theta_b) sin(phi_j)) dir, theta_b at the block's start */
+        if (j == 0 || i == 0) {
+            const double theta = two_pi * (g->start_position + g->v_ref * ((double)(k - j) * g->h)) / g->ripple_period;
+            sin_b = sin(theta);
+            cos_b = cos(theta);
+        }
+        ripple = g->ripple_amplitude * (sin_b * g->ripple_cos[j] + cos_b * g->ripple_sin[j]) * g->direction;
+        u = -(noise + ripple);
+        /* sosfilt, each section: y = b0 x + z0;  z0 = b1 x - a1 y + z1;  z1 = b2 x - a2 y */
+        x0 = 1.0 * u;
+        x1 = 1.0 * u;
+        for (sec = 0; sec < n0 || sec < n1; ++sec) {
+            if (sec < n0) {
+                const double xn = c[0][sec][0] * x0 + zl[0][sec][0];
+                zl[0][sec][0] = c[0][sec][1] * x0 - c[0][sec][4] * xn + zl[0][sec][1];
+                zl[0][sec][1] = c[0][sec][2] * x0 - c[0][sec][5] * xn;
+                x0 = xn;
+            }
+            if (sec < n1) {
+                const double xn = c[1][sec][0] * x1 + zl[1][sec][0];
+                zl[1][sec][0] = c[1][sec][1] * x1 - c[1][sec][4] * xn + zl[1][sec][1];
+                zl[1][sec][1] = c[1][sec][2] * x1 - c[1][sec][5] * xn;
+                x1 = xn;
+            }
+        }
+        /* the encoder: floor((p_ref + e) cpm) / cpm;  the current: i_ss + di */
+        pos[i] = floor((p_ref + x1) * g->counts_per_meter) / g->counts_per_meter;
+        cur[i] = g->i_ss + x0;
+    }
+    memcpy(g->zi, zl, sizeof zl);
+    g->noise_state = noise;
+    g->k += m;
+}
+
+static void idle_block_generic(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
+{
+    idle_block_body(g, bitgen, m, cur, pos);
+}
+
+#ifdef OFF_HAVE_AVX2
+/* (AVX2 machines have SSE4.1's floor instruction: exact either way) */
+__attribute__((target("avx2"))) static void idle_block_avx2(IdleGen *g, bitgen_t *bitgen, int m, double *cur,
+                                                             double *pos)
+{
+    idle_block_body(g, bitgen, m, cur, pos);
+}
+#endif
+
+static void idle_block(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
+{
+#ifdef OFF_HAVE_AVX2
+    if (__builtin_cpu_supports("avx2")) {
+        idle_block_avx2(g, bitgen, m, cur, pos);
+        return;
+    }
+#endif
+    idle_block_generic(g, bitgen, m, cur, pos);
+}
+
+#define IDLE_MAX_LEVELS 32
+#define IDLE_MAX_RULES 8
+
+/* dobguard.detection.budget's counters, carried across calls: upcrossings of the directional statistic
+ * (UpcrossingCounter) and the paper rule's detections (RuleCounter), after `skip` samples */
+typedef struct {
+    int32_t n_levels, n_rules;
+    double deadband;
+    int64_t skip, samples;
+    double levels[IDLE_MAX_LEVELS];
+    int64_t counts[IDLE_MAX_LEVELS];
+    int32_t above[IDLE_MAX_LEVELS];
+    double upper[IDLE_MAX_RULES], lower[IDLE_MAX_RULES];
+    int64_t consecutive[IDLE_MAX_RULES], run_up[IDLE_MAX_RULES], run_lo[IDLE_MAX_RULES];
+    int64_t rule_counts[IDLE_MAX_RULES];
+    /* the estimator's own detections over the counted samples */
+    int64_t detections;
+} IdleCounters;
+
+static void count_block(IdleCounters *c, const Work *wk, const uint8_t *detected, int m)
+{
+    int i, l;
+    for (i = 0; i < m; ++i) {
+        double a;
+        if (c->skip > 0) {
+            --c->skip;
+            continue;
+        }
+        /* budget.directional: T moving in +, -T moving in -, |T| near rest */
+        a = wk->vel[i] > c->deadband ? wk->stat[i] : (wk->vel[i] < -c->deadband ? -wk->stat[i] : fabs(wk->stat[i]));
+        for (l = 0; l < c->n_levels; ++l) {
+            const int32_t beyond = a > c->levels[l];
+            if (beyond && !c->above[l]) c->counts[l] += 1;
+            c->above[l] = beyond;
+        }
+        for (l = 0; l < c->n_rules; ++l) {
+            const double f = wk->f_col[i];
+            c->run_up[l] = f > c->upper[l] ? c->run_up[l] + 1 : 0;
+            c->run_lo[l] = f < c->lower[l] ? c->run_lo[l] + 1 : 0;
+            if (c->run_up[l] == c->consecutive[l] || c->run_lo[l] == c->consecutive[l]) c->rule_counts[l] += 1;
+        }
+        c->detections += detected[i];
+        c->samples += 1;
+    }
+}
+
+/* n idle samples generated, estimated and counted, in blocks (no array grows with n): 0, or -1 where the
+ * work arrays could not be allocated, -2 for counters beyond their sizes (nothing processed). */
+EST_EXPORT int idle_count(IdleGen *g, bitgen_t *bitgen, ModelState *s, ModelVars *v, int64_t n, IdleCounters *c)
+{
+    uint8_t detected[OFF_BLOCK];
+    int64_t k;
+    Work *wk;
+    if (c->n_levels < 0 || c->n_levels > IDLE_MAX_LEVELS || c->n_rules < 0 || c->n_rules > IDLE_MAX_RULES
+        || !sections_ok(g))
+        return -2;
+    wk = (Work *)malloc(sizeof(Work));
+    if (!wk) return -1;
+    for (k = 0; k < n; k += OFF_BLOCK) {
+        const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
+        idle_block(g, bitgen, m, wk->cur, wk->pos);
+        run_block(s, v, wk, wk->cur, wk->pos, NULL, NULL, m, NULL, NULL, NULL, NULL, NULL, NULL, detected);
+        count_block(c, wk, detected, m);
+    }
+    free(wk);
+    return 0;
+}
+
+/* FastIdle.chunk into arrays (n samples). */
+EST_EXPORT int idle_chunk(IdleGen *g, bitgen_t *bitgen, int64_t n, double *cur, double *pos)
+{
+    int64_t k;
+    if (!sections_ok(g)) return -2;
+    for (k = 0; k < n; k += OFF_BLOCK) {
+        const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
+        idle_block(g, bitgen, m, cur + k, pos + k);
+    }
+    return 0;
+}
+#endif /* OFF_NUMPY_RANDOM */
