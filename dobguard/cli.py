@@ -67,6 +67,17 @@ def _cmd_replicate(args) -> int:
     return 0
 
 
+def _cmd_verify_budget(args) -> int:
+    from .studies.verify import table, verify_budget
+
+    axes = ["x", "z"] if args.axis == "both" else [args.axis]
+    res = verify_budget(axes, hours=args.hours, out_dir=args.out or Path("dist") / "verify_budget",
+                        calibrations=args.calibrations, task_hours=args.task_hours, scheduler=args.scheduler,
+                        workers=args.workers, serial=args.serial, budget=args.budget)
+    print(table(res))
+    return 0
+
+
 def _cmd_calibrate(args) -> int:
     import numpy as np
 
@@ -530,6 +541,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--budget-hours", type=float, default=1.0,
                    help="idle hours of the budget's tail fit, twice that for its check (default 1)")
     p.set_defaults(func=_cmd_replicate)
+    p = sub.add_parser("verify-budget", help="count both detectors' false alarms over many idle hours on seeds the "
+                                             "calibration never used (Dask; resumable)")
+    p.add_argument("--hours", type=float, default=3000.0, help="idle hours per axis (default 3000)")
+    p.add_argument("--axis", choices=["x", "z", "both"], default="both", help="axis preset (default both)")
+    p.add_argument("--calibrations", type=Path, default=None,
+                   help="folder with budget_<axis>.json (calibrate --budget, or replicate's OUT/detectors); "
+                        "default: calibrate here first")
+    p.add_argument("--budget", type=float, default=1e-3,
+                   help="false alarms per hour of a calibration made here (default 0.001)")
+    p.add_argument("--task-hours", type=float, default=10.0, help="idle hours per task, one seed each (default 10)")
+    p.add_argument("--scheduler", default=None, help="a Dask scheduler's address (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per CPU)")
+    p.add_argument("--serial", action="store_true", help="no Dask: the tasks one after the other here")
+    p.add_argument("--out", type=Path, default=None,
+                   help="results folder (default ./dist/verify_budget): tasks, summary, a calibration made here")
+    p.set_defaults(func=_cmd_verify_budget)
     p = sub.add_parser("calibrate", help="thresholds from an idle run (simulated, or a trace CSV)")
     _add_build(p)
     p.add_argument("--axis", choices=["x", "z"], default="x", help="axis preset (default x)")

@@ -665,55 +665,65 @@ def _run_locked(spec, results, scheduler, workers, serial, limit, progress, fmu_
             for p in todo:
                 write(evaluate_point(p, spec.duration, fmu_dir, build))
         else:
-            from distributed import Client, LocalCluster, as_completed
-
-            cluster = None
-            if scheduler:
-                client = Client(scheduler)
-            else:
-                n = workers or os.cpu_count() or 1
-                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
-                client = Client(cluster)
-                # a Ctrl-C reaches every process of the terminal's group: the workers leave it to this
-                # one, which stops them (else each prints its own traceback)
-                client.run(_ignore_interrupts)
-            futures = []
-            # Ctrl-C: our own handler sets a flag the loop polls, so it is seen wherever the main
-            # thread waits (Dask's threads and handlers never see it)
-            interrupted: list[int] = []
-            previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(1)) if _main_thread() else None
-            try:
-                futures = [client.submit(evaluate_point, p, spec.duration, fmu_dir, build, pure=False) for p in todo]
-                finished = as_completed(futures)
-                while not finished.is_empty():
-                    if interrupted:
-                        raise KeyboardInterrupt
-                    batch = finished.next_batch(block=False)
-                    if not batch:
-                        time.sleep(0.05)
-                    for fut in batch:
-                        write(fut.result())
-                if interrupted:
-                    raise KeyboardInterrupt
-            except KeyboardInterrupt:
-                client.cancel(futures)
-                # the cluster's shutdown after a cancel logs heartbeat errors with tracebacks in the
-                # workers and here: not the user's business after a Ctrl-C
-                try:
-                    client.run(_quiet_logs)
-                except Exception:  # a worker already gone: nothing to quiet
-                    pass
-                _quiet_logs()
-                raise
-            finally:
-                if previous is not None:
-                    signal.signal(signal.SIGINT, previous)
-                client.close()
-                if cluster is not None:
-                    cluster.close()
+            map_on_dask(evaluate_point, [(p, spec.duration, fmu_dir, build) for p in todo], write, scheduler, workers)
     if bar is not None:
         bar.close()
     return results
+
+
+def map_on_dask(fn, calls: list[tuple], on_result, scheduler: str | None = None, workers: int | None = None) -> None:
+    """``on_result(fn(*args))`` for every ``args`` of ``calls``, on Dask, in the order they finish.
+
+    ``scheduler``: a running scheduler's address, else a ``distributed.LocalCluster`` of ``workers``
+    worker processes (default: one per CPU) started and stopped here.  Ctrl-C cancels what is left
+    and stops the cluster quietly (KeyboardInterrupt is raised here); what ``on_result`` wrote stays.
+    """
+    from distributed import Client, LocalCluster, as_completed
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
+    else:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None)
+        client = Client(cluster)
+        # a Ctrl-C reaches every process of the terminal's group: the workers leave it to this
+        # one, which stops them (else each prints its own traceback)
+        client.run(_ignore_interrupts)
+    futures = []
+    # Ctrl-C: our own handler sets a flag the loop polls, so it is seen wherever the main
+    # thread waits (Dask's threads and handlers never see it)
+    interrupted: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda *_: interrupted.append(1)) if _main_thread() else None
+    try:
+        futures = [client.submit(fn, *args, pure=False) for args in calls]
+        finished = as_completed(futures)
+        while not finished.is_empty():
+            if interrupted:
+                raise KeyboardInterrupt
+            batch = finished.next_batch(block=False)
+            if not batch:
+                time.sleep(0.05)
+            for fut in batch:
+                on_result(fut.result())
+        if interrupted:
+            raise KeyboardInterrupt
+    except KeyboardInterrupt:
+        client.cancel(futures)
+        # the cluster's shutdown after a cancel logs heartbeat errors with tracebacks in the
+        # workers and here: not the user's business after a Ctrl-C
+        try:
+            client.run(_quiet_logs)
+        except Exception:  # a worker already gone: nothing to quiet
+            pass
+        _quiet_logs()
+        raise
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGINT, previous)
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def _main_thread() -> bool:

@@ -285,7 +285,7 @@ typedef struct {
 } SampleFront;
 
 /* CollisionEstimator.step, first part: the DOB, the nominal model and the cutting level */
-static void sample_front(ModelState *s, int32_t cutting, double current_ref, double position, SampleFront *o)
+DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref, double position, SampleFront *o)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
     double f_in, f_f, vel, w, y, f_l, sgn, f_col;
@@ -362,7 +362,7 @@ static void sample_front(ModelState *s, int32_t cutting, double current_ref, dou
 }
 
 /* CollisionEstimator.step, last part: the decision on the tested value, and the outputs */
-static void sample_back(ModelState *s, ModelVars *v, const SampleFront *o)
+DOB_INLINE void sample_back(ModelState *s, ModelVars *v, const SampleFront *o)
 {
     const int64_t n = o->n;
     if (v->acknowledge) {

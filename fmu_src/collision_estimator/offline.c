@@ -337,8 +337,10 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
         /* acc = sum_j a_j x[k-1-j] in j's order, for all samples side by side */
         whiten_sums(s, wk, ext, m);
         /* r = (x - acc) / sigma, 0 where muted */
-        for (i = 0; i < m; ++i)
-            ext[i] = wk->front[i].mute ? 0.0 : (wk->x[EST_WHITEN_ORDER + i] - ext[i]) / s->glr_sigma;
+        for (i = 0; i < m; ++i) ext[i] = (wk->x[EST_WHITEN_ORDER + i] - ext[i]) / s->glr_sigma;
+        for (i = 0; i < m; ++i) {
+            if (wk->front[i].mute) ext[i] = 0.0;
+        }
         for (i = m; i < OFF_EXT - (EST_GLR_HISTORY - 1); ++i) ext[i] = 0.0;
     }
     for (j = 0; j < EST_WHITEN_ORDER; ++j) s->hx[j] = wk->x[EST_WHITEN_ORDER + m - 1 - j];
@@ -347,7 +349,16 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
     /* 3. the bank's sums, then glr_statistic()'s selection: largest |sum / norm|, first on ties */
     bank_sums(s, wk, wk->ext, m);
     select_statistic(s, wk, m);
-    for (i = 0; i < m; ++i) glr_push(s, wk->ext[EST_GLR_HISTORY - 1 + i]);
+    /* the ring as m glr_push() calls leave it: the last (up to 128) residuals in their slots */
+    {
+        const int first = m > EST_GLR_HISTORY ? m - EST_GLR_HISTORY : 0;
+        int slot = (int)((s->rpos + 1 + first) % EST_GLR_HISTORY);
+        for (i = first; i < m; ++i) {
+            s->rbuf[slot] = s->rbuf[slot + EST_GLR_HISTORY] = wk->ext[EST_GLR_HISTORY - 1 + i];
+            slot = slot + 1 == EST_GLR_HISTORY ? 0 : slot + 1;
+        }
+        s->rpos = (int32_t)((s->rpos + m) % EST_GLR_HISTORY);
+    }
     /* 4. the decisions and outputs, sample by sample */
     for (i = 0; i < m; ++i) {
         SampleFront *o = &wk->front[i];
@@ -425,6 +436,15 @@ static int sections_ok(const IdleGen *g)
            && g->n_sections[1] <= IDLE_MAX_SECTIONS;
 }
 
+/* One second-order section of scipy's sosfilt: y = b0 x + z0;  z0 = b1 x - a1 y + z1;  z1 = b2 x - a2 y */
+OFF_STORE double sos_section(const double *c, double *z, double x)
+{
+    const double y = c[0] * x + z[0];
+    z[0] = c[1] * x - c[4] * y + z[1];
+    z[1] = c[2] * x - c[5] * y;
+    return y;
+}
+
 /* FastIdle.chunk for m samples: current reference [A] and encoder position [m] */
 OFF_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
 {
@@ -432,7 +452,7 @@ OFF_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur
     double z = g->noise_a * g->noise_state, noise = g->noise_state, sin_b = 0.0, cos_b = 1.0;
     /* the sections' states and coefficients here, not behind g (the compiler keeps them close) */
     double zl[2][IDLE_MAX_SECTIONS][2], c[2][IDLE_MAX_SECTIONS][6];
-    const int n0 = g->n_sections[0], n1 = g->n_sections[1];
+    const int n0 = g->n_sections[0], n1 = g->n_sections[1], three = n0 == 3 && n1 == 3;
     int i, sec;
     memcpy(zl, g->zi, sizeof zl);
     memcpy(c, g->sos, sizeof c);
@@ -454,22 +474,20 @@ OFF_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur
         }
         ripple = g->ripple_amplitude * (sin_b * g->ripple_cos[j] + cos_b * g->ripple_sin[j]) * g->direction;
         u = -(noise + ripple);
-        /* sosfilt, each section: y = b0 x + z0;  z0 = b1 x - a1 y + z1;  z1 = b2 x - a2 y */
+        /* scipy's sosfilt, both outputs from u (x_cur = 1 u) */
         x0 = 1.0 * u;
         x1 = 1.0 * u;
-        for (sec = 0; sec < n0 || sec < n1; ++sec) {
-            if (sec < n0) {
-                const double xn = c[0][sec][0] * x0 + zl[0][sec][0];
-                zl[0][sec][0] = c[0][sec][1] * x0 - c[0][sec][4] * xn + zl[0][sec][1];
-                zl[0][sec][1] = c[0][sec][2] * x0 - c[0][sec][5] * xn;
-                x0 = xn;
-            }
-            if (sec < n1) {
-                const double xn = c[1][sec][0] * x1 + zl[1][sec][0];
-                zl[1][sec][0] = c[1][sec][1] * x1 - c[1][sec][4] * xn + zl[1][sec][1];
-                zl[1][sec][1] = c[1][sec][2] * x1 - c[1][sec][5] * xn;
-                x1 = xn;
-            }
+        if (three) {
+            /* the closed loop's order 5 gives three sections each: written out, the states stay in registers */
+            x0 = sos_section(c[0][0], zl[0][0], x0);
+            x1 = sos_section(c[1][0], zl[1][0], x1);
+            x0 = sos_section(c[0][1], zl[0][1], x0);
+            x1 = sos_section(c[1][1], zl[1][1], x1);
+            x0 = sos_section(c[0][2], zl[0][2], x0);
+            x1 = sos_section(c[1][2], zl[1][2], x1);
+        } else {
+            for (sec = 0; sec < n0; ++sec) x0 = sos_section(c[0][sec], zl[0][sec], x0);
+            for (sec = 0; sec < n1; ++sec) x1 = sos_section(c[1][sec], zl[1][sec], x1);
         }
         /* the encoder: floor((p_ref + e) cpm) / cpm;  the current: i_ss + di */
         pos[i] = floor((p_ref + x1) * g->counts_per_meter) / g->counts_per_meter;
@@ -526,7 +544,12 @@ typedef struct {
 
 static void count_block(IdleCounters *c, const Work *wk, const uint8_t *detected, int m)
 {
-    int i, l;
+    int i, l, above = 0;
+    double lowest = INFINITY;
+    for (l = 0; l < c->n_levels; ++l) {
+        above += c->above[l];
+        if (c->levels[l] < lowest) lowest = c->levels[l];
+    }
     for (i = 0; i < m; ++i) {
         double a;
         if (c->skip > 0) {
@@ -535,10 +558,15 @@ static void count_block(IdleCounters *c, const Work *wk, const uint8_t *detected
         }
         /* budget.directional: T moving in +, -T moving in -, |T| near rest */
         a = wk->vel[i] > c->deadband ? wk->stat[i] : (wk->vel[i] < -c->deadband ? -wk->stat[i] : fabs(wk->stat[i]));
-        for (l = 0; l < c->n_levels; ++l) {
-            const int32_t beyond = a > c->levels[l];
-            if (beyond && !c->above[l]) c->counts[l] += 1;
-            c->above[l] = beyond;
+        /* (below every level with none above: nothing changes, the common case) */
+        if (above || a > lowest) {
+            above = 0;
+            for (l = 0; l < c->n_levels; ++l) {
+                const int32_t beyond = a > c->levels[l];
+                if (beyond && !c->above[l]) c->counts[l] += 1;
+                c->above[l] = beyond;
+                above += beyond;
+            }
         }
         for (l = 0; l < c->n_rules; ++l) {
             const double f = wk->f_col[i];

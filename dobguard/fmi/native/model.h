@@ -56,8 +56,11 @@
 
 #if defined(__GNUC__) || defined(__clang__)
 #define DOB_UNUSED __attribute__((unused))
+/* a per-sample helper the compiler should inline into its loops (an offline block's, a step's) */
+#define DOB_INLINE static inline __attribute__((always_inline))
 #else
 #define DOB_UNUSED
+#define DOB_INLINE static
 #endif
 
 typedef enum { VT_REAL = 0, VT_INTEGER = 1, VT_BOOLEAN = 2, VT_STRING = 3 } VarType;
