@@ -98,6 +98,25 @@ class Bench:
         self.plant.close()
         self.estimator.close()
 
+    def runs_bar(self, total: int, desc: str, enabled: bool = True):
+        """A tqdm bar over the next ``total`` runs (each :meth:`run` moves it); a context manager.
+        ``enabled`` False: no bar."""
+        from tqdm import tqdm
+
+        bench = self
+
+        class _Bar:
+            def __enter__(self):
+                self.bar = tqdm(total=total, desc=desc, unit="run", disable=not enabled, leave=False)
+                bench._runs_bar = self.bar
+                return self.bar
+
+            def __exit__(self, *exc):
+                bench._runs_bar = None
+                self.bar.close()
+
+        return _Bar()
+
     def __enter__(self) -> "Bench":
         return self
 
@@ -159,6 +178,8 @@ class Bench:
         finally:
             # interrupted (Ctrl-C, any other error): the rows so far stay in the .part file only
             sink.close(complete=kept)
+            if getattr(self, "_runs_bar", None) is not None:
+                self._runs_bar.update(1)
         return sink.summary(scenario.name) if out is not None else sink.result()
 
     def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink",

@@ -59,6 +59,8 @@ CHECK_LEVELS = (4.75, 5.0, 5.25, 5.5)
 #: Half-width of the Coulomb term's linear zone written with detector 1 [m/s]:
 #: 2.4 % of the 50 m/min feed; starts and stops then raise nothing (tested).
 DEFAULT_DEADBAND = 0.02
+#: Rows of the whitening fit's design matrix a QR step takes.
+WHITEN_BLOCK = 1 << 14
 #: Samples per call of the C path (a few seconds each: the bar moves, Ctrl-C is heard).
 C_CHUNK = 1 << 23
 
@@ -97,15 +99,35 @@ def fit_whitening(segments: Iterable[np.ndarray], order: int = 12) -> tuple[floa
     if total < 1000 * order:
         raise BudgetError(f"the whitening fit needs at least {1000 * order} idle samples, got {total}")
     mean = float(np.concatenate(segs).mean())
-    rows, target = [], []
+    # least squares by QR a block of rows at a time: the triangle of [X | t] carried on, so memory stays
+    # at a block (a 5-minute fit's design matrix alone would be 230 MB); the residuals' mean from the
+    # column sums, for np.std's definition of sigma
+    from scipy.linalg import solve_triangular
+    from threadpoolctl import threadpool_limits
+
+    sums = np.zeros(order + 1)
+    with threadpool_limits(limits=1, user_api="blas"):  # small QRs: BLAS threads only spin
+        r = _qr_rows(segs, mean, order, np.zeros((0, order + 1)), sums)
+    n = sum(s.size - order for s in segs)
+
+    a = solve_triangular(r[:order, :order], r[:order, order])
+    rss = float(r[order, order]) ** 2  # |t - X a|^2
+    e_mean = (sums[order] - sums[:order] @ a) / n
+    sigma = math.sqrt(max(rss / n - e_mean * e_mean, 0.0))
+    return mean, [float(v) for v in a] + [0.0] * (WHITEN_ORDER - order), sigma
+
+
+def _qr_rows(segs, mean, order, r, sums):
+    """The triangle of [X | t] (lags 1..order, target) over ``segs``, a block of rows at a time; the
+    columns' sums added into ``sums``."""
     for s in segs:
         y = s - mean
-        rows.append(np.column_stack([y[order - i:y.size - i] for i in range(1, order + 1)]))
-        target.append(y[order:])
-    x, t = np.vstack(rows), np.concatenate(target)
-    a = np.linalg.lstsq(x, t, rcond=None)[0]
-    sigma = float(np.std(t - x @ a))
-    return mean, [float(v) for v in a] + [0.0] * (WHITEN_ORDER - order), sigma
+        for start in range(order, y.size, WHITEN_BLOCK):
+            stop = min(y.size, start + WHITEN_BLOCK)
+            block = np.column_stack([y[start - i:stop - i] for i in range(1, order + 1)] + [y[start:stop]])
+            r = np.linalg.qr(np.vstack([r, block]), mode="r")
+            sums += block.sum(axis=0)
+    return r
 
 
 def residuals(values: np.ndarray, mean: float, coefficients: Sequence[float]) -> np.ndarray:
@@ -308,8 +330,11 @@ def idle_estimates(axis: str | None, estimator: Mapping[str, Any], minutes: floa
     fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed, host_every=host_every)
     n = int(round(minutes * 60.0 / fast.plant.h))
     n -= n % host_every
-    cur, pos = fast.chunk(n)
-    return fast.est.run(cur, pos).force_collision[int(round(settle / fast.est.params.sample_time)):]
+    step = (1 << 18) - (1 << 18) % host_every  # chunks of whole host steps: F_col^ alone is kept
+    parts = []
+    for start in range(0, n, step):
+        parts.append(fast.est.run(*fast.chunk(min(step, n - start))).force_collision)
+    return np.concatenate(parts)[int(round(settle / fast.est.params.sample_time)):]
 
 
 @dataclass
@@ -472,7 +497,7 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
     glr = {**base, "detector": 1, "glr_mean": mean, "glr_sigma": sigma, "glr_threshold": 1e3,
            **{f"whiten_{i}": v for i, v in enumerate(a, start=1)}}
     say(f"tail fit: alarms at {list(fit_levels)} sigma over {fit_hours:g} idle hours (seed {seed + 1}) ...")
-    fit = idle_counts(axis, glr, fit_hours, fit_levels, seed + 1, plant, host_every=every)
+    fit = idle_counts(axis, glr, fit_hours, fit_levels, seed + 1, plant, host_every=every, progress=progress)
     tail = TailModel.fit(fit_levels, fit.counts, fit.samples * h / SECONDS_PER_HOUR)
     u_star = tail.level(budget)
     paper = paper_rule_at_budget(x_fit, budget, int(model.get("consecutive", 3)), h)
@@ -480,7 +505,7 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
              **dict(paper_thresholds or {})}
     say(f"check: alarms at {list(check_levels)} sigma over {check_hours:g} idle hours (seed {seed + 2}) ...")
     chk = idle_counts(axis, glr, check_hours, tuple(check_levels) + (u_star,), seed + 2, plant, rules=rules,
-                      host_every=every)
+                      host_every=every, progress=progress)
     hours = chk.samples * h / SECONDS_PER_HOUR
     check = check_rows(tail, check_levels, chk.counts, hours)
     paper["consecutive"] = int(paper["consecutive"])

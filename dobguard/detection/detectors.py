@@ -214,74 +214,78 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
                 "glr_budget": {"predicted_per_hour": bc.tail.rate(bc.glr_threshold), "counted": chk["glr_count"],
                                "hours": chk["hours"]},
                 "oracle": {"predicted_per_hour": budget, "counted": None, "hours": None}}
-        runs: dict[str, dict[str, list[dict]]] = {}
-        sweep: dict[str, dict[str, list]] = {}
-        for name in COLLISIONS:
-            sc = PAPER_SCENARIOS[name]
-            axis = sc.axis
-            bc = bcs[axis]
-            say(f"{name}: {len(seeds)} seeds x 3 detectors + the oracle ...")
-            # noise-free and quantization-free: the expected response alone
-            quiet = {"noise_force_std": 0.0, "encoder_bits": 32}
-            clean_hit = bench.run(sc.__class__(**{**asdict(sc), "plant": {**sc.plant, **quiet}}), params[axis]["glr_budget"])
-            clean_move = bench.run(sc.__class__(**{**asdict(sc), "impact": None, "plant": {**sc.plant, **quiet}}),
-                                   params[axis]["glr_budget"])
-            per: dict[str, list[dict]] = {d: [] for d in DETECTORS}
-            sweep_rows: dict[str, list[list[float]]] = {d: [] for d in DETECTORS}
-            levels = {"glr_budget": [bc.tail.level(b) for b in SWEEP],
-                      "paper_budget": [_paper_k(bc, b) for b in SWEEP],
-                      "oracle": [float(norm.isf(b * h / 3600.0)) for b in SWEEP]}
-            for seed in seeds:
-                results = {}
+        # every bench run of the comparison, on one bar
+        total = (len(COLLISIONS) * (2 + 3 * len(seeds)) + 3 * len(motion_seeds) * len(MOTIONS)
+                 + 6 * len(motion_seeds) * len(CUTTING_LEVELS))
+        with bench.runs_bar(total, "detector comparison", progress):
+            runs: dict[str, dict[str, list[dict]]] = {}
+            sweep: dict[str, dict[str, list]] = {}
+            for name in COLLISIONS:
+                sc = PAPER_SCENARIOS[name]
+                axis = sc.axis
+                bc = bcs[axis]
+                say(f"{name}: {len(seeds)} seeds x 3 detectors + the oracle ...")
+                # noise-free and quantization-free: the expected response alone
+                quiet = {"noise_force_std": 0.0, "encoder_bits": 32}
+                clean_hit = bench.run(sc.__class__(**{**asdict(sc), "plant": {**sc.plant, **quiet}}), params[axis]["glr_budget"])
+                clean_move = bench.run(sc.__class__(**{**asdict(sc), "impact": None, "plant": {**sc.plant, **quiet}}),
+                                       params[axis]["glr_budget"])
+                per: dict[str, list[dict]] = {d: [] for d in DETECTORS}
+                sweep_rows: dict[str, list[list[float]]] = {d: [] for d in DETECTORS}
+                levels = {"glr_budget": [bc.tail.level(b) for b in SWEEP],
+                          "paper_budget": [_paper_k(bc, b) for b in SWEEP],
+                          "oracle": [float(norm.isf(b * h / 3600.0)) for b in SWEEP]}
+                for seed in seeds:
+                    results = {}
+                    for det in ("paper_5sigma", "paper_budget", "glr_budget"):
+                        r = bench.run(sc.with_seed(seed), params[axis][det])
+                        results[det] = r
+                        k0 = int(np.flatnonzero(r["plant.contact"])[0])
+                        alarm = np.flatnonzero(r["estimator.collision"])
+                        detected, latency, early = _latency(int(alarm[0]) if alarm.size else -1, r, k0, h)
+                        per[det].append({"seed": seed, "detected": detected, "latency": latency, "early": early})
+                    r = results["glr_budget"]
+                    k0 = int(np.flatnonzero(r["plant.contact"])[0])
+                    row = _oracle(r, clean_hit, clean_move, bc, oracle_level)
+                    detected, latency, early = _latency(row, r, k0, h)
+                    per["oracle"].append({"seed": seed, "detected": detected, "latency": latency, "early": early})
+                    # the latency at other budgets, from the same runs
+                    pr = bc.paper_rule
+                    f = results["paper_budget"]["estimator.force_collision"]
+                    sweep_rows["paper_budget"].append([
+                        _latency(first_rule_detection(f, pr["mean"] + k * pr["std"], pr["mean"] - k * pr["std"], 3, settle),
+                                 r, k0, h)[1] for k in levels["paper_budget"]])
+                    sweep_rows["glr_budget"].append([
+                        _latency(first_glr_detection(r["estimator.glr_statistic"], r["estimator.velocity"],
+                                                     bc.velocity_deadband, u, settle), r, k0, h)[1]
+                        for u in levels["glr_budget"]])
+                    sweep_rows["oracle"].append([_latency(_oracle(r, clean_hit, clean_move, bc, u), r, k0, h)[1]
+                                                 for u in levels["oracle"]])
+                runs[name] = per
+                sweep[name] = {d: [float(np.nanmedian(col)) if np.isfinite(col).any() else None
+                                   for col in np.array(rows, dtype=float).T] for d, rows in sweep_rows.items() if rows}
+            motions: dict[str, dict[str, int]] = {}
+            for name in MOTIONS:
+                sc = PAPER_SCENARIOS.get(name) or MOTION_SCENARIOS[name]
+                say(f"{name}: {len(motion_seeds)} seeds x 3 detectors ...")
+                motions[name] = {det: sum(bool(bench.run(sc.with_seed(s), params[sc.axis][det])["estimator.collision"].any())
+                                          for s in motion_seeds) for det in ("paper_5sigma", "paper_budget", "glr_budget")}
+            cutting: dict = {}
+            for mean in CUTTING_LEVELS:
+                say(f"cutting {mean:g} N: {len(motion_seeds)} seeds x 3 detectors, alone and with the 7 mm drill ...")
+                row = {}
                 for det in ("paper_5sigma", "paper_budget", "glr_budget"):
-                    r = bench.run(sc.with_seed(seed), params[axis][det])
-                    results[det] = r
-                    k0 = int(np.flatnonzero(r["plant.contact"])[0])
-                    alarm = np.flatnonzero(r["estimator.collision"])
-                    detected, latency, early = _latency(int(alarm[0]) if alarm.size else -1, r, k0, h)
-                    per[det].append({"seed": seed, "detected": detected, "latency": latency, "early": early})
-                r = results["glr_budget"]
-                k0 = int(np.flatnonzero(r["plant.contact"])[0])
-                row = _oracle(r, clean_hit, clean_move, bc, oracle_level)
-                detected, latency, early = _latency(row, r, k0, h)
-                per["oracle"].append({"seed": seed, "detected": detected, "latency": latency, "early": early})
-                # the latency at other budgets, from the same runs
-                pr = bc.paper_rule
-                f = results["paper_budget"]["estimator.force_collision"]
-                sweep_rows["paper_budget"].append([
-                    _latency(first_rule_detection(f, pr["mean"] + k * pr["std"], pr["mean"] - k * pr["std"], 3, settle),
-                             r, k0, h)[1] for k in levels["paper_budget"]])
-                sweep_rows["glr_budget"].append([
-                    _latency(first_glr_detection(r["estimator.glr_statistic"], r["estimator.velocity"],
-                                                 bc.velocity_deadband, u, settle), r, k0, h)[1]
-                    for u in levels["glr_budget"]])
-                sweep_rows["oracle"].append([_latency(_oracle(r, clean_hit, clean_move, bc, u), r, k0, h)[1]
-                                             for u in levels["oracle"]])
-            runs[name] = per
-            sweep[name] = {d: [float(np.nanmedian(col)) if np.isfinite(col).any() else None
-                               for col in np.array(rows, dtype=float).T] for d, rows in sweep_rows.items() if rows}
-        motions: dict[str, dict[str, int]] = {}
-        for name in MOTIONS:
-            sc = PAPER_SCENARIOS.get(name) or MOTION_SCENARIOS[name]
-            say(f"{name}: {len(motion_seeds)} seeds x 3 detectors ...")
-            motions[name] = {det: sum(bool(bench.run(sc.with_seed(s), params[sc.axis][det])["estimator.collision"].any())
-                                      for s in motion_seeds) for det in ("paper_5sigma", "paper_budget", "glr_budget")}
-        cutting: dict = {}
-        for mean in CUTTING_LEVELS:
-            say(f"cutting {mean:g} N: {len(motion_seeds)} seeds x 3 detectors, alone and with the 7 mm drill ...")
-            row = {}
-            for det in ("paper_5sigma", "paper_budget", "glr_budget"):
-                alone = sum(bool(bench.run(cutting_scenario(mean).with_seed(s), params["x"][det])
-                                 ["estimator.collision"].any()) for s in motion_seeds)
-                drill = []
-                for s in motion_seeds:
-                    r = bench.run(cutting_scenario(mean, "drill_7mm_x").with_seed(s), params["x"][det])
-                    k0 = int(np.flatnonzero(r["plant.contact"])[0])
-                    alarm = np.flatnonzero(r["estimator.collision"])
-                    detected, latency, early = _latency(int(alarm[0]) if alarm.size else -1, r, k0, h)
-                    drill.append({"seed": s, "detected": detected, "latency": latency, "early": early})
-                row[det] = {"alarms": alone, "drill": drill}
-            cutting[f"{mean:g}"] = row
+                    alone = sum(bool(bench.run(cutting_scenario(mean).with_seed(s), params["x"][det])
+                                     ["estimator.collision"].any()) for s in motion_seeds)
+                    drill = []
+                    for s in motion_seeds:
+                        r = bench.run(cutting_scenario(mean, "drill_7mm_x").with_seed(s), params["x"][det])
+                        k0 = int(np.flatnonzero(r["plant.contact"])[0])
+                        alarm = np.flatnonzero(r["estimator.collision"])
+                        detected, latency, early = _latency(int(alarm[0]) if alarm.size else -1, r, k0, h)
+                        drill.append({"seed": s, "detected": detected, "latency": latency, "early": early})
+                    row[det] = {"alarms": alone, "drill": drill}
+                cutting[f"{mean:g}"] = row
     comp = Comparison(seeds=seeds, budget=budget, calibrations=calibrations, runs=runs, motions=motions,
                       motion_seeds=motion_seeds, false_alarms=false_alarms, sweep=sweep, cutting=cutting,
                       wall_time=time.perf_counter() - t_start)

@@ -169,17 +169,18 @@ def replicate(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1,
             f_idle = traces[f"idle_{axis}"]["estimator.force_collision"]
             idle_alarms[axis] = count_detections(f_idle[40:], cal.threshold, cal.threshold_lower, cal.consecutive)
         collisions: dict[str, list[dict]] = {}
-        for name in COLLISIONS:
-            sc = PAPER_SCENARIOS[name]
-            params = calibrations[sc.axis].parameters()
-            say(f"{name}: {len(seeds)} seeds ...")
-            runs = []
-            for seed in seeds:
-                r = bench.run(sc.with_seed(seed), params)
-                if seed == seeds[0]:
-                    traces[name] = r
-                runs.append(asdict(score_collision(r, params, seed)))
-            collisions[name] = runs
+        say(f"collision tests: {', '.join(COLLISIONS)}, {len(seeds)} seeds each ...")
+        with bench.runs_bar(len(COLLISIONS) * len(seeds), "collision tests", progress):
+            for name in COLLISIONS:
+                sc = PAPER_SCENARIOS[name]
+                params = calibrations[sc.axis].parameters()
+                runs = []
+                for seed in seeds:
+                    r = bench.run(sc.with_seed(seed), params)
+                    if seed == seeds[0]:
+                        traces[name] = r
+                    runs.append(asdict(score_collision(r, params, seed)))
+                collisions[name] = runs
         obstacle = {}
         runs = {}
         for name in ("obstacle_x", "obstacle_x_stop"):
