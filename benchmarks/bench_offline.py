@@ -5,15 +5,20 @@
 - C estimator: the same plant, the estimator's C core over the arrays (``NativeEstimator.run``);
 - C: generator, estimator and counters in C (``NativeIdle.count``: what ``idle_counts`` runs).
 
-Usage: ``python benchmarks/bench_offline.py [--minutes M]`` (idle minutes per path and detector,
-default 10). CPU time of this process (``time.process_time``), BLAS limited to one thread: the
-figure is per core.  The counts of the paths are printed too: they are equal (the same bits).
+Usage: ``python benchmarks/bench_offline.py [--minutes M] [--commands]`` (idle minutes per path and
+detector, default 10). CPU time of this process (``time.process_time``), BLAS limited to one
+thread: the figure is per core.  The counts of the paths are printed too: they are equal (the
+same bits).  ``--commands`` also times ``dobguard calibrate --budget`` (x) and ``dobguard
+replicate`` in child processes of this one: wall, CPU (user + system of the child) and peak RSS.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -59,10 +64,30 @@ def rate(minutes: float, estimator: dict, path: str) -> tuple[float, list[int]]:
     return (n_total * 0.000125 / 3600.0) / (cpu / 60.0), counts
 
 
+def command(args: list[str]) -> tuple[float, float, float]:
+    """Wall [s], CPU [s] and peak RSS [MB] of ``dobguard ARGS`` run as a child process."""
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-m", "dobguard.cli", *args], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return wall, cpu, after.ru_maxrss / 1024.0  # the largest child so far (kB on Linux)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--commands", action="store_true", help="also time calibrate --budget and replicate")
     args = parser.parse_args()
+    if args.commands:
+        with tempfile.TemporaryDirectory() as tmp:
+            for label, cmd in (("calibrate --budget (x)", ["calibrate", "--budget", "0.001", "--axis", "x",
+                                                           "--out", f"{tmp}/budget_x.json"]),
+                               ("replicate", ["replicate", "--out", f"{tmp}/replication"])):
+                wall, cpu, peak = command(cmd)
+                print(f"dobguard {label}: {wall:.1f} s wall, {cpu:.1f} s CPU, peak RSS {peak:.0f} MB (largest child so far)")
     with threadpool_limits(limits=1, user_api="blas"):
         for label, est in (("detector 0 (paper rule)", {}), ("detector 1 (GLR bank)", GLR)):
             rates = {path: rate(args.minutes, est, path) for path in ("python", "c-estimator", "c")}

@@ -91,7 +91,7 @@ def test_without_a_compiler_the_python_core_serves(monkeypatch, tmp_path):
         raise NativeBuildError("no C compiler found")
 
     monkeypatch.setattr(corelib, "compiler", none)
-    monkeypatch.setattr(corelib, "library_path", lambda dest_dir=None: tmp_path / "absent.so")
+    monkeypatch.setattr(corelib, "library_path", lambda dest_dir=None, defines=(): tmp_path / "absent.so")
     assert isinstance(corelib.offline_estimator("x"), CollisionEstimator)
     with pytest.raises(NativeBuildError):
         corelib.offline_estimator("x", native=True)
@@ -207,3 +207,25 @@ def test_the_rule_counter_counts_a_run_once_across_chunks():
             at += n
         rc.add(x[at:])
         assert rc.count == ref and ref > 100
+
+
+def test_the_portable_build_gives_the_same_bits(lib, monkeypatch, tmp_path):
+    """offline.c with OFF_PORTABLE (plain C99 loops: what a compiler without GCC's vector types
+    builds) against the default build (vector types, AVX2 where the CPU has it): est_run's every
+    output and idle_count's every count."""
+    from dobguard.detection.fastpath import FastIdle
+
+    portable = corelib.build_library(tmp_path, defines=("-DOFF_PORTABLE",))
+    assert portable != lib
+    cur, pos, ack, cut = case()
+    got = {}
+    for name, path in (("vectors", lib), ("portable", portable)):
+        monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None, p=path: p)
+        est = corelib.NativeEstimator(**GLR)
+        res = est.run(cur, pos, ack, cut)
+        fast = FastIdle(axis="x", seed=2, estimator={**GLR, "glr_sigma": 45.0}, native=True)
+        c = fast._native.count(200_000, (3.0, 3.5), [(150.0, -160.0, 3)], 400, 0.02)
+        got[name] = ([np.asarray(a).tobytes() for a in fields(res)],
+                     (list(c.counts[:2]), c.rule_counts[0], c.detections, c.samples))
+    assert got["vectors"] == got["portable"]
+    assert min(got["portable"][1][0]) > 0

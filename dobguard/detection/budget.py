@@ -44,6 +44,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
@@ -411,7 +412,15 @@ class BudgetCalibration:
 
 def paper_k(rho: Sequence[float], consecutive: int, budget: float, sample_time: float = 0.000125) -> float:
     """The factor k of mu +- k sigma whose Gaussian-orthant prediction
-    (:func:`dobguard.detection.calibration.false_alarms_per_hour`, autocorrelation ``rho``) is ``budget`` per hour."""
+    (:func:`dobguard.detection.calibration.false_alarms_per_hour`, autocorrelation ``rho``) is ``budget`` per hour.
+
+    Remembered per arguments (a pure function; the comparison asks the same ones for every collision test).
+    """
+    return _paper_k_cached(tuple(float(r) for r in rho), int(consecutive), float(budget), float(sample_time))
+
+
+@lru_cache(maxsize=256)
+def _paper_k_cached(rho: tuple, consecutive: int, budget: float, sample_time: float) -> float:
     from scipy.optimize import brentq
 
     return float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, consecutive, sample_time))

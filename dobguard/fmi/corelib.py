@@ -87,11 +87,11 @@ def numpy_random_library() -> Path | None:
     return None
 
 
-def library_path(dest_dir: Path | None = None) -> Path:
+def library_path(dest_dir: Path | None = None, defines: tuple[str, ...] = ()) -> Path:
     """Where the library of the present sources and flags goes (``dist/offline/``)."""
     from . import builds
 
-    h = hashlib.sha256(" ".join(CFLAGS).encode())
+    h = hashlib.sha256(" ".join((*CFLAGS, *defines)).encode())
     for name, data in sorted(_sources().items()):
         h.update(name.encode() + b"\0" + data + b"\0")
     npr = numpy_random_library()  # linked in: numpy's version is part of the library
@@ -101,15 +101,17 @@ def library_path(dest_dir: Path | None = None) -> Path:
         f"libdobguard_estimator-{h.hexdigest()[:16]}{suffix}"
 
 
-def build_library(dest_dir: Path | None = None) -> Path:
+def build_library(dest_dir: Path | None = None, defines: tuple[str, ...] = ()) -> Path:
     """Compile the library (if the present sources' one is not there yet) and return its path.
+
+    ``defines``: extra ``-D`` flags (``("-DOFF_PORTABLE",)``: the plain C99 loops, no vector types).
 
     Raises
     ------
     NativeBuildError
         No C compiler, or it failed.
     """
-    out = library_path(dest_dir)
+    out = library_path(dest_dir, defines)
     if out.exists():
         return out
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -118,8 +120,8 @@ def build_library(dest_dir: Path | None = None) -> Path:
             (Path(tmp) / name).write_bytes(data)
         part = Path(tmp) / out.name
         npr = numpy_random_library()
-        defines = ["-DOFF_NUMPY_RANDOM"] if npr else []
-        cmd = [compiler(), *CFLAGS, *defines, "-I.", "-shared", "-o", str(part), "offline.c",
+        flags = [*defines, *(["-DOFF_NUMPY_RANDOM"] if npr else [])]
+        cmd = [compiler(), *CFLAGS, *flags, "-I.", "-shared", "-o", str(part), "offline.c",
                *([str(npr)] if npr else []), "-lm"]
         proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True)
         if proc.returncode != 0:

@@ -28,6 +28,12 @@
 #define EST_EXPORT
 #endif
 
+/* Vector types (GCC, clang) and, on x86, an AVX2 variant chosen at run time; OFF_PORTABLE: plain C99
+ * loops only (the same bits: tested) */
+#if (defined(__GNUC__) || defined(__clang__)) && !defined(OFF_PORTABLE)
+#define OFF_VECTORS 1
+#endif
+
 /* Sizes of the two structs the caller allocates (opaque to it). */
 EST_EXPORT size_t est_vars_size(void) { return sizeof(ModelVars); }
 EST_EXPORT size_t est_state_size(void) { return sizeof(ModelState); }
@@ -90,17 +96,11 @@ typedef struct {
     double cur[OFF_BLOCK], pos[OFF_BLOCK], f_col[OFF_BLOCK], vel[OFF_BLOCK];
 } Work;
 
-#if defined(__GNUC__) || defined(__clang__)
-#define OFF_STORE static inline __attribute__((always_inline))
-#else
-#define OFF_STORE static
-#endif
-
 /* The filter index of window number w's step (its ramp is the next; window 1 has no ramp). */
 static int filter_of_window(int w) { return w == 0 ? 0 : 2 * w - 1; }
 
 /* Store lane sums acc[0..OFF_LANES) as filter f's sums at samples k0.. (those inside [0, m)). */
-OFF_STORE void store_lanes(double sums[][OFF_BLOCK], int f, const double *acc, int k0, int m)
+DOB_INLINE void store_lanes(double sums[][OFF_BLOCK], int f, const double *acc, int k0, int m)
 {
     int i;
     if (k0 >= 0 && k0 + OFF_LANES <= m) {
@@ -115,20 +115,17 @@ OFF_STORE void store_lanes(double sums[][OFF_BLOCK], int f, const double *acc, i
 /* The windowed sums of samples [0, m) from ext (ext[127 + k] is sample k's residual): for each onset o,
  * acc_0 = 0, acc_{j+1} = acc_j + q_j ext[o + j], which at j + 1 = L is glr_statistic()'s sum for the
  * window of length L ending at sample o + L - 128. */
-#if defined(__GNUC__) || defined(__clang__)
+#ifdef OFF_VECTORS
 /* four lanes an operation (SSE2 does them two by two); each lane's arithmetic is the scalar one */
 typedef double Lanes __attribute__((vector_size(4 * sizeof(double))));
-#define OFF_INLINE static inline __attribute__((always_inline))
-#else
-#define OFF_INLINE static
 #endif
 
-OFF_INLINE void bank_sums_body(const ModelState *s, Work *wk, const double *ext, int m)
+DOB_INLINE void bank_sums_body(const ModelState *s, Work *wk, const double *ext, int m)
 {
     int o0, j, w;
     for (o0 = 0; o0 < EST_GLR_HISTORY - 1 + m; o0 += OFF_LANES) {
         double out_s[OFF_LANES], out_r[OFF_LANES];
-#if defined(__GNUC__) || defined(__clang__)
+#ifdef OFF_VECTORS
         /* 16 onsets as four vectors a shape, written out so they stay in registers at -O2 */
         const Lanes zero = {0.0, 0.0, 0.0, 0.0};
         Lanes s0 = zero, s1 = zero, s2 = zero, s3 = zero, r0 = zero, r1 = zero, r2 = zero, r3 = zero;
@@ -138,7 +135,7 @@ OFF_INLINE void bank_sums_body(const ModelState *s, Work *wk, const double *ext,
 #endif
         for (j = 0, w = 0; j < EST_GLR_HISTORY; ++j) {
             const double qs = s->shape[0][j], qr = s->shape[1][j];
-#if defined(__GNUC__) || defined(__clang__)
+#ifdef OFF_VECTORS
             const Lanes vs = {qs, qs, qs, qs}, vr = {qr, qr, qr, qr};
             Lanes e0, e1, e2, e3;
             memcpy(&e0, ext + o0 + j, sizeof e0);
@@ -156,7 +153,7 @@ OFF_INLINE void bank_sums_body(const ModelState *s, Work *wk, const double *ext,
 #endif
             if (j + 1 == GLR_WINDOWS[w]) {
                 const int f = filter_of_window(w), k0 = o0 + j + 1 - EST_GLR_HISTORY;
-#if defined(__GNUC__) || defined(__clang__)
+#ifdef OFF_VECTORS
                 memcpy(out_s, &s0, sizeof s0); memcpy(out_s + 4, &s1, sizeof s1);
                 memcpy(out_s + 8, &s2, sizeof s2); memcpy(out_s + 12, &s3, sizeof s3);
                 memcpy(out_r, &r0, sizeof r0); memcpy(out_r + 4, &r1, sizeof r1);
@@ -178,7 +175,7 @@ static void bank_sums_generic(const ModelState *s, Work *wk, const double *ext, 
     bank_sums_body(s, wk, ext, m);
 }
 
-#if (defined(__GNUC__) || defined(__clang__)) && (defined(__x86_64__) || defined(__i386__))
+#if defined(OFF_VECTORS) && (defined(__x86_64__) || defined(__i386__))
 /* The same code for AVX2, chosen where the CPU has it (FMA is a separate extension and stays off) */
 __attribute__((target("avx2"))) static void bank_sums_avx2(const ModelState *s, Work *wk, const double *ext, int m)
 {
@@ -199,14 +196,14 @@ static void bank_sums(const ModelState *s, Work *wk, const double *ext, int m)
 }
 
 /* glr_whiten()'s sums for samples [0, m): acc_k = sum_j a_j x_{k-1-j}, j in order, into acc. */
-OFF_INLINE void whiten_sums_body(const ModelState *s, const Work *wk, double *acc, int m)
+DOB_INLINE void whiten_sums_body(const ModelState *s, const Work *wk, double *acc, int m)
 {
     int i, j;
     for (i = 0; i < m; ++i) acc[i] = 0.0;
     for (j = 0; j < EST_WHITEN_ORDER; ++j) {
         const double a = s->whiten[j];
         const double *xj = wk->x + EST_WHITEN_ORDER - 1 - j;
-#if defined(__GNUC__) || defined(__clang__)
+#ifdef OFF_VECTORS
         const Lanes va = {a, a, a, a};
         for (i = 0; i + 4 <= m; i += 4) {
             Lanes acc4, x4;
@@ -224,14 +221,14 @@ OFF_INLINE void whiten_sums_body(const ModelState *s, const Work *wk, double *ac
 
 /* glr_statistic()'s selection for samples [0, m): the filters in order, t = sum / norm, kept where
  * |t| > |best| (so the first on ties, and +0 where every sum is 0), into wk->stat. */
-OFF_INLINE void select_statistic_body(const ModelState *s, Work *wk, int m)
+DOB_INLINE void select_statistic_body(const ModelState *s, Work *wk, int m)
 {
     int i, f;
     for (i = 0; i < m; ++i) wk->stat[i] = 0.0;
     for (f = 0; f < EST_GLR_FILTERS; ++f) {
         const double norm = s->filter_norm[f];
         const double *sum = wk->sums[f];
-#if defined(__GNUC__) || defined(__clang__)
+#ifdef OFF_VECTORS
         typedef int64_t Mask __attribute__((vector_size(4 * sizeof(int64_t))));
         const Lanes vn = {norm, norm, norm, norm};
         const Mask magnitude = {INT64_MAX, INT64_MAX, INT64_MAX, INT64_MAX};
@@ -437,7 +434,7 @@ static int sections_ok(const IdleGen *g)
 }
 
 /* One second-order section of scipy's sosfilt: y = b0 x + z0;  z0 = b1 x - a1 y + z1;  z1 = b2 x - a2 y */
-OFF_STORE double sos_section(const double *c, double *z, double x)
+DOB_INLINE double sos_section(const double *c, double *z, double x)
 {
     const double y = c[0] * x + z[0];
     z[0] = c[1] * x - c[4] * y + z[1];
@@ -446,7 +443,7 @@ OFF_STORE double sos_section(const double *c, double *z, double x)
 }
 
 /* FastIdle.chunk for m samples: current reference [A] and encoder position [m] */
-OFF_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
+DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
 {
     const double two_pi = 2.0 * EST_PI;
     double z = g->noise_a * g->noise_state, noise = g->noise_state, sin_b = 0.0, cos_b = 1.0;
