@@ -425,14 +425,21 @@ def _cmd_study(args) -> int:
     return 1 if failed else 0  # a failed point fails the command (a CI job must notice)
 
 
-def _check_writable(path: Path) -> None:
-    """ValueError naming ``path`` where a file cannot be written there (checked without creating anything:
-    the nearest existing folder above it must be a writable folder)."""
+#: The commands whose --out is a results folder (the others': a file).
+FOLDER_OUT = ("replicate", "verify-budget")
+
+
+def _check_writable(path: Path, folder_out: bool = False) -> None:
+    """ValueError naming ``path`` where a file (``folder_out``: a results folder) cannot be written there
+    (checked without creating anything: the nearest existing folder at or above it must be a writable
+    folder)."""
     import os
 
-    if path.is_dir():
+    if path.is_dir() and not folder_out:
         raise ValueError(f"{path} is a folder: give a file name for --out")
-    folder = path.parent
+    if path.exists() and folder_out and not path.is_dir():
+        raise ValueError(f"{path} is a file: give a folder for --out")
+    folder = path if folder_out and path.is_dir() else path.parent
     while not folder.exists() and folder != folder.parent:
         folder = folder.parent
     if not folder.is_dir():
@@ -672,7 +679,7 @@ def main(argv: list[str] | None = None) -> int:
             setattr(args, name, shipped(getattr(args, name)))
     try:
         if getattr(args, "out", None) is not None:
-            _check_writable(Path(args.out))  # before the work, not after it
+            _check_writable(Path(args.out), args.command in FOLDER_OUT)  # before the work, not after it
         return args.func(args)
     except (ScenarioError, FileNotFoundError, ValueError) as exc:  # TraceError, StudyError are ValueErrors
         print(f"dobguard {args.command}: error: {exc}", file=sys.stderr)

@@ -229,3 +229,24 @@ def test_the_portable_build_gives_the_same_bits(lib, monkeypatch, tmp_path):
                      (list(c.counts[:2]), c.rule_counts[0], c.detections, c.samples))
     assert got["vectors"] == got["portable"]
     assert min(got["portable"][1][0]) > 0
+
+
+@pytest.mark.parametrize("levels", [(5.0, 5.5), (2.5, 3.0, 4.0)], ids=("high", "low"))
+def test_the_screen_counts_what_the_exact_bank_counts(lib, monkeypatch, levels):
+    """idle_count's screen (detector 1's statistic exactly only where a float estimate, within its
+    proven margin, may reach a level or the threshold) against the exact bank on every sample: the
+    same counts, detections and estimator state; and the screen does leave most samples out."""
+    from dobguard.detection.fastpath import FastIdle
+
+    monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
+    est = {**GLR, "glr_sigma": 40.0, "glr_threshold": max(levels) - 0.2}
+    got = []
+    for screen in (True, False):
+        fast = FastIdle(axis="x", seed=6, estimator=est, native=True)
+        c = fast._native.count(600_000, levels, [(150.0, -160.0, 3)], 400, 0.02, screen=screen)
+        state = fast.est._state.raw
+        got.append(((list(c.counts[:len(levels)]), c.detections, c.samples), state, c.exact))
+    (screened, s_state, s_exact), (exact, e_state, e_exact) = got
+    assert screened == exact and s_state == e_state
+    assert min(exact[0]) > 0 and exact[1] > 0  # alarms at every level and of the estimator
+    assert e_exact == 600_000 and s_exact < 600_000 * (0.8 if min(levels) < 3 else 0.2)

@@ -95,3 +95,32 @@ def test_an_axis_without_a_calibration_is_calibrated_first(tmp_path, monkeypatch
     assert made == [("x", 2e-3)] and (tmp_path / "budget_x.json").is_file()
     verify.verify_budget(["x"], hours=0.002, task_hours=0.002, out_dir=tmp_path, serial=True, progress=False)
     assert len(made) == 1  # the calibration written there is used from then on
+
+
+def test_the_summary_keeps_the_axes_counted_before(tmp_path):
+    calibration().save(tmp_path / "budget_x.json")
+    z = calibration()
+    z.axis = "z"
+    z.save(tmp_path / "budget_z.json")
+    kw = dict(task_hours=0.002, out_dir=tmp_path / "out", calibrations=tmp_path, serial=True, progress=False)
+    verify.verify_budget(["x"], hours=0.004, **kw)
+    verify.verify_budget(["z"], hours=0.002, **kw)
+    every = json.loads((tmp_path / "out" / "verify_budget.json").read_text())
+    assert every["x"]["tasks"] == 2 and every["z"]["tasks"] == 1
+    md = (tmp_path / "out" / "verify_budget.md").read_text()
+    assert "| x |" in md and "| z |" in md
+
+
+def test_the_command_takes_an_existing_results_folder_and_refuses_a_file(tmp_path, capsys):
+    """--out of verify-budget (as of replicate) is a folder: one that exists is where a stopped run
+    resumes; a file there is refused before any work, naming it."""
+    from dobguard.cli import main
+
+    calibration().save(tmp_path / "budget_x.json")
+    out = tmp_path / "out"
+    out.mkdir()
+    args = ["verify-budget", "--axis", "x", "--hours", "0.002", "--task-hours", "0.002", "--serial",
+            "--calibrations", str(tmp_path)]
+    assert main([*args, "--out", str(out)]) == 0 and (out / "verify_x.jsonl").is_file()
+    assert main([*args, "--out", str(tmp_path / "budget_x.json")]) == 2
+    assert "is a file: give a folder for --out" in capsys.readouterr().err

@@ -62,7 +62,7 @@ class IdleCounters(ctypes.Structure):
                 ("upper", ctypes.c_double * MAX_RULES), ("lower", ctypes.c_double * MAX_RULES),
                 ("consecutive", ctypes.c_int64 * MAX_RULES), ("run_up", ctypes.c_int64 * MAX_RULES),
                 ("run_lo", ctypes.c_int64 * MAX_RULES), ("rule_counts", ctypes.c_int64 * MAX_RULES),
-                ("detections", ctypes.c_int64)]
+                ("detections", ctypes.c_int64), ("screen", ctypes.c_int32), ("exact", ctypes.c_int64)]
 _F64 = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _U8 = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
 
@@ -285,12 +285,14 @@ class NativeIdle:
         self._sync()
         return cur, pos
 
-    def count(self, n: int, levels, rules, skip: int, deadband: float, counters: "IdleCounters | None" = None
-              ) -> IdleCounters:
+    def count(self, n: int, levels, rules, skip: int, deadband: float, counters: "IdleCounters | None" = None,
+              screen: bool = True) -> IdleCounters:
         """Generate ``n`` samples, run the estimator on them and count (``counters`` carried on, or new).
 
         ``levels``: upcrossing levels of the directional statistic; ``rules``: (upper, lower,
-        consecutive) of the paper rule on F_col^; ``skip``: samples not counted at the start.
+        consecutive) of the paper rule on F_col^; ``skip``: samples not counted at the start;
+        ``screen``: detector 1's bank exactly only where its statistic may reach a level or the
+        threshold (a float estimate with a proven margin decides; the same counts, tested).
         """
         est = self.fast.est
         if not isinstance(est, NativeEstimator):
@@ -302,6 +304,7 @@ class NativeIdle:
                 raise ValueError(f"at most {MAX_LEVELS} levels and {MAX_RULES} rules, got {len(levels)}, {len(rules)}")
             c = IdleCounters()
             c.n_levels, c.n_rules, c.deadband, c.skip = len(levels), len(rules), float(deadband), int(skip)
+            c.screen = 1 if screen else 0
             for i, u in enumerate(levels):
                 c.levels[i] = float(u)
             for i, (upper, lower, consecutive) in enumerate(rules):

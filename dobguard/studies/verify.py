@@ -166,8 +166,11 @@ def verify_budget(axes: Iterable[str] = ("x", "z"), hours: float = 3000.0, out_d
     for axis, cal in cals.items():
         rows = [done[axis][SEED_BASE + i] for i in range(n_tasks)]
         results[axis] = summary(cal, rows)
-    (out / "verify_budget.json").write_text(json.dumps(results, indent=1))
-    (out / "verify_budget.md").write_text(table(results) + "\n")
+    # the summary of every axis counted here so far (a call for one axis keeps the other's)
+    path = out / "verify_budget.json"
+    every = {**(json.loads(path.read_text()) if path.exists() else {}), **results}
+    path.write_text(json.dumps(every, indent=1))
+    (out / "verify_budget.md").write_text(table(every) + "\n")
     return results
 
 

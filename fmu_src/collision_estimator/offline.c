@@ -82,7 +82,8 @@ EST_EXPORT int64_t est_sample_index(const ModelState *s)
 #define OFF_BLOCK 1024
 #define OFF_LANES 16
 /* the residuals a block reads: the 127 before it, its own, and zeros for the last onsets' unused taps */
-#define OFF_EXT (EST_GLR_HISTORY - 1 + OFF_BLOCK + EST_GLR_HISTORY + OFF_LANES)
+#define OFF_LANES32 32
+#define OFF_EXT (EST_GLR_HISTORY - 1 + OFF_BLOCK + EST_GLR_HISTORY + OFF_LANES32)
 
 typedef struct {
     SampleFront front[OFF_BLOCK];
@@ -91,6 +92,10 @@ typedef struct {
     double ext[OFF_EXT];
     /* each filter's sum at each sample of the block, then the statistic */
     double sums[EST_GLR_FILTERS][OFF_BLOCK];
+    /* the screen (idle_count): the residuals and sums in float, each sample's bound */
+    float ext32[OFF_EXT], sums32[EST_GLR_FILTERS][OFF_BLOCK], top32[OFF_BLOCK];
+    /* the samples whose statistic the screen left to the exact bank */
+    int64_t exact;
     double stat[OFF_BLOCK];
     /* a generated block's inputs, and what the counters read */
     double cur[OFF_BLOCK], pos[OFF_BLOCK], f_col[OFF_BLOCK], vel[OFF_BLOCK];
@@ -294,11 +299,151 @@ static void select_statistic(const ModelState *s, Work *wk, int m)
     select_statistic_generic(s, wk, m);
 }
 
+/* ------------------------------------------------------------------------------------------------ */
+/* The screen of idle_count: which samples' statistic is certainly below every level counted         */
+
+/* A sample whose float estimate of the statistic is below level - OFF_SCREEN_MARGIN is below the level:
+ * with |r| <= OFF_SCREEN_R_MAX over the block, the float sums' error is at most
+ * gamma_130 sum_j |q_j r_j| <= 7.8e-6 |q| |r_window| (Cauchy-Schwarz; |r_window| <= 64 sqrt(128) = 724),
+ * i.e. below 0.006 on the statistic, and the division's and conversions' a few float roundings more. */
+#define OFF_SCREEN_MARGIN 0.01
+#define OFF_SCREEN_R_MAX 64.0
+
+#ifdef OFF_VECTORS
+typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
+#endif
+
+/* bank_sums_body in float, into wk->sums32: 32 onsets a pass as four vectors of eight a shape (eight
+ * independent sums: the adds' latency hidden) */
+DOB_INLINE void bank_sums32_body(const ModelState *s, Work *wk, int m)
+{
+    const float *ext = wk->ext32;
+    int o0, j, w, i;
+    for (o0 = 0; o0 < EST_GLR_HISTORY - 1 + m; o0 += OFF_LANES32) {
+        float out_s[OFF_LANES32], out_r[OFF_LANES32];
+#ifdef OFF_VECTORS
+        const Lanes8 zero = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
+        Lanes8 s0 = zero, s1 = zero, s2 = zero, s3 = zero, r0 = zero, r1 = zero, r2 = zero, r3 = zero;
+#else
+        float acc_s[OFF_LANES32] = {0.0f}, acc_r[OFF_LANES32] = {0.0f};
+#endif
+        for (j = 0, w = 0; j < EST_GLR_HISTORY; ++j) {
+            const float qs = (float)s->shape[0][j], qr = (float)s->shape[1][j];
+#ifdef OFF_VECTORS
+            const Lanes8 vs = {qs, qs, qs, qs, qs, qs, qs, qs}, vr = {qr, qr, qr, qr, qr, qr, qr, qr};
+            Lanes8 e0, e1, e2, e3;
+            memcpy(&e0, ext + o0 + j, sizeof e0);
+            memcpy(&e1, ext + o0 + j + 8, sizeof e1);
+            memcpy(&e2, ext + o0 + j + 16, sizeof e2);
+            memcpy(&e3, ext + o0 + j + 24, sizeof e3);
+            s0 = s0 + vs * e0; s1 = s1 + vs * e1; s2 = s2 + vs * e2; s3 = s3 + vs * e3;
+            r0 = r0 + vr * e0; r1 = r1 + vr * e1; r2 = r2 + vr * e2; r3 = r3 + vr * e3;
+#else
+            for (i = 0; i < OFF_LANES32; ++i) {
+                acc_s[i] = acc_s[i] + qs * ext[o0 + j + i];
+                acc_r[i] = acc_r[i] + qr * ext[o0 + j + i];
+            }
+#endif
+            if (j + 1 == GLR_WINDOWS[w]) {
+                const int f = filter_of_window(w), k0 = o0 + j + 1 - EST_GLR_HISTORY;
+#ifdef OFF_VECTORS
+                memcpy(out_s, &s0, sizeof s0); memcpy(out_s + 8, &s1, sizeof s1);
+                memcpy(out_s + 16, &s2, sizeof s2); memcpy(out_s + 24, &s3, sizeof s3);
+                memcpy(out_r, &r0, sizeof r0); memcpy(out_r + 8, &r1, sizeof r1);
+                memcpy(out_r + 16, &r2, sizeof r2); memcpy(out_r + 24, &r3, sizeof r3);
+#else
+                memcpy(out_s, acc_s, sizeof out_s);
+                memcpy(out_r, acc_r, sizeof out_r);
+#endif
+                if (k0 >= 0 && k0 + OFF_LANES32 <= m) {
+                    memcpy(&wk->sums32[f][k0], out_s, sizeof out_s);
+                    if (w > 0) memcpy(&wk->sums32[f + 1][k0], out_r, sizeof out_r);
+                } else {
+                    for (i = 0; i < OFF_LANES32; ++i) {
+                        if (k0 + i >= 0 && k0 + i < m) {
+                            wk->sums32[f][k0 + i] = out_s[i];
+                            if (w > 0) wk->sums32[f + 1][k0 + i] = out_r[i];
+                        }
+                    }
+                }
+                ++w;
+            }
+        }
+    }
+    /* each sample's estimate of max |sum / norm| */
+    for (i = 0; i < m; ++i) wk->top32[i] = 0.0f;
+    for (j = 0; j < EST_GLR_FILTERS; ++j) {
+        const float inv = (float)(1.0 / s->filter_norm[j]);
+        i = 0;
+#ifdef OFF_VECTORS
+        {
+            typedef int32_t Mask8 __attribute__((vector_size(8 * sizeof(int32_t))));
+            const Lanes8 vinv = {inv, inv, inv, inv, inv, inv, inv, inv};
+            const Mask8 magnitude = {INT32_MAX, INT32_MAX, INT32_MAX, INT32_MAX,
+                                     INT32_MAX, INT32_MAX, INT32_MAX, INT32_MAX};
+            for (; i + 8 <= m; i += 8) {
+                Lanes8 t, top;
+                Mask8 more;
+                memcpy(&t, &wk->sums32[j][i], sizeof t);
+                memcpy(&top, &wk->top32[i], sizeof top);
+                t = (Lanes8)((Mask8)t & magnitude) * vinv;
+                more = t > top;
+                top = (Lanes8)(((Mask8)t & more) | ((Mask8)top & ~more));
+                memcpy(&wk->top32[i], &top, sizeof top);
+            }
+        }
+#endif
+        for (; i < m; ++i) {
+            const float t = fabsf(wk->sums32[j][i]) * inv;
+            wk->top32[i] = t > wk->top32[i] ? t : wk->top32[i];
+        }
+    }
+}
+
+static void bank_sums32_generic(const ModelState *s, Work *wk, int m) { bank_sums32_body(s, wk, m); }
+
+#ifdef OFF_HAVE_AVX2
+__attribute__((target("avx2"))) static void bank_sums32_avx2(const ModelState *s, Work *wk, int m)
+{
+    bank_sums32_body(s, wk, m);
+}
+#endif
+
+/* The statistic of samples [0, m) where it may reach `level`, exactly (glr_statistic() on the block's
+ * residuals); 0 where it is certainly below (|T| < level).  0 when the block cannot be screened (a
+ * residual beyond the bound's): then every sample needs the exact bank. */
+static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
+{
+    const double *ext = wk->ext;
+    const double cut = level - OFF_SCREEN_MARGIN;
+    int i;
+    for (i = 0; i < EST_GLR_HISTORY - 1 + m; ++i) {
+        if (!(fabs(ext[i]) <= OFF_SCREEN_R_MAX)) return 0;
+    }
+    for (i = 0; i < OFF_EXT; ++i) wk->ext32[i] = (float)ext[i];
+#ifdef OFF_HAVE_AVX2
+    if (__builtin_cpu_supports("avx2"))
+        bank_sums32_avx2(s, wk, m);
+    else
+#endif
+        bank_sums32_generic(s, wk, m);
+    for (i = 0; i < m; ++i) {
+        /* the last sample's exactly too: it is the state's statistic */
+        if ((double)wk->top32[i] < cut && i < m - 1) {
+            wk->stat[i] = 0.0;
+        } else {
+            wk->stat[i] = glr_statistic(s, ext + EST_GLR_HISTORY + i);
+            wk->exact += 1;
+        }
+    }
+    return 1;
+}
+
 /* sample() for m <= OFF_BLOCK samples, detector 1 scheduled by block (see the top); outputs per sample
  * into the arrays given (NULL: not wanted), and f_col, vel and the statistic into wk. */
 static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, const double *pos,
-                      const uint8_t *ack, const uint8_t *cut, int m, double *f_dist, double *f_col, double *vel,
-                      double *stat, uint8_t *collision, uint8_t *exceeding, uint8_t *detected)
+                      const uint8_t *ack, const uint8_t *cut, int m, double screen, double *f_dist, double *f_col,
+                      double *vel, double *stat, uint8_t *collision, uint8_t *exceeding, uint8_t *detected)
 {
     int i, j;
     if (!s->glr) {
@@ -343,9 +488,13 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
     for (j = 0; j < EST_WHITEN_ORDER; ++j) s->hx[j] = wk->x[EST_WHITEN_ORDER + m - 1 - j];
     /* the 127 residuals before the block, oldest first (the ring's newest is rbuf[rpos + 128]) */
     memcpy(wk->ext, s->rbuf + s->rpos + 2, (EST_GLR_HISTORY - 1) * sizeof(double));
-    /* 3. the bank's sums, then glr_statistic()'s selection: largest |sum / norm|, first on ties */
-    bank_sums(s, wk, wk->ext, m);
-    select_statistic(s, wk, m);
+    /* 3. the bank's sums, then glr_statistic()'s selection: largest |sum / norm|, first on ties (or, for
+     * counts at levels >= screen only, the exact statistic only where it may reach them) */
+    if (!(screen > OFF_SCREEN_MARGIN && screen_statistic(s, wk, m, screen))) {
+        bank_sums(s, wk, wk->ext, m);
+        select_statistic(s, wk, m);
+        wk->exact += m;
+    }
     /* the ring as m glr_push() calls leave it: the last (up to 128) residuals in their slots */
     {
         const int first = m > EST_GLR_HISTORY ? m - EST_GLR_HISTORY : 0;
@@ -388,10 +537,11 @@ EST_EXPORT int64_t est_run(ModelState *s, ModelVars *v, const double *cur, const
     int64_t k;
     Work *wk = (Work *)malloc(sizeof(Work));
     if (!wk) return -1;
+    wk->exact = 0;
     for (k = 0; k < n; k += OFF_BLOCK) {
         const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
-        run_block(s, v, wk, cur + k, pos + k, ack ? ack + k : NULL, cut ? cut + k : NULL, m, f_dist + k, f_col + k,
-                  vel + k, stat + k, collision + k, exceeding + k, detected + k);
+        run_block(s, v, wk, cur + k, pos + k, ack ? ack + k : NULL, cut ? cut + k : NULL, m, 0.0, f_dist + k,
+                  f_col + k, vel + k, stat + k, collision + k, exceeding + k, detected + k);
     }
     free(wk);
     return s->detection_count - before;
@@ -537,6 +687,10 @@ typedef struct {
     int64_t rule_counts[IDLE_MAX_RULES];
     /* the estimator's own detections over the counted samples */
     int64_t detections;
+    /* 1: detector 1's bank exactly only where the statistic may reach a level counted (the same counts) */
+    int32_t screen;
+    /* the samples detector 1's bank computed exactly (all of them without the screen) */
+    int64_t exact;
 } IdleCounters;
 
 static void count_block(IdleCounters *c, const Work *wk, const uint8_t *detected, int m)
@@ -582,18 +736,28 @@ EST_EXPORT int idle_count(IdleGen *g, bitgen_t *bitgen, ModelState *s, ModelVars
 {
     uint8_t detected[OFF_BLOCK];
     int64_t k;
+    int l;
+    double screen;
     Work *wk;
     if (c->n_levels < 0 || c->n_levels > IDLE_MAX_LEVELS || c->n_rules < 0 || c->n_rules > IDLE_MAX_RULES
         || !sections_ok(g))
         return -2;
+    /* detector 1's statistic matters only at the levels counted and the estimator's threshold */
+    screen = s->threshold;
+    for (l = 0; l < c->n_levels; ++l) {
+        if (c->levels[l] < screen) screen = c->levels[l];
+    }
     wk = (Work *)malloc(sizeof(Work));
     if (!wk) return -1;
+    wk->exact = 0;
     for (k = 0; k < n; k += OFF_BLOCK) {
         const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
         idle_block(g, bitgen, m, wk->cur, wk->pos);
-        run_block(s, v, wk, wk->cur, wk->pos, NULL, NULL, m, NULL, NULL, NULL, NULL, NULL, NULL, detected);
+        run_block(s, v, wk, wk->cur, wk->pos, NULL, NULL, m, c->screen ? screen : 0.0, NULL, NULL, NULL, NULL,
+                  NULL, NULL, detected);
         count_block(c, wk, detected, m);
     }
+    c->exact += s->glr ? wk->exact : 0;
     free(wk);
     return 0;
 }
