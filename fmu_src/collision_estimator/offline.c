@@ -78,12 +78,12 @@ EST_EXPORT int64_t est_sample_index(const ModelState *s)
 /* ------------------------------------------------------------------------------------------------ */
 /* Detector 1's bank for a block of samples                                                          */
 
-/* Samples per block (the work arrays are a few hundred kB: they stay in the cache) and onsets per pass. */
+/* Samples per block (the work arrays are a few hundred kB: they stay in the cache) and the most onsets
+ * a pass of the bank (the float one's 4 x 8) */
 #define OFF_BLOCK 1024
-#define OFF_LANES 16
+#define OFF_MAX_ONSETS 32
 /* the residuals a block reads: the 127 before it, its own, and zeros for the last onsets' unused taps */
-#define OFF_LANES32 32
-#define OFF_EXT (EST_GLR_HISTORY - 1 + OFF_BLOCK + EST_GLR_HISTORY + OFF_LANES32)
+#define OFF_EXT (EST_GLR_HISTORY - 1 + OFF_BLOCK + EST_GLR_HISTORY + OFF_MAX_ONSETS)
 
 typedef struct {
     SampleFront front[OFF_BLOCK];
@@ -104,100 +104,103 @@ typedef struct {
 /* The filter index of window number w's step (its ramp is the next; window 1 has no ramp). */
 static int filter_of_window(int w) { return w == 0 ? 0 : 2 * w - 1; }
 
-/* Store lane sums acc[0..OFF_LANES) as filter f's sums at samples k0.. (those inside [0, m)). */
-DOB_INLINE void store_lanes(double sums[][OFF_BLOCK], int f, const double *acc, int k0, int m)
-{
-    int i;
-    if (k0 >= 0 && k0 + OFF_LANES <= m) {
-        memcpy(&sums[f][k0], acc, OFF_LANES * sizeof(double));
-        return;
-    }
-    for (i = 0; i < OFF_LANES; ++i) {
-        if (k0 + i >= 0 && k0 + i < m) sums[f][k0 + i] = acc[i];
-    }
-}
-
 /* The windowed sums of samples [0, m) from ext (ext[127 + k] is sample k's residual): for each onset o,
  * acc_0 = 0, acc_{j+1} = acc_j + q_j ext[o + j], which at j + 1 = L is glr_statistic()'s sum for the
- * window of length L ending at sample o + L - 128. */
+ * window of length L ending at sample o + L - 128.  Written once for both real types: OFF_DEFINE_BANK
+ * (Real, Vec, W) makes the pass over 4 W onsets at a time, as four vectors of W lanes a shape (4 W
+ * independent sums: the adds' latency hidden; written out so they stay in registers at -O2).  double
+ * is the exact bank (each lane's arithmetic is the scalar one: the same bits at any vector width), float
+ * the screen's estimate. */
 #ifdef OFF_VECTORS
-/* four lanes an operation (SSE2 does them two by two); each lane's arithmetic is the scalar one */
+/* four lanes an operation (SSE2 does them two by two) */
 typedef double Lanes __attribute__((vector_size(4 * sizeof(double))));
+typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
+#define OFF_ACC_DECL(Real, Vec, W) Vec s0 = {0}, s1 = {0}, s2 = {0}, s3 = {0}, r0 = {0}, r1 = {0}, r2 = {0}, r3 = {0}
+/* acc += q_j r: the product rounded, then the sum (no fused multiply-add); a scalar times a vector is
+ * the scalar in every lane */
+#define OFF_ACC_STEP(Real, Vec, W, at, qs, qr) do { \
+        Vec e0, e1, e2, e3; \
+        memcpy(&e0, (at), sizeof e0); memcpy(&e1, (at) + (W), sizeof e1); \
+        memcpy(&e2, (at) + 2 * (W), sizeof e2); memcpy(&e3, (at) + 3 * (W), sizeof e3); \
+        s0 = s0 + (qs) * e0; s1 = s1 + (qs) * e1; s2 = s2 + (qs) * e2; s3 = s3 + (qs) * e3; \
+        r0 = r0 + (qr) * e0; r1 = r1 + (qr) * e1; r2 = r2 + (qr) * e2; r3 = r3 + (qr) * e3; \
+    } while (0)
+#define OFF_ACC_OUT(W, out_s, out_r) do { \
+        memcpy((out_s), &s0, sizeof s0); memcpy((out_s) + (W), &s1, sizeof s1); \
+        memcpy((out_s) + 2 * (W), &s2, sizeof s2); memcpy((out_s) + 3 * (W), &s3, sizeof s3); \
+        memcpy((out_r), &r0, sizeof r0); memcpy((out_r) + (W), &r1, sizeof r1); \
+        memcpy((out_r) + 2 * (W), &r2, sizeof r2); memcpy((out_r) + 3 * (W), &r3, sizeof r3); \
+    } while (0)
+#else
+#define OFF_ACC_DECL(Real, Vec, W) Real acc_s[4 * (W)] = {0}, acc_r[4 * (W)] = {0}
+#define OFF_ACC_STEP(Real, Vec, W, at, qs, qr) do { \
+        int lane; \
+        for (lane = 0; lane < 4 * (W); ++lane) { \
+            acc_s[lane] = acc_s[lane] + (qs) * (at)[lane]; \
+            acc_r[lane] = acc_r[lane] + (qr) * (at)[lane]; \
+        } \
+    } while (0)
+#define OFF_ACC_OUT(W, out_s, out_r) do { \
+        memcpy((out_s), acc_s, sizeof acc_s); memcpy((out_r), acc_r, sizeof acc_r); \
+    } while (0)
 #endif
 
-DOB_INLINE void bank_sums_body(const ModelState *s, Work *wk, const double *ext, int m)
-{
-    int o0, j, w;
-    for (o0 = 0; o0 < EST_GLR_HISTORY - 1 + m; o0 += OFF_LANES) {
-        double out_s[OFF_LANES], out_r[OFF_LANES];
-#ifdef OFF_VECTORS
-        /* 16 onsets as four vectors a shape, written out so they stay in registers at -O2 */
-        const Lanes zero = {0.0, 0.0, 0.0, 0.0};
-        Lanes s0 = zero, s1 = zero, s2 = zero, s3 = zero, r0 = zero, r1 = zero, r2 = zero, r3 = zero;
-#else
-        double acc_s[OFF_LANES] = {0.0}, acc_r[OFF_LANES] = {0.0};
-        int i;
-#endif
-        for (j = 0, w = 0; j < EST_GLR_HISTORY; ++j) {
-            const double qs = s->shape[0][j], qr = s->shape[1][j];
-#ifdef OFF_VECTORS
-            const Lanes vs = {qs, qs, qs, qs}, vr = {qr, qr, qr, qr};
-            Lanes e0, e1, e2, e3;
-            memcpy(&e0, ext + o0 + j, sizeof e0);
-            memcpy(&e1, ext + o0 + j + 4, sizeof e1);
-            memcpy(&e2, ext + o0 + j + 8, sizeof e2);
-            memcpy(&e3, ext + o0 + j + 12, sizeof e3);
-            /* acc += q_j r: the product rounded, then the sum (no fused multiply-add) */
-            s0 = s0 + vs * e0; s1 = s1 + vs * e1; s2 = s2 + vs * e2; s3 = s3 + vs * e3;
-            r0 = r0 + vr * e0; r1 = r1 + vr * e1; r2 = r2 + vr * e2; r3 = r3 + vr * e3;
-#else
-            for (i = 0; i < OFF_LANES; ++i) {
-                acc_s[i] = acc_s[i] + qs * ext[o0 + j + i];
-                acc_r[i] = acc_r[i] + qr * ext[o0 + j + i];
-            }
-#endif
-            if (j + 1 == GLR_WINDOWS[w]) {
-                const int f = filter_of_window(w), k0 = o0 + j + 1 - EST_GLR_HISTORY;
-#ifdef OFF_VECTORS
-                memcpy(out_s, &s0, sizeof s0); memcpy(out_s + 4, &s1, sizeof s1);
-                memcpy(out_s + 8, &s2, sizeof s2); memcpy(out_s + 12, &s3, sizeof s3);
-                memcpy(out_r, &r0, sizeof r0); memcpy(out_r + 4, &r1, sizeof r1);
-                memcpy(out_r + 8, &r2, sizeof r2); memcpy(out_r + 12, &r3, sizeof r3);
-#else
-                memcpy(out_s, acc_s, sizeof out_s);
-                memcpy(out_r, acc_r, sizeof out_r);
-#endif
-                store_lanes(wk->sums, f, out_s, k0, m);
-                if (w > 0) store_lanes(wk->sums, f + 1, out_r, k0, m);
-                ++w;
-            }
-        }
+/* name(s, wk, m): the sums of samples [0, m) from wk->ext_field into wk->sums_field (window 1 has a step
+ * and no ramp: filter_of_window) */
+#define OFF_DEFINE_BANK(name, Real, Vec, W, ext_field, sums_field) \
+    DOB_INLINE void name(const ModelState *s, Work *wk, int m) \
+    { \
+        const Real *ext = wk->ext_field; \
+        Real (*sums)[OFF_BLOCK] = wk->sums_field; \
+        int o0, j, w, i; \
+        for (o0 = 0; o0 < EST_GLR_HISTORY - 1 + m; o0 += 4 * (W)) { \
+            Real out_s[4 * (W)], out_r[4 * (W)]; \
+            OFF_ACC_DECL(Real, Vec, W); \
+            for (j = 0, w = 0; j < EST_GLR_HISTORY; ++j) { \
+                const Real qs = (Real)s->shape[0][j], qr = (Real)s->shape[1][j]; \
+                OFF_ACC_STEP(Real, Vec, W, ext + o0 + j, qs, qr); \
+                if (j + 1 == GLR_WINDOWS[w]) { \
+                    const int f = filter_of_window(w), k0 = o0 + j + 1 - EST_GLR_HISTORY; \
+                    OFF_ACC_OUT(W, out_s, out_r); \
+                    if (k0 >= 0 && k0 + 4 * (W) <= m) { \
+                        memcpy(&sums[f][k0], out_s, sizeof out_s); \
+                        if (w > 0) memcpy(&sums[f + 1][k0], out_r, sizeof out_r); \
+                    } else { \
+                        for (i = 0; i < 4 * (W); ++i) { \
+                            if (k0 + i < 0 || k0 + i >= m) continue; \
+                            sums[f][k0 + i] = out_s[i]; \
+                            if (w > 0) sums[f + 1][k0 + i] = out_r[i]; \
+                        } \
+                    } \
+                    ++w; \
+                } \
+            } \
+        } \
     }
-}
 
-static void bank_sums_generic(const ModelState *s, Work *wk, const double *ext, int m)
-{
-    bank_sums_body(s, wk, ext, m);
-}
+OFF_DEFINE_BANK(bank_sums_body, double, Lanes, 4, ext, sums)
+OFF_DEFINE_BANK(bank_pass32, float, Lanes8, 8, ext32, sums32)
+
+static void bank_sums_generic(const ModelState *s, Work *wk, int m) { bank_sums_body(s, wk, m); }
 
 #if defined(OFF_VECTORS) && (defined(__x86_64__) || defined(__i386__))
 /* The same code for AVX2, chosen where the CPU has it (FMA is a separate extension and stays off) */
-__attribute__((target("avx2"))) static void bank_sums_avx2(const ModelState *s, Work *wk, const double *ext, int m)
+__attribute__((target("avx2"))) static void bank_sums_avx2(const ModelState *s, Work *wk, int m)
 {
-    bank_sums_body(s, wk, ext, m);
+    bank_sums_body(s, wk, m);
 }
 #define OFF_HAVE_AVX2 1
 #endif
 
-static void bank_sums(const ModelState *s, Work *wk, const double *ext, int m)
+static void bank_sums(const ModelState *s, Work *wk, int m)
 {
 #ifdef OFF_HAVE_AVX2
     if (__builtin_cpu_supports("avx2")) {
-        bank_sums_avx2(s, wk, ext, m);
+        bank_sums_avx2(s, wk, m);
         return;
     }
 #endif
-    bank_sums_generic(s, wk, ext, m);
+    bank_sums_generic(s, wk, m);
 }
 
 /* glr_whiten()'s sums for samples [0, m): acc_k = sum_j a_j x_{k-1-j}, j in order, into acc. */
@@ -309,67 +312,11 @@ static void select_statistic(const ModelState *s, Work *wk, int m)
 #define OFF_SCREEN_MARGIN 0.01
 #define OFF_SCREEN_R_MAX 64.0
 
-#ifdef OFF_VECTORS
-typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
-#endif
-
-/* bank_sums_body in float, into wk->sums32: 32 onsets a pass as four vectors of eight a shape (eight
- * independent sums: the adds' latency hidden) */
+/* the bank in float into wk->sums32 (32 onsets a pass), then each sample's estimate of max |sum / norm| */
 DOB_INLINE void bank_sums32_body(const ModelState *s, Work *wk, int m)
 {
-    const float *ext = wk->ext32;
-    int o0, j, w, i;
-    for (o0 = 0; o0 < EST_GLR_HISTORY - 1 + m; o0 += OFF_LANES32) {
-        float out_s[OFF_LANES32], out_r[OFF_LANES32];
-#ifdef OFF_VECTORS
-        const Lanes8 zero = {0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
-        Lanes8 s0 = zero, s1 = zero, s2 = zero, s3 = zero, r0 = zero, r1 = zero, r2 = zero, r3 = zero;
-#else
-        float acc_s[OFF_LANES32] = {0.0f}, acc_r[OFF_LANES32] = {0.0f};
-#endif
-        for (j = 0, w = 0; j < EST_GLR_HISTORY; ++j) {
-            const float qs = (float)s->shape[0][j], qr = (float)s->shape[1][j];
-#ifdef OFF_VECTORS
-            const Lanes8 vs = {qs, qs, qs, qs, qs, qs, qs, qs}, vr = {qr, qr, qr, qr, qr, qr, qr, qr};
-            Lanes8 e0, e1, e2, e3;
-            memcpy(&e0, ext + o0 + j, sizeof e0);
-            memcpy(&e1, ext + o0 + j + 8, sizeof e1);
-            memcpy(&e2, ext + o0 + j + 16, sizeof e2);
-            memcpy(&e3, ext + o0 + j + 24, sizeof e3);
-            s0 = s0 + vs * e0; s1 = s1 + vs * e1; s2 = s2 + vs * e2; s3 = s3 + vs * e3;
-            r0 = r0 + vr * e0; r1 = r1 + vr * e1; r2 = r2 + vr * e2; r3 = r3 + vr * e3;
-#else
-            for (i = 0; i < OFF_LANES32; ++i) {
-                acc_s[i] = acc_s[i] + qs * ext[o0 + j + i];
-                acc_r[i] = acc_r[i] + qr * ext[o0 + j + i];
-            }
-#endif
-            if (j + 1 == GLR_WINDOWS[w]) {
-                const int f = filter_of_window(w), k0 = o0 + j + 1 - EST_GLR_HISTORY;
-#ifdef OFF_VECTORS
-                memcpy(out_s, &s0, sizeof s0); memcpy(out_s + 8, &s1, sizeof s1);
-                memcpy(out_s + 16, &s2, sizeof s2); memcpy(out_s + 24, &s3, sizeof s3);
-                memcpy(out_r, &r0, sizeof r0); memcpy(out_r + 8, &r1, sizeof r1);
-                memcpy(out_r + 16, &r2, sizeof r2); memcpy(out_r + 24, &r3, sizeof r3);
-#else
-                memcpy(out_s, acc_s, sizeof out_s);
-                memcpy(out_r, acc_r, sizeof out_r);
-#endif
-                if (k0 >= 0 && k0 + OFF_LANES32 <= m) {
-                    memcpy(&wk->sums32[f][k0], out_s, sizeof out_s);
-                    if (w > 0) memcpy(&wk->sums32[f + 1][k0], out_r, sizeof out_r);
-                } else {
-                    for (i = 0; i < OFF_LANES32; ++i) {
-                        if (k0 + i >= 0 && k0 + i < m) {
-                            wk->sums32[f][k0 + i] = out_s[i];
-                            if (w > 0) wk->sums32[f + 1][k0 + i] = out_r[i];
-                        }
-                    }
-                }
-                ++w;
-            }
-        }
-    }
+    int i, j;
+    bank_pass32(s, wk, m);
     /* each sample's estimate of max |sum / norm| */
     for (i = 0; i < m; ++i) wk->top32[i] = 0.0f;
     for (j = 0; j < EST_GLR_FILTERS; ++j) {
@@ -491,7 +438,7 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
     /* 3. the bank's sums, then glr_statistic()'s selection: largest |sum / norm|, first on ties (or, for
      * counts at levels >= screen only, the exact statistic only where it may reach them) */
     if (!(screen > OFF_SCREEN_MARGIN && screen_statistic(s, wk, m, screen))) {
-        bank_sums(s, wk, wk->ext, m);
+        bank_sums(s, wk, m);
         select_statistic(s, wk, m);
         wk->exact += m;
     }
