@@ -47,6 +47,39 @@ def test_master_equals_offline_cores_with_the_stated_alignment(bench):
     assert r["estimator.detection_time"][-1] == pytest.approx(k * H, abs=1e-15)
 
 
+GLR = {"detector": 1, "velocity_deadband": 0.02, "glr_mean": -14.7, "glr_sigma": 35.0, "glr_threshold": 5.0}
+
+
+@pytest.mark.parametrize("name", ["drill_7mm_x", "long_drill_3mm_z", "cutting"])
+def test_rerun_estimator_is_the_bench_run_with_other_settings(bench, name):
+    """The comparison's shortcut: the estimator's columns recomputed on a run's plant columns are the
+    bench's own run with those settings, every column and row (row 0 included), for both detectors,
+    with the NC's cutting signal switching mid-run."""
+    from dobguard.bench.scenarios import cutting_scenario
+
+    sc = (cutting_scenario(400.0, "drill_7mm_x") if name == "cutting" else get_scenario(name)).with_seed(5)
+    base = bench.run(sc, {"detector": 0})
+    if name == "cutting":
+        assert base["plant.cutting"].any() and not base["plant.cutting"].all()
+    for settings in (GLR, {"detector": 0, "consecutive": 2}):
+        want = bench.run(sc, settings)
+        got = Bench.rerun_estimator(base, sc, settings)
+        assert want["estimator.collision"].any()
+        for column in COLUMNS:
+            np.testing.assert_array_equal(got[column], want[column], err_msg=column)
+    # and back: the first run's settings from the second's columns
+    np.testing.assert_array_equal(Bench.rerun_estimator(want, sc, {"detector": 0}), base)
+
+
+def test_rerun_estimator_refuses_a_plant_that_hears_the_estimator(bench):
+    sc = get_scenario("obstacle_x_stop")
+    r = bench.run(replace(sc, duration=0.01))
+    with pytest.raises(ScenarioError, match="stop reaction"):
+        Bench.rerun_estimator(r, sc)
+    with pytest.raises(ScenarioError, match="steps every 8 samples"):
+        Bench.rerun_estimator(r, replace(get_scenario("idle_x"), estimator_step=0.001))
+
+
 def test_reuse_with_reset_is_exact_and_seeds_differ(bench):
     sc = get_scenario("idle_x")
     a, b, c = bench.run(sc), bench.run(sc), bench.run(sc.with_seed(9))

@@ -182,6 +182,53 @@ class Bench:
                 self._runs_bar.update(1)
         return sink.summary(scenario.name) if out is not None else sink.result()
 
+    @staticmethod
+    def rerun_estimator(result: np.ndarray, scenario: Scenario,
+                        calibration: Mapping[str, Any] | None = None) -> np.ndarray:
+        """``result`` (a bench run of ``scenario``) with the estimator's columns those of other estimator
+        start values (``calibration``): the run :meth:`run` would give with them, without the plant.
+
+        Where the plant does not hear the estimator (no stop reaction), its columns do not depend on
+        the estimator's settings; the estimator's are its core's outputs on the recorded plant columns
+        (``current_ref``, ``position``, ``cutting``) with the bench's alignment (row k + 1 holds the
+        estimate of sample k, row 0 the initialized outputs).  The estimator's C core where it builds
+        (:func:`dobguard.fmi.corelib.offline_estimator`): the FMU's bits, tested equal to the bench
+        run's, at a fraction of a bench run's time.
+
+        Raises
+        ------
+        ScenarioError
+            The scenario stops the plant on an alarm, or steps the estimator at another rate than
+            the plant: then the plant depends on the estimator, or the samples differ; use :meth:`run`.
+        """
+        from ..fmi.corelib import offline_estimator
+
+        if scenario.stop_reaction:
+            raise ScenarioError(f"scenario '{scenario.name}': the stop reaction makes the plant depend on the "
+                                "estimator; run it on the bench")
+        if scenario.estimator_every() != 1:
+            raise ScenarioError(f"scenario '{scenario.name}': the estimator steps every "
+                                f"{scenario.estimator_every()} samples; run it on the bench")
+        (cur_name, _), (pos_name, _) = PLANT_TO_ESTIMATOR_REAL
+        ((cut_name, _),) = PLANT_TO_ESTIMATOR_BOOL
+        params = scenario.estimator_parameters(calibration)
+        est = offline_estimator(None, **params)
+        t0 = float(result["time"][0])
+        est.reset(t0)
+        n = len(result) - 1
+        res = est.run(result[f"plant.{cur_name}"][:n], result[f"plant.{pos_name}"][:n],
+                      cutting=result[f"plant.{cut_name}"][:n])
+        out = result.copy()
+        first = res.detections[0] if res.detections.size else n
+        h = float(est.params.sample_time)
+        detection_time = np.full(n, -1.0)
+        detection_time[first:] = t0 + float(first) * h  # the core's start + idx * h
+        for name, column in (("force_disturbance", res.force_disturbance), ("force_collision", res.force_collision),
+                             ("velocity", res.velocity), ("glr_statistic", res.statistic),
+                             ("detection_time", detection_time), ("collision", detection_time >= 0.0)):
+            out[f"estimator.{name}"][1:] = column
+        return out
+
     def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink",
               every: int = 1) -> None:
         p, e = self.plant, self.estimator

@@ -215,8 +215,16 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
                                "hours": chk["hours"]},
                 "oracle": {"predicted_per_hour": budget, "counted": None, "hours": None}}
         # every bench run of the comparison, on one bar
-        total = (len(COLLISIONS) * (2 + 3 * len(seeds)) + 3 * len(motion_seeds) * len(MOTIONS)
-                 + 6 * len(motion_seeds) * len(CUTTING_LEVELS))
+        # one bench run per scenario and seed (detector 1 at the budget); the paper rule's estimates on
+        # the same plant run from the estimator's core (Bench.rerun_estimator: the bench's bits, tested)
+        total = (len(COLLISIONS) * (2 + len(seeds)) + len(motion_seeds) * len(MOTIONS)
+                 + 2 * len(motion_seeds) * len(CUTTING_LEVELS))
+
+        def detectors_run(sc, axis_params: dict[str, dict]) -> dict[str, np.ndarray]:
+            r = bench.run(sc, axis_params["glr_budget"])
+            return {det: r if det == "glr_budget" else Bench.rerun_estimator(r, sc, axis_params[det])
+                    for det in ("paper_5sigma", "paper_budget", "glr_budget")}
+
         with bench.runs_bar(total, "detector comparison", progress):
             runs: dict[str, dict[str, list[dict]]] = {}
             sweep: dict[str, dict[str, list]] = {}
@@ -236,10 +244,8 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
                           "paper_budget": [_paper_k(bc, b) for b in SWEEP],
                           "oracle": [float(norm.isf(b * h / 3600.0)) for b in SWEEP]}
                 for seed in seeds:
-                    results = {}
-                    for det in ("paper_5sigma", "paper_budget", "glr_budget"):
-                        r = bench.run(sc.with_seed(seed), params[axis][det])
-                        results[det] = r
+                    results = detectors_run(sc.with_seed(seed), params[axis])
+                    for det, r in results.items():
                         k0 = int(np.flatnonzero(r["plant.contact"])[0])
                         alarm = np.flatnonzero(r["estimator.collision"])
                         detected, latency, early = _latency(int(alarm[0]) if alarm.size else -1, r, k0, h)
@@ -268,18 +274,21 @@ def compare(out_dir: str | Path | None = None, seeds: Iterable[int] = range(1, 2
             for name in MOTIONS:
                 sc = PAPER_SCENARIOS.get(name) or MOTION_SCENARIOS[name]
                 say(f"{name}: {len(motion_seeds)} seeds x 3 detectors ...")
-                motions[name] = {det: sum(bool(bench.run(sc.with_seed(s), params[sc.axis][det])["estimator.collision"].any())
-                                          for s in motion_seeds) for det in ("paper_5sigma", "paper_budget", "glr_budget")}
+                alarms = [{det: bool(r["estimator.collision"].any())
+                           for det, r in detectors_run(sc.with_seed(s), params[sc.axis]).items()} for s in motion_seeds]
+                motions[name] = {det: sum(a[det] for a in alarms) for det in ("paper_5sigma", "paper_budget", "glr_budget")}
             cutting: dict = {}
             for mean in CUTTING_LEVELS:
                 say(f"cutting {mean:g} N: {len(motion_seeds)} seeds x 3 detectors, alone and with the 7 mm drill ...")
                 row = {}
+                alone_runs = [detectors_run(cutting_scenario(mean).with_seed(s), params["x"]) for s in motion_seeds]
+                drill_runs = [detectors_run(cutting_scenario(mean, "drill_7mm_x").with_seed(s), params["x"])
+                              for s in motion_seeds]
                 for det in ("paper_5sigma", "paper_budget", "glr_budget"):
-                    alone = sum(bool(bench.run(cutting_scenario(mean).with_seed(s), params["x"][det])
-                                     ["estimator.collision"].any()) for s in motion_seeds)
+                    alone = sum(bool(runs_s[det]["estimator.collision"].any()) for runs_s in alone_runs)
                     drill = []
-                    for s in motion_seeds:
-                        r = bench.run(cutting_scenario(mean, "drill_7mm_x").with_seed(s), params["x"][det])
+                    for s, runs_s in zip(motion_seeds, drill_runs):
+                        r = runs_s[det]
                         k0 = int(np.flatnonzero(r["plant.contact"])[0])
                         alarm = np.flatnonzero(r["estimator.collision"])
                         detected, latency, early = _latency(int(alarm[0]) if alarm.size else -1, r, k0, h)
