@@ -5,10 +5,15 @@
 - C estimator: the same plant, the estimator's C core over the arrays (``NativeEstimator.run``);
 - C: generator, estimator and counters in C (``NativeIdle.count``: what ``idle_counts`` runs).
 
-Usage: ``python benchmarks/bench_offline.py [--minutes M] [--commands]`` (idle minutes per path and
-detector, default 10). CPU time of this process (``time.process_time``), BLAS limited to one
-thread: the figure is per core.  The counts of the paths are printed too: they are equal (the
-same bits).  ``--commands`` also times ``dobguard calibrate --budget`` (x) and ``dobguard
+Both detectors with the settings of a budget calibration of x (``--calibration budget_x.json``, as
+``dobguard calibrate --budget`` writes it; default: one made here first, 10 s) and the counters of
+``dobguard verify-budget``: upcrossings of detector 1's directional statistic at 5, 5.25, ... sigma
+and its threshold, the paper rule at the budget.
+
+Usage: ``python benchmarks/bench_offline.py [--minutes M] [--commands] [--calibration FILE]`` (idle
+minutes per path and detector, default 10). CPU time of this process (``time.process_time``), BLAS
+limited to one thread: the figure is per core.  The counts of the paths are printed too: they are
+equal (the same bits).  ``--commands`` also times ``dobguard calibrate --budget`` (x) and ``dobguard
 replicate`` in child processes of this one: wall, CPU (user + system of the child) and peak RSS.
 """
 
@@ -28,38 +33,39 @@ for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models"):
 
 from threadpoolctl import threadpool_limits  # noqa: E402
 
-from dobguard.detection.budget import RuleCounter, UpcrossingCounter, directional  # noqa: E402
+from dobguard.detection.budget import (BudgetCalibration, RuleCounter, UpcrossingCounter,  # noqa: E402
+                                       calibrate_budget, directional)
 from dobguard.detection.fastpath import FastIdle  # noqa: E402
+from dobguard.studies.verify import levels_for  # noqa: E402
 
-#: detector 1 as calibrate --budget writes it for x (whitening AR(12), threshold at 1/1000 h)
-GLR = {"detector": 1, "velocity_deadband": 0.02, "glr_mean": -14.7, "glr_sigma": 35.0, "glr_threshold": 6.9,
-       "whiten_1": 0.9, "whiten_2": -0.2, "whiten_3": 0.05}
-LEVELS = (3.5, 4.0, 4.5, 5.0, 5.5)
-RULES = ((320.0, -350.0, 3),)
 CHUNK = 1 << 18
+#: samples left out at the start, as idle_counts does (the estimator's first 50 ms settle)
+SKIP = 400
 
 
-def rate(minutes: float, estimator: dict, path: str) -> tuple[float, list[int]]:
+def rate(minutes: float, estimator: dict, path: str, levels: tuple, rules: tuple,
+         deadband: float) -> tuple[float, list[int]]:
     """Idle hours per CPU-minute of one path, and its counts (levels, then rules)."""
-    fast = FastIdle(axis="x", seed=1, estimator=estimator, native=path != "python")
+    fast = FastIdle(axis="x", seed=1000, estimator=estimator, native=path != "python")
     n_total = int(minutes * 60 / 0.000125)
     t0 = time.process_time()
     if path == "c":
-        c = fast._native.count(n_total, LEVELS, RULES, 0, GLR["velocity_deadband"])
-        counts = list(c.counts[:len(LEVELS)]) + list(c.rule_counts[:len(RULES)])
+        c = fast._native.count(n_total, levels, rules, SKIP, deadband)
+        counts = list(c.counts[:len(levels)]) + list(c.rule_counts[:len(rules)])
     else:
         if path == "c-estimator":
             fast._native = None  # the numpy generator, the C estimator
-        up, rules = UpcrossingCounter(LEVELS), [RuleCounter(*r) for r in RULES]
+        up, counters = UpcrossingCounter(levels), [RuleCounter(*r) for r in rules]
         done = 0
         while done < n_total:
             n = min(CHUNK, n_total - done)
             res = fast.est.run(*fast.chunk(n))
-            up.add(directional(res.statistic, res.velocity, GLR["velocity_deadband"]))
-            for r in rules:
-                r.add(res.force_collision)
+            first = SKIP if done == 0 else 0
+            up.add(directional(res.statistic[first:], res.velocity[first:], deadband))
+            for r in counters:
+                r.add(res.force_collision[first:])
             done += n
-        counts = up.counts + [r.count for r in rules]
+        counts = up.counts + [r.count for r in counters]
     cpu = time.process_time() - t0
     return (n_total * 0.000125 / 3600.0) / (cpu / 60.0), counts
 
@@ -80,7 +86,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--commands", action="store_true", help="also time calibrate --budget and replicate")
+    parser.add_argument("--calibration", type=Path, help="budget_x.json of calibrate --budget (default: made here)")
     args = parser.parse_args()
+    if args.calibration is not None:
+        cal = BudgetCalibration.load(args.calibration)
+    else:
+        print("calibrating x to one false alarm per 1000 h (dobguard calibrate --budget) ...")
+        cal = calibrate_budget("x")
+    pr = cal.paper_rule
+    rules = ((pr["threshold"], pr["threshold_lower"], int(pr["consecutive"])),)
+    levels = tuple(levels_for(cal))
     if args.commands:
         with tempfile.TemporaryDirectory() as tmp:
             for label, cmd in (("calibrate --budget (x)", ["calibrate", "--budget", "0.001", "--axis", "x",
@@ -89,8 +104,10 @@ def main() -> None:
                 wall, cpu, peak = command(cmd)
                 print(f"dobguard {label}: {wall:.1f} s wall, {cpu:.1f} s CPU, peak RSS {peak:.0f} MB (largest child so far)")
     with threadpool_limits(limits=1, user_api="blas"):
-        for label, est in (("detector 0 (paper rule)", {}), ("detector 1 (GLR bank)", GLR)):
-            rates = {path: rate(args.minutes, est, path) for path in ("python", "c-estimator", "c")}
+        for label, est in (("detector 0 (paper rule at the budget)", cal.paper_parameters()),
+                           ("detector 1 (GLR bank at the budget)", cal.glr_parameters())):
+            rates = {path: rate(args.minutes, est, path, levels, rules, cal.velocity_deadband)
+                     for path in ("python", "c-estimator", "c")}
             same = len({tuple(c) for _, c in rates.values()}) == 1
             print(f"{label}: " + ", ".join(f"{p} {r:.1f}" for p, (r, _) in rates.items())
                   + f" idle h per CPU-minute; C/Python {rates['c'][0] / rates['python'][0]:.1f}x; "
