@@ -531,85 +531,61 @@ static int sections_ok(const IdleGen *g)
 }
 
 /* One second-order section of scipy's sosfilt: y = b0 x + z0;  z0 = b1 x - a1 y + z1;  z1 = b2 x - a2 y */
-DOB_INLINE double sos_step(const double *c, double *z0, double *z1, double x)
+DOB_INLINE double sos_section(const double *c, double *z, double x)
 {
-    const double y = c[0] * x + *z0;
-    *z0 = c[1] * x - c[4] * y + *z1;
-    *z1 = c[2] * x - c[5] * y;
+    const double y = c[0] * x + z[0];
+    z[0] = c[1] * x - c[4] * y + z[1];
+    z[1] = c[2] * x - c[5] * y;
     return y;
 }
 
-/* Sample i of the block from the loop's outputs (current deviation x0 [A], position error x1 [m]):
- * p_ref = start + v (k h);  the encoder: floor((p_ref + e) cpm) / cpm;  the current: i_ss + di */
-DOB_INLINE void idle_outputs(const IdleGen *g, int i, double x0, double x1, double *cur, double *pos)
-{
-    const double p_ref = g->start_position + g->v_ref * ((double)(g->k + i) * g->h);
-    pos[i] = floor((p_ref + x1) * g->counts_per_meter) / g->counts_per_meter;
-    cur[i] = g->i_ss + x0;
-}
-
-/* FastIdle.chunk for m <= OFF_BLOCK samples: current reference [A] and encoder position [m].  The
- * normal deviates and the ripple first (library calls), then the recursions: a loop without calls
- * keeps the filters' states in registers (a call clobbers every vector register). */
+/* FastIdle.chunk for m samples: current reference [A] and encoder position [m] */
 DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
 {
     const double two_pi = 2.0 * EST_PI;
     double z = g->noise_a * g->noise_state, noise = g->noise_state, sin_b = 0.0, cos_b = 1.0;
-    double white[OFF_BLOCK], ripple[OFF_BLOCK];
     /* the sections' states and coefficients here, not behind g (the compiler keeps them close) */
     double zl[2][IDLE_MAX_SECTIONS][2], c[2][IDLE_MAX_SECTIONS][6];
     const int n0 = g->n_sections[0], n1 = g->n_sections[1], three = n0 == 3 && n1 == 3;
     int i, sec;
-    /* white = N(0,1) noise_b, numpy's draws in order */
-    for (i = 0; i < m; ++i) white[i] = random_standard_normal(bitgen) * g->noise_b;
+    memcpy(zl, g->zi, sizeof zl);
+    memcpy(c, g->sos, sizeof c);
     for (i = 0; i < m; ++i) {
+        /* white = N(0,1) noise_b;  lfilter([1], [1, -a]): y = z + 1 x;  z = x 0 - y (-a) */
+        const double white = random_standard_normal(bitgen) * g->noise_b;
         const int64_t k = g->k + i;
         const int j = (int)(k % IDLE_RIPPLE_BLOCK);
+        double p_ref, ripple, u, x0, x1;
+        noise = z + 1.0 * white;
+        z = white * 0.0 - noise * (-g->noise_a);
+        /* p_ref = start + v (k h) */
+        p_ref = g->start_position + g->v_ref * ((double)k * g->h);
         /* FastIdle.ripple: A (sin(theta_b) cos(phi_j) + cos(theta_b) sin(phi_j)) dir, theta_b at the block's start */
         if (j == 0 || i == 0) {
             const double theta = two_pi * (g->start_position + g->v_ref * ((double)(k - j) * g->h)) / g->ripple_period;
             sin_b = sin(theta);
             cos_b = cos(theta);
         }
-        ripple[i] = g->ripple_amplitude * (sin_b * g->ripple_cos[j] + cos_b * g->ripple_sin[j]) * g->direction;
-    }
-    memcpy(zl, g->zi, sizeof zl);
-    memcpy(c, g->sos, sizeof c);
-    if (three) {
-        /* the closed loop's order 5 gives three sections each: the states as scalars, in registers */
-        double z00 = zl[0][0][0], z01 = zl[0][0][1], z10 = zl[0][1][0], z11 = zl[0][1][1];
-        double z20 = zl[0][2][0], z21 = zl[0][2][1], e00 = zl[1][0][0], e01 = zl[1][0][1];
-        double e10 = zl[1][1][0], e11 = zl[1][1][1], e20 = zl[1][2][0], e21 = zl[1][2][1];
-        for (i = 0; i < m; ++i) {
-            double u, x0, x1;
-            /* lfilter([1], [1, -a]): y = z + 1 x;  z = x 0 - y (-a) */
-            noise = z + 1.0 * white[i];
-            z = white[i] * 0.0 - noise * (-g->noise_a);
-            u = -(noise + ripple[i]);
-            /* scipy's sosfilt, both outputs from u (x_cur = 1 u) */
-            x0 = sos_step(c[0][0], &z00, &z01, 1.0 * u);
-            x1 = sos_step(c[1][0], &e00, &e01, 1.0 * u);
-            x0 = sos_step(c[0][1], &z10, &z11, x0);
-            x1 = sos_step(c[1][1], &e10, &e11, x1);
-            x0 = sos_step(c[0][2], &z20, &z21, x0);
-            x1 = sos_step(c[1][2], &e20, &e21, x1);
-            idle_outputs(g, i, x0, x1, cur, pos);
+        ripple = g->ripple_amplitude * (sin_b * g->ripple_cos[j] + cos_b * g->ripple_sin[j]) * g->direction;
+        u = -(noise + ripple);
+        /* scipy's sosfilt, both outputs from u (x_cur = 1 u) */
+        x0 = 1.0 * u;
+        x1 = 1.0 * u;
+        if (three) {
+            /* the closed loop's order 5 gives three sections each: written out, the states stay in registers */
+            x0 = sos_section(c[0][0], zl[0][0], x0);
+            x1 = sos_section(c[1][0], zl[1][0], x1);
+            x0 = sos_section(c[0][1], zl[0][1], x0);
+            x1 = sos_section(c[1][1], zl[1][1], x1);
+            x0 = sos_section(c[0][2], zl[0][2], x0);
+            x1 = sos_section(c[1][2], zl[1][2], x1);
+        } else {
+            for (sec = 0; sec < n0; ++sec) x0 = sos_section(c[0][sec], zl[0][sec], x0);
+            for (sec = 0; sec < n1; ++sec) x1 = sos_section(c[1][sec], zl[1][sec], x1);
         }
-        zl[0][0][0] = z00; zl[0][0][1] = z01; zl[0][1][0] = z10; zl[0][1][1] = z11;
-        zl[0][2][0] = z20; zl[0][2][1] = z21; zl[1][0][0] = e00; zl[1][0][1] = e01;
-        zl[1][1][0] = e10; zl[1][1][1] = e11; zl[1][2][0] = e20; zl[1][2][1] = e21;
-    } else {
-        for (i = 0; i < m; ++i) {
-            double u, x0, x1;
-            noise = z + 1.0 * white[i];
-            z = white[i] * 0.0 - noise * (-g->noise_a);
-            u = -(noise + ripple[i]);
-            x0 = 1.0 * u;
-            x1 = 1.0 * u;
-            for (sec = 0; sec < n0; ++sec) x0 = sos_step(c[0][sec], &zl[0][sec][0], &zl[0][sec][1], x0);
-            for (sec = 0; sec < n1; ++sec) x1 = sos_step(c[1][sec], &zl[1][sec][0], &zl[1][sec][1], x1);
-            idle_outputs(g, i, x0, x1, cur, pos);
-        }
+        /* the encoder: floor((p_ref + e) cpm) / cpm;  the current: i_ss + di */
+        pos[i] = floor((p_ref + x1) * g->counts_per_meter) / g->counts_per_meter;
+        cur[i] = g->i_ss + x0;
     }
     memcpy(g->zi, zl, sizeof zl);
     g->noise_state = noise;
