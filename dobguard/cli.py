@@ -78,6 +78,30 @@ def _cmd_verify_budget(args) -> int:
     return 0
 
 
+def _cmd_robustness(args) -> int:
+    from .studies.robustness import MISMATCHES, robustness, table
+
+    axes = ["x", "z"] if args.axis == "both" else [args.axis]
+    rows = None
+    if args.mismatch:
+        rows = [m.strip() for m in args.mismatch.split(",")]
+        unknown = [m for m in rows if m not in MISMATCHES]
+        if unknown:
+            raise ValueError(f"unknown mismatch {', '.join(unknown)}; known: {', '.join(MISMATCHES)}")
+    if not args.no_motion:
+        from .build import ensure_built
+        from .fmi.builds import DIST
+
+        ensure_built(DIST, args.build)
+    res = robustness(axes, hours=args.hours, hours_fixed=args.hours_fixed, build=args.build,
+                     out_dir=args.out or Path("dist") / "robustness", calibrations=args.calibrations,
+                     task_hours=args.task_hours, mismatches=rows, motion=not args.no_motion,
+                     drift_minutes=args.drift_minutes, scheduler=args.scheduler, workers=args.workers,
+                     serial=args.serial, budget=args.budget)
+    print(table(res))
+    return 0
+
+
 def _cmd_calibrate(args) -> int:
     import numpy as np
 
@@ -426,7 +450,7 @@ def _cmd_study(args) -> int:
 
 
 #: The commands whose --out is a results folder (the others': a file).
-FOLDER_OUT = ("replicate", "verify-budget")
+FOLDER_OUT = ("replicate", "verify-budget", "robustness")
 
 
 def _check_writable(path: Path, folder_out: bool = False) -> None:
@@ -564,6 +588,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None,
                    help="results folder (default ./dist/verify_budget): tasks, summary, a calibration made here")
     p.set_defaults(func=_cmd_verify_budget)
+    p = sub.add_parser("robustness", help="the false-alarm budget with the plant changed from the calibration "
+                                          "(friction, noise, mass), both detectors with and without adaptation")
+    _add_build(p)
+    p.add_argument("--hours", type=float, default=300.0,
+                   help="idle hours per mismatch with the adaptation (default 300)")
+    p.add_argument("--hours-fixed", type=float, default=2.0,
+                   help="idle hours per mismatch with the fixed nominal model (default 2)")
+    p.add_argument("--axis", choices=["x", "z", "both"], default="both", help="axis preset (default both)")
+    p.add_argument("--mismatch", default=None,
+                   help="rows, comma-separated (default all: nominal, viscous +30 %%, noise +20 %%, Coulomb +30 %%, "
+                        "mass -10 %%, mass +10 %%)")
+    p.add_argument("--no-motion", action="store_true",
+                   help="idle hours only (no strokes, reversals, drills and drift on the bench)")
+    p.add_argument("--drift-minutes", type=float, default=10.0,
+                   help="the drift scenario's ramp of the viscous friction, +30 %% over this long (0: none)")
+    p.add_argument("--calibrations", type=Path, default=None,
+                   help="folder with budget_<axis>.json of the nominal plant; default: calibrate here first")
+    p.add_argument("--budget", type=float, default=1e-3,
+                   help="false alarms per hour of a calibration made here (default 0.001)")
+    p.add_argument("--task-hours", type=float, default=10.0, help="idle hours per task, one seed each (default 10)")
+    p.add_argument("--scheduler", default=None, help="a Dask scheduler's address (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per CPU)")
+    p.add_argument("--serial", action="store_true", help="no Dask: the tasks one after the other here")
+    p.add_argument("--out", type=Path, default=None,
+                   help="results folder (default ./dist/robustness): tasks, tables, a calibration made here")
+    p.set_defaults(func=_cmd_robustness)
     p = sub.add_parser("calibrate", help="thresholds from an idle run (simulated, or a trace CSV)")
     _add_build(p)
     p.add_argument("--axis", choices=["x", "z"], default="x", help="axis preset (default x)")

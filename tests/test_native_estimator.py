@@ -28,7 +28,8 @@ from cross import build_driver, runner_env  # noqa: E402
 H = 1.25e-4
 VERSIONS = (2, 3)
 OUT_REAL = ("force_disturbance", "force_collision", "velocity", "collision", "exceeding", "detection_time",
-            "detection_count", "glr_statistic")
+            "detection_count", "glr_statistic", "adapt_force_offset", "adapt_damping_ratio",
+            "adapt_coulomb_ratio", "adapt_mass_ratio", "adapt_sigma_ratio", "model_health")
 
 
 def core_outputs(cur, pos, ack=None, start_time=0.0, cutting=None, **params):
@@ -38,6 +39,7 @@ def core_outputs(cur, pos, ack=None, start_time=0.0, cutting=None, **params):
     ack = np.zeros(len(cur), bool) if ack is None else ack
     cut = np.zeros(len(cur), bool) if cutting is None else np.asarray(cutting, bool)
     rows = [core.step(c, p, a, u) + (core.exceeding, core.detection_time, core.detection_count, core.statistic)
+            + core.adaptation
             for c, p, a, u in zip(np.asarray(cur).tolist(), np.asarray(pos).tolist(), ack.tolist(), cut.tolist())]
     return np.array(rows, dtype=float)
 
@@ -170,6 +172,29 @@ def test_detector_1_is_bit_equal_to_the_core(fmu, glr_parameters, name):
     assert np.abs(ref[:, 7]).max() > 3.0  # the statistic is live
     if name == "drill_7mm_x":
         assert ref[-1, 3] == 1.0          # and detects
+
+
+@pytest.mark.parametrize("detector", [0, 1])
+@pytest.mark.parametrize("name", ["drill_7mm_x", "long_drill_3mm_z"])
+def test_the_adaptation_is_bit_equal_to_the_core(fmu, glr_parameters, name, detector):
+    """adapt = 1 in C (FMI 2.0 and 3.0): every output of every sample, the learnt terms and model_health
+    included, equals the Python core's on a plant whose viscous friction is 30 % above the model."""
+    from ballscrew_axis import BallScrewAxis
+    from ballscrew_axis.variables import DEFAULTS
+
+    sc = PAPER_SCENARIOS[name].with_seed(3)
+    plant_params = {**DEFAULTS, **sc.plant_parameters()}
+    plant = BallScrewAxis(**{**plant_params, "damping": 1.3 * plant_params["damping"]})
+    plant.reset()
+    cur, pos = np.empty(sc.steps()), np.empty(sc.steps())
+    for k in range(sc.steps()):
+        cur[k], pos[k] = plant.current_ref, plant.position
+        plant.step(False)
+    params = {**sc.estimator_parameters(), **(glr_parameters if detector else {}), "adapt": 1, "adapt_time": 1.0}
+    ref = core_outputs(cur, pos, **params)
+    got = fmu_outputs(run_estimator_fmu(fmu, cur, pos, parameters=params))
+    assert got.tobytes() == ref.tobytes(), name
+    assert abs(ref[-1, 9] - 1.0) > 0.01  # it learnt (the damping ratio moved)
 
 
 @pytest.mark.parametrize("detector", [0, 1])

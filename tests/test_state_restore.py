@@ -54,6 +54,21 @@ ESTIMATOR_CASES = [
     ("ms.host_t=inf", "host_time = inf is not finite", ("host_time", math.inf)),
     ("ms.host_cur=nan", "host_current_ref = nan is not finite", ("host_current_ref", math.nan)),
     ("ms.host_pos=nan", "host_position = nan is not finite", ("host_position", math.nan)),
+    # the adaptation (its sums are the prior's, 25 I, after 50 samples at rest; the variance glr_sigma^2 = 1)
+    ("ms.adapt_vprev=nan", "adapt_velocity = nan is not finite", ("adapt_velocity", math.nan)),
+    ("ms.adapt_sa=inf", "adapt_acceleration_state = inf is not finite", ("adapt_acceleration_state", math.inf)),
+    ("ms.adapt_info[4]=nan", "adapt_information[4] = nan is not finite", ("adapt_information", (4, math.nan))),
+    ("ms.adapt_info[0]=-1", "adapt_information is not positive definite (pivot 0 = -1.0)",
+     ("adapt_information", (0, -1.0))),
+    ("ms.adapt_info[1]=30", "adapt_information is not positive definite (pivot 1 = -11.0)",
+     ("adapt_information", (1, 30.0))),
+    ("ms.adapt_vec[1]=3", "adapt_parameters[1] = 0.0 is not the solution 0.12 of adapt_information and adapt_vector",
+     ("adapt_vector", (1, 3.0))),
+    ("ms.adapt_theta[2]=0.5", "adapt_parameters[2] = 0.5 is not the solution 0.0 of adapt_information and "
+     "adapt_vector", ("adapt_parameters", (2, 0.5))),
+    ("ms.adapt_var=0", "adapt_variance = 0.0 is not > 0", ("adapt_variance", 0.0)),
+    ("ms.adapt_var=-inf", "adapt_variance = -inf is not finite", ("adapt_variance", -math.inf)),
+    ("ms.adapt_quiet=2", "adapt_quiet = 2 is outside [0, 1]", ("adapt_quiet", 2)),
     # only in the C state: the ring of residuals, the derived constants, the layer's fields
     ("ms.rpos=128", "rpos = 128 is outside [0, 127]", None),
     ("ms.rpos=-2147483648", "rpos = -2147483648 is outside [0, 127]", None),
@@ -64,6 +79,9 @@ ESTIMATOR_CASES = [
     ("ms.n_required=0", "constant 'n_required' is not the one its parameters give", None),
     ("ms.filter_window[0]=100000", "constant 'filter_window' is not the one its parameters give", None),
     ("ms.glr=1", "constant 'glr' is not the one its parameters give", None),
+    ("ms.adapt=1", "constant 'adapt' is not the one its parameters give", None),
+    ("ms.adapt_lambda=0.5", "constant 'adapt_lambda' is not the one its parameters give", None),
+    ("ms.adapt_info0[9]=1", "constant 'adapt_info0' is not the one its parameters give", None),
     ("vars.force_collision=nan", "force_collision = nan is not finite", None),
     ("vars.collision=2", "collision = 2 is outside [0, 1]", None),
 ]

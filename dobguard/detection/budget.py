@@ -251,7 +251,7 @@ class TailModel:
 def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, levels: Sequence[float],
                 seed: int, plant: Mapping[str, Any] | None = None, settle: float = 0.05,
                 chunk: int = 1 << 18, rules: Mapping[str, tuple] | None = None,
-                host_every: int = 1, progress: bool = False) -> UpcrossingCounter:
+                host_every: int = 1, progress: bool = False, acknowledge: bool = False) -> UpcrossingCounter:
     """Alarms of detector 1 at ``levels`` over ``hours`` of idle cruise on the fast path.
 
     ``rules`` (name -> (upper, lower, consecutive)): the paper rule's detections
@@ -260,11 +260,18 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
     ``counter.detections``.  ``host_every``: the estimator as a host
     stepping it every that many samples runs it (:class:`FastIdle`).  Where the C library builds,
     generator, estimator and counters run in C (the same counts bit for bit); ``progress``: a bar.
+    ``settle``: the first seconds, not counted.  ``acknowledge``: each alarm is acknowledged once its
+    exceedance ends (``auto_acknowledge``: with ``adapt = 1``, which learns nothing while an alarm is
+    latched, an operator's acknowledgement).  With ``adapt = 1`` the estimator's ``settle_time`` is at
+    least ``settle``: the fast path starts in cruise while the estimator primes at rest, and the start
+    transient is nothing to learn from.
     """
     from threadpoolctl import threadpool_limits
 
     from .fastpath import FastIdle
 
+    if int(estimator.get("adapt", 0)) == 1:
+        estimator = {**estimator, "settle_time": max(float(estimator.get("settle_time", 0.0)), settle)}
     fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed, host_every=host_every)
     h = fast.plant.h
     n_total = int(round(hours * SECONDS_PER_HOUR / h))
@@ -280,7 +287,8 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
         done = 0
         while done < n_total:
             n = min(C_CHUNK, n_total - done)
-            c = fast._native.count(n, counter.levels, [rules[k] for k in names], skip, deadband, c)
+            c = fast._native.count(n, counter.levels, [rules[k] for k in names], skip, deadband, c,
+                                   acknowledge=acknowledge)
             done += n
             bar.update(n * h / SECONDS_PER_HOUR)
         bar.close()
@@ -295,7 +303,7 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
         while done < n_total:
             n = min(chunk, n_total - done)
             cur, pos = fast.chunk(n)
-            res = fast.est.run(cur, pos)
+            res = fast.est.run(cur, pos, auto_acknowledge=acknowledge)
             stat = directional(res.statistic, res.velocity, deadband)
             force = res.force_collision
             detections = res.detections

@@ -105,6 +105,8 @@ class FastIdle:
         h, kf, m = ax.h, ax.kf, ax.mass_total
         if p["two_mass"]:
             raise ValueError("the fast path models the rigid axis only (two_mass = false)")
+        if p["damping_rate"] != 0.0:
+            raise ValueError("the fast path linearizes at a constant viscous friction (damping_rate = 0)")
         self.direction = 1.0 if p["end_position"] >= p["start_position"] else -1.0
         self.v_ref = self.direction * p["feed_rate"]
         coulomb = p["coulomb"] * self.direction

@@ -62,7 +62,8 @@ class IdleCounters(ctypes.Structure):
                 ("upper", ctypes.c_double * MAX_RULES), ("lower", ctypes.c_double * MAX_RULES),
                 ("consecutive", ctypes.c_int64 * MAX_RULES), ("run_up", ctypes.c_int64 * MAX_RULES),
                 ("run_lo", ctypes.c_int64 * MAX_RULES), ("rule_counts", ctypes.c_int64 * MAX_RULES),
-                ("detections", ctypes.c_int64), ("screen", ctypes.c_int32), ("exact", ctypes.c_int64)]
+                ("detections", ctypes.c_int64), ("screen", ctypes.c_int32), ("acknowledge", ctypes.c_int32),
+                ("exact", ctypes.c_int64)]
 _F64 = np.ctypeslib.ndpointer(dtype=np.float64, flags="C_CONTIGUOUS")
 _U8 = np.ctypeslib.ndpointer(dtype=np.uint8, flags="C_CONTIGUOUS")
 
@@ -139,11 +140,14 @@ def load_library(dest_dir: Path | None = None) -> ctypes.CDLL:
         lib.est_vars_size.restype = lib.est_state_size.restype = ctypes.c_size_t
         lib.est_defaults.argtypes = [ctypes.c_void_p]
         lib.est_set.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_double]
+        lib.est_get.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.POINTER(ctypes.c_double)]
+        lib.est_learnt_size.restype = ctypes.c_size_t
+        lib.est_learnt_get.argtypes = lib.est_learnt_set.argtypes = [ctypes.c_void_p, _F64]
         lib.est_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
         lib.est_sample_index.argtypes = [ctypes.c_void_p]
         lib.est_sample_index.restype = ctypes.c_int64
         lib.est_run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _F64, _F64, ctypes.c_void_p, ctypes.c_void_p,
-                                ctypes.c_int64, _F64, _F64, _F64, _F64, _U8, _U8, _U8]
+                                ctypes.c_int64, ctypes.c_int, _F64, _F64, _F64, _F64, _U8, _U8, _U8]
         lib.est_run.restype = ctypes.c_int64
         if hasattr(lib, "idle_count"):  # built with numpy's random library
             lib.idle_chunk.argtypes = [ctypes.POINTER(IdleGen), ctypes.c_void_p, ctypes.c_int64, _F64, _F64]
@@ -194,8 +198,59 @@ class NativeEstimator:
         """Samples processed since the last reset."""
         return int(self._lib.est_sample_index(self._state))
 
-    def run(self, current_ref, position, acknowledge=None, cutting=None):
-        """Process whole arrays (see :meth:`CollisionEstimator.run`); continues from the state.
+    @property
+    def adaptation(self) -> tuple[float, float, float, float, float, int]:
+        """The adaptation's outputs after the last sample (see :attr:`CollisionEstimator.adaptation`)."""
+        from collision_estimator.core import ADAPTATION_OUTPUTS
+        from collision_estimator.variables import VARIABLES
+
+        vr = {v.name: i for i, v in enumerate(VARIABLES)}
+        value = ctypes.c_double()
+        out = []
+        for name in ADAPTATION_OUTPUTS:
+            if self._lib.est_get(self._vars, vr[name], ctypes.byref(value)):
+                raise NativeBuildError(f"the library has no variable {name}")
+            out.append(value.value)
+        return (*out[:5], int(out[5]))
+
+    def learnt(self) -> dict[str, Any]:
+        """The adaptation's learnt model (see :meth:`CollisionEstimator.learnt`)."""
+        from collision_estimator.core import ADAPT_INFO, ADAPT_TERMS
+
+        buf = np.empty(int(self._lib.est_learnt_size()))
+        self._lib.est_learnt_get(self._state, buf)
+        t = ADAPT_TERMS
+        return {"adapt_information": buf[:ADAPT_INFO].tolist(), "adapt_vector": buf[ADAPT_INFO:ADAPT_INFO + t].tolist(),
+                "adapt_parameters": buf[ADAPT_INFO + t:ADAPT_INFO + 2 * t].tolist(), "adapt_variance": float(buf[-1])}
+
+    def load_learnt(self, learnt: dict[str, Any]) -> None:
+        """Start the adaptation from a learnt model (see :meth:`CollisionEstimator.load_learnt`: its checks)."""
+        from collision_estimator import CollisionEstimator
+
+        check = CollisionEstimator(**self.params.as_dict())
+        check.load_learnt(learnt)  # refuses what a run cannot produce, with the core's words
+        model = check.learnt()
+        buf = np.array(model["adapt_information"] + model["adapt_vector"] + model["adapt_parameters"]
+                       + [model["adapt_variance"]])
+        self._lib.est_learnt_set(self._state, buf)
+
+    def snapshot(self) -> tuple[bytes, bytes, float]:
+        """The whole C state (run state, outputs, start time), for :meth:`restore` on this estimator or
+        one made with the same parameters: e.g. a warmed-up adaptation that several runs continue from."""
+        return self._state.raw, self._vars.raw, self.start_time
+
+    def restore(self, snapshot: tuple[bytes, bytes, float]) -> None:
+        """Continue from a :meth:`snapshot` of an estimator with the same parameters."""
+        state, variables, start_time = snapshot
+        if len(state) != len(self._state.raw) or len(variables) != len(self._vars.raw):
+            raise ValueError("not a snapshot of this library's estimator")
+        ctypes.memmove(self._state, state, len(state))
+        ctypes.memmove(self._vars, variables, len(variables))
+        self.start_time = float(start_time)
+
+    def run(self, current_ref, position, acknowledge=None, cutting=None, auto_acknowledge=False):
+        """Process whole arrays (see :meth:`CollisionEstimator.run`, ``auto_acknowledge`` too); continues
+        from the state.
 
         Raises
         ------
@@ -219,7 +274,8 @@ class NativeEstimator:
         if self._lib.est_run(self._state, self._vars, cur, pos,
                              None if ack is None else ack.ctypes.data_as(ctypes.c_void_p),
                              None if cut is None else cut.ctypes.data_as(ctypes.c_void_p),
-                             n, f_dist, f_col, vel, stat, col, exc, det) < 0:
+                             n, int(bool(auto_acknowledge) and ack is None), f_dist, f_col, vel, stat, col, exc,
+                             det) < 0:
             raise MemoryError("the estimator's C core could not allocate its work arrays")
         return EstimatorResult(force_disturbance=f_dist, force_collision=f_col, velocity=vel,
                                collision=col.astype(bool), exceeding=exc.astype(bool),
@@ -286,11 +342,12 @@ class NativeIdle:
         return cur, pos
 
     def count(self, n: int, levels, rules, skip: int, deadband: float, counters: "IdleCounters | None" = None,
-              screen: bool = True) -> IdleCounters:
+              screen: bool = True, acknowledge: bool = False) -> IdleCounters:
         """Generate ``n`` samples, run the estimator on them and count (``counters`` carried on, or new).
 
         ``levels``: upcrossing levels of the directional statistic; ``rules``: (upper, lower,
         consecutive) of the paper rule on F_col^; ``skip``: samples not counted at the start;
+        ``acknowledge``: each alarm acknowledged once its exceedance ends (``auto_acknowledge``);
         ``screen``: detector 1's bank exactly only where its statistic may reach a level or the
         threshold (a float estimate with a proven margin decides; the same counts, tested).
         """
@@ -305,6 +362,7 @@ class NativeIdle:
             c = IdleCounters()
             c.n_levels, c.n_rules, c.deadband, c.skip = len(levels), len(rules), float(deadband), int(skip)
             c.screen = 1 if screen else 0
+            c.acknowledge = 1 if acknowledge else 0
             for i, u in enumerate(levels):
                 c.levels[i] = float(u)
             for i, (upper, lower, consecutive) in enumerate(rules):

@@ -37,6 +37,7 @@ BASE_UNITS: dict[str, dict[str, float]] = {
     "rad/s": {"rad": 1, "s": -1},
     "N.m/A": {"kg": 1, "m": 2, "s": -2, "A": -1},
     "N/(m/s)": {"kg": 1, "s": -1},
+    "N/(m/s)/s": {"kg": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2},
     "N.m": {"kg": 1, "m": 2, "s": -2},
     "kg.m2": {"kg": 1, "m": 2},

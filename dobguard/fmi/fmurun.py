@@ -281,8 +281,11 @@ class FmuInstance:
         self.close()
 
 
-ESTIMATOR_OUTPUTS_REAL = ("force_disturbance", "force_collision", "velocity", "glr_statistic", "detection_time")
+ESTIMATOR_OUTPUTS_REAL = ("force_disturbance", "force_collision", "velocity", "glr_statistic", "detection_time",
+                          "adapt_force_offset", "adapt_damping_ratio", "adapt_coulomb_ratio", "adapt_mass_ratio",
+                          "adapt_sigma_ratio")
 ESTIMATOR_OUTPUTS_BOOL = ("collision", "exceeding")
+ESTIMATOR_OUTPUTS_INT = ("detection_count", "model_health")
 
 
 def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.ndarray,
@@ -336,7 +339,7 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
     fmu.initialize(parameters, start_time=start_time, stop_time=start_time + n * h)
 
     dtype = [("time", float)] + [(k, float) for k in ESTIMATOR_OUTPUTS_REAL] + \
-            [(k, bool) for k in ESTIMATOR_OUTPUTS_BOOL] + [("detection_count", np.int32)]
+            [(k, bool) for k in ESTIMATOR_OUTPUTS_BOOL] + [(k, np.int32) for k in ESTIMATOR_OUTPUTS_INT]
     out = np.zeros(n, dtype=dtype)
     vr_in = fmu.vr_array(["current_ref", "position"])
     vr_ack = fmu.vr_array(["acknowledge"])
@@ -344,12 +347,12 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
     buf_cut = fmu.bool_array(1)
     vr_real = fmu.vr_array(ESTIMATOR_OUTPUTS_REAL)
     vr_bool = fmu.vr_array(ESTIMATOR_OUTPUTS_BOOL)
-    vr_int = fmu.vr_array(["detection_count"])
+    vr_int = fmu.vr_array(ESTIMATOR_OUTPUTS_INT)
     buf_in = (ctypes.c_double * 2)()
     buf_ack = fmu.bool_array(1)
     buf_real = (ctypes.c_double * len(ESTIMATOR_OUTPUTS_REAL))()
     buf_bool = fmu.bool_array(len(ESTIMATOR_OUTPUTS_BOOL))
-    buf_int = (ctypes.c_int * 1)()
+    buf_int = (ctypes.c_int * len(ESTIMATOR_OUTPUTS_INT))()
     c = fmu.c
     do_step, set_real, get_real = fmu.raw_do_step, fmu.raw_set_real, fmu.raw_get_real
     set_bool, get_bool, get_int = fmu.raw_set_boolean, fmu.raw_get_boolean, fmu.raw_get_integer
@@ -384,8 +387,8 @@ def run_estimator_fmu(fmu: FmuInstance, current_ref: np.ndarray, position: np.nd
             raise err
         get_real(c, vr_real, len(ESTIMATOR_OUTPUTS_REAL), buf_real)
         get_bool(c, vr_bool, len(ESTIMATOR_OUTPUTS_BOOL), buf_bool)
-        get_int(c, vr_int, 1, buf_int)
-        rows.append((t, *buf_real, *buf_bool, buf_int[0]))
+        get_int(c, vr_int, len(ESTIMATOR_OUTPUTS_INT), buf_int)
+        rows.append((t, *buf_real, *buf_bool, *buf_int))
     _fill_rows(out, rows)
     return out
 

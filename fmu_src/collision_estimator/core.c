@@ -70,6 +70,17 @@ static int check_parameters(const ModelVars *v, char *msg, size_t n)
             }
         }
     }
+    if (v->adapt == 1) {
+        if (v->adapt_time < v->sample_time) {
+            snprintf(msg, n, "parameter 'adapt_time' (%s s) must be at least 'sample_time' (%s s) with adapt = 1",
+                     dob_repr(v->adapt_time, a), dob_repr(v->sample_time, b));
+            return 1;
+        }
+        if (v->adapt_band <= 0.0) {
+            snprintf(msg, n, "parameter 'adapt_band' must be > 0 with adapt = 1, got %s", dob_repr(v->adapt_band, a));
+            return 1;
+        }
+    }
     gh = v->cutoff * v->sample_time;
     if (gh > MAX_CUTOFF_TIMES_STEP) {
         snprintf(msg, n, "parameter 'cutoff' = %s rad/s is too high for sample_time = %s s: "
@@ -103,6 +114,67 @@ static void reset_run(ModelState *s, double start_time)
     /* host_step: no communication point yet (the first step holds) */
     s->host_primed = 0;
     s->host_t = s->host_cur = s->host_pos = 0.0;
+    /* adaptation: the regressor's filter at rest, the prior alone, the terms at nominal, var = glr_sigma^2 */
+    s->adapt_vprev = s->adapt_sa = 0.0;
+    for (i = 0; i < EST_ADAPT_INFO; ++i) s->adapt_info[i] = s->adapt_info0[i];
+    for (i = 0; i < EST_ADAPT_TERMS; ++i) s->adapt_vec[i] = s->adapt_theta[i] = 0.0;
+    s->adapt_var = s->glr_sigma * s->glr_sigma;
+    s->adapt_quiet = 1;
+}
+
+/* core._tri: the index of A_ij (i <= j) in the packed upper triangle */
+static int adapt_tri(int i, int j) { return i * EST_ADAPT_TERMS - i * (i - 1) / 2 + (j - i); }
+
+/* core.adapt_solve: A theta = b by LDL^T without pivoting (A positive definite: the prior is on its
+ * diagonal), every sum in core.py's order; the pivots d into d (NULL: not wanted) */
+static void adapt_solve(const double *info, const double *vec, double *theta, double *pivots)
+{
+    double low[EST_ADAPT_TERMS][EST_ADAPT_TERMS], d[EST_ADAPT_TERMS], y[EST_ADAPT_TERMS], acc;
+    int i, j, k;
+    for (j = 0; j < EST_ADAPT_TERMS; ++j) {
+        /* d_j = A_jj - sum_k L_jk^2 d_k;  L_ij = (A_ij - sum_k L_ik L_jk d_k) / d_j */
+        acc = info[adapt_tri(j, j)];
+        for (k = 0; k < j; ++k) acc -= low[j][k] * low[j][k] * d[k];
+        d[j] = acc;
+        for (i = j + 1; i < EST_ADAPT_TERMS; ++i) {
+            acc = info[adapt_tri(j, i)];
+            for (k = 0; k < j; ++k) acc -= low[i][k] * low[j][k] * d[k];
+            low[i][j] = acc / d[j];
+        }
+    }
+    /* L y = b, then L^T theta = D^-1 y */
+    for (i = 0; i < EST_ADAPT_TERMS; ++i) {
+        acc = vec[i];
+        for (k = 0; k < i; ++k) acc -= low[i][k] * y[k];
+        y[i] = acc;
+    }
+    for (i = EST_ADAPT_TERMS - 1; i >= 0; --i) {
+        acc = y[i] / d[i];
+        for (k = i + 1; k < EST_ADAPT_TERMS; ++k) acc -= low[k][i] * theta[k];
+        theta[i] = acc;
+    }
+    if (pivots) {
+        for (j = 0; j < EST_ADAPT_TERMS; ++j) pivots[j] = d[j];
+    }
+}
+
+/* CollisionEstimator._learn_model: A = lam A + w phi phi' + w rho^2 I;  b = lam b + w phi F_col,nominal;
+ * theta = A^-1 b */
+static void adapt_learn(ModelState *s, const double *phi, double f_nom)
+{
+    const double lam = s->adapt_lambda, w = s->adapt_weight, prior = s->adapt_prior;
+    int i, j, k = 0;
+    for (i = 0; i < EST_ADAPT_TERMS; ++i) {
+        for (j = i; j < EST_ADAPT_TERMS; ++j) {
+            if (i == j)
+                s->adapt_info[k] = lam * s->adapt_info[k] + (w * (phi[i] * phi[j]) + prior);
+            else
+                s->adapt_info[k] = lam * s->adapt_info[k] + w * (phi[i] * phi[j]);
+            ++k;
+        }
+        s->adapt_vec[i] = lam * s->adapt_vec[i] + w * (phi[i] * f_nom);
+    }
+    adapt_solve(s->adapt_info, s->adapt_vec, s->adapt_theta, NULL);
 }
 
 /* core.glr_bank: a unit force step and ramp through the low-pass twice, whitened; each window's norm */
@@ -193,6 +265,28 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->rule_lower = v->threshold_lower;
     s->rule_count = v->consecutive;
     s->interpolate = v->input_interpolation == 1;
+    /* adaptation: scale_i = band nominal_i (static force: band (Can + |Mzn g|)); w = h/tau, lam = 1 - w;
+     * the prior w rho^2; A starts at rho^2 I; the guard at guard x the paper thresholds' half band from their
+     * midpoint (both detectors: a model mismatch raises detector 1's statistic as a collision does) */
+    s->adapt = v->adapt == 1;
+    s->adapt_band = v->adapt_band;
+    s->adapt_scale[0] = v->adapt_band * (v->coulomb + fabs(s->force_gravity));
+    s->adapt_scale[1] = v->adapt_band * v->damping;
+    s->adapt_scale[2] = v->adapt_band * v->coulomb;
+    s->adapt_scale[3] = v->adapt_band * v->mass_total;
+    s->adapt_weight = v->sample_time / v->adapt_time;
+    s->adapt_lambda = 1.0 - s->adapt_weight;
+    {
+        const double rho2 = v->adapt_prior * v->adapt_prior;
+        int i, j, k = 0;
+        s->adapt_prior = s->adapt_weight * rho2;
+        for (i = 0; i < EST_ADAPT_TERMS; ++i) {
+            for (j = i; j < EST_ADAPT_TERMS; ++j) s->adapt_info0[k++] = i == j ? rho2 : 0.0;
+        }
+    }
+    s->adapt_acceleration = v->adapt_acceleration;
+    s->adapt_mid = (v->threshold + v->threshold_lower) / 2.0;
+    s->adapt_guard = v->adapt_guard * ((v->threshold - v->threshold_lower) / 2.0);
     reset_run(s, start_time);
     return 0;
 }
@@ -220,10 +314,10 @@ static void detect(ModelState *s, int64_t n)
 
 /* CollisionEstimator._glr_step, first half: whiten x = value - mean against its history (the history starts
  * at the first sample's x) and push x into it; the residual r, 0 where muted */
-static double glr_whiten(ModelState *s, double value, int64_t n, int mute)
+static double glr_whiten(ModelState *s, double value, int64_t n, int mute, int learn)
 {
     const double x = value - s->glr_mean;
-    double acc = 0.0;
+    double acc = 0.0, u, r;
     int i;
     if (n == 0) {
         for (i = 0; i < EST_WHITEN_ORDER; ++i) s->hx[i] = x;
@@ -233,7 +327,12 @@ static double glr_whiten(ModelState *s, double value, int64_t n, int mute)
     for (i = EST_WHITEN_ORDER - 1; i > 0; --i) s->hx[i] = s->hx[i - 1];
     s->hx[0] = x;
     /* muted (while cutting and in the pause after it): the residual enters the bank as no evidence */
-    return mute ? 0.0 : (x - acc) / s->glr_sigma;
+    if (!s->adapt) return mute ? 0.0 : (x - acc) / s->glr_sigma;
+    u = x - acc;
+    r = mute ? 0.0 : u / sqrt(s->adapt_var);
+    /* var += w (u^2 - var): the innovation variance, on the samples the model learns from */
+    if (learn) s->adapt_var = s->adapt_var + s->adapt_weight * (u * u - s->adapt_var);
+    return r;
 }
 
 /* The residual ring: r written twice (a window is one contiguous read), rpos its slot */
@@ -264,9 +363,9 @@ static double glr_statistic(const ModelState *s, const double *end)
 }
 
 /* CollisionEstimator._glr_step: whiten, push the residual, the bank's signed statistic of largest magnitude */
-static double glr_step(ModelState *s, double value, int64_t n, int mute)
+static double glr_step(ModelState *s, double value, int64_t n, int mute, int learn)
 {
-    glr_push(s, glr_whiten(s, value, n, mute));
+    glr_push(s, glr_whiten(s, value, n, mute, learn));
     s->statistic = glr_statistic(s, s->rbuf + s->rpos + EST_GLR_HISTORY + 1);
     return s->statistic;
 }
@@ -282,13 +381,15 @@ typedef struct {
     /* detector 1: the value whitened into the bank, muted or not; bank: the test is the statistic */
     double bank_in;
     int mute, bank;
+    /* adapt: this sample updates the learnt model (and detector 1's innovation variance) */
+    int learn;
 } SampleFront;
 
 /* CollisionEstimator.step, first part: the DOB, the nominal model and the cutting level */
 DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref, double position, SampleFront *o)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
-    double f_in, f_f, vel, w, y, f_l, sgn, f_col;
+    double f_in, f_f, vel, w, y, f_l, sgn, f_col, f_nom = 0.0, acc = 0.0, phi[EST_ADAPT_TERMS];
     int64_t n;
 
     if (!s->primed) prime(s, current_ref, position);
@@ -315,6 +416,20 @@ DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref,
     }
     /* F_col = ((F_l - Mzn g) - Dan v) - Can sgn(v) */
     f_col = f_l - s->force_gravity - s->damping * vel - s->coulomb * sgn;
+    if (s->adapt) {
+        /* a^ = gamma (v - v_prev) + sa;  sa = -beta a^: (g/(s+g))^2 s^2 z, the mass error's regressor */
+        const double *th = s->adapt_theta;
+        acc = c * (vel - s->adapt_vprev) + s->adapt_sa;
+        s->adapt_sa = -b * acc;
+        s->adapt_vprev = vel;
+        phi[0] = s->adapt_scale[0];
+        phi[1] = s->adapt_scale[1] * vel;
+        phi[2] = s->adapt_scale[2] * sgn;
+        phi[3] = s->adapt_scale[3] * acc;
+        f_nom = f_col;
+        /* F_col = F_col,nominal - phi . theta (the learnt change of the model) */
+        f_col = f_nom - (((phi[0] * th[0] + phi[1] * th[1]) + phi[2] * th[2]) + phi[3] * th[3]);
+    }
     o->f_l = f_l;
     o->f_col = f_col;
     o->vel = vel;
@@ -338,6 +453,19 @@ DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref,
     }
     /* the pause after a change of cutting */
     o->paused = n - s->cut_edge < s->n_cut_settle;
+    /* learn in non-cutting motion after a quiet sample, outside every pause, with no alarm latched */
+    o->learn = s->adapt && !cutting && !o->paused && n >= s->n_settle && !s->latched && s->adapt_quiet
+               && (vel > s->deadband || vel < -s->deadband);
+    if (o->learn) {
+        /* the mass only from commanded accelerations (the random force's would teach it to cancel noise) */
+        if (!(acc > s->adapt_acceleration || acc < -s->adapt_acceleration)) phi[3] = 0.0;
+        adapt_learn(s, phi, f_nom);
+    }
+    if (s->adapt) {
+        /* quiet (the next sample may learn): this sample's estimate stayed within the guard */
+        const double d = f_col - s->adapt_mid;
+        s->adapt_quiet = -s->adapt_guard < d && d < s->adapt_guard;
+    }
     if (cutting) {
         /* L += lam ((F_col - mean) - L): the cutting level; the paper's rule on F_col - L */
         s->cut_level = s->cut_level + s->cut_lambda * ((f_col - s->cut_mid) - s->cut_level);
@@ -359,6 +487,29 @@ DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref,
     } else {
         o->test = f_col;
     }
+}
+
+/* CollisionEstimator.adaptation: the learnt offset, the ratios to nominal (theta_i in bands of nominal_i:
+ * 1 + band theta_i), the tracked sigma's ratio, model_health's bits (1, 2, 4, 8: a term beyond its band,
+ * 16: sigma) */
+static void adapt_outputs(const ModelState *s, ModelVars *v)
+{
+    const double *th = s->adapt_theta;
+    const double band = s->adapt_band;
+    double sigma = 1.0;
+    int32_t health = 0;
+    int i;
+    if (s->adapt && s->glr) sigma = sqrt(s->adapt_var) / s->glr_sigma;
+    for (i = 0; i < EST_ADAPT_TERMS; ++i) {
+        if (th[i] > 1.0 || th[i] < -1.0) health += 1 << i;
+    }
+    if (sigma - 1.0 > band || sigma - 1.0 < -band) health += 16;
+    v->adapt_force_offset = s->adapt_scale[0] * th[0];
+    v->adapt_damping_ratio = 1.0 + band * th[1];
+    v->adapt_coulomb_ratio = 1.0 + band * th[2];
+    v->adapt_mass_ratio = 1.0 + band * th[3];
+    v->adapt_sigma_ratio = sigma;
+    v->model_health = health;
 }
 
 /* CollisionEstimator.step, last part: the decision on the tested value, and the outputs */
@@ -383,7 +534,6 @@ DOB_INLINE void sample_back(ModelState *s, ModelVars *v, const SampleFront *o)
     } else {
         s->run_up = s->run_lo = 0;
     }
-
     v->force_disturbance = o->f_l;
     v->force_collision = o->f_col;
     v->velocity = o->vel;
@@ -395,6 +545,7 @@ DOB_INLINE void sample_back(ModelState *s, ModelVars *v, const SampleFront *o)
                         : s->start_time + (double)s->detection_index * s->sample_time;
     /* an FMI Integer: saturates (2^31 detections are days of alarms) */
     v->detection_count = s->detection_count > INT32_MAX ? INT32_MAX : (int32_t)s->detection_count;
+    adapt_outputs(s, v);
 }
 
 /* CollisionEstimator.step: one sample with these inputs (acknowledge and cutting from v) */
@@ -403,7 +554,7 @@ static void sample(ModelState *s, ModelVars *v, double current_ref, double posit
     SampleFront o;
     sample_front(s, v->cutting != 0, current_ref, position, &o);
     if (s->glr) {
-        const double t = glr_step(s, o.bank_in, o.n, o.mute);
+        const double t = glr_step(s, o.bank_in, o.n, o.mute, o.learn);
         if (o.bank) o.test = t;
     }
     sample_back(s, v, &o);
@@ -479,7 +630,9 @@ static const DobConstant EST_CONSTANTS[] = {
     EST_CONSTANT(glr_mean), EST_CONSTANT(glr_sigma), EST_CONSTANT(whiten), EST_CONSTANT(shape),
     EST_CONSTANT(filter_window), EST_CONSTANT(filter_ramp), EST_CONSTANT(filter_norm), EST_CONSTANT(cut_lambda),
     EST_CONSTANT(cut_mid), EST_CONSTANT(rule_upper), EST_CONSTANT(rule_lower), EST_CONSTANT(rule_count),
-    EST_CONSTANT(n_cut_settle), EST_CONSTANT(interpolate),
+    EST_CONSTANT(n_cut_settle), EST_CONSTANT(interpolate), EST_CONSTANT(adapt), EST_CONSTANT(adapt_scale),
+    EST_CONSTANT(adapt_lambda), EST_CONSTANT(adapt_weight), EST_CONSTANT(adapt_prior), EST_CONSTANT(adapt_info0),
+    EST_CONSTANT(adapt_guard), EST_CONSTANT(adapt_mid), EST_CONSTANT(adapt_band), EST_CONSTANT(adapt_acceleration),
 };
 
 /* CollisionEstimator.set_state's checks, in its order and with its messages (sample_index first: the
@@ -525,6 +678,39 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *v,
         || dob_check_finite(msg, n, "host_current_ref", s->host_cur)
         || dob_check_finite(msg, n, "host_position", s->host_pos))
         return 1;
+    /* the adaptation (core._check_adaptation): A positive definite, theta its solution bit for bit */
+    if (dob_check_finite(msg, n, "adapt_velocity", s->adapt_vprev)
+        || dob_check_finite(msg, n, "adapt_acceleration_state", s->adapt_sa)
+        || dob_check_finite_array(msg, n, "adapt_information", s->adapt_info, EST_ADAPT_INFO)
+        || dob_check_finite_array(msg, n, "adapt_vector", s->adapt_vec, EST_ADAPT_TERMS)
+        || dob_check_finite_array(msg, n, "adapt_parameters", s->adapt_theta, EST_ADAPT_TERMS))
+        return 1;
+    {
+        double solved[EST_ADAPT_TERMS], pivots[EST_ADAPT_TERMS];
+        char a[32], b[32];
+        adapt_solve(s->adapt_info, s->adapt_vec, solved, pivots);
+        for (j = 0; j < EST_ADAPT_TERMS; ++j) {
+            if (!(pivots[j] > 0.0 && isfinite(pivots[j]))) {
+                snprintf(msg, n, "%s: adapt_information is not positive definite (pivot %d = %s)", MODEL_STATE_LABEL,
+                         j, dob_repr(pivots[j], a));
+                return 1;
+            }
+        }
+        for (j = 0; j < EST_ADAPT_TERMS; ++j) {
+            if (s->adapt_theta[j] != solved[j]) {
+                snprintf(msg, n, "%s: adapt_parameters[%d] = %s is not the solution %s of adapt_information and "
+                         "adapt_vector", MODEL_STATE_LABEL, j, dob_repr(s->adapt_theta[j], a), dob_repr(solved[j], b));
+                return 1;
+            }
+        }
+    }
+    if (dob_check_finite(msg, n, "adapt_variance", s->adapt_var)) return 1;
+    if (!(s->adapt_var > 0.0)) {
+        char a[32];
+        snprintf(msg, n, "%s: adapt_variance = %s is not > 0", MODEL_STATE_LABEL, dob_repr(s->adapt_var, a));
+        return 1;
+    }
+    if (dob_check_within(msg, n, "adapt_quiet", s->adapt_quiet, 0, 1)) return 1;
     /* the constants: what model_init derives from these parameters and start time, bit for bit (sqrt and
      * arithmetic only: IEEE-exact wherever the state is restored) */
     memset(&derived, 0, sizeof derived);

@@ -14,6 +14,9 @@
 #define EST_GLR_FILTERS (2 * EST_GLR_WINDOWS - 1)
 /* core.py HOST_SNAP: a sample within HOST_SNAP*h of its communication point's instant takes its inputs exactly */
 #define EST_HOST_SNAP 1e-6
+/* core.py ADAPT_TERMS (static force, viscous, Coulomb, mass) and ADAPT_INFO (their packed upper triangle) */
+#define EST_ADAPT_TERMS 4
+#define EST_ADAPT_INFO (EST_ADAPT_TERMS * (EST_ADAPT_TERMS + 1) / 2)
 
 typedef struct {
     /* constants derived at init (Coefficients.tustin and the detector settings) */
@@ -32,6 +35,12 @@ typedef struct {
     int64_t rule_count, n_cut_settle;
     /* input_interpolation == 1 */
     int32_t interpolate;
+    /* adaptation (adapt == 1): the terms' scales (band x nominal), forgetting lam = 1 - w, w = h/tau, the prior
+     * w rho^2 on the diagonal and the information matrix it starts from, the guard (guard x the paper
+     * thresholds' half band) and their midpoint, band */
+    int32_t adapt;
+    double adapt_scale[EST_ADAPT_TERMS], adapt_lambda, adapt_weight, adapt_prior, adapt_info0[EST_ADAPT_INFO];
+    double adapt_guard, adapt_mid, adapt_band, adapt_acceleration;
     /* run state (core.py _STATE_KEYS) */
     int32_t primed, latched;
     double s1, sv, s2, z_prev;
@@ -47,6 +56,11 @@ typedef struct {
     /* host_step: the inputs of the last communication point t_p (once one has been stepped from) */
     int32_t host_primed;
     double host_t, host_cur, host_pos;
+    /* adaptation: the acceleration regressor's filter (v_prev, its state), the weighted sums A (packed upper
+     * triangle) and b, the terms theta = A^-1 b, the innovation variance, whether the last test was quiet */
+    double adapt_vprev, adapt_sa, adapt_info[EST_ADAPT_INFO], adapt_vec[EST_ADAPT_TERMS];
+    double adapt_theta[EST_ADAPT_TERMS], adapt_var;
+    int32_t adapt_quiet;
 } ModelState;
 
 #endif

@@ -219,6 +219,12 @@ class EstimatorParameters:
     cutting_settle: float
     input_interpolation: int
     calibration_step: float
+    adapt: int
+    adapt_time: float
+    adapt_guard: float
+    adapt_band: float
+    adapt_acceleration: float
+    adapt_prior: float
     whiten_1: float
     whiten_2: float
     whiten_3: float
@@ -296,6 +302,12 @@ class EstimatorParameters:
                 if getattr(self, name) <= 0.0:
                     raise ParameterError(f"parameter '{name}' must be > 0 with detector = 1, "
                                          f"got {getattr(self, name)!r}")
+        if self.adapt == 1:
+            if self.adapt_time < self.sample_time:
+                raise ParameterError(f"parameter 'adapt_time' ({self.adapt_time!r} s) must be at least "
+                                     f"'sample_time' ({self.sample_time!r} s) with adapt = 1")
+            if self.adapt_band <= 0.0:
+                raise ParameterError(f"parameter 'adapt_band' must be > 0 with adapt = 1, got {self.adapt_band!r}")
         gh = self.cutoff * self.sample_time
         if gh > MAX_CUTOFF_TIMES_STEP:
             raise ParameterError(
@@ -413,7 +425,61 @@ class EstimatorResult:
 _STATE_KEYS = ("primed", "s1", "sv", "s2", "z_prev", "run_up", "run_lo", "latched",
                "detection_index", "detection_count", "sample_index", "start_time",
                "whiten_history", "residual_history", "statistic", "cutting", "cutting_level", "cutting_edge",
-               "host_primed", "host_time", "host_current_ref", "host_position")
+               "host_primed", "host_time", "host_current_ref", "host_position",
+               "adapt_velocity", "adapt_acceleration_state", "adapt_information", "adapt_vector",
+               "adapt_parameters", "adapt_variance", "adapt_quiet")
+
+#: The adaptation's outputs, in the order of :attr:`CollisionEstimator.adaptation`.
+ADAPTATION_OUTPUTS = ("adapt_force_offset", "adapt_damping_ratio", "adapt_coulomb_ratio", "adapt_mass_ratio",
+                      "adapt_sigma_ratio", "model_health")
+
+#: Terms the adaptation learns (static force, viscous, Coulomb, mass) and the entries of the upper
+#: triangle of their information matrix, row by row (00 01 02 03 11 12 13 22 23 33).
+ADAPT_TERMS = 4
+ADAPT_INFO = ADAPT_TERMS * (ADAPT_TERMS + 1) // 2
+
+
+def _tri(i: int, j: int) -> int:
+    # index of A_ij (i <= j) in the packed upper triangle
+    return i * ADAPT_TERMS - i * (i - 1) // 2 + (j - i)
+
+
+def adapt_solve(info: list[float], vec: list[float]) -> tuple[list[float], list[float]]:
+    """Solve ``A theta = b`` for the packed symmetric ``A`` by LDL^T without pivoting (A is positive
+    definite: the prior is on its diagonal); the C twin (core.c adapt_solve) runs the same operations.
+
+    Returns
+    -------
+    theta, pivots : list of float
+        The solution and the pivots d_j of the factorization (all > 0 for a positive definite A).
+    """
+    m = ADAPT_TERMS
+    low = [[0.0] * m for _ in range(m)]
+    d = [0.0] * m
+    for j in range(m):
+        acc = info[_tri(j, j)]
+        for k in range(j):
+            acc -= low[j][k] * low[j][k] * d[k]
+        d[j] = acc
+        for i in range(j + 1, m):
+            acc = info[_tri(j, i)]
+            for k in range(j):
+                acc -= low[i][k] * low[j][k] * d[k]
+            low[i][j] = acc / d[j]
+    # L y = b, then L^T theta = D^-1 y
+    y = [0.0] * m
+    for i in range(m):
+        acc = vec[i]
+        for k in range(i):
+            acc -= low[i][k] * y[k]
+        y[i] = acc
+    theta = [0.0] * m
+    for i in range(m - 1, -1, -1):
+        acc = y[i] / d[i]
+        for k in range(i + 1, m):
+            acc -= low[k][i] * theta[k]
+        theta[i] = acc
+    return theta, d
 
 
 class CollisionEstimator:
@@ -441,7 +507,9 @@ class CollisionEstimator:
                  "_det_index", "_det_count", "_n", "start_time",
                  "_glr", "_whiten", "_hx", "_rbuf", "_rpos", "_stat", "bank",
                  "_lam", "_n_cut_settle", "_cut_mid", "_rule", "_cut", "_level", "_cut_edge",
-                 "_interp", "_host_primed", "_host_t", "_host_c", "_host_p")
+                 "_interp", "_host_primed", "_host_t", "_host_c", "_host_p",
+                 "_adapt", "_a_scale", "_a_lam", "_a_w", "_a_prior", "_a_guard", "_a_mid", "_a_info0", "_a_acc",
+                 "_a_vprev", "_a_sa", "_theta", "_info", "_vec", "_var", "_quiet", "_learn")
 
     def __init__(self, preset: str | None = None, **parameters: Any) -> None:
         base: dict[str, Any] = {}
@@ -473,6 +541,23 @@ class CollisionEstimator:
             (self.params.threshold + self.params.threshold_lower) / 2.0
         self._rule = (self.params.threshold, self.params.threshold_lower, self.params.consecutive)
         self._interp = self.params.input_interpolation == 1
+        # Adaptation: the terms in units of their bands (scale_i = band * nominal_i, static force: band *
+        # (Can + |Mzn g|)), so theta_i = 1 is one band away; forgetting lam = 1 - h/tau, the prior rho^2 per
+        # unit theta^2 on the diagonal; learning pauses after an estimate at guard x the paper thresholds' half
+        # band from their midpoint (both detectors: a model mismatch raises detector 1's statistic as a collision does).
+        p = self.params
+        self._adapt = p.adapt == 1
+        band = p.adapt_band
+        self._a_scale = (band * (p.coulomb + abs(c.force_gravity)), band * p.damping, band * p.coulomb,
+                         band * p.mass_total)
+        self._a_w = p.sample_time / p.adapt_time
+        self._a_lam = 1.0 - self._a_w
+        rho2 = p.adapt_prior * p.adapt_prior
+        self._a_prior = self._a_w * rho2
+        self._a_info0 = [rho2 if i == j else 0.0 for i in range(ADAPT_TERMS) for j in range(i, ADAPT_TERMS)]
+        self._a_acc = p.adapt_acceleration
+        self._a_mid = (p.threshold + p.threshold_lower) / 2.0
+        self._a_guard = p.adapt_guard * ((p.threshold - p.threshold_lower) / 2.0)
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -504,6 +589,15 @@ class CollisionEstimator:
         # host_step: the inputs of the last communication point (none yet: the first step holds)
         self._host_primed = False
         self._host_t = self._host_c = self._host_p = 0.0
+        # adaptation: the acceleration regressor's filter, the weighted sums (prior alone), the terms at
+        # nominal, the innovation variance at glr_sigma^2
+        self._a_vprev = self._a_sa = 0.0
+        self._info = list(self._a_info0)
+        self._vec = [0.0] * ADAPT_TERMS
+        self._theta = [0.0] * ADAPT_TERMS
+        self._var = self.params.glr_sigma * self.params.glr_sigma
+        self._quiet = True
+        self._learn = False
 
     def _prime(self, current_ref: float, position: float) -> None:
         # Steady state of the TDF-II filters for constant inputs, axis at rest.
@@ -525,7 +619,10 @@ class CollisionEstimator:
                 "residual_history": self._residuals(), "statistic": self._stat,
                 "cutting": self._cut, "cutting_level": self._level, "cutting_edge": self._cut_edge,
                 "host_primed": self._host_primed, "host_time": self._host_t,
-                "host_current_ref": self._host_c, "host_position": self._host_p}
+                "host_current_ref": self._host_c, "host_position": self._host_p,
+                "adapt_velocity": self._a_vprev, "adapt_acceleration_state": self._a_sa,
+                "adapt_information": list(self._info), "adapt_vector": list(self._vec),
+                "adapt_parameters": list(self._theta), "adapt_variance": self._var, "adapt_quiet": self._quiet}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state` (values are copied).
@@ -562,6 +659,15 @@ class CollisionEstimator:
         host_primed = check.within("host_primed", 0, 1)
         host_t, host_c = check.finite("host_time"), check.finite("host_current_ref")
         host_p = check.finite("host_position")
+        a_vprev, a_sa = check.finite("adapt_velocity"), check.finite("adapt_acceleration_state")
+        info = check.finite_list("adapt_information", ADAPT_INFO)
+        vec = check.finite_list("adapt_vector", ADAPT_TERMS)
+        theta = check.finite_list("adapt_parameters", ADAPT_TERMS)
+        _check_adaptation(check.label, info, vec, theta)
+        var = check.finite("adapt_variance")
+        if not var > 0.0:
+            raise StateError(f"{check.label}: adapt_variance = {var!r} is not > 0")
+        quiet = check.within("adapt_quiet", 0, 1)
         # all checked: now the estimator changes
         self._primed, self._s1, self._sv, self._s2, self._z_prev = bool(primed), s1, sv, s2, z_prev
         self._run_up, self._run_lo, self._latched = run_up, run_lo, bool(latched)
@@ -572,6 +678,33 @@ class CollisionEstimator:
         self._stat = stat
         self._cut, self._level, self._cut_edge = bool(cutting), level, edge
         self._host_primed, self._host_t, self._host_c, self._host_p = bool(host_primed), host_t, host_c, host_p
+        self._a_vprev, self._a_sa, self._info, self._vec, self._theta = a_vprev, a_sa, info, vec, theta
+        self._var, self._quiet = var, bool(quiet)
+
+    def learnt(self) -> dict[str, Any]:
+        """The adaptation's learnt model: the weighted sums, the terms and the innovation variance
+        (the ``adapt_*`` fields of :meth:`get_state` a later run may start from, :meth:`load_learnt`)."""
+        return {"adapt_information": list(self._info), "adapt_vector": list(self._vec),
+                "adapt_parameters": list(self._theta), "adapt_variance": self._var}
+
+    def load_learnt(self, learnt: dict[str, Any]) -> None:
+        """Start the adaptation from a model another run of the same parameters learnt (:meth:`learnt`),
+        as a host that keeps the learnt model across runs would; nothing else of the state changes.
+
+        Raises
+        ------
+        StateError
+            A field that is not one a run produces (the restore check's words); nothing changes.
+        """
+        check = _StateCheck("learnt model", learnt)
+        info = check.finite_list("adapt_information", ADAPT_INFO)
+        vec = check.finite_list("adapt_vector", ADAPT_TERMS)
+        theta = check.finite_list("adapt_parameters", ADAPT_TERMS)
+        _check_adaptation(check.label, info, vec, theta)
+        var = check.finite("adapt_variance")
+        if not var > 0.0:
+            raise StateError(f"{check.label}: adapt_variance = {var!r} is not > 0")
+        self._info, self._vec, self._theta, self._var = info, vec, theta, var
 
     def _residuals(self) -> list[float]:
         # The last GLR_HISTORY whitened residuals, oldest first.
@@ -610,6 +743,26 @@ class CollisionEstimator:
     def statistic(self) -> float:
         """Detector 1's ``glr_statistic`` of the last sample (0.0 with detector 0)."""
         return self._stat
+
+    @property
+    def adaptation(self) -> tuple[float, float, float, float, float, int]:
+        """The adaptation's outputs: ``adapt_force_offset`` [N], ``adapt_damping_ratio``,
+        ``adapt_coulomb_ratio``, ``adapt_mass_ratio``, ``adapt_sigma_ratio`` and ``model_health``
+        (bits 1, 2, 4, 8, 16: static force, damping, Coulomb, mass, sigma beyond ``adapt_band``)."""
+        th = self._theta
+        band = self.params.adapt_band
+        # theta_i is in bands of nominal_i: ratio = (nominal + band nominal theta) / nominal
+        ratios = [1.0 + band * th[i] for i in (1, 2, 3)]
+        sigma = 1.0
+        if self._adapt and self._glr:
+            sigma = math.sqrt(self._var) / self.params.glr_sigma
+        health = 0
+        for i in range(ADAPT_TERMS):
+            if th[i] > 1.0 or th[i] < -1.0:
+                health += 1 << i
+        if sigma - 1.0 > band or sigma - 1.0 < -band:
+            health += 16
+        return self._a_scale[0] * th[0], ratios[0], ratios[1], ratios[2], sigma, health
 
     @property
     def exceeding(self) -> bool:
@@ -668,6 +821,17 @@ class CollisionEstimator:
         else:
             sgn = 1.0 if v > 0.0 else (-1.0 if v < 0.0 else 0.0)
         f_col = f_l - fg - dmp * v - cl * sgn
+        if self._adapt:
+            # a^ = gamma (v - v_prev) + sa; sa = -beta a^: (g/(s+g))^2 s^2 z, the mass error's regressor
+            acc = c * (v - self._a_vprev) + self._a_sa
+            self._a_sa = -b * acc
+            self._a_vprev = v
+            sc0, sc1, sc2, sc3 = self._a_scale
+            p0, p1, p2, p3 = sc0, sc1 * v, sc2 * sgn, sc3 * acc
+            th = self._theta
+            f_nom = f_col
+            # F_col = F_col,nominal - phi . theta (the learnt change of the model)
+            f_col = f_nom - (((p0 * th[0] + p1 * th[1]) + p2 * th[2]) + p3 * th[3])
 
         n = self._n
         self._n = n + 1
@@ -677,6 +841,16 @@ class CollisionEstimator:
             self._cut_edge = n
             self._level = 0.0
         paused = n - self._cut_edge < self._n_cut_settle  # the pause after a change of cutting
+        if self._adapt:
+            # learn in non-cutting motion after a quiet sample, outside every pause, with no alarm latched
+            self._learn = learn = (not cutting and not paused and n >= self._n_settle and not self._latched
+                                   and self._quiet and (v > db or v < -db))
+            if learn:
+                # the mass only from commanded accelerations (the random force's would teach it to cancel noise)
+                amin = self._a_acc
+                self._learn_model(p0, p1, p2, p3 if (acc > amin or acc < -amin) else 0.0, f_nom)
+            # quiet (the next sample may learn): this sample's estimate stayed within the guard
+            self._quiet = -self._a_guard < f_col - self._a_mid < self._a_guard
         up_ok = lo_ok = True
         if cutting:
             # L += lam ((F_col - mean) - L): the cutting level; the paper's rule on F_col - L
@@ -713,6 +887,22 @@ class CollisionEstimator:
             self._run_up = self._run_lo = 0
         return f_l, f_col, v, self._latched
 
+    def _learn_model(self, p0: float, p1: float, p2: float, p3: float, f_nom: float) -> None:
+        # A = lam A + w phi phi' + w rho^2 I;  b = lam b + w phi F_col,nominal;  theta = A^-1 b
+        lam, w, prior = self._a_lam, self._a_w, self._a_prior
+        phi = (p0, p1, p2, p3)
+        info, vec = self._info, self._vec
+        k = 0
+        for i in range(ADAPT_TERMS):
+            for j in range(i, ADAPT_TERMS):
+                if i == j:
+                    info[k] = lam * info[k] + (w * (phi[i] * phi[j]) + prior)
+                else:
+                    info[k] = lam * info[k] + w * (phi[i] * phi[j])
+                k += 1
+            vec[i] = lam * vec[i] + w * (phi[i] * f_nom)
+        self._theta = adapt_solve(info, vec)[0]
+
     def _glr_step(self, f_col: float, n: int, mute: bool = False) -> float:
         # x = F_col - mean; the history starts at the first sample's value (a start raises nothing)
         x = f_col - self.params.glr_mean
@@ -724,7 +914,14 @@ class CollisionEstimator:
         for a_i, x_i in zip(self._whiten, hx):
             acc += a_i * x_i
         # muted (while cutting and in the pause after it): the residual enters the bank as no evidence
-        r = 0.0 if mute else (x - acc) / self.params.glr_sigma
+        if not self._adapt:
+            r = 0.0 if mute else (x - acc) / self.params.glr_sigma
+        else:
+            u = x - acc
+            r = 0.0 if mute else u / math.sqrt(self._var)
+            if self._learn:
+                # var += w (u^2 - var): the innovation variance, on the samples the model learns from
+                self._var = self._var + self._a_w * (u * u - self._var)
         hx.pop()
         hx.insert(0, x)
         p = self._rpos + 1
@@ -822,7 +1019,8 @@ class CollisionEstimator:
         return out
 
     def run(self, current_ref: "np.ndarray", position: "np.ndarray",
-            acknowledge: "np.ndarray | None" = None, cutting: "np.ndarray | None" = None) -> EstimatorResult:
+            acknowledge: "np.ndarray | None" = None, cutting: "np.ndarray | None" = None,
+            auto_acknowledge: bool = False) -> EstimatorResult:
         """Process whole arrays of samples; continues from, and updates, the state.
 
         Equal to calling :meth:`step` on each sample in turn (to rounding; see
@@ -838,6 +1036,10 @@ class CollisionEstimator:
             Acknowledge input per sample (default: never).
         cutting : array_like of bool, shape (n,), optional
             The NC's cutting signal per sample (default: never).
+        auto_acknowledge : bool
+            Without ``acknowledge``: acknowledge each alarm at the first sample after its
+            exceedance ends, as an operator would (counting alarms with the adaptation running:
+            it is frozen while an alarm is latched).
 
         Returns
         -------
@@ -880,10 +1082,12 @@ class CollisionEstimator:
         detections = []
         for lo in range(0, n, CHUNK):
             hi = min(n, lo + CHUNK)
-            det = self._run_chunk(cur[lo:hi], pos[lo:hi], None if ack is None else ack[lo:hi],
-                                  None if cut is None else cut[lo:hi],
-                                  out_fl[lo:hi], out_fc[lo:hi], out_v[lo:hi],
-                                  out_col[lo:hi], out_exc[lo:hi], out_stat[lo:hi])
+            args = (cur[lo:hi], pos[lo:hi], None if ack is None else ack[lo:hi], None if cut is None else cut[lo:hi],
+                    out_fl[lo:hi], out_fc[lo:hi], out_v[lo:hi], out_col[lo:hi], out_exc[lo:hi], out_stat[lo:hi])
+            if auto_acknowledge and ack is None:
+                det = self._serial_chunk(*args, auto_acknowledge=True)
+            else:
+                det = self._run_chunk(*args)
             if det.size:
                 detections.append(det)
         dets = np.concatenate(detections) if detections else np.empty(0, dtype=np.int64)
@@ -964,6 +1168,8 @@ class CollisionEstimator:
         from scipy.signal import lfilter
 
         n = cur.size  # >= 1: run() never passes an empty chunk
+        if self._adapt:
+            return self._serial_chunk(cur, pos, ack, cut, out_fl, out_fc, out_v, out_col, out_exc, out_stat)
         if not self._primed:
             self._prime(float(cur[0]), float(pos[0]))
         a, b, c, kf, gm, fg, dmp, cl = self._c
@@ -1054,6 +1260,31 @@ class CollisionEstimator:
         self._det_count += int(trips.size)
         return first + trips
 
+    def _serial_chunk(self, cur, pos, ack, cut, out_fl, out_fc, out_v, out_col, out_exc, out_stat,
+                      auto_acknowledge=False):
+        # step() per sample: the adaptation feeds each sample's test back into the next sample's model,
+        # so there is nothing to vectorize (the C core, dobguard.fmi.corelib, is the fast path)
+        import numpy as np
+
+        n = cur.size
+        first, count = self._n, self._det_count
+        acks = [False] * n if ack is None else ack.tolist()
+        cuts = [False] * n if cut is None else cut.tolist()
+        rows = []
+        dets = []
+        step = self.step
+        for k, (c, p, a, u) in enumerate(zip(cur.tolist(), pos.tolist(), acks, cuts)):
+            if auto_acknowledge:  # the first sample after an alarm's exceedance ends
+                a = self._latched and not (self._run_up > 0 or self._run_lo > 0)
+            rows.append(step(c, p, a, u) + (self._run_up > 0 or self._run_lo > 0, self._stat))
+            if self._det_count != count:
+                count = self._det_count
+                dets.append(first + k)
+        out = np.array(rows, dtype=float)
+        out_fl[:], out_fc[:], out_v[:], out_stat[:] = out[:, 0], out[:, 1], out[:, 2], out[:, 5]
+        out_col[:], out_exc[:] = out[:, 3] != 0.0, out[:, 4] != 0.0
+        return np.array(dets, dtype=np.int64)
+
     def stream(self, chunks: Iterable[tuple["np.ndarray", "np.ndarray"]]) -> Iterator[EstimatorResult]:
         """Run successive (current_ref, position) chunks with bounded memory.
 
@@ -1069,6 +1300,18 @@ class CollisionEstimator:
         """
         for cur, pos in chunks:
             yield self.run(cur, pos)
+
+
+def _check_adaptation(label: str, info: list[float], vec: list[float], theta: list[float]) -> None:
+    # a restored adaptation: a positive definite information matrix whose solution the terms are, bit for bit
+    solved, pivots = adapt_solve(info, vec)
+    for j, d in enumerate(pivots):
+        if not (d > 0.0 and math.isfinite(d)):
+            raise StateError(f"{label}: adapt_information is not positive definite (pivot {j} = {d!r})")
+    for i, (t, t_solved) in enumerate(zip(theta, solved)):
+        if t != t_solved:
+            raise StateError(f"{label}: adapt_parameters[{i}] = {t!r} is not the solution {t_solved!r} of "
+                             f"adapt_information and adapt_vector")
 
 
 def check_range(var, value) -> None:

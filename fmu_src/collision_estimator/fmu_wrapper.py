@@ -75,5 +75,7 @@ class CollisionEstimator(TableSlave):
             self.glr_statistic = core.statistic
             self.detection_time = core.detection_time
             self.detection_count = min(core.detection_count, INT32_MAX)
+            (self.adapt_force_offset, self.adapt_damping_ratio, self.adapt_coulomb_ratio, self.adapt_mass_ratio,
+             self.adapt_sigma_ratio, self.model_health) = core.adaptation
         self._time = current_time + step_size
         return True

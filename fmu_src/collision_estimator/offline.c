@@ -60,6 +60,47 @@ EST_EXPORT int est_set(ModelVars *v, uint32_t vr, double value)
     return 0;
 }
 
+/* Read a Real, Integer or Boolean variable by value reference into *value; 1 for a reference that is none. */
+EST_EXPORT int est_get(const ModelVars *v, uint32_t vr, double *value)
+{
+    const VarInfo *var;
+    const char *at;
+    if (vr >= sizeof VAR_INFO / sizeof VAR_INFO[0]) return 1;
+    var = &VAR_INFO[vr];
+    at = (const char *)v + var->offset;
+    if (var->type == VT_REAL) {
+        memcpy(value, at, sizeof *value);
+    } else if (var->type == VT_INTEGER || var->type == VT_BOOLEAN) {
+        int32_t i;
+        memcpy(&i, at, sizeof i);
+        *value = (double)i;
+    } else {
+        return 1;
+    }
+    return 0;
+}
+
+/* The adaptation's learnt model (CollisionEstimator.learnt): the sums A (packed) and b, the terms, the
+ * innovation variance, in that order into or from EST_ADAPT_INFO + 2 EST_ADAPT_TERMS + 1 doubles. */
+EST_EXPORT size_t est_learnt_size(void) { return EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS + 1; }
+
+EST_EXPORT void est_learnt_get(const ModelState *s, double *out)
+{
+    memcpy(out, s->adapt_info, sizeof s->adapt_info);
+    memcpy(out + EST_ADAPT_INFO, s->adapt_vec, sizeof s->adapt_vec);
+    memcpy(out + EST_ADAPT_INFO + EST_ADAPT_TERMS, s->adapt_theta, sizeof s->adapt_theta);
+    out[EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS] = s->adapt_var;
+}
+
+/* (the caller has checked the model: CollisionEstimator.load_learnt's checks) */
+EST_EXPORT void est_learnt_set(ModelState *s, const double *in)
+{
+    memcpy(s->adapt_info, in, sizeof s->adapt_info);
+    memcpy(s->adapt_vec, in + EST_ADAPT_INFO, sizeof s->adapt_vec);
+    memcpy(s->adapt_theta, in + EST_ADAPT_INFO + EST_ADAPT_TERMS, sizeof s->adapt_theta);
+    s->adapt_var = in[EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS];
+}
+
 /* model_init: 0, or 1 with the reason in msg (the caller has checked the declared ranges). */
 EST_EXPORT int est_init(ModelState *s, ModelVars *v, double start_time, char *msg, size_t n)
 {
@@ -96,6 +137,8 @@ typedef struct {
     float ext32[OFF_EXT], sums32[EST_GLR_FILTERS][OFF_BLOCK], top32[OFF_BLOCK];
     /* the samples whose statistic the screen left to the exact bank */
     int64_t exact;
+    /* the state at the start of a block the adaptation runs as one (run_block) */
+    ModelState snap;
     double stat[OFF_BLOCK];
     /* a generated block's inputs, and what the counters read */
     double cur[OFF_BLOCK], pos[OFF_BLOCK], f_col[OFF_BLOCK], vel[OFF_BLOCK];
@@ -386,31 +429,70 @@ static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
     return 1;
 }
 
-/* sample() for m <= OFF_BLOCK samples, detector 1 scheduled by block (see the top); outputs per sample
- * into the arrays given (NULL: not wanted), and f_col, vel and the statistic into wk. */
-static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, const double *pos,
-                      const uint8_t *ack, const uint8_t *cut, int m, double screen, double *f_dist, double *f_col,
-                      double *vel, double *stat, uint8_t *collision, uint8_t *exceeding, uint8_t *detected)
+/* The acknowledge input of the next sample: ack's, or with auto_ack (an operator acknowledging each
+ * alarm, CollisionEstimator.run's auto_acknowledge) the first sample after an alarm's exceedance ends */
+static int32_t next_ack(const ModelState *s, const uint8_t *ack, int i, int auto_ack)
 {
-    int i, j;
+    if (ack) return ack[i] != 0;
+    return auto_ack && s->latched && !(s->run_up > 0 || s->run_lo > 0);
+}
+
+/* sample() per sample for m <= OFF_BLOCK samples, outputs into the arrays given (NULL: not wanted), and
+ * f_col, vel and the statistic into wk */
+static void serial_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, const double *pos,
+                         const uint8_t *ack, const uint8_t *cut, int m, int auto_ack, double *f_dist, double *f_col,
+                         double *vel, double *stat, uint8_t *collision, uint8_t *exceeding, uint8_t *detected)
+{
+    int i;
+    if (s->glr) wk->exact += m;
+    for (i = 0; i < m; ++i) {
+        const int64_t count = s->detection_count;
+        v->acknowledge = next_ack(s, ack, i, auto_ack);
+        v->cutting = cut ? cut[i] != 0 : 0;
+        sample(s, v, cur[i], pos[i]);
+        wk->f_col[i] = v->force_collision;
+        wk->vel[i] = v->velocity;
+        wk->stat[i] = v->glr_statistic;
+        if (f_dist) f_dist[i] = v->force_disturbance;
+        if (f_col) f_col[i] = v->force_collision;
+        if (vel) vel[i] = v->velocity;
+        if (stat) stat[i] = v->glr_statistic;
+        if (collision) collision[i] = (uint8_t)(v->collision != 0);
+        if (exceeding) exceeding[i] = (uint8_t)(v->exceeding != 0);
+        if (detected) detected[i] = (uint8_t)(s->detection_count != count);
+    }
+}
+
+/* sample() for m <= OFF_BLOCK samples, detector 1 scheduled by block (see the top); outputs per sample
+ * into the arrays given (NULL: not wanted), and f_col, vel and the statistic into wk.
+ *
+ * With the adaptation, a sample's model depends on the samples before it only through the state its front
+ * part leaves (sample_front: the learnt terms, and whether the estimate was quiet) and through the latched
+ * alarm, which sample_back sets.  So the block runs as one as long as no alarm latches: it starts from an
+ * unlatched state with no acknowledge in it, and if a detection latches the alarm before the block's last
+ * sample the state goes back to the block's start and the block runs sample by sample (serial_block).  The
+ * same bits either way; detections are rare where speed matters (hours of idle feeding). */
+static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, const double *pos,
+                      const uint8_t *ack, const uint8_t *cut, int m, double screen, int auto_ack, double *f_dist,
+                      double *f_col, double *vel, double *stat, uint8_t *collision, uint8_t *exceeding,
+                      uint8_t *detected)
+{
+    int i, j, speculate = 0;
     if (!s->glr) {
-        for (i = 0; i < m; ++i) {
-            const int64_t count = s->detection_count;
-            v->acknowledge = ack ? ack[i] != 0 : 0;
-            v->cutting = cut ? cut[i] != 0 : 0;
-            sample(s, v, cur[i], pos[i]);
-            wk->f_col[i] = v->force_collision;
-            wk->vel[i] = v->velocity;
-            wk->stat[i] = v->glr_statistic;
-            if (f_dist) f_dist[i] = v->force_disturbance;
-            if (f_col) f_col[i] = v->force_collision;
-            if (vel) vel[i] = v->velocity;
-            if (stat) stat[i] = v->glr_statistic;
-            if (collision) collision[i] = (uint8_t)(v->collision != 0);
-            if (exceeding) exceeding[i] = (uint8_t)(v->exceeding != 0);
-            if (detected) detected[i] = (uint8_t)(s->detection_count != count);
-        }
+        serial_block(s, v, wk, cur, pos, ack, cut, m, auto_ack, f_dist, f_col, vel, stat, collision, exceeding,
+                     detected);
         return;
+    }
+    if (s->adapt) {
+        int acks = 0;
+        for (i = 0; ack && i < m; ++i) acks += ack[i] != 0;
+        if (s->latched || acks) {
+            serial_block(s, v, wk, cur, pos, ack, cut, m, auto_ack, f_dist, f_col, vel, stat, collision, exceeding,
+                         detected);
+            return;
+        }
+        wk->snap = *s;
+        speculate = 1;
     }
     /* 1. the DOB and the cutting state, sample by sample; x = value - mean (glr_whiten) */
     for (i = 0; i < m; ++i) {
@@ -425,10 +507,19 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
         double *ext = wk->ext + EST_GLR_HISTORY - 1;
         /* acc = sum_j a_j x[k-1-j] in j's order, for all samples side by side */
         whiten_sums(s, wk, ext, m);
-        /* r = (x - acc) / sigma, 0 where muted */
-        for (i = 0; i < m; ++i) ext[i] = (wk->x[EST_WHITEN_ORDER + i] - ext[i]) / s->glr_sigma;
-        for (i = 0; i < m; ++i) {
-            if (wk->front[i].mute) ext[i] = 0.0;
+        if (!s->adapt) {
+            /* r = (x - acc) / sigma, 0 where muted */
+            for (i = 0; i < m; ++i) ext[i] = (wk->x[EST_WHITEN_ORDER + i] - ext[i]) / s->glr_sigma;
+            for (i = 0; i < m; ++i) {
+                if (wk->front[i].mute) ext[i] = 0.0;
+            }
+        } else {
+            /* glr_whiten with the adaptation: r = u / sqrt(var), 0 where muted; var += w (u^2 - var) where learning */
+            for (i = 0; i < m; ++i) {
+                const double u = wk->x[EST_WHITEN_ORDER + i] - ext[i];
+                ext[i] = wk->front[i].mute ? 0.0 : u / sqrt(s->adapt_var);
+                if (wk->front[i].learn) s->adapt_var = s->adapt_var + s->adapt_weight * (u * u - s->adapt_var);
+            }
         }
         for (i = m; i < OFF_EXT - (EST_GLR_HISTORY - 1); ++i) ext[i] = 0.0;
     }
@@ -458,9 +549,16 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
         const int64_t count = s->detection_count;
         s->statistic = wk->stat[i];
         if (o->bank) o->test = wk->stat[i];
-        v->acknowledge = ack ? ack[i] != 0 : 0;
+        v->acknowledge = next_ack(s, ack, i, auto_ack);
         v->cutting = cut ? cut[i] != 0 : 0;
         sample_back(s, v, o);
+        if (speculate && s->latched && i < m - 1) {
+            /* an alarm latched inside the block: the samples after it learn nothing; again, one by one */
+            *s = wk->snap;
+            serial_block(s, v, wk, cur, pos, ack, cut, m, auto_ack, f_dist, f_col, vel, stat, collision, exceeding,
+                         detected);
+            return;
+        }
         wk->f_col[i] = o->f_col;
         wk->vel[i] = o->vel;
         if (f_dist) f_dist[i] = o->f_l;
@@ -477,8 +575,8 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
  * where sample k is a detection; returns the detections in these samples, or -1 where the work arrays
  * could not be allocated (nothing processed). */
 EST_EXPORT int64_t est_run(ModelState *s, ModelVars *v, const double *cur, const double *pos, const uint8_t *ack,
-                           const uint8_t *cut, int64_t n, double *f_dist, double *f_col, double *vel, double *stat,
-                           uint8_t *collision, uint8_t *exceeding, uint8_t *detected)
+                           const uint8_t *cut, int64_t n, int auto_ack, double *f_dist, double *f_col, double *vel,
+                           double *stat, uint8_t *collision, uint8_t *exceeding, uint8_t *detected)
 {
     const int64_t before = s->detection_count;
     int64_t k;
@@ -487,8 +585,8 @@ EST_EXPORT int64_t est_run(ModelState *s, ModelVars *v, const double *cur, const
     wk->exact = 0;
     for (k = 0; k < n; k += OFF_BLOCK) {
         const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
-        run_block(s, v, wk, cur + k, pos + k, ack ? ack + k : NULL, cut ? cut + k : NULL, m, 0.0, f_dist + k,
-                  f_col + k, vel + k, stat + k, collision + k, exceeding + k, detected + k);
+        run_block(s, v, wk, cur + k, pos + k, ack ? ack + k : NULL, cut ? cut + k : NULL, m, 0.0, auto_ack,
+                  f_dist + k, f_col + k, vel + k, stat + k, collision + k, exceeding + k, detected + k);
     }
     free(wk);
     return s->detection_count - before;
@@ -636,6 +734,8 @@ typedef struct {
     int64_t detections;
     /* 1: detector 1's bank exactly only where the statistic may reach a level counted (the same counts) */
     int32_t screen;
+    /* 1: each alarm acknowledged at the first sample after its exceedance ends (run_block's auto_ack) */
+    int32_t acknowledge;
     /* the samples detector 1's bank computed exactly (all of them without the screen) */
     int64_t exact;
 } IdleCounters;
@@ -700,8 +800,8 @@ EST_EXPORT int idle_count(IdleGen *g, bitgen_t *bitgen, ModelState *s, ModelVars
     for (k = 0; k < n; k += OFF_BLOCK) {
         const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
         idle_block(g, bitgen, m, wk->cur, wk->pos);
-        run_block(s, v, wk, wk->cur, wk->pos, NULL, NULL, m, c->screen ? screen : 0.0, NULL, NULL, NULL, NULL,
-                  NULL, NULL, detected);
+        run_block(s, v, wk, wk->cur, wk->pos, NULL, NULL, m, c->screen ? screen : 0.0, c->acknowledge, NULL, NULL,
+                  NULL, NULL, NULL, NULL, detected);
         count_block(c, wk, detected, m);
     }
     c->exact += s->glr ? wk->exact : 0;

@@ -108,6 +108,19 @@ VARIABLES: tuple[Variable, ...] = (
              "Number of detections (runs of exceedances that declare a collision) since the start"),
     Variable("glr_statistic", "Real", "output", 0.0, "1",
              "Detector 1: the bank's matched-filter output of largest magnitude, signed, in innovation sigmas; 0 with detector 0"),
+    Variable("adapt_force_offset", "Real", "output", 0.0, "N",
+             "adapt = 1: the learnt static force added to the nominal Mzn*g (0 without adaptation)"),
+    Variable("adapt_damping_ratio", "Real", "output", 1.0, "1",
+             "adapt = 1: the learnt viscous friction over the nominal damping (1 without adaptation)"),
+    Variable("adapt_coulomb_ratio", "Real", "output", 1.0, "1",
+             "adapt = 1: the learnt Coulomb friction over the nominal coulomb (1 without adaptation)"),
+    Variable("adapt_mass_ratio", "Real", "output", 1.0, "1",
+             "adapt = 1: the learnt moving mass over the nominal mass_total (1 without adaptation)"),
+    Variable("adapt_sigma_ratio", "Real", "output", 1.0, "1",
+             "adapt = 1 with detector 1: the tracked innovation sigma over glr_sigma (1 otherwise)"),
+    Variable("model_health", "Integer", "output", 0, None,
+             "adapt = 1: 0 while every learnt term is within adapt_band of nominal; else the sum of 1 static force, "
+             "2 damping, 4 Coulomb, 8 mass, 16 noise sigma beyond it (a maintenance warning, not a collision)"),
     # --- parameters (defaults: the paper's x axis, Tables 1-3) ------------
     Variable("torque_constant", "Real", "parameter", TORQUE_CONSTANT_ASSUMED, "N.m/A",
              "Nominal motor torque constant Ktzn (ASSUMED 0.8: not given in the paper; set it from the motor data sheet)",
@@ -176,6 +189,32 @@ VARIABLES: tuple[Variable, ...] = (
              "sees current_ref and position on the line through the last two communication points at s - (H - h), "
              "one host step late; 0 = held at the values of t. The same at H = h",
              min=0, max=1),
+    # --- adaptation (docs/detectors.md, "Adaptation") ---------------------
+    Variable("adapt", "Integer", "parameter", 0, None,
+             "1: during non-cutting motion with nothing suspected, the nominal model (static force, viscous and "
+             "Coulomb friction, mass) follows the machine by exponentially weighted least squares, and detector 1's "
+             "innovation sigma is tracked; 0: the fixed nominal model (the paper's)",
+             min=0, max=1),
+    Variable("adapt_time", "Real", "parameter", 60.0, "s",
+             "adapt = 1: memory (forgetting time constant) of the learnt model and sigma, counted in learning samples",
+             min=1e-06, max=1e9),
+    Variable("adapt_guard", "Real", "parameter", 0.5, "1",
+             "adapt = 1: learning pauses after a sample whose force_collision is this fraction of the paper "
+             "thresholds' half band (threshold - threshold_lower)/2 from their midpoint (both detectors); it also "
+             "pauses while cutting, in the cutting pause and while an alarm is latched",
+             min=0.0, max=1.0),
+    Variable("adapt_band", "Real", "parameter", 0.5, "1",
+             "adapt = 1: the range each learnt term is expected in, as a fraction of its nominal (static force: of "
+             "coulomb + |Mzn*g|): the scale of the least-squares prior and model_health's band",
+             min=0.0, max=100.0),
+    Variable("adapt_acceleration", "Real", "parameter", 2.5, "m/s2",
+             "adapt = 1: the mass is learnt only from samples whose estimated acceleration exceeds this: commanded "
+             "accelerations, not those the random force drives (which would teach the model to cancel noise)",
+             min=0.0, max=1e6),
+    Variable("adapt_prior", "Real", "parameter", 5.0, "N",
+             "adapt = 1: weight of the nominal model as the steady residual force one band's change of a term is "
+             "worth; keeps what motion does not excite (mass at constant feed) at nominal",
+             min=1e-06, max=1e9),
     Variable("calibration_step", "Real", "parameter", 0.0, "s",
              "The host's communication step the thresholds were calibrated for (dobguard calibrate --host-step); "
              "a step of another size is said once as a warning. 0: not stated",

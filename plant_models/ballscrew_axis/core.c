@@ -962,7 +962,7 @@ static void model_step(ModelState *s, ModelVars *p)
     const double h = s->h, dt = s->dt, lag = s->lag, lag_avg = s->lag_avg, kf = s->kf;
     const double ripple_a = p->ripple_amplitude, ripple_k = s->ripple_k;
     double t_k = s->start_time + (double)n * h, speed, f_const, z, v, zs, vs, i_act, i_ref, f_col, f_cut, t_sub;
-    double t_next;
+    double t_next, damping;
     int stop = p->stop && p->stop_enabled;
     int32_t j;
     if (stop && !s->stop_prev && !s->stopping) {
@@ -977,6 +977,9 @@ static void model_step(ModelState *s, ModelVars *p)
     /* noise[k+1] = a noise[k] + b N(0, 1) */
     s->noise = s->noise_a * s->noise + s->noise_b * py_gauss(&s->rng, 0.0, 1.0);
 
+    /* Da(t) = damping + damping_rate (n h), held at 0 from below (the drift of the viscous friction) */
+    damping = p->damping + p->damping_rate * ((double)n * h);
+    if (!(damping > 0.0)) damping = 0.0;
     i_ref = s->i_ref;
     /* the random force is friction fluctuation of sliding: it fades out below noise_velocity */
     speed = fabs(s->v); /* abs(): fabs keeps abs(-0.0) == 0.0 */
@@ -1001,14 +1004,14 @@ static void model_step(ModelState *s, ModelVars *p)
         if (p->two_mass) {
             /* F_c = kc (zs - z) + cc (vs - v);  Ms vs' = kf i - F_fric - F_c;  Mz v' = F_c - F_load */
             double f_c = p->coupling_stiffness * (zs - z) + p->coupling_damping * (vs - v);
-            vs = friction_step(vs, kf * i_mean - f_c, s->mass_screw, dt, p->damping, p->coulomb, p->stiction,
+            vs = friction_step(vs, kf * i_mean - f_c, s->mass_screw, dt, damping, p->coulomb, p->stiction,
                                p->stick_velocity, ripple_a != 0.0 ? ripple_a * sin(ripple_k * zs) : 0.0);
             v += (f_c - f_load) / s->mass_stage * dt;
             zs += vs * dt;
             z += v * dt;
         } else {
             /* Ma z'' = kf i - F_fric(z', z) - F_load (semi-implicit Euler: velocity, then position) */
-            v = friction_step(v, kf * i_mean - f_load, s->mass_total, dt, p->damping, p->coulomb, p->stiction,
+            v = friction_step(v, kf * i_mean - f_load, s->mass_total, dt, damping, p->coulomb, p->stiction,
                               p->stick_velocity, ripple_a != 0.0 ? ripple_a * sin(ripple_k * z) : 0.0);
             z += v * dt;
         }

@@ -375,6 +375,7 @@ class BallScrewAxis:
         self.lag_avg = -math.expm1(-wdt) / wdt
         self.f_tooth = p["spindle_speed"] / 60.0 * p["teeth"]
         self.rng = random.Random()
+        self._damping_rate = p["damping_rate"]
         # Constants of the substep loop, unpacked once per step.
         self._consts = (p["substeps"], self.dt, self.lag, self.lag_avg, self.kf, p["damping"], p["coulomb"],
                         p["stiction"],
@@ -568,6 +569,10 @@ class BallScrewAxis:
 
         (S, dt, lag, lag_avg, kf, damping, coulomb, stiction, v_band, ripple_a, ripple_k, impact_on,
          cut_on, two_mass, m_total, m_stage, m_screw, kc, cc, v_noise) = self._consts
+        # Da(t) = damping + damping_rate * (n h), held at 0 from below (the drift of the viscous friction)
+        damping = damping + self._damping_rate * (n * h)
+        if not damping > 0.0:
+            damping = 0.0
         i_ref = self.i_ref
         # The random force is friction fluctuation of sliding: it fades out below v_noise.
         speed = abs(self.v)

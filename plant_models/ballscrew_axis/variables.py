@@ -82,6 +82,9 @@ VARIABLES: tuple[Variable, ...] = (
     _p("lead", 0.016, "m", "Ball-screw lead per revolution (paper: 16 mm)", min=0.0001, max=1.0),
     _p("torque_constant", 0.8, "N.m/A", "Motor torque constant Kt (assumed, as in the estimator)", min=0.0001, max=1000.0),
     _p("damping", 667.0, "N/(m/s)", "Viscous friction Da at the stage coordinate", min=0.0, max=10000000.0),
+    _p("damping_rate", 0.0, "N/(m/s)/s",
+       "Drift of the viscous friction: Da(t) = damping + damping_rate * (t - start), held at 0 from below "
+       "(a ball screw's grease warming or cooling; 0: constant)", min=-1e6, max=1e6),
     _p("coulomb", 89.3, "N",
        "Coulomb friction Ca; x preset 104 - 14.7 so the nominal model leaves the paper's idle mean", min=0.0, max=1000000.0),
     _p("stiction", 125.0, "N", "Break-away (static) friction, >= coulomb (Karnopp stick model)", min=0.0, max=1000000.0),
