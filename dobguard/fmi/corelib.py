@@ -142,6 +142,7 @@ def load_library(dest_dir: Path | None = None) -> ctypes.CDLL:
         lib.est_set.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.c_double]
         lib.est_get.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.POINTER(ctypes.c_double)]
         lib.est_learnt_size.restype = ctypes.c_size_t
+        lib.est_adaptation_outputs.argtypes = [ctypes.c_void_p, ctypes.c_void_p]
         lib.est_learnt_get.argtypes = lib.est_learnt_set.argtypes = [ctypes.c_void_p, _F64]
         lib.est_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
         lib.est_sample_index.argtypes = [ctypes.c_void_p]
@@ -205,6 +206,7 @@ class NativeEstimator:
         from collision_estimator.variables import VARIABLES
 
         vr = {v.name: i for i, v in enumerate(VARIABLES)}
+        self._lib.est_adaptation_outputs(self._state, self._vars)
         value = ctypes.c_double()
         out = []
         for name in ADAPTATION_OUTPUTS:

@@ -545,7 +545,6 @@ DOB_INLINE void sample_back(ModelState *s, ModelVars *v, const SampleFront *o)
                         : s->start_time + (double)s->detection_index * s->sample_time;
     /* an FMI Integer: saturates (2^31 detections are days of alarms) */
     v->detection_count = s->detection_count > INT32_MAX ? INT32_MAX : (int32_t)s->detection_count;
-    adapt_outputs(s, v);
 }
 
 /* CollisionEstimator.step: one sample with these inputs (acknowledge and cutting from v) */
@@ -558,6 +557,7 @@ static void sample(ModelState *s, ModelVars *v, double current_ref, double posit
         if (o.bank) o.test = t;
     }
     sample_back(s, v, &o);
+    adapt_outputs(s, v);
 }
 
 /* One sample with the inputs in v (the per-sample step; the FMI layer calls model_do_step). */

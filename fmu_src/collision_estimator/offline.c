@@ -80,6 +80,9 @@ EST_EXPORT int est_get(const ModelVars *v, uint32_t vr, double *value)
     return 0;
 }
 
+/* The adaptation's outputs of the last sample (sample() writes them each sample, run_block at its end). */
+EST_EXPORT void est_adaptation_outputs(const ModelState *s, ModelVars *v) { adapt_outputs(s, v); }
+
 /* The adaptation's learnt model (CollisionEstimator.learnt): the sums A (packed) and b, the terms, the
  * innovation variance, in that order into or from EST_ADAPT_INFO + 2 EST_ADAPT_TERMS + 1 doubles. */
 EST_EXPORT size_t est_learnt_size(void) { return EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS + 1; }
