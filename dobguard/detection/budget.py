@@ -262,16 +262,12 @@ def idle_counts(axis: str | None, estimator: Mapping[str, Any], hours: float, le
     generator, estimator and counters run in C (the same counts bit for bit); ``progress``: a bar.
     ``settle``: the first seconds, not counted.  ``acknowledge``: each alarm is acknowledged once its
     exceedance ends (``auto_acknowledge``: with ``adapt = 1``, which learns nothing while an alarm is
-    latched, an operator's acknowledgement).  With ``adapt = 1`` the estimator's ``settle_time`` is at
-    least ``settle``: the fast path starts in cruise while the estimator primes at rest, and the start
-    transient is nothing to learn from.
+    latched, an operator's acknowledgement).
     """
     from threadpoolctl import threadpool_limits
 
     from .fastpath import FastIdle
 
-    if int(estimator.get("adapt", 0)) == 1:
-        estimator = {**estimator, "settle_time": max(float(estimator.get("settle_time", 0.0)), settle)}
     fast = FastIdle(plant=plant, estimator=estimator, axis=axis, seed=seed, host_every=host_every)
     h = fast.plant.h
     n_total = int(round(hours * SECONDS_PER_HOUR / h))

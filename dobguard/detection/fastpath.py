@@ -35,6 +35,8 @@ import numpy as np
 
 H = 0.000125
 SECONDS_PER_HOUR = 3600.0
+#: With adapt = 1 the estimator's settle_time is at least this [s] (FastIdle): the start transient is past.
+START_SETTLE = 0.05
 #: Samples per block of the ripple's angle addition (FastIdle.ripple; offline.c IDLE_RIPPLE_BLOCK).
 RIPPLE_BLOCK = 256
 
@@ -101,6 +103,11 @@ class FastIdle:
         p = ax.p
         self.plant = ax
         self.estimator_params = dict(estimator or {})
+        if int(self.estimator_params.get("adapt", 0)) == 1:
+            # the loop starts in cruise while the estimator primes at rest: the adaptation does not learn
+            # from that start transient (its acceleration would teach it the mass)
+            self.estimator_params["settle_time"] = max(float(self.estimator_params.get("settle_time", 0.0)),
+                                                       START_SETTLE)
         self.axis = axis
         h, kf, m = ax.h, ax.kf, ax.mass_total
         if p["two_mass"]:
