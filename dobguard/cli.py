@@ -114,6 +114,8 @@ def _cmd_calibrate(args) -> int:
 
         args.host_mode = args.host_mode or default_mode(args.host_step, args.budget is not None)
         nominal.update(mode_parameters(args.host_mode, args.host_step))
+    if args.adapt:
+        nominal["adapt"] = 1
     if args.budget is not None:
         return _calibrate_budget(args, nominal)
     if args.trace or args.spec:
@@ -641,6 +643,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "with the thresholds). Default: foh for the paper's rule up to 1 ms, else rate")
     p.add_argument("--deadband", type=float, default=0.02,
                    help="with --budget: velocity_deadband of the Coulomb term [m/s] (default 0.02)")
+    p.add_argument("--adapt", action="store_true",
+                   help="calibrate the adaptive detector (adapt = 1, the nominal model following the machine; "
+                        "docs/detectors.md): the idle runs with it, adapt = 1 in the written start values")
     p.add_argument("--out", type=Path, default=None,
                    help="calibration JSON (default ./dist/calibration_AXIS.json, with --budget "
                         "./dist/budget_AXIS.json; an .ssv is written beside it)")

@@ -108,6 +108,8 @@ FEATURES = {
     "cutting_load": dict(cutting_mean=150.0, cutting_amplitude=60.0, cutting_start=0.02, cutting_end=0.06),
     "saturation_no_feedforward": dict(current_limit=5.0, feedforward=0.0, seed=0),
     "no_noise_no_ripple": dict(noise_force_std=0.0, ripple_amplitude=0.0, coulomb=0.0, stiction=0.0),
+    "damping_drift_two_mass": dict(damping_rate=2000.0, two_mass=True, substeps=8),
+    "damping_drift_to_zero": dict(damping_rate=-20000.0),
 }
 
 

@@ -817,3 +817,30 @@ def test_a_step_without_arguments_does_not_stop():
         ax.step()
         ref.step(False)
     assert not ax.stopping and ax.get_state() == ref.get_state()
+
+
+def test_the_viscous_friction_drifts_at_its_rate():
+    """damping_rate: at constant feed the drive's current follows Da(t) = damping + rate t; over 0.6 s at
+    0.5 m/s and 2000 N/(m/s)/s the viscous force grows 600 N, so the cruise current by 600 N / kf; held at
+    0 from below (a negative rate stops at no friction, not at a negative one)."""
+    import numpy as np
+
+    from ballscrew_axis import BallScrewAxis
+
+    def cruise_current(**p):
+        ax = BallScrewAxis(end_position=5.0, feed_rate=0.5, noise_force_std=0.0, ripple_amplitude=0.0, **p)
+        ax.reset()
+        cur = []
+        for _ in range(int(0.9 / ax.h)):
+            cur.append(ax.current_ref)
+            ax.step(False)
+        return np.array(cur), ax
+
+    base, ax = cruise_current()
+    drift, _ = cruise_current(damping_rate=2000.0)
+    k1, k2 = int(0.3 / ax.h), int(0.9 / ax.h) - 1
+    grown = (drift[k2] - base[k2]) - (drift[k1] - base[k1])
+    assert grown * ax.kf == pytest.approx(2000.0 * 0.5 * (k2 - k1) * ax.h, rel=0.01)
+    floor, _ = cruise_current(damping_rate=-1e6)   # Da = 0 from 0.7 ms on
+    none, _ = cruise_current(damping=0.0)
+    assert np.allclose(floor[k1:], none[k1:], atol=1e-9)

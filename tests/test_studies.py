@@ -524,3 +524,38 @@ def test_quantile_bins_hold_each_value_once():
     assert len(bins) == 5
     counts = np.sum([member(x) for _, member in bins], axis=0)
     assert counts.min() == 1 and counts.max() == 1  # every row in exactly one bin
+
+
+def test_a_machine_changed_after_its_calibration_is_a_study_axis(tmp_path, native_plant, native_estimator):
+    """``drift_damping``: the plant's viscous friction 30 % above the machine the calibrations were made
+    on; detector 1 with the fixed model alarms before the 7 mm drill's contact, with the adaptation it does
+    not and detects the drill; the report ranks the measured false alarm."""
+    import shutil
+
+    from dobguard.studies.runner import DEFAULTS, drifted_plant, evaluate_point, point_id
+
+    folder = tmp_path / "fmus"
+    (folder / "native").mkdir(parents=True)
+    shutil.copy(native_plant[2], folder / "native" / "BallScrewAxis.fmu")
+    shutil.copy(native_estimator[2], folder / "native" / "CollisionEstimator.fmu")
+    rows = {}
+    for adapt in (False, True):
+        point = {**DEFAULTS, "drill_diameter": 0.007, "detector": "glr", "budget": 0.001, "drift_damping": 0.3,
+                 "adapt": adapt}
+        point["id"] = point_id(point, 0.55)
+        rows[adapt] = evaluate_point(point, 0.55, str(folder), "native")
+        assert rows[adapt]["error"] == "", rows[adapt]
+    assert rows[False]["false_alarm"] and not rows[False]["detected"]
+    assert rows[True]["detected"] and not rows[True]["false_alarm"]
+    point = {**DEFAULTS, "drift_mass": -0.1, "drift_noise": 0.2, "damping_rate": 5.0}
+    assert drifted_plant(point, {"mass_stage": 55.0}) == pytest.approx(
+        {"mass_stage": 49.5, "screw_inertia": 0.9 * DEFAULTS_PLANT()["screw_inertia"],
+         "noise_force_std": 1.2 * DEFAULTS_PLANT()["noise_force_std"], "damping_rate": 5.0})
+    spec = StudySpec.from_toml(Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies" / "drift.toml")
+    assert len(spec.points()) == 16 * (len(spec.axes) + 2)
+
+
+def DEFAULTS_PLANT():
+    from ballscrew_axis.variables import DEFAULTS
+
+    return DEFAULTS

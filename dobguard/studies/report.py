@@ -237,7 +237,9 @@ FACTOR_UNITS = {"feed_rate": ("m/min", 60.0), "drill_diameter": ("mm", 1e3), "pe
                 "mass_mismatch": ("relative error", 1.0), "damping_mismatch": ("relative error", 1.0),
                 "coulomb_mismatch": ("relative error", 1.0), "noise_level": ("x nominal", 1.0),
                 "stop_reaction": ("0/1", 1.0), "cutting_level": ("N", 1.0), "estimator_step": ("ms", 1e3),
-                "budget": ("per h", 1.0)}
+                "budget": ("per h", 1.0), "adapt": ("0/1", 1.0), "drift_damping": ("relative change", 1.0),
+                "drift_coulomb": ("relative change", 1.0), "drift_mass": ("relative change", 1.0),
+                "drift_noise": ("relative change", 1.0), "damping_rate": ("N/(m/s)/s", 1.0)}
 
 
 def _heading(factor: str) -> str:
@@ -261,6 +263,7 @@ def _markdown(rows, ok, size, scale, out, figures) -> Path:
     lines = [f"# Study report: {len(rows)} points, {len(rows) - len(ok)} failed", ""]
     factors = [k for k in ("feed_rate", "drill_diameter", "peak_force", "k", "consecutive", "cutoff",
                            "mass_mismatch", "damping_mismatch", "coulomb_mismatch", "noise_level", "stop_reaction",
+                           "adapt", "drift_damping", "drift_coulomb", "drift_mass", "drift_noise", "damping_rate",
                            "seed") if ok and k in ok[0] and _varies(ok, k)]
     for f in factors:
         if f == "seed":
@@ -277,6 +280,9 @@ def _markdown(rows, ok, size, scale, out, figures) -> Path:
             lines.append(f"| {level} | {a['runs']} | {rate} | {lat} | {a['undetected']} | {_false_alarms(a)} |")
         lines.append("")
     outputs = [o for o in ("detected", "latency", "false_alarms_per_hour") if ok and o in ok[0]]
+    if ok and "false_alarm" in ok[0] and any(_varies(ok, d) for d in ("drift_damping", "drift_coulomb", "drift_mass",
+                                                                       "drift_noise", "damping_rate", "adapt")):
+        outputs.append("false_alarm")  # the machine changed after the calibration: the alarms it raised
     # The false-alarm rate spans decades: its sensitivity is of log10 of it (a variance of the
     # raw rate would be the few largest values').
     ranked = [{**r, "false_alarms_per_hour": math.log10(max(float(r["false_alarms_per_hour"]), 1e-300))}

@@ -99,7 +99,7 @@ def idle_task(axis: str, calibration: Mapping[str, Any], mismatch: str, adapt: b
                     plant=plant_overrides(axis, mismatch), settle=max(warmup, 0.05),
                     rules={"paper_budget": (pr["threshold"], pr["threshold_lower"], int(pr["consecutive"]))},
                     acknowledge=adapt)
-    return {"axis": axis, "mismatch": mismatch, "adapt": bool(adapt), "seed": seed,
+    return {"axis": axis, "mismatch": mismatch, "adapt": bool(adapt), "seed": seed, "hours_asked": hours,
             "hours": c.samples * cal.sample_time / 3600.0, "detector_1": int(c.detections),
             "statistic": int(c.counts[0]), "paper_budget": int(c.rule_counts["paper_budget"])}
 
@@ -133,17 +133,18 @@ def idle_hours(axes: Iterable[str], cals: Mapping[str, BudgetCalibration], out: 
     for axis in axes:
         for mismatch in mismatches:
             for adapt, total in ((True, hours), (False, hours_fixed)):
-                n = int(math.ceil(total / task_hours - 1e-9)) if total > 0 else 0
+                size = min(task_hours, total)  # a few fixed-model hours: one task of them
+                n = int(math.ceil(total / size - 1e-9)) if total > 0 else 0
                 seeds = [SEED_BASE + i for i in range(n)]
                 wanted[axis, mismatch, adapt] = seeds
-                todo += [(axis, plain[axis], mismatch, adapt, task_hours, s) for s in seeds
+                todo += [(axis, plain[axis], mismatch, adapt, size, s) for s in seeds
                          if (axis, mismatch, adapt, s) not in done]
     files = {axis: open(out / f"robustness_{axis}.jsonl", "a") for axis in axes}
     bar = None
     if progress and todo:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(todo) * task_hours, desc="robustness: idle hours",
+        bar = tqdm(total=sum(t[4] for t in todo), desc="robustness: idle hours",
                    bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} idle h [{elapsed}<{remaining}]")
 
     def write(row):
@@ -151,7 +152,7 @@ def idle_hours(axes: Iterable[str], cals: Mapping[str, BudgetCalibration], out: 
         files[row["axis"]].flush()
         done[row["axis"], row["mismatch"], row["adapt"], row["seed"]] = row
         if bar is not None:
-            bar.update(task_hours)
+            bar.update(row["hours_asked"])
 
     try:
         if serial or len(todo) <= 1:

@@ -35,7 +35,18 @@ for random studies ``{min, max}``):
                           with the NC's cutting signal
 ``estimator_step``        [s] the host's communication step of the estimator, a multiple of
                           0.125 ms (its calibration runs stepped the same way)
+``adapt``                 the estimator's adaptation (``adapt = 1``, its calibrations too)
+``drift_damping``         relative change of the plant's viscous friction *after* the calibrations
+                          (0.3: 30 % more than the machine they were made on)
+``drift_coulomb``         the same for the Coulomb friction
+``drift_mass``            the same for the moving mass (stage and screw)
+``drift_noise``           the same for the random force's std
+``damping_rate``          [N/(m/s)/s] the plant's viscous friction ramping during the run
 ========================  ==========================================================
+
+The ``*_mismatch`` axes change the estimator's nominal model on the machine it is calibrated on (the
+calibration absorbs what it can); the ``drift_*`` axes and ``damping_rate`` change the machine after
+the calibration, as a warming axis or a worn one does: what the false-alarm budget meets in service.
 """
 
 from __future__ import annotations
@@ -59,12 +70,15 @@ AXES: dict[str, type] = {
     "axis": str, "feed_rate": float, "impact": str, "drill_diameter": float, "peak_force": float, "k": float,
     "consecutive": int, "cutoff": float, "mass_mismatch": float, "damping_mismatch": float,
     "coulomb_mismatch": float, "noise_level": float, "stop_reaction": bool, "seed": int,
-    "detector": str, "budget": float, "cutting_level": float, "estimator_step": float,
+    "detector": str, "budget": float, "cutting_level": float, "estimator_step": float, "adapt": bool,
+    "drift_damping": float, "drift_coulomb": float, "drift_mass": float, "drift_noise": float, "damping_rate": float,
 }
 DEFAULTS: dict[str, Any] = {"axis": "x", "feed_rate": 50.0 / 60.0, "impact": "none", "k": 5.0, "consecutive": 3,
                             "cutoff": 1500.0, "mass_mismatch": 0.0, "damping_mismatch": 0.0,
                             "coulomb_mismatch": 0.0, "noise_level": 1.0, "stop_reaction": False, "seed": 1,
-                            "detector": "paper", "budget": 0.0, "cutting_level": 0.0, "estimator_step": 0.000125}
+                            "detector": "paper", "budget": 0.0, "cutting_level": 0.0, "estimator_step": 0.000125,
+                            "adapt": False, "drift_damping": 0.0, "drift_coulomb": 0.0, "drift_mass": 0.0,
+                            "drift_noise": 0.0, "damping_rate": 0.0}
 #: Budget of detector 1 when a point gives none [alarms per hour].
 GLR_DEFAULT_BUDGET = 1e-3
 #: Designs of a study: the full grid of listed levels, or ``samples`` points drawn at random,
@@ -342,7 +356,26 @@ def configuration(point: Mapping[str, Any]) -> tuple[dict, dict]:
            "mass_total": nominal["mass_total"] * (1 + point["mass_mismatch"]),
            "damping": nominal["damping"] * (1 + point["damping_mismatch"]),
            "coulomb": nominal["coulomb"] * (1 + point["coulomb_mismatch"])}
+    if point.get("adapt"):
+        est["adapt"] = 1
     return plant, est
+
+
+def drifted_plant(point: Mapping[str, Any], plant: Mapping[str, Any]) -> dict[str, Any]:
+    """The point's plant as it is after its calibrations: the ``drift_*`` changes and the damping ramp."""
+    from ballscrew_axis.variables import DEFAULTS as PLANT_DEFAULTS
+
+    out = dict(plant)
+    base = {**PLANT_DEFAULTS, **plant}
+    for axis, names in (("drift_damping", ("damping",)), ("drift_coulomb", ("coulomb",)),
+                        ("drift_mass", ("mass_stage", "screw_inertia")), ("drift_noise", ("noise_force_std",))):
+        change = float(point.get(axis, 0.0))
+        if change:
+            for name in names:
+                out[name] = float(base[name]) * (1.0 + change)
+    if point.get("damping_rate", 0.0):
+        out["damping_rate"] = float(point["damping_rate"])
+    return out
 
 
 def impact_label(point: Mapping[str, Any]) -> str:
@@ -458,6 +491,7 @@ def _evaluate(point, duration, fmu_dir, build=None):
         t_contact = 0.01 + v / a + (abs(plant["contact_position"]) - v * v / (2 * a)) / v
         duration = max(duration, round((t_contact + 0.1) / 0.000125) * 0.000125)
     every = _host_every(point)
+    plant = drifted_plant(point, plant)  # the machine changed since the calibrations above
     sc = Scenario(name=point["id"], axis=point["axis"], duration=duration, seed=point["seed"],
                   stop_reaction=point["stop_reaction"], plant=plant, estimator=est,
                   estimator_step=every * 0.000125 if every > 1 else None)
