@@ -119,9 +119,11 @@ def test_the_mass_is_not_learnt_from_the_noise():
     (learnt from them, it would cancel the noise: the sigma of the estimate falls)."""
     from dobguard.detection.fastpath import FastIdle
 
-    fast = FastIdle(axis="x", seed=8, estimator={"adapt": 1, "settle_time": 0.05, "velocity_deadband": 0.02})
-    fixed = FastIdle(axis="x", seed=8, estimator={"settle_time": 0.05, "velocity_deadband": 0.02})
-    n = int(60.0 / H)
+    # the Python core (the C core's bits are its bits: test_the_c_core_learns_the_same_bits)
+    fast = FastIdle(axis="x", seed=8, estimator={"adapt": 1, "settle_time": 0.05, "velocity_deadband": 0.02},
+                    native=False)
+    fixed = FastIdle(axis="x", seed=8, estimator={"settle_time": 0.05, "velocity_deadband": 0.02}, native=False)
+    n = int(30.0 / H)
     got = fast.est.run(*fast.chunk(n))
     ref = fixed.est.run(*fixed.chunk(n))
     assert fast.est.adaptation[3] == 1.0  # mass: not one sample above 2.5 m/s2

@@ -98,6 +98,33 @@ def test_parameters_reach_the_core(fmu):
     np.testing.assert_array_equal(out["time"], 1.5 + np.arange(cur.size) * 2.5e-4)
 
 
+def test_the_adaptation_and_its_outputs_reach_the_host(fmu):
+    """adapt = 1 through the pythonfmu build: the estimate and every adaptation output equal the core's
+    step by step (the learnt terms, the sigma ratio, model_health) on a moving axis whose viscous friction
+    is 30 % above the model."""
+    from collision_estimator.core import ADAPTATION_OUTPUTS
+
+    n = 6000
+    t = np.arange(n) * H
+    u = np.clip(t / 0.3, 0.0, 1.0)
+    pos = (u ** 3 * (10 - 15 * u + 6 * u * u)) * 0.05 * np.sin(2 * np.pi * 2.0 * t)
+    v = np.gradient(pos, H)
+    kf = 2 * np.pi * 0.8 / 0.016
+    cur = (227.0 * np.gradient(v, H) + 1.3 * 667.0 * v + 104.0 * np.clip(v / 0.01, -1, 1)) / kf
+    params = dict(adapt=1, adapt_time=1.0, adapt_band=0.1, velocity_deadband=0.01)
+    out = run_estimator_fmu(fmu, cur, pos, parameters=params)
+    core = CollisionEstimator(**params)
+    rows = []
+    for c, p in zip(cur.tolist(), pos.tolist()):
+        f_col = core.step(c, p)[1]
+        rows.append((f_col, *core.adaptation))
+    ref = np.array(rows)
+    np.testing.assert_array_equal(out["force_collision"], ref[:, 0])
+    for i, name in enumerate(ADAPTATION_OUTPUTS):
+        np.testing.assert_array_equal(out[name], ref[:, 1 + i], err_msg=name)
+    assert out["adapt_damping_ratio"][-1] > 1.2 and out["model_health"][-1] & 2  # learnt, beyond its 10 % band
+
+
 def _steps(inst, cur, pos, t0_index):
     vr_in, vr_out = inst.vr_array(["current_ref", "position"]), inst.vr_array(["force_collision", "velocity"])
     vr_b = inst.vr_array(["collision"])

@@ -57,8 +57,14 @@ def test_the_adaptive_detector_keeps_the_nominal_latency_where_the_fixed_one_fai
     assert fixed["drill_detected"] < 10                      # alarms before the contact
     assert adaptive["drill_detected"] == 20 and adaptive["strokes_alarmed"] == 0
     assert abs(adaptive["drill_latency_median_ms"] - nominal["detector 1, fixed"]["drill_latency_median_ms"]) <= 0.25
-    damping_ratio = adaptive["learnt"][1]
-    assert 1.15 < damping_ratio < 1.45                      # it learnt most of the +30 % (the rest: Coulomb, offset)
+    # what the strokes identify: the friction force at the feed rate (viscous and Coulomb are one number
+    # at one speed: their split is the prior's) and the mass (5 m/s2 accelerations)
+    offset, damping, coulomb, mass = adaptive["learnt"][:4]
+    v = 50.0 / 60.0
+    true = 1.3 * 667.0 * v + 89.3                           # the x plant's: Da +30 %, Ca 89.3 N
+    learnt = offset + damping * 667.0 * v + coulomb * 104.0  # the estimator's nominal 667 N s/m, 104 N
+    assert learnt == pytest.approx(true, rel=0.04) and 1.15 < damping < 1.45
+    assert mass == pytest.approx(1.0, abs=0.01)               # the plant's Ma is the nominal 227 kg
     assert "| viscous +30 % | detector 1, adapt | 0/" in R.table({"x": {"idle": {}, "motion": {"viscous +30 %": viscous}}})
 
 
