@@ -83,3 +83,12 @@ def test_an_idle_task_counts_what_idle_counts_counts(calibration):
     assert (row["detector_1"], row["paper_budget"]) == (c.detections, c.rule_counts["p"])
     assert R.rate(0, 300.0)["per_hour_95"][1] == pytest.approx(3.6889 / 300.0, rel=1e-3)
     assert math.isnan(R.rate(0, 0.0)["per_hour"])
+
+
+def test_every_mismatch_is_a_plant_both_axes_accept():
+    from ballscrew_axis import BallScrewAxis
+
+    for axis in ("x", "z"):
+        for mismatch in R.MISMATCHES:
+            moves = R.MOTION_SCENARIOS[R.MOVES[axis]].plant
+            BallScrewAxis(preset=axis, **{**moves, **R.plant_overrides(axis, mismatch)})

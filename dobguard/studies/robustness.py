@@ -41,12 +41,13 @@ from .verify import load_calibration, poisson_interval
 
 #: Seeds of the idle tasks start here (calibrations use 1-4, verify-budget 1000 on).
 SEED_BASE = 2000
-#: The plant's changes, as factors on the axis preset's values (``mass``: stage and screw inertia).
+#: The plant's changes, as factors on the axis preset's values (``mass``: stage and screw inertia; the
+#: breakaway friction rises with the Coulomb friction: z's stiction, 280 N, is below 1.3 x 229 N).
 MISMATCHES: dict[str, dict[str, float]] = {
     "nominal": {},
     "viscous +30 %": {"damping": 1.3},
     "noise +20 %": {"noise_force_std": 1.2},
-    "Coulomb +30 %": {"coulomb": 1.3},
+    "Coulomb +30 %": {"coulomb": 1.3, "stiction": 1.3},
     "mass -10 %": {"mass": 0.9},
     "mass +10 %": {"mass": 1.1},
 }
