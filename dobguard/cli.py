@@ -606,7 +606,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--drift-minutes", type=float, default=10.0,
                    help="the drift scenario's ramp of the viscous friction, +30 %% over this long (0: none)")
     p.add_argument("--calibrations", type=Path, default=None,
-                   help="folder with budget_<axis>.json of the nominal plant; default: calibrate here first")
+                   help="folder with budget_<axis>.json and budget_adapt_<axis>.json (calibrate --budget, and with "
+                        "--adapt) of the nominal plant; default: calibrate here first")
     p.add_argument("--budget", type=float, default=1e-3,
                    help="false alarms per hour of a calibration made here (default 0.001)")
     p.add_argument("--task-hours", type=float, default=10.0, help="idle hours per task, one seed each (default 10)")

@@ -44,14 +44,24 @@ def calibration():
     return calibrate_budget("x", 1e-3, fit_hours=0.1, check_hours=0.05, whiten_minutes=1.0, seed=1)
 
 
-def test_the_adaptive_detector_keeps_the_nominal_latency_where_the_fixed_one_fails(calibration, native_plant,
-                                                                                   native_estimator, tmp_path):
+@pytest.fixture(scope="module")
+def calibration_adapt():
+    from dobguard.detection.budget import calibrate_budget
+
+    return calibrate_budget("x", 1e-3, fit_hours=0.1, check_hours=0.05, whiten_minutes=1.0, seed=1,
+                            estimator=R.ADAPT)
+
+
+def test_the_adaptive_detector_keeps_the_nominal_latency_where_the_fixed_one_fails(calibration, calibration_adapt,
+                                                                                   native_plant, native_estimator):
     from dobguard.bench.master import Bench
 
     with Bench(native_plant[2], native_estimator[2]) as bench:
-        nominal = R.motion_row("x", calibration, "nominal", warmup_motion=20.0, counted_motion=10.0, bench=bench)
+        nominal = R.motion_row("x", calibration, "nominal", warmup_motion=20.0, counted_motion=10.0, bench=bench,
+                               cal_adapt=calibration_adapt)
         viscous = R.motion_row("x", calibration, "viscous +30 %", warmup_motion=20.0, counted_motion=10.0,
-                               bench=bench)
+                               bench=bench, cal_adapt=calibration_adapt)
+    assert calibration_adapt.model == R.ADAPT and abs(calibration_adapt.glr_mean) < 5.0 < abs(calibration.glr_mean)
     fixed, adaptive = viscous["detector 1, fixed"], viscous["detector 1, adapt"]
     assert nominal["detector 1, fixed"]["drill_detected"] == 20
     assert fixed["drill_detected"] < 10                      # alarms before the contact

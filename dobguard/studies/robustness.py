@@ -4,7 +4,10 @@ The plant is changed as a real axis changes between a cold morning and a warm af
 two lubrication intervals (:data:`MISMATCHES`: viscous and Coulomb friction, random force, moving
 mass), while the estimator keeps the nominal model and the calibration made on the nominal plant.
 Both detectors (detector 1 at its budget calibration, the paper's rule at the budget) run with the
-fixed model (``adapt = 0``) and with the adaptation (``adapt = 1``).  Per mismatch:
+fixed model (``adapt = 0``) and with the adaptation (``adapt = 1``), each with its own calibration of
+the nominal plant (``calibrate --budget`` and ``calibrate --budget --adapt``: the adapted estimate has
+no idle mean, so the fixed model's ``glr_mean`` and paper thresholds, centred on -14 N on x, would
+bias it).  Per mismatch:
 
 - **idle hours** on the fast path (:func:`dobguard.detection.budget.idle_counts`, the C core):
   tasks of ``task_hours`` on seeds from :data:`SEED_BASE` (never a calibration's, 1-4, nor
@@ -111,12 +114,12 @@ def _calibration(c) -> BudgetCalibration:
     return c if isinstance(c, BudgetCalibration) else BudgetCalibration(**{**c, "tail": _tail(c["tail"])})
 
 
-def idle_hours(axes: Iterable[str], cals: Mapping[str, BudgetCalibration], out: Path, hours: float,
+def idle_hours(axes: Iterable[str], cals: Mapping[tuple, BudgetCalibration], out: Path, hours: float,
                hours_fixed: float, task_hours: float, mismatches: Iterable[str], scheduler: str | None,
                workers: int | None, serial: bool, progress: bool) -> dict[tuple, list[dict]]:
     """Run (or resume) the idle tasks: ``hours`` per mismatch with the adaptation, ``hours_fixed`` without
-    (the fixed model's rates are thousands per hour where it fails: a few hours say so); rows by
-    (axis, mismatch, adapt)."""
+    (the fixed model's rates are thousands per hour where it fails: a few hours say so); ``cals`` by
+    (axis, adapt): each model's own calibration; rows by (axis, mismatch, adapt)."""
     from dataclasses import asdict
 
     from .runner import map_on_dask
@@ -129,7 +132,7 @@ def idle_hours(axes: Iterable[str], cals: Mapping[str, BudgetCalibration], out: 
                 if line.strip():
                     r = json.loads(line)
                     done[r["axis"], r["mismatch"], r["adapt"], r["seed"]] = r
-    plain = {axis: asdict(cals[axis]) for axis in axes}
+    plain = {key: asdict(cal) for key, cal in cals.items()}
     todo, wanted = [], {}
     for axis in axes:
         for mismatch in mismatches:
@@ -138,7 +141,7 @@ def idle_hours(axes: Iterable[str], cals: Mapping[str, BudgetCalibration], out: 
                 n = int(math.ceil(total / size - 1e-9)) if total > 0 else 0
                 seeds = [SEED_BASE + i for i in range(n)]
                 wanted[axis, mismatch, adapt] = seeds
-                todo += [(axis, plain[axis], mismatch, adapt, size, s) for s in seeds
+                todo += [(axis, plain[axis, adapt], mismatch, adapt, size, s) for s in seeds
                          if (axis, mismatch, adapt, s) not in done]
     files = {axis: open(out / f"robustness_{axis}.jsonl", "a") for axis in axes}
     bar = None
@@ -237,9 +240,10 @@ def drill_latency(res, run: np.ndarray, h: float) -> tuple[bool, float]:
 
 def motion_row(axis: str, cal: BudgetCalibration, mismatch: str, warmup_motion: float = 60.0,
                counted_motion: float = 20.0, drill_seeds: Iterable[int] = range(1, 21), bench=None,
-               plant: Mapping[str, Any] | None = None) -> dict[str, Any]:
+               plant: Mapping[str, Any] | None = None, cal_adapt: BudgetCalibration | None = None) -> dict[str, Any]:
     """Strokes, reversals and drills of ``mismatch`` on the bench for both detectors, each with the fixed
-    model and with the adaptation (see the module's text); ``plant``: further plant overrides."""
+    model (``cal``) and with the adaptation (``cal_adapt``: ``calibrate_budget(..., estimator={"adapt": 1})``;
+    default ``cal`` with ``adapt = 1``); see the module's text; ``plant``: further plant overrides."""
     move = MOVES[axis]
     plant = {**plant_overrides(axis, mismatch), **dict(plant or {})}
     base = MOTION_SCENARIOS[move]
@@ -253,7 +257,7 @@ def motion_row(axis: str, cal: BudgetCalibration, mismatch: str, warmup_motion: 
     out: dict[str, Any] = {"axis": axis, "mismatch": mismatch, "plant": plant, "warmup_seconds": warmup_motion,
                            "counted_seconds": counted_motion, "drill": DRILLS[axis], "drill_seeds": list(drill_seeds)}
     for adapt in (False, True):
-        for name, settings in detector_settings(cal, adapt).items():
+        for name, settings in detector_settings(cal_adapt or cal if adapt else cal, adapt).items():
             est_settings = warm.estimator_parameters(settings)
             learnt = None
             entry: dict[str, Any] = {}
@@ -278,7 +282,8 @@ def motion_row(axis: str, cal: BudgetCalibration, mismatch: str, warmup_motion: 
 
 # ------------------------------------------------------------------------------------------- drift
 def drift(axis: str, cal: BudgetCalibration, minutes: float = 10.0, change: float = 0.3,
-          drill_seeds: Iterable[int] = range(1, 21), bench=None) -> dict[str, Any]:
+          drill_seeds: Iterable[int] = range(1, 21), bench=None,
+          cal_adapt: BudgetCalibration | None = None) -> dict[str, Any]:
     """The viscous friction ramping by ``change`` (a fraction) over ``minutes`` of reciprocating moves, then
     the drill at the final friction: both detectors, fixed and adaptive (alarms over the ramp, in its
     last minute, and the drill's detections and latency with what the ramp taught)."""
@@ -298,7 +303,7 @@ def drift(axis: str, cal: BudgetCalibration, minutes: float = 10.0, change: floa
     last = int(round((seconds - 60.0) / h))
     out: dict[str, Any] = {"axis": axis, "minutes": minutes, "change": change, "drill": DRILLS[axis]}
     for adapt in (False, True):
-        for name, settings in detector_settings(cal, adapt).items():
+        for name, settings in detector_settings(cal_adapt or cal if adapt else cal, adapt).items():
             est_settings = ramp.estimator_parameters(settings)
             est, res = _run(est_settings, run, acknowledge=True)
             learnt = est.learnt() if adapt else None
@@ -333,7 +338,8 @@ def robustness(axes: Iterable[str] = ("x", "z"), hours: float = 300.0, hours_fix
         Where ``robustness_<axis>.jsonl`` (the idle tasks), ``budget_<axis>.json`` (a calibration made
         here) and ``robustness.json`` / ``.md`` go.
     calibrations : path, optional
-        A folder with ``budget_<axis>.json`` (nominal plant); an axis without one is calibrated here.
+        A folder with ``budget_<axis>.json`` and ``budget_adapt_<axis>.json`` (the nominal plant, the
+        fixed and the adaptive detector); what is missing is calibrated here.
     task_hours : float
         Idle hours per task (one seed each).
     mismatches : iterable of str, optional
@@ -361,15 +367,19 @@ def robustness(axes: Iterable[str] = ("x", "z"), hours: float = 300.0, hours_fix
             raise BudgetError(f"unknown mismatch '{m}'; known: {', '.join(MISMATCHES)}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    cals: dict[str, BudgetCalibration] = {}
+    cals: dict[tuple, BudgetCalibration] = {}
     for axis in axes:
-        cal = load_calibration(axis, calibrations) or load_calibration(axis, out)
-        if cal is None:
-            if progress:
-                print(f"{axis}: no budget_{axis}.json: calibrating to {budget:g} false alarms per hour ...")
-            cal = calibrate_budget(axis, budget, progress=progress)
-            cal.save(out / f"budget_{axis}.json")
-        cals[axis] = cal
+        for adapt, name in ((False, axis), (True, f"adapt_{axis}")):
+            # each model its own calibration on the nominal plant (the adaptive one: calibrate --budget --adapt,
+            # whose idle mean and paper thresholds are those of the adapted estimate)
+            cal = load_calibration(name, calibrations) or load_calibration(name, out)
+            if cal is None:
+                if progress:
+                    print(f"{axis}: no budget_{name}.json: calibrating {'the adaptive detector ' if adapt else ''}"
+                          f"to {budget:g} false alarms per hour ...")
+                cal = calibrate_budget(axis, budget, progress=progress, estimator=ADAPT if adapt else None)
+                cal.save(out / f"budget_{name}.json")
+            cals[axis, adapt] = cal
     path = out / "robustness.json"
     before = json.loads(path.read_text()) if path.exists() else {}
     result: dict[str, Any] = {axis: {"idle": {}, "motion": {}, "drift": None, **before.get(axis, {})}
@@ -388,11 +398,13 @@ def robustness(axes: Iterable[str] = ("x", "z"), hours: float = 300.0, hours_fix
                 for mismatch in rows:
                     if progress:
                         print(f"robustness: {axis}, {mismatch}: strokes, reversals and drills on the bench ...")
-                    result[axis]["motion"][mismatch] = motion_row(axis, cals[axis], mismatch, bench=bench)
+                    result[axis]["motion"][mismatch] = motion_row(axis, cals[axis, False], mismatch, bench=bench,
+                                                                  cal_adapt=cals[axis, True])
                 if drift_minutes > 0:
                     if progress:
                         print(f"robustness: {axis}: viscous friction +30 % over {drift_minutes:g} min ...")
-                    result[axis]["drift"] = drift(axis, cals[axis], drift_minutes, bench=bench)
+                    result[axis]["drift"] = drift(axis, cals[axis, False], drift_minutes, bench=bench,
+                                                  cal_adapt=cals[axis, True])
                 save()
     tasks = idle_hours(axes, cals, out, hours, hours_fixed, task_hours, rows, scheduler, workers, serial, progress)
     for (axis, mismatch, adapt), done in tasks.items():
