@@ -301,7 +301,8 @@ def drift(axis: str, cal: BudgetCalibration, minutes: float = 10.0, change: floa
     drills = [plant_columns(replace(drill, seed=s, plant={**drill.plant, **final}), bench) for s in drill_seeds]
     h = SAMPLE_TIME
     last = int(round((seconds - 60.0) / h))
-    out: dict[str, Any] = {"axis": axis, "minutes": minutes, "change": change, "drill": DRILLS[axis]}
+    out: dict[str, Any] = {"axis": axis, "minutes": minutes, "change": change, "drill": DRILLS[axis],
+                           "drill_seeds": list(drill_seeds)}
     for adapt in (False, True):
         for name, settings in detector_settings(cal_adapt or cal if adapt else cal, adapt).items():
             est_settings = ramp.estimator_parameters(settings)
@@ -420,10 +421,12 @@ def table(results: Mapping[str, Any]) -> str:
     """Markdown tables of :func:`robustness`'s result."""
     lines = []
     for axis, r in results.items():
-        lines += [f"### {axis} axis: idle feeding", "",
-                  "| plant vs model | model | detector 1 alarms (per hour, exact 95 %) | idle hours "
-                  "| paper rule at the budget (per hour) |", "|---|---|---|---|---|"]
-        for key, e in r["idle"].items():
+        idle = {k: e for k, e in r["idle"].items() if e["detector 1"]["hours"] > 0}
+        if idle:
+            lines += [f"### {axis} axis: idle feeding", "",
+                      "| plant vs model | model | detector 1 alarms (per hour, exact 95 %) | idle hours "
+                      "| paper rule at the budget (per hour) |", "|---|---|---|---|---|"]
+        for key, e in idle.items():
             mismatch, model = key.rsplit(", ", 1)
             d, p = e["detector 1"], e["paper rule"]
             lines.append(f"| {mismatch} | {model} | {d['counted']} ({d['per_hour']:.3g}, "
@@ -452,7 +455,8 @@ def table(results: Mapping[str, Any]) -> str:
             for key, e in d.items():
                 if isinstance(e, dict) and "alarms" in e:
                     lines.append(f"| {key} | {e['alarms']} | {e['alarms_last_minute']} "
-                                 f"| {e['strokes_alarmed']}/{e['strokes']} | {e['drill_detected']}/20 "
+                                 f"| {e['strokes_alarmed']}/{e['strokes']} "
+                                 f"| {e['drill_detected']}/{len(d.get('drill_seeds', range(20)))} "
                                  f"| {e['drill_latency_median_ms']:.3f} |")
         lines.append("")
     return "\n".join(lines)
