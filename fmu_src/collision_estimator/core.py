@@ -107,6 +107,22 @@ starts from 0 at each cut entry).  Detection pauses for ``cutting_settle`` after
 each change of ``cutting`` (entry and exit), and detector 1's bank receives
 zero residuals while cutting and in the pause after it, so the cut's harmonics
 never reach it.
+
+Adaptation (``adapt = 1``)
+--------------------------
+The nominal model's change is learnt in four terms scaled to their bands (``s_i = adapt_band *
+nominal_i``; the static force's nominal is ``Can + |Mzn g|``)::
+
+    phi[k] = [s0, s1 v[k], s2 sgn(v[k]), s3 a[k]]     a[k] = gamma (v[k] - v[k-1]) + sa; sa = -beta a[k]
+    F_col[k] = F_col,nominal[k] - phi[k] . theta
+    A = lam A + w (phi phi' + rho^2 I),  b = lam b + w phi F_col,nominal,  theta = A^-1 b (LDL')
+
+(``w = h / adapt_time``, ``lam = 1 - w``, ``rho = adapt_prior``; A starts at rho^2 I) on the samples
+that learn: moving (``|v| > velocity_deadband``), not cutting nor in its pause, after ``settle_time``,
+no alarm latched, and the previous estimate within ``adapt_guard`` of the paper thresholds' half band
+from their midpoint; the mass term only where ``|a| > adapt_acceleration``.  Detector 1 divides its
+innovation ``u`` by ``sqrt(var)``, ``var += w (u^2 - var)`` on the same samples.  docs/detectors.md
+says what it can absorb and what not.
 """
 
 from __future__ import annotations
