@@ -536,6 +536,16 @@ def _add_build(p) -> None:
                         "default: native where it is built or a C compiler is found")
 
 
+def _add_idle_tasks(p) -> None:
+    """The options of commands that count idle hours in tasks on Dask (verify-budget, robustness)."""
+    p.add_argument("--budget", type=float, default=1e-3,
+                   help="false alarms per hour of a calibration made here (default 0.001)")
+    p.add_argument("--task-hours", type=float, default=10.0, help="idle hours per task, one seed each (default 10)")
+    p.add_argument("--scheduler", default=None, help="a Dask scheduler's address (default: a LocalCluster)")
+    p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per CPU)")
+    p.add_argument("--serial", action="store_true", help="no Dask: the tasks one after the other here")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``dobguard`` argument parser: every subcommand and its options."""
     from . import __version__
@@ -581,12 +591,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calibrations", type=Path, default=None,
                    help="folder with budget_<axis>.json (calibrate --budget, or replicate's OUT/detectors); "
                         "default: calibrate here first")
-    p.add_argument("--budget", type=float, default=1e-3,
-                   help="false alarms per hour of a calibration made here (default 0.001)")
-    p.add_argument("--task-hours", type=float, default=10.0, help="idle hours per task, one seed each (default 10)")
-    p.add_argument("--scheduler", default=None, help="a Dask scheduler's address (default: a LocalCluster)")
-    p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per CPU)")
-    p.add_argument("--serial", action="store_true", help="no Dask: the tasks one after the other here")
+    _add_idle_tasks(p)
     p.add_argument("--out", type=Path, default=None,
                    help="results folder (default ./dist/verify_budget): tasks, summary, a calibration made here")
     p.set_defaults(func=_cmd_verify_budget)
@@ -608,12 +613,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--calibrations", type=Path, default=None,
                    help="folder with budget_<axis>.json and budget_adapt_<axis>.json (calibrate --budget, and with "
                         "--adapt) of the nominal plant; default: calibrate here first")
-    p.add_argument("--budget", type=float, default=1e-3,
-                   help="false alarms per hour of a calibration made here (default 0.001)")
-    p.add_argument("--task-hours", type=float, default=10.0, help="idle hours per task, one seed each (default 10)")
-    p.add_argument("--scheduler", default=None, help="a Dask scheduler's address (default: a LocalCluster)")
-    p.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes (default: one per CPU)")
-    p.add_argument("--serial", action="store_true", help="no Dask: the tasks one after the other here")
+    _add_idle_tasks(p)
     p.add_argument("--out", type=Path, default=None,
                    help="results folder (default ./dist/robustness): tasks, tables, a calibration made here")
     p.set_defaults(func=_cmd_robustness)

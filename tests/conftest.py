@@ -20,6 +20,18 @@ def plant_fmu(tmp_path_factory):
     return build("BallScrewAxis", tmp_path_factory.mktemp("fmu_plant"))
 
 
+@pytest.fixture(scope="session")
+def lib(tmp_path_factory):
+    """The estimator's offline C library (dobguard.fmi.corelib) built into a temporary folder."""
+    from dobguard.fmi import corelib
+    from dobguard.fmi.nativebuild import NativeBuildError
+
+    try:
+        return corelib.build_library(tmp_path_factory.mktemp("corelib"))
+    except NativeBuildError as exc:
+        pytest.skip(f"no C compiler: {exc}")
+
+
 def native_or_skip(build):
     """``build()``, where a native build failing is a test failure on a machine with a C compiler
     (a compile error in a C twin must fail the suite, not skip its tests) and one skip reason,

@@ -18,7 +18,6 @@ import pytest
 from collision_estimator import CollisionEstimator, StateError
 from collision_estimator.core import ADAPT_INFO, ADAPT_TERMS, adapt_solve
 from dobguard.fmi import corelib
-from dobguard.fmi.nativebuild import NativeBuildError
 
 H = 1.25e-4
 KF = 2.0 * math.pi * 0.8 / 0.016  # the x preset's thrust gain [N/A]
@@ -42,14 +41,6 @@ def machine(seconds, seed, noise=0.3):
              + 104.0 * TRUE["coulomb"] * np.clip(v / DEADBAND, -1.0, 1.0) + TRUE["offset"])
     rng = np.random.default_rng(seed)
     return force / KF + rng.normal(0.0, noise, n), pos
-
-
-@pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    try:
-        return corelib.build_library(tmp_path_factory.mktemp("corelib"))
-    except NativeBuildError as exc:
-        pytest.skip(f"no C compiler: {exc}")
 
 
 @pytest.fixture(scope="module")

@@ -33,14 +33,6 @@ def fields(r):
     return [r.force_disturbance, r.force_collision, r.velocity, r.collision, r.exceeding, r.statistic, r.detections]
 
 
-@pytest.fixture(scope="module")
-def lib(tmp_path_factory):
-    try:
-        return corelib.build_library(tmp_path_factory.mktemp("corelib"))
-    except NativeBuildError as exc:
-        pytest.skip(f"no C compiler: {exc}")
-
-
 @pytest.mark.parametrize("params", [{}, GLR, {"preset": "z"}], ids=("paper", "glr", "z"))
 def test_every_output_bit_is_the_python_cores(lib, monkeypatch, params):
     monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)

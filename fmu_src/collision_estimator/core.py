@@ -676,13 +676,7 @@ class CollisionEstimator:
         host_t, host_c = check.finite("host_time"), check.finite("host_current_ref")
         host_p = check.finite("host_position")
         a_vprev, a_sa = check.finite("adapt_velocity"), check.finite("adapt_acceleration_state")
-        info = check.finite_list("adapt_information", ADAPT_INFO)
-        vec = check.finite_list("adapt_vector", ADAPT_TERMS)
-        theta = check.finite_list("adapt_parameters", ADAPT_TERMS)
-        _check_adaptation(check.label, info, vec, theta)
-        var = check.finite("adapt_variance")
-        if not var > 0.0:
-            raise StateError(f"{check.label}: adapt_variance = {var!r} is not > 0")
+        info, vec, theta, var = _checked_learnt(check)
         quiet = check.within("adapt_quiet", 0, 1)
         # all checked: now the estimator changes
         self._primed, self._s1, self._sv, self._s2, self._z_prev = bool(primed), s1, sv, s2, z_prev
@@ -712,15 +706,7 @@ class CollisionEstimator:
         StateError
             A field that is not one a run produces (the restore check's words); nothing changes.
         """
-        check = _StateCheck("learnt model", learnt)
-        info = check.finite_list("adapt_information", ADAPT_INFO)
-        vec = check.finite_list("adapt_vector", ADAPT_TERMS)
-        theta = check.finite_list("adapt_parameters", ADAPT_TERMS)
-        _check_adaptation(check.label, info, vec, theta)
-        var = check.finite("adapt_variance")
-        if not var > 0.0:
-            raise StateError(f"{check.label}: adapt_variance = {var!r} is not > 0")
-        self._info, self._vec, self._theta, self._var = info, vec, theta, var
+        self._info, self._vec, self._theta, self._var = _checked_learnt(_StateCheck("learnt model", learnt))
 
     def _residuals(self) -> list[float]:
         # The last GLR_HISTORY whitened residuals, oldest first.
@@ -1316,6 +1302,18 @@ class CollisionEstimator:
         """
         for cur, pos in chunks:
             yield self.run(cur, pos)
+
+
+def _checked_learnt(check: _StateCheck) -> tuple[list[float], list[float], list[float], float]:
+    # the learnt model's fields (set_state, load_learnt), in the C restore check's order and words
+    info = check.finite_list("adapt_information", ADAPT_INFO)
+    vec = check.finite_list("adapt_vector", ADAPT_TERMS)
+    theta = check.finite_list("adapt_parameters", ADAPT_TERMS)
+    _check_adaptation(check.label, info, vec, theta)
+    var = check.finite("adapt_variance")
+    if not var > 0.0:
+        raise StateError(f"{check.label}: adapt_variance = {var!r} is not > 0")
+    return info, vec, theta, var
 
 
 def _check_adaptation(label: str, info: list[float], vec: list[float], theta: list[float]) -> None:
