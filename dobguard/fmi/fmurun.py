@@ -405,7 +405,8 @@ PLANT_OUTPUTS_BOOL = ("contact", "tool_broken", "stopped", "cutting")
 
 
 def run_plant_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None = None,
-                  stop: np.ndarray | None = None, start_time: float = 0.0) -> np.ndarray:
+                  stop: np.ndarray | None = None, start_time: float = 0.0,
+                  inputs: Mapping[str, Any] | None = None) -> np.ndarray:
     """Run a BallScrewAxis FMU for ``n`` steps; row 0 is the state after initialization.
 
     Parameters
@@ -420,6 +421,10 @@ def run_plant_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None
         The stop input during each step.
     start_time : float
         Time of sample 0 [s].
+    inputs : mapping of str to array_like, optional
+        Real inputs (``position_command``, ``velocity_command``, ``acceleration_command``,
+        ``force_external``): ``n + 1`` values each, the first set in initialization mode (sample 0's),
+        value ``k + 1`` during step ``k``.
 
     Returns
     -------
@@ -433,7 +438,16 @@ def run_plant_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None
     """
     parameters = dict(parameters or {})
     h = float(parameters.get("sample_time", fmu.variables["sample_time"].start))
-    fmu.initialize(parameters, start_time=start_time, stop_time=start_time + n * h)
+    names = list(inputs or {})
+    values = [np.asarray(inputs[k], dtype=float) for k in names]
+    for name, x in zip(names, values):
+        if x.shape != (n + 1,):
+            raise ValueError(f"input {name!r}: {x.shape} values, expected ({n + 1},)")
+    fmu.initialize({**parameters, **{k: float(x[0]) for k, x in zip(names, values)}}, start_time=start_time,
+                   stop_time=start_time + n * h)
+    vr_in = fmu.vr_array(names) if names else None
+    buf_in = (ctypes.c_double * max(len(names), 1))()
+    rows_in = np.column_stack(values).tolist() if names else None
     dtype = [("time", float)] + [(k, float) for k in PLANT_OUTPUTS_REAL] + [(k, bool) for k in PLANT_OUTPUTS_BOOL]
     vr_real, vr_bool = fmu.vr_array(PLANT_OUTPUTS_REAL), fmu.vr_array(PLANT_OUTPUTS_BOOL)
     vr_stop = fmu.vr_array(["stop"])
@@ -456,6 +470,13 @@ def run_plant_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None
         if stop_l is not None:
             buf_stop[0] = stop_l[k]
             set_bool(c, vr_stop, 1, buf_stop)
+        if rows_in is not None:
+            buf_in[:] = rows_in[k + 1]
+            status = fmu.raw_set_real(c, vr_in, len(names), buf_in)
+            if status > 1:
+                err = FmuError(f"fmi{fmu.fmi_version}SetReal", status, fmu.messages, t)
+                err.partial = np.array(rows, dtype=dtype)
+                raise err
         status = do_step(c, t, h, 1)
         if status > 1:
             out = np.array(rows, dtype=dtype)

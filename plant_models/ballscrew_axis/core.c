@@ -669,6 +669,11 @@ static void reference(const ModelState *s, const ModelVars *p, double t, double 
         *pos = s->hold_position, *vel = 0.0, *acc = 0.0;
         return;
     }
+    if (p->reference_source == 1) {
+        /* an NC's commands, held over the step: the reference of the drive's sample at its end */
+        *pos = p->position_command, *vel = p->velocity_command, *acc = p->acceleration_command;
+        return;
+    }
     tau = t - s->start_time - p->move_start;
     if (tau <= 0.0) {
         *pos = p->start_position, *vel = 0.0, *acc = 0.0;
@@ -963,6 +968,8 @@ static void model_step(ModelState *s, ModelVars *p)
     const double ripple_a = p->ripple_amplitude, ripple_k = s->ripple_k;
     double t_k = s->start_time + (double)n * h, speed, f_const, z, v, zs, vs, i_act, i_ref, f_col, f_cut, t_sub;
     double t_next, damping;
+    const double f_ext = p->force_external;
+    const int ext_on = f_ext != 0.0;
     int stop = p->stop && p->stop_enabled;
     int32_t j;
     if (stop && !s->stop_prev && !s->stopping) {
@@ -993,9 +1000,11 @@ static void model_step(ModelState *s, ModelVars *p)
         di = i_act - i_ref;
         i_mean = i_ref + di * lag_avg;
         i_act = i_ref + di * lag;
-        if (s->impact_on || s->cut_on) {
+        if (s->impact_on || s->cut_on || ext_on) {
             double t = t_sub + (double)j * dt;
-            if (s->impact_on) f_col = impact(s, p, t, z, v);
+            f_col = s->impact_on ? impact(s, p, t, z, v) : 0.0;
+            /* F_col = F_impact + F_ext: the workspace's contact adds (an input of 0 changes nothing) */
+            if (ext_on) f_col = f_col + f_ext;
             if (s->cut_on) f_cut = cutting(s, p, t);
             f_load = f_col + f_cut + f_const;
         } else {
@@ -1020,6 +1029,7 @@ static void model_step(ModelState *s, ModelVars *p)
     /* truth outputs belong to t_k+1, like the positions: forces at the final state */
     t_next = s->start_time + (double)(n + 1) * h;
     f_col = s->impact_on ? impact(s, p, t_next, z, v) : 0.0;
+    if (ext_on) f_col = f_col + f_ext;
     f_cut = s->cut_on ? cutting(s, p, t_next) : 0.0;
     s->z = z, s->v = v, s->zs = zs, s->vs = vs, s->i_act = i_act;
     s->contact = f_col != 0.0;

@@ -23,7 +23,8 @@ unless the applied force exceeds ``stiction``; a velocity that would cross zero
 within a substep under a force below stiction stops at zero.  No chatter and no
 drift through zero velocity.
 
-Drive at the sample time h: jerk-limited S-curve trajectory, position P loop
+Drive at the sample time h: jerk-limited S-curve trajectory (or an NC's commands,
+``reference_source`` = 1: see below), position P loop
 with velocity feed-forward, velocity PI loop on the encoder's backward-difference
 velocity with acceleration and gravity feed-forward and anti-windup, current
 saturation.  Stop reaction (rising ``stop``): torque braking against the motion
@@ -37,6 +38,15 @@ pushing.  The current loop is a first-order lag of bandwidth ``current_bandwidth
 each substep (the force a substep receives uses the lag's exact average current
 over it).  Sample k: the encoder is read at t_k, the controller computes
 ``current_ref[k]`` from it, and that reference is held over [t_k, t_k+1].
+
+An outside NC and workspace: with ``reference_source`` = 1 the drive follows the inputs
+``position_command``, ``velocity_command`` and ``acceleration_command`` instead of the built-in
+move; the values held over the step [t_k, t_k+1] are the reference of the drive's sample at
+t_k+1 (the NC's interpolator one sample ahead of the drive; at initialization, the values set then
+are sample 0's).  ``force_external``, a contact force computed outside (a workspace model), acts on
+the stage over the step like an impact force and adds to it (``force_collision_true``,
+``contact``); an input of 0 changes nothing, bit for bit.  Both are attributes of
+:class:`BallScrewAxis` of the same names, which :meth:`BallScrewAxis.step` reads.
 
 Noise: a band-limited random force on the stage (first-order, exact AR(1)
 update per sample, seeded), standing for the friction and load fluctuation of
@@ -376,6 +386,10 @@ class BallScrewAxis:
         self.f_tooth = p["spindle_speed"] / 60.0 * p["teeth"]
         self.rng = random.Random()
         self._damping_rate = p["damping_rate"]
+        # The inputs of an outside NC and workspace (reference_source = 1; force_external always), held
+        # over each step: the FMU sets them from its inputs; their start values are the table's.
+        self.position_command = self.velocity_command = self.acceleration_command = 0.0
+        self.force_external = 0.0
         # Constants of the substep loop, unpacked once per step.
         self._consts = (p["substeps"], self.dt, self.lag, self.lag_avg, self.kf, p["damping"], p["coulomb"],
                         p["stiction"],
@@ -387,10 +401,16 @@ class BallScrewAxis:
 
     # ------------------------------------------------------------- trajectory
     def reference(self, t: float) -> tuple[float, float, float]:
-        """Position [m], velocity [m/s], acceleration [m/s2] references at time ``t``."""
+        """Position [m], velocity [m/s], acceleration [m/s2] references at time ``t``.
+
+        With ``reference_source`` = 1, the commands held (``t`` is not used); after a stop, the
+        position the axis holds.
+        """
         if self.stopped:
             return self.hold_position, 0.0, 0.0
         p = self.p
+        if p["reference_source"] == 1:
+            return self.position_command, self.velocity_command, self.acceleration_command
         tau = t - self.start_time - p["move_start"]
         if tau <= 0.0:
             return p["start_position"], 0.0, 0.0
@@ -551,6 +571,9 @@ class BallScrewAxis:
         ----------
         stop : bool
             The stop input at t_k; its rising edge starts braking at t_k.
+
+        The NC's commands and the external force are the attributes ``position_command``,
+        ``velocity_command``, ``acceleration_command`` and ``force_external`` (held over the step).
         """
         n = self.n
         h = self.h
@@ -579,15 +602,18 @@ class BallScrewAxis:
         f_const = (self.noise if speed >= v_noise else self.noise * speed / v_noise) + self.force_gravity
         z, v, zs, vs, i_act = self.z, self.v, self.zs, self.vs, self.i_act
         f_col = f_cut = 0.0
+        f_ext = self.force_external
+        ext_on = f_ext != 0.0
         t_sub = self.start_time + n * S * dt
         for j in range(S):
             di = i_act - i_ref
             i_mean = i_ref + di * lag_avg
             i_act = i_ref + di * lag
-            if impact_on or cut_on:
+            if impact_on or cut_on or ext_on:
                 t = t_sub + j * dt
-                if impact_on:
-                    f_col = self._impact(t, z, v)
+                f_col = self._impact(t, z, v) if impact_on else 0.0
+                if ext_on:
+                    f_col = f_col + f_ext  # F_col = F_impact + F_ext: the workspace's contact adds
                 if cut_on:
                     f_cut = self._cutting(t)
                 f_load = f_col + f_cut + f_const
@@ -609,6 +635,8 @@ class BallScrewAxis:
         # Truth outputs belong to t_k+1, like the positions: forces at the final state.
         t_next = self.start_time + (n + 1) * h
         f_col = self._impact(t_next, z, v) if impact_on else 0.0
+        if ext_on:
+            f_col = f_col + f_ext
         f_cut = self._cutting(t_next) if cut_on else 0.0
         self.z, self.v, self.zs, self.vs, self.i_act = z, v, zs, vs, i_act
         self.contact = f_col != 0.0
@@ -707,17 +735,38 @@ class BallScrewAxis:
         """The tool has broken."""
         return self.broken
 
-    def simulate(self, n: int, stop=None) -> dict[str, Any]:
+    INPUTS = ("position_command", "velocity_command", "acceleration_command", "force_external")
+
+    def simulate(self, n: int, stop=None, inputs=None) -> dict[str, Any]:
         """Run ``n`` samples from the current state; returns numpy arrays per output.
 
         Row 0 holds the outputs before the first step (time of the current state),
         row k those after k steps: ``n + 1`` rows in all.
+
+        Parameters
+        ----------
+        n : int
+            Samples to run.
+        stop : array_like of bool, shape (n,), optional
+            The stop input of each step.
+        inputs : mapping of str to array_like, shape (n,), optional
+            Values of the Real inputs (:attr:`INPUTS`) held over each step; an input not given
+            keeps its value.  (Row 0 is the state's: set the inputs before :meth:`reset` for it.)
         """
         import numpy as np
 
         names = ("time",) + self.OUTPUTS
+        given = {}
+        for name, values in (inputs or {}).items():
+            if name not in self.INPUTS:
+                raise ValueError(f"{name!r} is not an input of the plant ({', '.join(self.INPUTS)})")
+            given[name] = [float(x) for x in values]
+            if len(given[name]) < n:
+                raise ValueError(f"input {name!r} has {len(given[name])} values for {n} steps")
         rows = [tuple(getattr(self, k) for k in names)]
         for k in range(n):
+            for name, values in given.items():
+                setattr(self, name, values[k])
             self.step(bool(stop[k]) if stop is not None else False)
             rows.append(tuple(getattr(self, k2) for k2 in names))
         cols = list(zip(*rows))

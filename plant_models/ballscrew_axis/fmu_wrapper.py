@@ -8,11 +8,12 @@ and ``sys.modules``); importing it needs pythonfmu.
 
 Timing: after initialization the outputs hold sample 0 (the axis at rest at
 ``start_position``, the drive holding it).  Each sample k of a communication
-step ``[t, t+H)`` takes the ``stop`` input (held over the step), integrates the
+step ``[t, t+H)`` takes the inputs (``stop``, and the NC's commands and the external force:
+held over the step), integrates the
 axis over [t_k, t_k + h] with ``current_ref[k]`` held, reads the encoder at
 t_k+1 and computes ``current_ref[k+1]``: after ``doStep(t_k, h)`` the outputs
-are sample k+1, after a step of 8h sample k+8.  No output depends directly on
-``stop``.
+are sample k+1, after a step of 8h sample k+8.  No output depends directly on an
+input.
 
 Errors: a bad parameter or a missing/malformed ``impact_table`` file is logged
 at exitInitializationMode with status fmi2Error naming it, and every doStep then
@@ -27,6 +28,8 @@ from ballscrew_axis.variables import VARIABLES
 from dobguard_fmi_slave import TableSlave
 
 _OUTPUTS = tuple(v.name for v in VARIABLES if v.causality == "output")
+#: the NC's commands and the external force, held over each step (the core's attributes of these names)
+_REAL_INPUTS = tuple(v.name for v in VARIABLES if v.causality == "input" and v.type == "Real")
 
 
 class BallScrewAxis(TableSlave):
@@ -51,6 +54,7 @@ class BallScrewAxis(TableSlave):
 
     def exit_initialization_mode(self):
         if self.init_core():
+            self._pass_inputs()
             self._core.reset(start_time=self._start_time)
             self._publish()
 
@@ -59,10 +63,16 @@ class BallScrewAxis(TableSlave):
         for name in _OUTPUTS:
             d[name] = getattr(core, name)
 
+    def _pass_inputs(self):
+        core = self._core
+        for name in _REAL_INPUTS:
+            setattr(core, name, float(getattr(self, name)))
+
     def do_step(self, current_time, step_size):
         count = self.samples_in_step(current_time, step_size)
         if count is None:
             return False
+        self._pass_inputs()
         step, stop = self._core.step, self.stop
         for _ in range(count):
             step(stop)

@@ -153,6 +153,23 @@ VARIABLES: tuple[Variable, ...] = (
     # --- integration ----------------------------------------------------------
     _p("sample_time", 0.000125, "s", "Drive sample time h; a communication step runs every sample t0 + n*h inside it (paper: 0.125 ms)", min=1e-07, max=0.1),
     _p("substeps", 4, None, "Integration substeps per sample (semi-implicit Euler; see the convergence test)", min=1, max=1000),
+    # --- an outside NC and workspace (appended: the earlier value references stay) -------------
+    _p("reference_source", 0, None,
+       "Where the drive's reference comes from: 0 the built-in jerk-limited move (start_position to end_position); "
+       "1 the inputs position_command, velocity_command, acceleration_command (an NC's interpolator)",
+       min=0, max=1),
+    Variable("position_command", "Real", "input", 0.0, "m",
+             "Position reference from an NC (reference_source = 1): the value held over a step is the drive's "
+             "reference at the step's end sample (at initialization: at sample 0)", min=-1000.0, max=1000.0),
+    Variable("velocity_command", "Real", "input", 0.0, "m/s",
+             "Feed-forward velocity from an NC (reference_source = 1), times feedforward; timing as position_command",
+             min=-100.0, max=100.0),
+    Variable("acceleration_command", "Real", "input", 0.0, "m/s2",
+             "Feed-forward acceleration from an NC (reference_source = 1), times feedforward Ma; timing as "
+             "position_command", min=-100000.0, max=100000.0),
+    Variable("force_external", "Real", "input", 0.0, "N",
+             "Contact force computed outside (a workspace model) on the stage, positive against +position motion; "
+             "held over the step, added to the impact force (force_collision_true, contact)", min=-1e8, max=1e8),
 )
 
 BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
