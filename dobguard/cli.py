@@ -15,8 +15,25 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_docs(args) -> int:
-    from .fmi.docs import estimator_table, plant_table
-    print(plant_table() if args.component == "plant" else estimator_table())
+    from .fmi.docs import estimator_table, nc_table, plant_table
+    print({"plant": plant_table, "nc": nc_table}.get(args.component, estimator_table)())
+    return 0
+
+
+def _cmd_plan(args) -> int:
+    from .machine.planner import MachineLimits
+    from .machine.programs import Setup, plan_program
+
+    program = shipped(args.program)
+    setup = Setup().with_offset_error(args.tool_offset_error, args.tool) if args.tool_offset_error else Setup()
+    table = plan_program(program, setup, MachineLimits(feed_override=args.feed_override))
+    out = args.out if args.out is not None else Path(program).with_suffix(".path").name
+    Path(out).parent.mkdir(parents=True, exist_ok=True)
+    table.write(out)
+    if args.show:
+        print(table.show(), end="")
+    print(f"{program}: {len(table.blocks)} blocks, {table.end_time:.3f} s; path table: {out} "
+          "(NcProgram's path_table)")
     return 0
 
 
@@ -710,8 +727,17 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a replication folder (default ./dist/replication) or a study's results CSV")
     p.add_argument("--figures", type=Path, default=None, help="where the figures go (default: beside the results)")
     p.set_defaults(func=_cmd_report)
+    p = sub.add_parser("plan", help="a part program (G-code) planned into the NC's path table (NcProgram.fmu)")
+    p.add_argument("program", type=Path, help="the part program, e.g. dobguard/data/machine/pocket_drill.nc")
+    p.add_argument("--out", type=Path, default=None, help="the path table (default: PROGRAM.path here)")
+    p.add_argument("--tool-offset-error", type=float, default=0.0,
+                   help="the tool length offset entered this far off [m] (negative: too short, the tool goes deeper)")
+    p.add_argument("--tool", type=int, default=1, help="the offset number H the error is in (default 1)")
+    p.add_argument("--feed-override", type=float, default=1.0, help="factor on every programmed feed (default 1)")
+    p.add_argument("--show", action="store_true", help="print the table readable")
+    p.set_defaults(func=_cmd_plan)
     p = sub.add_parser("docs", help="print a component's variable table (Markdown)")
-    p.add_argument("component", nargs="?", choices=["estimator", "plant"], default="estimator",
+    p.add_argument("component", nargs="?", choices=["estimator", "plant", "nc"], default="estimator",
                    help="whose table (default estimator)")
     p.set_defaults(func=_cmd_docs)
     p = sub.add_parser("demo", help="the estimator FMU alone on synthetic signals")

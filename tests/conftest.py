@@ -21,6 +21,14 @@ def plant_fmu(tmp_path_factory):
 
 
 @pytest.fixture(scope="session")
+def nc_fmu(tmp_path_factory):
+    """NcProgram.fmu (pythonfmu) built from the working tree into a temporary folder."""
+    from dobguard.fmi.builds import build
+
+    return build("NcProgram", tmp_path_factory.mktemp("fmu_nc"))
+
+
+@pytest.fixture(scope="session")
 def lib(tmp_path_factory):
     """The estimator's offline C library (dobguard.fmi.corelib) built into a temporary folder."""
     from dobguard.fmi import corelib
@@ -66,6 +74,12 @@ def native_estimator(tmp_path_factory):
 def native_plant(tmp_path_factory):
     """The native BallScrewAxis FMUs, {2: FMI 2.0 path, 3: FMI 3.0 path}, built from the working tree."""
     return _native_builds(tmp_path_factory, "BallScrewAxis")
+
+
+@pytest.fixture(scope="session")
+def native_nc(tmp_path_factory):
+    """The native NcProgram FMUs, {2: FMI 2.0 path, 3: FMI 3.0 path}, built from the working tree."""
+    return _native_builds(tmp_path_factory, "NcProgram")
 
 
 _exit_status = {}

@@ -9,21 +9,22 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"dobguard": ROOT / "dobguard", "collision_estimator": ROOT / "fmu_src" / "collision_estimator",
-            "ballscrew_axis": ROOT / "plant_models" / "ballscrew_axis"}
+            "ballscrew_axis": ROOT / "plant_models" / "ballscrew_axis", "nc_program": ROOT / "plant_models" / "nc_program"}
 
 #: Lowest first.  A module belongs to the longest prefix listed; units of one layer may not import each other.
 LAYERS = (
-    ("collision_estimator", "ballscrew_axis"),               # the cores: no FMI, no dobguard
+    ("collision_estimator", "ballscrew_axis", "nc_program"), # the cores: no FMI, no dobguard
     ("dobguard", "dobguard.plotting"),                       # the version; headless matplotlib
     ("dobguard.fmi",),                                       # single FMUs: build, load, run, dist paths
     ("dobguard.bench",),                                     # scenarios, wiring, master, SSP, container
+    ("dobguard.machine",),                                   # the three-axis machine: G-code, its plan
     ("dobguard.build",),                                     # the whole bench built: FMUs + SSP + container
     ("dobguard.detection", "dobguard.traces"),               # calibration, budget, detectors; traces, replay
     ("dobguard.studies", "dobguard.replication"),            # studies; the paper replication, examples
     ("dobguard.cli",),                                       # the command line
 )
 #: Modules that run inside an FMU only, beside their core (they import pythonfmu and the shared base).
-WRAPPERS = {"collision_estimator.fmu_wrapper", "ballscrew_axis.fmu_wrapper"}
+WRAPPERS = {"collision_estimator.fmu_wrapper", "ballscrew_axis.fmu_wrapper", "nc_program.fmu_wrapper"}
 
 
 def _modules() -> dict[str, Path]:

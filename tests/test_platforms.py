@@ -29,6 +29,8 @@ lief = pytest.importorskip("lief")
 lief.logging.disable()  # its notes on Mach-O stubs are not findings
 
 MODELS = ("CollisionEstimator", "BallScrewAxis")
+#: Every native model (the NC has no trace driver here: its binaries are checked, not run on the targets)
+BUILT = MODELS + ("NcProgram",)
 #: The libraries a binary may import, by format: the C library and its math, nothing else.
 IMPORTS = {"ELF": {"libc.so.6", "libm.so.6"}, "PE": {"KERNEL32.dll", "msvcrt.dll"},
            "MACHO": {"/usr/lib/libSystem.B.dylib"}}
@@ -60,7 +62,7 @@ def need(name):
 def fmus(tmp_path_factory):
     """Both models, both FMI versions, with every platform whose compiler is installed."""
     dest = tmp_path_factory.mktemp("platforms")
-    return {(m, v): build_native(m, v, dest, platforms=AVAILABLE) for m in MODELS for v in (2, 3)}
+    return {(m, v): build_native(m, v, dest, platforms=AVAILABLE) for m in BUILT for v in (2, 3)}
 
 
 def _exports(binary):
@@ -75,7 +77,7 @@ def _exports(binary):
 
 
 @pytest.mark.parametrize("version", (2, 3), ids=("fmi2", "fmi3"))
-@pytest.mark.parametrize("model", MODELS)
+@pytest.mark.parametrize("model", BUILT)
 def test_every_binary_is_its_platform_s_exports_the_fmi_functions_and_imports_only_libc(fmus, model, version):
     fmu = fmus[model, version]
     from fmpy.validation import validate_fmu
@@ -111,7 +113,7 @@ def test_aarch64_code_has_no_fused_multiply_add(fmus, tmp_path):
     """aarch64 compilers contract a*b+c into fmadd by default: -ffp-contract=off keeps IEEE's two roundings."""
     target = need("aarch64-linux")
     objdump = "aarch64-linux-gnu-objdump"
-    for model in MODELS:
+    for model in BUILT:
         lib = extract(fmus[model, 2], tmp_path / model, 2, target)
         text = subprocess.run([objdump, "-d", str(lib)], capture_output=True, text=True, check=True).stdout
         assert "fmul" in text and "fadd" in text

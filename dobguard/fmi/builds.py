@@ -67,11 +67,17 @@ def _plant_variables():
     return VARIABLES
 
 
+def _nc_variables():
+    from nc_program.variables import VARIABLES
+    return VARIABLES
+
+
 _OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True)
 SPECS: dict[str, FmuSpec] = {
     "CollisionEstimator": FmuSpec("CollisionEstimator", "collision_estimator", "collision_estimator_fmu",
                                   _estimator_variables, _OPTIONS),
     "BallScrewAxis": FmuSpec("BallScrewAxis", "ballscrew_axis", "ballscrew_axis_fmu", _plant_variables, _OPTIONS),
+    "NcProgram": FmuSpec("NcProgram", "nc_program", "nc_program_fmu", _nc_variables, _OPTIONS),
 }
 
 

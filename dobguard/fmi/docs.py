@@ -25,3 +25,9 @@ def plant_table() -> str:
     """The BallScrewAxis variable table."""
     from ballscrew_axis.variables import VARIABLES
     return variable_table(VARIABLES)
+
+
+def nc_table() -> str:
+    """The NcProgram variable table."""
+    from nc_program.variables import VARIABLES
+    return variable_table(VARIABLES)

@@ -399,6 +399,57 @@ def _fill_rows(out: np.ndarray, rows: list) -> None:
         out[:] = np.array(rows, dtype=out.dtype)
 
 
+NC_OUTPUTS_REAL = ("position_x", "position_y", "position_z", "velocity_x", "velocity_y", "velocity_z",
+                   "acceleration_x", "acceleration_y", "acceleration_z", "spindle_speed")
+NC_OUTPUTS_BOOL = ("cutting", "program_done")
+
+
+def run_nc_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None = None,
+               start_time: float = 0.0) -> np.ndarray:
+    """Run an NcProgram FMU for ``n`` steps of one sample; row 0 is the state after initialization.
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured array of ``n + 1`` rows: ``time``, the axes' references, ``cutting``,
+        ``program_done`` and ``line``.
+
+    Raises
+    ------
+    FmuError
+        Initialization or a step refused; rows computed before are in ``exc.partial``.
+    """
+    parameters = dict(parameters or {})
+    h = float(parameters.get("sample_time", fmu.variables["sample_time"].start))
+    fmu.initialize(parameters, start_time=start_time, stop_time=start_time + n * h)
+    dtype = ([("time", float)] + [(k, float) for k in NC_OUTPUTS_REAL] + [(k, bool) for k in NC_OUTPUTS_BOOL]
+             + [("line", np.int32)])
+    vr_real, vr_bool, vr_int = fmu.vr_array(NC_OUTPUTS_REAL), fmu.vr_array(NC_OUTPUTS_BOOL), fmu.vr_array(["line"])
+    buf_real = (ctypes.c_double * len(NC_OUTPUTS_REAL))()
+    buf_bool = fmu.bool_array(len(NC_OUTPUTS_BOOL))
+    buf_int = (ctypes.c_int32 * 1)()
+    c, do_step = fmu.c, fmu.raw_do_step
+    get_real, get_bool, get_int = fmu.raw_get_real, fmu.raw_get_boolean, fmu.raw_get_integer
+    rows = []
+
+    def read(t):
+        get_real(c, vr_real, len(NC_OUTPUTS_REAL), buf_real)
+        get_bool(c, vr_bool, len(NC_OUTPUTS_BOOL), buf_bool)
+        get_int(c, vr_int, 1, buf_int)
+        rows.append((t, *buf_real, *buf_bool, buf_int[0]))
+
+    read(start_time)
+    for k in range(n):
+        t = start_time + k * h
+        status = do_step(c, t, h, 1)
+        if status > 1:
+            err = FmuError(f"fmi{fmu.fmi_version}DoStep", status, fmu.messages, t)
+            err.partial = np.array(rows, dtype=dtype)
+            raise err
+        read(start_time + (k + 1) * h)
+    return np.array(rows, dtype=dtype)
+
+
 PLANT_OUTPUTS_REAL = ("current_ref", "position", "position_true", "velocity_true", "force_collision_true",
                       "force_cutting_true", "current_actual", "position_reference")
 PLANT_OUTPUTS_BOOL = ("contact", "tool_broken", "stopped", "cutting")

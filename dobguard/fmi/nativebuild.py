@@ -180,8 +180,24 @@ def plant_model() -> NativeModel:
         resource_dirs=(("profiles", Path(PROFILES_DIR)),))
 
 
+def nc_model() -> NativeModel:
+    """The NC as a native FMU (the shipped programs' path tables under ``resources/programs``)."""
+    import nc_program
+    from nc_program.core import PROGRAMS_DIR
+    from nc_program.variables import VARIABLES
+
+    return NativeModel(
+        "NcProgram", VARIABLES, Path(nc_program.__file__).resolve().parent,
+        "A machine's NC playing a planned part program (dobguard machine --plan): position, velocity and "
+        "acceleration references of x, y and z at the drives' sample rate, one sample ahead, the cutting signal "
+        "and the program line. Native C build, bit-equal to the Python core. Runtime: none (C99, libc and libm "
+        "only). A bare path_table file name is looked up in the FMU's resources/ and resources/programs/.",
+        (0.0, 12.0, 0.000125), output_initial="calculated",
+        resource_dirs=(("programs", Path(PROGRAMS_DIR)),))
+
+
 #: Native models by name.
-MODELS = {"CollisionEstimator": estimator_model, "BallScrewAxis": plant_model}
+MODELS = {"CollisionEstimator": estimator_model, "BallScrewAxis": plant_model, "NcProgram": nc_model}
 
 
 @dataclass(frozen=True)

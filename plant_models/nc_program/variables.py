@@ -1,0 +1,75 @@
+"""The one table of the NC's variables (see ``collision_estimator.variables.Variable``).
+
+The NC plays a planned part program (``path_table``) and gives each drive its position,
+velocity and acceleration references at the drives' sample rate, with the program's cutting
+signal and line.  Standard library only (loaded inside the FMU).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Union
+
+Value = Union[float, int, bool, str]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One FMU variable (see ``collision_estimator.variables.Variable``)."""
+
+    name: str
+    type: str
+    causality: str
+    start: Value
+    unit: str | None
+    description: str
+    piecewise_constant: bool = False
+    min: float | None = None
+    max: float | None = None
+
+    @property
+    def variability(self) -> str:
+        """FMI variability: parameters fixed; Reals continuous unless piecewise constant."""
+        if self.causality == "parameter":
+            return "fixed"
+        if self.type == "Real" and not self.piecewise_constant:
+            return "continuous"
+        return "discrete"
+
+
+def _out(name, unit, description, type_="Real"):
+    return Variable(name, type_, "output", False if type_ == "Boolean" else 0 if type_ == "Integer" else 0.0,
+                    unit, description)
+
+
+_AXES = tuple(
+    _out(f"{q}_{a}", unit, f"{what} of axis {a} for the drive's next sample (BallScrewAxis {cmd})")
+    for q, unit, what, cmd in (("position", "m", "Position reference", "position_command"),
+                               ("velocity", "m/s", "Velocity feed-forward", "velocity_command"),
+                               ("acceleration", "m/s2", "Acceleration feed-forward", "acceleration_command"))
+    for a in "xyz")
+
+VARIABLES: tuple[Variable, ...] = (
+    # --- outputs: the interpolator's point for the drives' next sample ------------------
+    *_AXES,
+    _out("spindle_speed", "1/min", "The spindle's speed S while it turns (M3), 0 while it stands (M5)"),
+    _out("cutting", None, "The program's cutting signal: a feed move (G1, G2, G3) or a dwell with the spindle on",
+         "Boolean"),
+    _out("line", None, "The program line of the block being played (0 before the program and after its end)",
+         "Integer"),
+    _out("program_done", None, "The program has ended (M30 or its last line): the axes rest at its end point",
+         "Boolean"),
+    # --- parameters ---------------------------------------------------------------------
+    Variable("path_table", "String", "parameter", "pocket_drill.path", None,
+             "The planned program (dobguard machine --plan): a path, or a file name in the FMU's programs "
+             "(the shipped examples)"),
+    Variable("start_delay", "Real", "parameter", 0.01, "s", "Time the program starts after the start time",
+             min=0.0, max=1e9),
+    Variable("sample_time", "Real", "parameter", 0.000125, "s",
+             "The drives' sample time h: a communication step runs every sample t0 + n*h inside it", min=1e-7,
+             max=0.1),
+)
+
+BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
+PARAMETERS: tuple[Variable, ...] = tuple(v for v in VARIABLES if v.causality == "parameter")
+DEFAULTS: dict[str, Value] = {v.name: v.start for v in PARAMETERS}
