@@ -15,8 +15,8 @@ def _cmd_build(args) -> int:
 
 
 def _cmd_docs(args) -> int:
-    from .fmi.docs import estimator_table, nc_table, plant_table
-    print({"plant": plant_table, "nc": nc_table}.get(args.component, estimator_table)())
+    from .fmi.docs import estimator_table, nc_table, plant_table, workspace_table
+    print({"plant": plant_table, "nc": nc_table, "workspace": workspace_table}.get(args.component, estimator_table)())
     return 0
 
 
@@ -34,6 +34,51 @@ def _cmd_plan(args) -> int:
         print(table.show(), end="")
     print(f"{program}: {len(table.blocks)} blocks, {table.end_time:.3f} s; path table: {out} "
           "(NcProgram's path_table)")
+    return 0
+
+
+def _cmd_machine(args) -> int:
+    import tempfile
+
+    from .machine.bench import MachineBench, write_rows
+    from .machine.planner import MachineLimits
+    from .machine.programs import Setup, crash_line, plan_program
+
+    program = shipped(args.program)
+    setup = Setup().with_offset_error(args.tool_offset_error, args.tool) if args.tool_offset_error else Setup()
+    table = plan_program(program, setup, MachineLimits(feed_override=args.feed_override))
+    duration = args.duration if args.duration is not None else round((table.end_time + 0.2) / 0.000125) * 0.000125
+    with tempfile.TemporaryDirectory(prefix="dobguard_machine_") as tmp:
+        path = Path(tmp) / "program.path"
+        table.write(path)
+        with MachineBench(build=args.build) as bench:
+            run = bench.run(path, duration, seed=args.seed, stop=args.stop, crash_line=crash_line(program),
+                            progress=args.progress)
+    s = run.summary()
+    ms = (lambda t: "-" if t is None else f"{t:.6f} s")
+    print(f"{program} ({len(table.blocks)} blocks, {duration:g} s, seed {args.seed}, stop {'on' if args.stop else 'off'}"
+          f"{f', tool offset {args.tool_offset_error:+g} m' if args.tool_offset_error else ''}):")
+    print(f"  first contact {ms(s['first_contact'])}; crash {ms(s['crash'])}")
+    for a, t in s["detections"].items():
+        print(f"  estimator {a}: {'no alarm' if t is None else f'alarm at {t:.6f} s'}")
+    late = "-" if s["latency"] is None else f"{s['latency'] * 1000:.3f} ms"
+    print(f"  first detector {s['first_detector'] or '-'}, latency {late}; false alarm: {s['false_alarm']}")
+    print(f"  peak contact force {s['peak_force']:.1f} N; tool broken: {s['tool_broken']}; holder contact: "
+          f"{s['holder_contact']}; travel after the crash {s['travel_after_crash'] * 1000:.2f} mm")
+    if args.out is not None:
+        print(f"rows: {write_rows(run.rows, args.out)}")
+    return 0
+
+
+def _cmd_crashes(args) -> int:
+    from .machine import crashes
+
+    out = args.out if args.out is not None else Path("dist") / "machine"
+    rows = crashes.crash_table(seeds=range(1, args.seeds + 1), build=args.build)
+    sweep = crashes.offset_sweep(seeds=range(1, args.sweep_seeds + 1), build=args.build)
+    files = crashes.write(rows, sweep, out)
+    print(files["summary"].read_text(), end="")
+    print(f"runs: {files['runs']}; figure: {files['figure']}")
     return 0
 
 
@@ -469,7 +514,7 @@ def _cmd_study(args) -> int:
 
 
 #: The commands whose --out is a results folder (the others': a file).
-FOLDER_OUT = ("replicate", "verify-budget", "robustness")
+FOLDER_OUT = ("replicate", "verify-budget", "robustness", "crashes")
 
 
 def _check_writable(path: Path, folder_out: bool = False) -> None:
@@ -736,8 +781,30 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--feed-override", type=float, default=1.0, help="factor on every programmed feed (default 1)")
     p.add_argument("--show", action="store_true", help="print the table readable")
     p.set_defaults(func=_cmd_plan)
+    p = sub.add_parser("machine", help="a part program on the three-axis machine: NC, three axes with an estimator "
+                                       "each, the workspace, one stop")
+    p.add_argument("program", type=Path, help="the part program, e.g. dobguard/data/machine/crash_z_minus.nc")
+    p.add_argument("--tool-offset-error", type=float, default=0.0,
+                   help="the tool length offset entered this far off [m] (negative: too short, the tool goes deeper)")
+    p.add_argument("--tool", type=int, default=1, help="the offset number H the error is in (default 1)")
+    p.add_argument("--feed-override", type=float, default=1.0, help="factor on every programmed feed (default 1)")
+    p.add_argument("--stop", action="store_true", help="the estimators' alarm (OR) stops every drive")
+    p.add_argument("--seed", type=_seed, default=1, help="noise seed of axis x (y, z: +1000, +2000)")
+    p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the program's + 0.2 s)")
+    p.add_argument("--build", choices=["native", "fmi3", "python"], default=None,
+                   help="which FMUs (default native where a C compiler is)")
+    p.add_argument("--out", type=Path, default=None, help="the rows to a .csv or .parquet file")
+    p.add_argument("--progress", action="store_true", help="a progress bar")
+    p.set_defaults(func=_cmd_machine)
+    p = sub.add_parser("crashes", help="the machine's crash scenarios and the tool-offset sweep, with and without "
+                                       "the stop: detection, latency, peak force, tool broken, travel")
+    p.add_argument("--seeds", type=int, default=10, help="seeds per crash scenario and stop setting (default 10)")
+    p.add_argument("--sweep-seeds", type=int, default=1, help="seeds per offset error (default 1)")
+    p.add_argument("--build", choices=["native", "fmi3", "python"], default=None)
+    p.add_argument("--out", type=Path, default=None, help="folder (default dist/machine)")
+    p.set_defaults(func=_cmd_crashes)
     p = sub.add_parser("docs", help="print a component's variable table (Markdown)")
-    p.add_argument("component", nargs="?", choices=["estimator", "plant", "nc"], default="estimator",
+    p.add_argument("component", nargs="?", choices=["estimator", "plant", "nc", "workspace"], default="estimator",
                    help="whose table (default estimator)")
     p.set_defaults(func=_cmd_docs)
     p = sub.add_parser("demo", help="the estimator FMU alone on synthetic signals")

@@ -9,11 +9,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = {"dobguard": ROOT / "dobguard", "collision_estimator": ROOT / "fmu_src" / "collision_estimator",
-            "ballscrew_axis": ROOT / "plant_models" / "ballscrew_axis", "nc_program": ROOT / "plant_models" / "nc_program"}
+            "ballscrew_axis": ROOT / "plant_models" / "ballscrew_axis", "nc_program": ROOT / "plant_models" / "nc_program",
+            "machine_workspace": ROOT / "plant_models" / "machine_workspace"}
 
 #: Lowest first.  A module belongs to the longest prefix listed; units of one layer may not import each other.
 LAYERS = (
-    ("collision_estimator", "ballscrew_axis", "nc_program"), # the cores: no FMI, no dobguard
+    ("collision_estimator", "ballscrew_axis", "nc_program", "machine_workspace"),  # the cores: no FMI, no dobguard
     ("dobguard", "dobguard.plotting"),                       # the version; headless matplotlib
     ("dobguard.fmi",),                                       # single FMUs: build, load, run, dist paths
     ("dobguard.bench",),                                     # scenarios, wiring, master, SSP, container
@@ -24,7 +25,8 @@ LAYERS = (
     ("dobguard.cli",),                                       # the command line
 )
 #: Modules that run inside an FMU only, beside their core (they import pythonfmu and the shared base).
-WRAPPERS = {"collision_estimator.fmu_wrapper", "ballscrew_axis.fmu_wrapper", "nc_program.fmu_wrapper"}
+WRAPPERS = {"collision_estimator.fmu_wrapper", "ballscrew_axis.fmu_wrapper", "nc_program.fmu_wrapper",
+            "machine_workspace.fmu_wrapper"}
 
 
 def _modules() -> dict[str, Path]:

@@ -11,7 +11,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 #: The installed packages and where they live in the checkout.
 PACKAGES = {"dobguard": ROOT / "dobguard", "collision_estimator": ROOT / "fmu_src" / "collision_estimator",
-            "ballscrew_axis": ROOT / "plant_models" / "ballscrew_axis", "nc_program": ROOT / "plant_models" / "nc_program"}
+            "ballscrew_axis": ROOT / "plant_models" / "ballscrew_axis", "nc_program": ROOT / "plant_models" / "nc_program",
+            "machine_workspace": ROOT / "plant_models" / "machine_workspace"}
 
 
 def _tracked():

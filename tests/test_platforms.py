@@ -30,7 +30,7 @@ lief.logging.disable()  # its notes on Mach-O stubs are not findings
 
 MODELS = ("CollisionEstimator", "BallScrewAxis")
 #: Every native model (the NC has no trace driver here: its binaries are checked, not run on the targets)
-BUILT = MODELS + ("NcProgram",)
+BUILT = MODELS + ("NcProgram", "Workspace")
 #: The libraries a binary may import, by format: the C library and its math, nothing else.
 IMPORTS = {"ELF": {"libc.so.6", "libm.so.6"}, "PE": {"KERNEL32.dll", "msvcrt.dll"},
            "MACHO": {"/usr/lib/libSystem.B.dylib"}}

@@ -272,7 +272,8 @@ def _members(header, struct):
     return names
 
 
-@pytest.mark.parametrize("package", ("fmu_src/collision_estimator", "plant_models/ballscrew_axis", "plant_models/nc_program"))
+@pytest.mark.parametrize("package", ("fmu_src/collision_estimator", "plant_models/ballscrew_axis", "plant_models/nc_program",
+                                     "plant_models/machine_workspace"))
 def test_every_field_of_the_c_state_is_checked_on_restore(package):
     """The restore check stays in step with the state's declaration: every member of ModelState
     (and of the plant's generator and profile) is named in model_check_state or its constants

@@ -72,12 +72,18 @@ def _nc_variables():
     return VARIABLES
 
 
+def _workspace_variables():
+    from machine_workspace.variables import VARIABLES
+    return VARIABLES
+
+
 _OPTIONS = dict(canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True)
 SPECS: dict[str, FmuSpec] = {
     "CollisionEstimator": FmuSpec("CollisionEstimator", "collision_estimator", "collision_estimator_fmu",
                                   _estimator_variables, _OPTIONS),
     "BallScrewAxis": FmuSpec("BallScrewAxis", "ballscrew_axis", "ballscrew_axis_fmu", _plant_variables, _OPTIONS),
     "NcProgram": FmuSpec("NcProgram", "nc_program", "nc_program_fmu", _nc_variables, _OPTIONS),
+    "Workspace": FmuSpec("Workspace", "machine_workspace", "machine_workspace_fmu", _workspace_variables, _OPTIONS),
 }
 
 

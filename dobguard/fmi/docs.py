@@ -27,6 +27,12 @@ def plant_table() -> str:
     return variable_table(VARIABLES)
 
 
+def workspace_table() -> str:
+    """The Workspace variable table."""
+    from machine_workspace.variables import VARIABLES
+    return variable_table(VARIABLES)
+
+
 def nc_table() -> str:
     """The NcProgram variable table."""
     from nc_program.variables import VARIABLES

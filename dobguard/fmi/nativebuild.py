@@ -196,8 +196,24 @@ def nc_model() -> NativeModel:
         resource_dirs=(("programs", Path(PROGRAMS_DIR)),))
 
 
+def workspace_model() -> NativeModel:
+    """The machine's workspace as a native FMU."""
+    import machine_workspace
+    from machine_workspace.variables import VARIABLES
+
+    return NativeModel(
+        "Workspace", VARIABLES, Path(machine_workspace.__file__).resolve().parent,
+        "The machine's workspace: the tool (cutting the workpiece where the spindle turns, else touching, "
+        "bending or buckling until it breaks) and the holder against workpiece, fixture and table as "
+        "axis-aligned boxes; contact force on each axis for the drives. Native C build, bit-equal to the Python "
+        "core. Runtime: none (C99, libc and libm only). A communication step [t, t+H) runs every sample t0 + "
+        "n*sample_time inside it with the inputs held.",
+        (0.0, 0.1, 0.000125), output_initial="calculated")
+
+
 #: Native models by name.
-MODELS = {"CollisionEstimator": estimator_model, "BallScrewAxis": plant_model, "NcProgram": nc_model}
+MODELS = {"CollisionEstimator": estimator_model, "BallScrewAxis": plant_model, "NcProgram": nc_model,
+          "Workspace": workspace_model}
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,23 @@ class Setup:
         return replace(self, tool_offsets=offsets)
 
 
+#: The mark of a crash scenario's crash line in its program (a comment)
+CRASH_MARK = "(the crash)"
+
+
+def crash_line(path: str | Path) -> int | None:
+    """The line of a program marked with :data:`CRASH_MARK`, or None."""
+    for number, line in enumerate(Path(path).read_text().splitlines(), start=1):
+        if CRASH_MARK in line:
+            return number
+    return None
+
+
+def crash_scenarios() -> dict[str, Path]:
+    """The shipped crash scenarios: name -> program (``crash_x_plus``, ... ``crash_diagonal``)."""
+    return {p.stem: p for p in sorted(EXAMPLES_DIR.glob("crash_*.nc"))}
+
+
 def plan_program(source, setup: Setup = Setup(), limits: MachineLimits = MachineLimits(),
                  name: str | None = None) -> PathTable:
     """A part program (text or a ``.nc`` path) read with ``setup`` and planned with ``limits``."""

@@ -1,0 +1,154 @@
+"""The machine bench: the NC, three drives with an estimator each, the workspace, one stop (eight FMUs).
+
+The wiring is checked against the components themselves: each drive's reference is the NC's point of
+the sample before (one sample ahead, bit for bit), each estimator's outputs are its core's on the drive's
+recorded signals (bit for bit); the shipped program runs without a crash or an alarm, every axis within
+10 um of its reference; the crash scenarios give what their physics says, the stop shortens the travel
+after the crash, and the native and pythonfmu builds give the same rows."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from collision_estimator import CollisionEstimator
+from collision_estimator.variables import PRESETS
+from dobguard.machine.bench import AXES, AXIS_PRESET, MachineBench, machine_fmus
+from dobguard.machine.programs import crash_line, crash_scenarios
+from nc_program.core import PROGRAMS_DIR
+
+H = 0.000125
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    from conftest import native_or_skip
+
+    dest = tmp_path_factory.mktemp("machine")
+    return native_or_skip(lambda: machine_fmus("native", dest))
+
+
+@pytest.fixture(scope="module")
+def bench(fmus):
+    with MachineBench(fmus=fmus) as mb:
+        yield mb
+
+
+@pytest.fixture(scope="module")
+def pocket(bench):
+    return bench.run(Path(PROGRAMS_DIR) / "pocket_drill.path", 12.0, seed=4)
+
+
+def test_the_shipped_program_cuts_without_a_crash_or_an_alarm(pocket):
+    rows = pocket.rows
+    assert pocket.crash is None and not pocket.false_alarm and all(t is None for t in pocket.detections.values())
+    assert not pocket.tool_broken and not pocket.holder_contact
+    assert rows["workspace.cutting"].sum() * H > 5.0  # 6.4 s in the material
+    assert 300.0 < pocket.peak_force < 700.0  # the cut's own force (541-545 N measured)
+    for a in AXES:
+        assert np.max(np.abs(rows[f"{a}.position_true"] - rows[f"{a}.position_reference"])) < 10e-6
+    assert rows["nc.program_done"][-1]
+
+
+def test_each_drive_follows_the_ncs_point_for_its_next_sample(pocket):
+    rows = pocket.rows
+    for a in AXES:
+        assert np.array_equal(rows[f"{a}.position_reference"][1:], rows[f"nc.position_{a}"][:-1])
+
+
+def test_each_estimator_is_its_core_on_its_drives_signals(pocket):
+    """Row k + 1 of an estimator holds its estimate of sample k, from the drive's current_ref and position
+    of row k and the NC's cutting signal: the Python core replayed on the recorded columns, bit for bit."""
+    rows = pocket.rows
+    for a in AXES:
+        core = CollisionEstimator(**PRESETS[AXIS_PRESET[a]])
+        n = 30000  # 3.75 s: the approach, the plunge and the pocket's first cuts
+        got = [core.step(float(c), float(p), cutting=bool(k))[1] for c, p, k in
+               zip(rows[f"{a}.current_ref"][:n], rows[f"{a}.position"][:n], rows["nc.cutting"][:n])]
+        assert np.array_equal(np.array(got), rows[f"{a}.estimator.force_collision"][1:n + 1]), a
+
+
+@pytest.mark.parametrize("stop", (False, True), ids=("no_stop", "stop"))
+def test_the_rapid_plunge_is_seen_by_z_within_a_millisecond_and_the_stop_ends_it(bench, stop):
+    prog = crash_scenarios()["crash_z_minus"]
+    run = bench.run(Path(PROGRAMS_DIR) / "crash_z_minus.path", 1.6, seed=2, stop=stop, crash_line=crash_line(prog))
+    assert run.first_detector == "z" and 0.0 < run.latency < 0.001 and not run.false_alarm
+    assert not run.tool_broken and 3000.0 < run.peak_force < 10000.0  # the z drive at its current limit
+    assert (run.travel_after_crash < 0.003) if stop else (run.travel_after_crash > 0.009)
+
+
+def test_the_fixture_is_seen_by_x_and_the_stop_cuts_the_travel_twentyfold(bench):
+    prog = crash_scenarios()["crash_x_minus"]
+    runs = {stop: bench.run(Path(PROGRAMS_DIR) / "crash_x_minus.path", 1.6, seed=3, stop=stop,
+                            crash_line=crash_line(prog)) for stop in (False, True)}
+    for run in runs.values():
+        assert run.first_detector == "x" and 0.0 < run.latency < 0.01 and run.tool_broken
+    assert runs[False].travel_after_crash > 20 * runs[True].travel_after_crash
+
+
+def test_a_tool_snapping_on_a_rapid_into_the_stock_is_one_samples_impulse(bench):
+    """Across into the stock at the rapid rate the cut asks 20 times what the 7 mm tool carries: it breaks
+    in the first sample of contact at its bending strength, an impulse of 1149 N for 0.125 ms that the
+    drives hardly feel (no estimator alarms: what a current-based monitor cannot see)."""
+    prog = crash_scenarios()["crash_x_plus"]
+    run = bench.run(Path(PROGRAMS_DIR) / "crash_x_plus.path", 1.4, seed=5, crash_line=crash_line(prog))
+    rows = run.rows
+    assert run.tool_broken and run.peak_force == pytest.approx(1149.404, rel=1e-5)
+    assert (rows["workspace.force_x"] != 0.0).sum() == 1
+    assert all(t is None for t in run.detections.values())
+
+
+def test_the_native_and_pythonfmu_machines_give_the_same_rows(fmus, tmp_path):
+    python = machine_fmus("python", tmp_path)
+    path = Path(PROGRAMS_DIR) / "crash_z_minus.path"
+    with MachineBench(fmus=fmus) as native_bench, MachineBench(fmus=python) as python_bench:
+        a = native_bench.run(path, 0.9, seed=7, stop=True).rows
+        b = python_bench.run(path, 0.9, seed=7, stop=True).rows
+    assert a.tobytes() == b.tobytes()
+    assert a["z.estimator.detection_time"][-1] > 0  # the run reached the crash and the stop
+
+
+def test_the_machine_command_prints_the_crash_and_writes_the_rows(fmus, tmp_path, capsys, monkeypatch):
+    from dobguard.cli import main
+
+    monkeypatch.setenv("DOBGUARD_DIST", str(Path(fmus["NcProgram"]).parent.parent))
+    import dobguard.fmi.builds as builds
+
+    monkeypatch.setattr(builds, "DIST", Path(fmus["NcProgram"]).parent.parent)
+    out = tmp_path / "run.csv"
+    assert main(["machine", "dobguard/data/machine/crash_z_minus.nc", "--stop", "--duration", "1.0",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "first detector z" in text and "tool broken: False" in text
+    header = out.read_text().splitlines()[0].split(",")
+    assert header[:3] == ["time", "nc.position_x", "nc.position_y"] and "workspace.force_peak" in header
+
+
+@pytest.fixture()
+def dist(fmus, monkeypatch):
+    """The fixture's FMUs as the dist folder (what the commands build into and read)."""
+    import dobguard.fmi.builds as builds
+
+    folder = Path(fmus["NcProgram"]).parent.parent
+    monkeypatch.setattr(builds, "DIST", folder)
+    return folder
+
+
+def test_the_crash_table_and_the_offset_sweep(dist, tmp_path):
+    """Two seeds of the fixture crash, and the shipped program with its offset right and entered 9 mm short:
+    short, the deeper cut overloads the tool; the x estimator sees the force rise and the stop ends the cut
+    before the tool breaks (without the stop it breaks at its bending strength)."""
+    from dobguard.machine import crashes
+
+    rows = crashes.crash_table(seeds=(1, 2), names=["crash_x_minus"], build="native")
+    summary = crashes.summarize(rows)
+    assert [(s["stop"], s["runs"], s["first_detector"]) for s in summary] == [(False, 2, {"x": 2}), (True, 2, {"x": 2})]
+    assert summary[1]["travel_after_crash"][2] < summary[0]["travel_after_crash"][1] / 10
+    sweep = crashes.offset_sweep(errors=(0.0, -0.009), duration=3.2, build="native")
+    got = {(r["offset_error"], r["stop"]): r for r in sweep}
+    assert got[0.0, False]["crash"] is None and not got[0.0, False]["false_alarm"] and got[0.0, True]["peak_force"] < 700
+    assert got[-0.009, False]["tool_broken"] and got[-0.009, False]["peak_force"] == pytest.approx(1149.404, rel=1e-5)
+    assert not got[-0.009, True]["tool_broken"] and got[-0.009, True]["first_detector"] == "x"
+    files = crashes.write(rows, sweep, tmp_path / "out")
+    assert "| crash_x_minus | on | x 2 |" in files["summary"].read_text()
+    assert files["figure"].stat().st_size > 10000
