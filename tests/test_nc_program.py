@@ -20,8 +20,17 @@ H = 0.000125
 COLUMNS = ("time",) + NC_OUTPUTS_REAL + NC_OUTPUTS_BOOL + ("line",)
 
 
-def core_rows(n, **params):
-    r = NcProgram(**params).simulate(n)
+def core_rows(n, alarm_at=None, **params):
+    nc = NcProgram(**params)
+    if alarm_at is None:
+        r = nc.simulate(n)
+    else:  # alarm_y from step alarm_at on
+        rows = [tuple(getattr(nc, k) for k in COLUMNS)]
+        for k in range(n):
+            nc.alarm_y = k >= alarm_at
+            nc.step()
+            rows.append(tuple(getattr(nc, k2) for k2 in COLUMNS))
+        r = {name: np.array(col) for name, col in zip(COLUMNS, zip(*rows))}
     return np.column_stack([np.asarray(r[k], dtype=float) for k in COLUMNS])
 
 
@@ -101,12 +110,40 @@ def test_the_native_fmus_validate_and_play_the_program_like_the_core(native_nc, 
     assert_bit_equal(got, ref)
 
 
+def test_an_alarm_stops_every_drive_and_holds_the_program_where_it_is():
+    """alarm_y from step 9000 (the program mid-move): stop at the end of that step, the references
+    frozen at rest from then on, the program not done; without feed_hold it plays on."""
+    n, k = 12000, 9000
+    held = core_rows(n, alarm_at=k)
+    free = core_rows(n, alarm_at=k, feed_hold=False)
+    plain = core_rows(n)
+    col = {c: i for i, c in enumerate(COLUMNS)}
+    assert not held[:k + 1, col["stop"]].any() and held[k + 1:, col["stop"]].all()
+    assert np.array_equal(held[:k + 1], plain[:k + 1])
+    frozen = held[k + 1:]
+    assert (frozen[:, col["position_x"]] == held[k, col["position_x"]]).all() or \
+        (frozen[:, col["position_x"]] == frozen[0, col["position_x"]]).all()
+    assert not frozen[:, [col[f"velocity_{a}"] for a in "xyz"]].any() and frozen[:, col["held"]].all()
+    assert np.any(plain[k + 1:k + 2000, [col[f"velocity_{a}"] for a in "xyz"]] != 0.0)  # it was moving there
+    free_cols = [col[c] for c in COLUMNS if c not in ("stop", "time")]
+    assert np.array_equal(free[:, free_cols], plain[:, free_cols]) and free[k + 1:, col["stop"]].all()
+
+
+@pytest.mark.parametrize("version", (2, 3), ids=("fmi2", "fmi3"))
+def test_the_native_feed_hold_is_the_cores(native_nc, version):
+    n, k = 12000, 9000
+    alarms = np.arange(n) >= k
+    with FmuInstance(native_nc[version], "hold") as inst:
+        got = fmu_rows(run_nc_fmu(inst, n, alarms={"alarm_y": alarms}))
+    assert_bit_equal(got, core_rows(n, alarm_at=k))
+
+
 def test_the_pythonfmu_fmu_plays_the_program_like_the_core(nc_fmu):
     assert validate_fmu(str(nc_fmu)) == []
     n = 12000
     with FmuInstance(nc_fmu, "nc") as inst:
-        got = fmu_rows(run_nc_fmu(inst, n))
-    assert_bit_equal(got, core_rows(n))
+        got = fmu_rows(run_nc_fmu(inst, n, alarms={"alarm_y": np.arange(n) >= 9000}))
+    assert_bit_equal(got, core_rows(n, alarm_at=9000))
 
 
 def _bad_tables(table):
@@ -184,7 +221,9 @@ def test_a_native_state_continues_the_run_and_a_forged_one_is_refused_naming_the
             a.fmu.doStep(k * H, H)
         t = 3000 * H
         blob = bytes(a.fmu.serializeFMUstate(a.fmu.getFMUstate()))
-        assert struct.unpack("<q", blob[-16:-8])[0] == 3000 and struct.unpack("<d", blob[-40:-32])[0] == H
+        # the state's tail: h, start_delay, start_time, played, held and stop, n, then the checksum
+        assert struct.unpack("<q", blob[-16:-8])[0] == 3000 and struct.unpack("<d", blob[-56:-48])[0] == H
+        assert struct.unpack("<q", blob[-32:-24])[0] == 3000  # played: no alarm, no hold
         state = b.fmu.deSerializeFMUstate(blob)
         b.fmu.setFMUstate(state)
         for inst in (a, b):
@@ -202,9 +241,11 @@ def test_a_native_state_continues_the_run_and_a_forged_one_is_refused_naming_the
             data[-8:] = struct.pack("<Q", _fnv1a(bytes(data[:-8])))
             return bytes(data)
 
-        phase_block_0 = len(blob) - 40 - 4 * 8192
+        phase_block_0 = len(blob) - 56 - 4 * 8192
         for data, words in ((forged(len(blob) - 16, "<q", -5), "NC state: n = -5 is outside [0, 9007199254740992]"),
-                            (forged(phase_block_0, "<i", 5000), "NC state: phase_block = 5000 is outside [0, 19]")):
+                            (forged(phase_block_0, "<i", 5000), "NC state: phase_block = 5000 is outside [0, 19]"),
+                            (forged(len(blob) - 32, "<q", 3001), "NC state: played = 3001 is outside [0, 3000]"),
+                            (forged(len(blob) - 24, "<i", 2), "NC state: held = 2 is outside [0, 1]")):
             b.messages.clear()
             with pytest.raises(Exception):
                 b.fmu.deSerializeFMUstate(data)

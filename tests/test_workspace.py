@@ -76,6 +76,20 @@ def test_side_on_the_tool_is_3_e_i_over_l3_up_to_its_bending_strength():
     assert out[broken, 0] == pytest.approx(f_side, rel=1e-12) and np.all(out[broken + 1:, 0] == 0.0)
 
 
+def test_a_touch_keeps_the_face_it_came_in_by():
+    """The stopped tool entering the workpiece's side 1 mm below its top at 20 mm/s: side-on (bending) all
+    the way to its break 3.4 mm in, though the top is the nearer face after 1 mm."""
+    ws = Workspace()
+    path = straight((0.0999, 0.10, 0.049 + 0.100), (0.02, 0.0, 0.0), 3000)
+    out = drive(ws, path)
+    pen = path[:, 0] - 0.10
+    k_side, f_side = 3 * E * I_AREA / LO ** 3, SIGMA * math.pi * DE ** 3 / (32 * LO)
+    elastic = (pen > 0) & (k_side * pen < f_side)
+    assert (pen[elastic] > 0.001).any()
+    assert np.allclose(out[elastic, 0], k_side * pen[elastic], rtol=1e-12) and not out[:, 2].any()
+    assert out[-1, OUTPUTS.index("tool_broken")] == 1.0
+
+
 def test_cutting_is_k_c_h_f_and_costs_nothing_dwelling_or_retracting():
     """Spindle at 8000/min: plunging 10 mm/s, k_c (d/2) f with f = v 60 / S; across at 25 mm/s 2 mm deep,
     k_c a_p f; dwelling and going up inside the hole, nothing."""

@@ -401,12 +401,14 @@ def _fill_rows(out: np.ndarray, rows: list) -> None:
 
 NC_OUTPUTS_REAL = ("position_x", "position_y", "position_z", "velocity_x", "velocity_y", "velocity_z",
                    "acceleration_x", "acceleration_y", "acceleration_z", "spindle_speed")
-NC_OUTPUTS_BOOL = ("cutting", "program_done")
+NC_OUTPUTS_BOOL = ("cutting", "program_done", "stop", "held")
 
 
 def run_nc_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None = None,
-               start_time: float = 0.0) -> np.ndarray:
+               start_time: float = 0.0, alarms: Mapping[str, Any] | None = None) -> np.ndarray:
     """Run an NcProgram FMU for ``n`` steps of one sample; row 0 is the state after initialization.
+
+    ``alarms``: ``alarm_x``, ``alarm_y``, ``alarm_z`` inputs, ``n`` values each (value k held over step k).
 
     Returns
     -------
@@ -424,6 +426,11 @@ def run_nc_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None = 
     fmu.initialize(parameters, start_time=start_time, stop_time=start_time + n * h)
     dtype = ([("time", float)] + [(k, float) for k in NC_OUTPUTS_REAL] + [(k, bool) for k in NC_OUTPUTS_BOOL]
              + [("line", np.int32)])
+    alarm_names = list(alarms or {})
+    alarm_rows = np.column_stack([np.asarray(alarms[a], dtype=bool) for a in alarm_names]).tolist() \
+        if alarm_names else None
+    vr_alarm = fmu.vr_array(alarm_names) if alarm_names else None
+    buf_alarm = fmu.bool_array(max(len(alarm_names), 1))
     vr_real, vr_bool, vr_int = fmu.vr_array(NC_OUTPUTS_REAL), fmu.vr_array(NC_OUTPUTS_BOOL), fmu.vr_array(["line"])
     buf_real = (ctypes.c_double * len(NC_OUTPUTS_REAL))()
     buf_bool = fmu.bool_array(len(NC_OUTPUTS_BOOL))
@@ -441,6 +448,9 @@ def run_nc_fmu(fmu: FmuInstance, n: int, parameters: Mapping[str, Any] | None = 
     read(start_time)
     for k in range(n):
         t = start_time + k * h
+        if alarm_rows is not None:
+            buf_alarm[:len(alarm_names)] = alarm_rows[k]
+            fmu.raw_set_boolean(c, vr_alarm, len(alarm_names), buf_alarm)
         status = do_step(c, t, h, 1)
         if status > 1:
             err = FmuError(f"fmi{fmu.fmi_version}DoStep", status, fmu.messages, t)

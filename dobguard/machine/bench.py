@@ -11,11 +11,14 @@ communication point t_k the master reads every FMU's outputs of t_k, then sets
 - each estimator's ``current_ref`` and ``position`` to its drive's, and ``cutting`` to the NC's;
 - the workspace's gauge point and velocity to the drives' true positions and velocities, its
   spindle speed to the NC's;
-- with the stop reaction, every drive's ``stop`` to the OR of the three estimators' alarms;
+- with the stop reaction, the NC's ``alarm_x``, ``alarm_y``, ``alarm_z`` to the estimators'
+  ``collision`` and every drive's ``stop`` to the NC's ``stop`` (their OR, one NC cycle later; the NC
+  holds its program: ``feed_hold``);
 
-then steps all eight from t_k to t_k+1.  The contact force a drive feels over [t_k, t_k+1] is
-the workspace's of the positions of t_k-1 (one sample of explicit coupling), the stop acts one
-sample after the detecting sample (as on the two-FMU bench).
+then steps all eight from t_k to t_k+1 (the connections of :mod:`dobguard.machine.wiring`).  The
+contact force a drive feels over [t_k, t_k+1] is the workspace's of the positions of t_k-1 (one
+sample of explicit coupling); an alarm of sample k reaches the NC at t_k+1 (the estimator
+publishes sample k's estimate there), its stop the drives at t_k+2, which brake from that sample.
 """
 
 from __future__ import annotations
@@ -29,18 +32,14 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..fmi.fmurun import FmuError, FmuInstance
-
-AXES = ("x", "y", "z")
-#: The machine's components: name on the bench -> model (FMU)
-COMPONENTS = {"nc": "NcProgram", **{f"plant_{a}": "BallScrewAxis" for a in AXES},
-              **{f"estimator_{a}": "CollisionEstimator" for a in AXES}, "workspace": "Workspace"}
+from .wiring import AXES, COMPONENTS
 #: Each axis's presets (plant and estimator): y is built as x, z carries gravity (the paper's x and z)
 AXIS_PRESET = {"x": "x", "y": "x", "z": "z"}
 #: Seed offsets of the three drives' noise (independent axes)
 SEED_OFFSET = {"x": 0, "y": 1000, "z": 2000}
 
 NC_REAL = tuple(f"{q}_{a}" for q in ("position", "velocity", "acceleration") for a in AXES) + ("spindle_speed",)
-NC_BOOL = ("cutting", "program_done")
+NC_BOOL = ("cutting", "program_done", "stop", "held")
 PLANT_REAL = ("current_ref", "position", "position_true", "velocity_true", "position_reference")
 PLANT_BOOL = ("stopped",)
 EST_REAL = ("force_collision", "detection_time")
@@ -213,7 +212,7 @@ class MachineBench:
         start = tuple(start) if start is not None else table.start
         t0, t_end = 0.0, n * h
         f = self.fmu
-        f["nc"].initialize({"path_table": str(Path(path_table).resolve())}, t0, t_end)
+        f["nc"].initialize({"path_table": str(Path(path_table).resolve()), "feed_hold": bool(stop)}, t0, t_end)
         nc_out = f["nc"].get(list(NC_REAL))
         for i, a in enumerate(AXES):
             plant = {**preset_parameters(AXIS_PRESET[a], None), "reference_source": 1, "start_position": start[i],
@@ -242,6 +241,8 @@ class MachineBench:
         vr_p_in = [p.vr_array(["position_command", "velocity_command", "acceleration_command", "force_external"])
                    for p in plants]
         vr_p_stop = [p.vr_array(["stop"]) for p in plants]
+        vr_nc_alarm = nc.vr_array([f"alarm_{a}" for a in AXES])
+        alarm_buf = nc.bool_array(3)
         p_in = [(dbl * 4)() for _ in AXES]
         stop_buf = [p.bool_array(1) for p in plants]
         e_r = [(dbl * len(EST_REAL))() for _ in AXES]
@@ -256,7 +257,7 @@ class MachineBench:
         w_in = (dbl * 7)()
         i_pos, i_vel = PLANT_REAL.index("position_true"), PLANT_REAL.index("velocity_true")
         i_det = EST_REAL.index("detection_time")
-        i_cut = NC_BOOL.index("cutting")
+        i_cut, i_stop = NC_BOOL.index("cutting"), NC_BOOL.index("stop")
         everyone = [nc, *plants, *ests, ws]
         steps = [(inst.c, inst.raw_do_step, inst) for inst in everyone]
         rows = []
@@ -266,6 +267,7 @@ class MachineBench:
             bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
         stop_state = False
         cut_state = False
+        alarms_state = [False, False, False]
         k = 0
         try:
             while True:
@@ -275,7 +277,7 @@ class MachineBench:
                 nc.raw_get_integer(nc.c, vr_nc_i, 1, nc_i)
                 ws.raw_get_real(ws.c, vr_w_r, len(WS_REAL), w_r)
                 ws.raw_get_boolean(ws.c, vr_w_b, len(WS_BOOL), w_b)
-                alarm = False
+                alarms = [False, False, False]
                 row = [t, *nc_r, *[bool(b) for b in nc_b]]
                 for i, (p, e) in enumerate(zip(plants, ests)):
                     p.raw_get_real(p.c, vr_p_r[i], len(PLANT_REAL), p_r[i])
@@ -283,19 +285,24 @@ class MachineBench:
                     row += [*p_r[i], bool(p_b[i][0])]
                 for i, e in enumerate(ests):
                     e.raw_get_real(e.c, vr_e_r[i], len(EST_REAL), e_r[i])
-                    alarm = alarm or e_r[i][i_det] >= 0.0
+                    alarms[i] = e_r[i][i_det] >= 0.0  # collision: detection_time >= 0 while latched
                     row += [*e_r[i]]
                 row += [*w_r, *[bool(b) for b in w_b], int(nc_i[0])]
                 rows.append(tuple(row))
                 if k == n:
                     break
                 cutting = bool(nc_b[i_cut])
+                nc_stop = bool(nc_b[i_stop])
+                if stop and alarms != alarms_state:
+                    alarm_buf[0], alarm_buf[1], alarm_buf[2] = alarms
+                    nc.raw_set_boolean(nc.c, vr_nc_alarm, 3, alarm_buf)
+                    alarms_state = alarms
                 for i, (p, e) in enumerate(zip(plants, ests)):
                     buf = p_in[i]
                     buf[0], buf[1], buf[2], buf[3] = nc_r[i], nc_r[3 + i], nc_r[6 + i], w_r[i]
                     p.raw_set_real(p.c, vr_p_in[i], 4, buf)
-                    if stop and alarm != stop_state:
-                        stop_buf[i][0] = alarm
+                    if stop and nc_stop != stop_state:
+                        stop_buf[i][0] = nc_stop
                         p.raw_set_boolean(p.c, vr_p_stop[i], 1, stop_buf[i])
                     e_in[i][0], e_in[i][1] = p_r[i][0], p_r[i][1]
                     e.raw_set_real(e.c, vr_e_in[i], 2, e_in[i])
@@ -303,7 +310,7 @@ class MachineBench:
                         cut_buf[i][0] = cutting
                         e.raw_set_boolean(e.c, vr_e_cut[i], 1, cut_buf[i])
                     w_in[i], w_in[3 + i] = p_r[i][i_pos], p_r[i][i_vel]
-                stop_state = alarm if stop else stop_state
+                stop_state = nc_stop if stop else stop_state
                 cut_state = cutting
                 w_in[6] = nc_r[9]
                 ws.raw_set_real(ws.c, vr_w_in, 7, w_in)

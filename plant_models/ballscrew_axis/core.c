@@ -670,8 +670,10 @@ static void reference(const ModelState *s, const ModelVars *p, double t, double 
         return;
     }
     if (p->reference_source == 1) {
-        /* an NC's commands, held over the step: the reference of the drive's sample at its end */
-        *pos = p->position_command, *vel = p->velocity_command, *acc = p->acceleration_command;
+        /* an NC's commands, held over the step: the reference of the drive's sample at its end; sample 0
+         * (initialization): at rest at the start */
+        if (s->n == 0) *pos = p->start_position, *vel = 0.0, *acc = 0.0;
+        else *pos = p->position_command, *vel = p->velocity_command, *acc = p->acceleration_command;
         return;
     }
     tau = t - s->start_time - p->move_start;

@@ -42,8 +42,9 @@ over it).  Sample k: the encoder is read at t_k, the controller computes
 An outside NC and workspace: with ``reference_source`` = 1 the drive follows the inputs
 ``position_command``, ``velocity_command`` and ``acceleration_command`` instead of the built-in
 move; the values held over the step [t_k, t_k+1] are the reference of the drive's sample at
-t_k+1 (the NC's interpolator one sample ahead of the drive; at initialization, the values set then
-are sample 0's).  ``force_external``, a contact force computed outside (a workspace model), acts on
+t_k+1 (the NC's interpolator one sample ahead of the drive); sample 0's, at initialization, is
+``start_position`` at rest (the program starts at rest where the axis stands, and a host need not
+set inputs before initializing).  ``force_external``, a contact force computed outside (a workspace model), acts on
 the stage over the step like an impact force and adds to it (``force_collision_true``,
 ``contact``); an input of 0 changes nothing, bit for bit.  Both are attributes of
 :class:`BallScrewAxis` of the same names, which :meth:`BallScrewAxis.step` reads.
@@ -410,6 +411,8 @@ class BallScrewAxis:
             return self.hold_position, 0.0, 0.0
         p = self.p
         if p["reference_source"] == 1:
+            if self.n == 0:  # sample 0: at rest at the start, whatever a host set before initialization
+                return p["start_position"], 0.0, 0.0
             return self.position_command, self.velocity_command, self.acceleration_command
         tau = t - self.start_time - p["move_start"]
         if tau <= 0.0:

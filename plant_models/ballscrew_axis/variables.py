@@ -160,7 +160,7 @@ VARIABLES: tuple[Variable, ...] = (
        min=0, max=1),
     Variable("position_command", "Real", "input", 0.0, "m",
              "Position reference from an NC (reference_source = 1): the value held over a step is the drive's "
-             "reference at the step's end sample (at initialization: at sample 0)", min=-1000.0, max=1000.0),
+             "reference at the step's end sample (sample 0's is start_position)", min=-1000.0, max=1000.0),
     Variable("velocity_command", "Real", "input", 0.0, "m/s",
              "Feed-forward velocity from an NC (reference_source = 1), times feedforward; timing as position_command",
              min=-100.0, max=100.0),

@@ -75,7 +75,7 @@ static void ws_contact(ModelState *s, ModelVars *p)
     const double vx = p->velocity_x, vy = p->velocity_y, vz = p->velocity_z;
     const double tz = gz - p->tool_length;
     double fx = 0.0, fy = 0.0, fz = 0.0, magnitude;
-    int32_t body = 0, holder = 0, cutting = 0;
+    int32_t body = 0, holder = 0, cutting = 0, touching = 0;
     int i;
     if (s->phase != 2) {
         for (i = 0; i < WS_BODIES; ++i) {
@@ -117,10 +117,17 @@ static void ws_contact(ModelState *s, ModelVars *p)
                 double f, sign;
                 if (!(tz < top)) continue; /* the tip in its own cut */
                 body = WS_BODY_NUMBER[i];
+                touching = 1;
                 depths[0] = gx - x0, depths[1] = x1 - gx, depths[2] = gy - y0, depths[3] = y1 - gy;
                 depths[4] = tz - z0, depths[5] = top - tz;
-                for (k = 1; k < 6; ++k)
-                    if (depths[k] < depths[face]) face = k;
+                if (s->entry_body != body) {
+                    /* a new touch: the face it comes in by, kept while it lasts */
+                    for (k = 1; k < 6; ++k)
+                        if (depths[k] < depths[face]) face = k;
+                    s->entry_face = face;
+                    s->entry_body = body;
+                }
+                face = s->entry_face;
                 f = ws_tool(s, p, depths[face], face == 5);
                 sign = face % 2 ? 1.0 : -1.0;
                 if (face < 2) fx = sign * f;
@@ -129,6 +136,10 @@ static void ws_contact(ModelState *s, ModelVars *p)
             }
             break;
         }
+    }
+    if (!touching) {
+        s->entry_face = -1;
+        s->entry_body = 0;
     }
     for (i = 0; i < WS_BODIES; ++i) {
         const double *b = s->boxes[i];
@@ -204,6 +215,8 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->pen_ref = 0.0;
     s->force_peak = 0.0;
     s->cut_floor = s->boxes[0][5]; /* nothing cut: the floor is the workpiece's top */
+    s->entry_face = -1;
+    s->entry_body = 0;
     ws_contact(s, v);
     return 0;
 }
@@ -238,6 +251,8 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *p,
     if (dob_check_within(msg, n, "n", s->n, 0, DOB_MAX_SAMPLE_INDEX)
         || dob_check_within(msg, n, "phase", s->phase, 0, 2)
         || dob_check_within(msg, n, "body", p->body, 0, 3)
+        || dob_check_within(msg, n, "entry_face", s->entry_face, -1, 5)
+        || dob_check_within(msg, n, "entry_body", s->entry_body, 0, 3)
         || dob_check_finite(msg, n, "start_time", s->start_time) || dob_check_finite(msg, n, "pen_ref", s->pen_ref)
         || dob_check_finite(msg, n, "force_peak", s->force_peak) || dob_check_finite(msg, n, "cut_floor", s->cut_floor))
         return 1;

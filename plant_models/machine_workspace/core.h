@@ -21,6 +21,8 @@ typedef struct {
     double start_time, pen_ref, force_peak, cut_floor;
     int64_t n;
     int32_t phase;
+    /* the face a touch came in by (-1: none) and its body (0: none) */
+    int32_t entry_face, entry_body;
 } ModelState;
 
 #endif

@@ -18,8 +18,9 @@ The tool (the first body whose box holds its tip, strictly inside):
   hole is cut).  Dwelling costs nothing.  The workpiece remembers the deepest cut (its floor):
   a tip above it is in its own cut; a path cut across before is not remembered.
 - touching (spindle stopped, or a body that is never cut): the plant's tool model along the
-  normal of the box face nearest the tip (the workpiece's top: its cut floor), at the penetration
-  ``p`` beyond it: end-on (the top
+  normal of the face the tip came in by (the box face nearest it at the first sample of the touch,
+  kept while the touch lasts; the workpiece's top is its cut floor), at the penetration ``p``
+  beyond it: end-on (the top
   face) ``k = E A / L_o`` up to the buckling load ``pi^2 E I / (0.7 L_o)^2``, then that load over
   ``tool_yield_travel`` and broken; side-on ``k = 3 E I / L_o^3`` up to ``sigma pi d_e^3 / (32
   L_o)``, then broken (``d_e = 0.8 d``, ``I = pi d_e^4 / 64``, ``L_o`` the overhang).
@@ -124,6 +125,7 @@ class Workspace:
         self.pen_ref = 0.0
         self.force_peak = 0.0
         self.cut_floor = self.boxes[0][5]  # nothing cut: the floor is the workpiece's top
+        self.entry_face, self.entry_body = -1, 0  # the face a touch came in by, and its body (none)
         self._contact()
 
     # ------------------------------------------------------------- the model
@@ -156,6 +158,7 @@ class Workspace:
         fx = fy = fz = 0.0
         body = 0
         holder = cutting = False
+        touching = False
         if self.phase != 2:
             for index, box in enumerate(self.boxes):
                 x0, x1, y0, y1, z0, z1 = box
@@ -193,8 +196,12 @@ class Workspace:
                     if not tz < top:
                         continue  # the tip in its own cut
                     body = BODIES[index][1]
+                    touching = True
                     depths = (gx - x0, x1 - gx, gy - y0, y1 - gy, tz - z0, top - tz)
-                    face = min(range(6), key=depths.__getitem__)
+                    if self.entry_body != body:  # a new touch: the face it comes in by
+                        self.entry_face = min(range(6), key=depths.__getitem__)
+                        self.entry_body = body
+                    face = self.entry_face
                     f = self._tool(depths[face], face == 5)
                     sign = 1.0 if face % 2 else -1.0
                     if face < 2:
@@ -204,6 +211,8 @@ class Workspace:
                     else:
                         fz = sign * f
                 break
+        if not touching:
+            self.entry_face, self.entry_body = -1, 0
         for index, box in enumerate(self.boxes):
             x0, x1, y0, y1, z0, z1 = box
             r = p["holder_radius"]
@@ -260,7 +269,8 @@ class Workspace:
     def get_state(self) -> dict[str, Any]:
         """The run's state, its outputs included (a restored run gives them without a step)."""
         state = {k: getattr(self, k) for k in self._STATE_FLOATS}
-        state.update(n=self.n, phase=self.phase, body=self.body, contact=int(self.contact),
+        state.update(n=self.n, phase=self.phase, body=self.body, entry_face=self.entry_face,
+                     entry_body=self.entry_body, contact=int(self.contact),
                      cutting=int(self.cutting), holder_contact=int(self.holder_contact))
         return state
 
@@ -275,6 +285,7 @@ class Workspace:
             return x
 
         ints = {"n": within("n", 0, 1 << 53), "phase": within("phase", 0, 2), "body": within("body", 0, 3),
+                "entry_face": within("entry_face", -1, 5), "entry_body": within("entry_body", 0, 3),
                 "contact": within("contact", 0, 1), "cutting": within("cutting", 0, 1),
                 "holder_contact": within("holder_contact", 0, 1)}
         floats = {}
@@ -290,6 +301,7 @@ class Workspace:
         for key, x in floats.items():
             setattr(self, key, x)
         self.n, self.phase, self.body = ints["n"], ints["phase"], ints["body"]
+        self.entry_face, self.entry_body = ints["entry_face"], ints["entry_body"]
         self.contact, self.holder_contact = bool(ints["contact"]), bool(ints["holder_contact"])
         self.cutting = bool(ints["cutting"])
         self.tool_broken = self.phase == 2

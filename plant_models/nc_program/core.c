@@ -341,17 +341,20 @@ static void nc_point(const ModelState *s, double tau, double out[9], double *spe
     *speed = b->spindle_speed, *cutting = b->cutting, *line = b->line;
 }
 
-/* NcProgram._outputs: the point for the next sample, t0 + (n + 1) h, at program time (n + 1) h - start_delay */
+/* NcProgram._outputs: the point for the next sample, at program time (played + 1) h - start_delay (held: at rest) */
 static void nc_outputs(const ModelState *s, ModelVars *v)
 {
     double out[9], speed;
-    int32_t cutting, line, done;
-    nc_point(s, (double)(s->n + 1) * s->h - s->start_delay, out, &speed, &cutting, &line, &done);
+    int32_t cutting, line, done, i;
+    nc_point(s, (double)(s->played + 1) * s->h - s->start_delay, out, &speed, &cutting, &line, &done);
+    if (s->held)
+        for (i = 3; i < 9; ++i) out[i] = 0.0;
     v->spindle_speed = speed;
     v->position_x = out[0], v->position_y = out[1], v->position_z = out[2];
     v->velocity_x = out[3], v->velocity_y = out[4], v->velocity_z = out[5];
     v->acceleration_x = out[6], v->acceleration_y = out[7], v->acceleration_z = out[8];
     v->cutting = cutting, v->line = line, v->program_done = done;
+    v->stop = s->stop, v->held = s->held;
 }
 
 static int model_init(ModelState *s, ModelVars *v, double start_time, const char *resource_dir, char *msg,
@@ -363,14 +366,19 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->start_delay = v->start_delay;
     s->start_time = start_time;
     s->n = 0;
+    s->played = 0;
+    s->held = s->stop = 0;
     nc_outputs(s, v);
     return 0;
 }
 
-/* NcProgram.step: one sample */
+/* NcProgram.step: one sample with the alarms held; stop = their OR, and with feed_hold the program holds */
 static void model_step(ModelState *s, ModelVars *v)
 {
     s->n += 1;
+    s->stop = v->alarm_x || v->alarm_y || v->alarm_z;
+    if (s->stop && v->feed_hold) s->held = 1;
+    if (!s->held) s->played += 1;
     nc_outputs(s, v);
 }
 
@@ -394,6 +402,9 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *v,
     (void)start_time; /* the layer holds the run's start against it */
     if (dob_check_within(msg, n, "n", s->n, 0, DOB_MAX_SAMPLE_INDEX)) return 1;
     if (dob_check_finite(msg, n, "start_time", s->start_time)) return 1;
+    if (dob_check_within(msg, n, "played", s->played, 0, s->n) || dob_check_within(msg, n, "held", s->held, 0, 1)
+        || dob_check_within(msg, n, "stop", s->stop, 0, 1))
+        return 1;
     if (!(s->h == v->sample_time) || !(s->start_delay == v->start_delay)) {
         nc_say(msg, n, "%s: constant 'h' or 'start_delay' is not the one its parameters give", MODEL_STATE_LABEL);
         return 1;

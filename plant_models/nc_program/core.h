@@ -31,6 +31,9 @@ typedef struct {
     int32_t phase_block[NC_MAX_PHASES];
     /* constants and the run (core.NcProgram: h, start_delay; n, start_time) */
     double h, start_delay, start_time;
+    /* the samples played (the program time: (played + 1) h - start_delay); the feed hold; the stop given */
+    int64_t played;
+    int32_t held, stop;
     int64_t n;
 } ModelState;
 

@@ -31,6 +31,12 @@ the locale; ``PathTable.show`` prints it readable)::
 Timing: the outputs at sample n (time ``t0 + n h``) are the interpolator's point for the next
 sample, ``t0 + (n + 1) h``: the NC one sample ahead of its drives, as ``BallScrewAxis`` with
 ``reference_source = 1`` expects (the command held over a step is the reference at its end).
+
+The machine's stop: the inputs ``alarm_x``, ``alarm_y``, ``alarm_z`` (the axes' monitors) held over
+a step give the output ``stop``, their OR, at its end (one NC cycle, as a PLC passes it on); with
+``feed_hold`` the first alarm also holds the program where it is: from that step on the program
+time no longer advances (``played``, the samples played, stops counting) and the references stand
+at rest.  The program does not go on by itself (a new start, ``reset``, does).
 """
 
 from __future__ import annotations
@@ -240,6 +246,10 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
             if var.max is not None and x > var.max:
                 raise ParameterError(f"parameter '{var.name}' must be <= {var.max!r}, got {x!r}")
             p[var.name] = x
+        elif var.type == "Boolean":
+            if not isinstance(raw, (bool, int)) or raw not in (0, 1):
+                raise ParameterError(f"parameter '{var.name}' must be a Boolean, got {raw!r}")
+            p[var.name] = bool(raw)
         else:
             p[var.name] = str(raw)
     return p
@@ -264,7 +274,7 @@ class NcProgram:
 
     OUTPUTS = ("position_x", "position_y", "position_z", "velocity_x", "velocity_y", "velocity_z",
                "acceleration_x", "acceleration_y", "acceleration_z", "spindle_speed", "cutting", "line",
-               "program_done")
+               "program_done", "stop", "held")
 
     def __init__(self, table: PathTable | None = None, resource_dir: str | None = None, **parameters: Any) -> None:
         self.p = p = validate(parameters)
@@ -272,12 +282,15 @@ class NcProgram:
         self.h = p["sample_time"]
         self.start_delay = p["start_delay"]
         self._times = [ph[0] for ph in self.table.phases]
+        self.alarm_x = self.alarm_y = self.alarm_z = False  # the inputs (held over a step)
         self.reset()
 
     def reset(self, start_time: float = 0.0) -> None:
         """The program at its start; the outputs are sample 0's (the point for sample 1)."""
         self.start_time = float(start_time)
         self.n = 0
+        self.played = 0
+        self.held = self.stop = False
         self._outputs()
 
     def point(self, tau: float) -> tuple[tuple[float, ...], float, bool, int, bool]:
@@ -313,15 +326,22 @@ class NcProgram:
         return out, b.spindle_speed, b.cutting, b.line, False
 
     def _outputs(self) -> None:
-        # the point for the next sample: t0 + (n + 1) h, the program's time from start_delay on
-        tau = (self.n + 1) * self.h - self.start_delay
+        # the point for the next sample: t0 + (n + 1) h, the program's time from start_delay on (held: where it stood)
+        tau = (self.played + 1) * self.h - self.start_delay
         values, self.spindle_speed, self.cutting, self.line, self.program_done = self.point(tau)
+        if self.held:
+            values = values[:3] + (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         (self.position_x, self.position_y, self.position_z, self.velocity_x, self.velocity_y, self.velocity_z,
          self.acceleration_x, self.acceleration_y, self.acceleration_z) = values
 
     def step(self) -> None:
-        """Advance one sample; the outputs are then the point for the sample after it."""
+        """Advance one sample with the alarms held over it; the outputs are then the point for the sample after it."""
         self.n += 1
+        self.stop = bool(self.alarm_x or self.alarm_y or self.alarm_z)
+        if self.stop and self.p["feed_hold"]:
+            self.held = True
+        if not self.held:
+            self.played += 1
         self._outputs()
 
     @property
@@ -331,7 +351,8 @@ class NcProgram:
 
     def get_state(self) -> dict[str, Any]:
         """The run's state (the table is the parameters')."""
-        return {"n": self.n, "start_time": self.start_time}
+        return {"n": self.n, "start_time": self.start_time, "played": self.played, "held": int(self.held),
+                "stop": int(self.stop)}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore :meth:`get_state`'s state; :class:`StateError` names a field no run produces."""
@@ -340,7 +361,17 @@ class NcProgram:
             raise StateError(f"NC state: n = {n!r} is outside [0, {1 << 53}]")
         if isinstance(t0, bool) or not isinstance(t0, (int, float)) or not math.isfinite(t0):
             raise StateError(f"NC state: start_time = {t0!r} is not finite")
-        self.n, self.start_time = n, float(t0)
+        played = state.get("played")
+        if isinstance(played, bool) or not isinstance(played, int) or not 0 <= played <= n:
+            raise StateError(f"NC state: played = {played!r} is outside [0, {n}]")
+        flags = {}
+        for key in ("held", "stop"):
+            x = state.get(key)
+            if isinstance(x, bool) or not isinstance(x, int) or x not in (0, 1):
+                raise StateError(f"NC state: {key} = {x!r} is outside [0, 1]")
+            flags[key] = bool(x)
+        self.n, self.start_time, self.played = n, float(t0), played
+        self.held, self.stop = flags["held"], flags["stop"]
         self._outputs()
 
     def simulate(self, n: int) -> dict[str, Any]:

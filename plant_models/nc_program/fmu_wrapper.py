@@ -7,7 +7,7 @@ module ``nc_program_fmu``, a unique name (pythonfmu FMUs share one interpreter a
 
 Timing: the outputs at t0 + n h are the interpolator's point for the drives' next sample, t0 +
 (n + 1) h (BallScrewAxis with reference_source = 1 takes the command held over a step as the
-reference at its end).  A bad parameter or a missing or malformed ``path_table`` is logged at
+reference at its end); the alarm inputs held over a step give the stop at its end.  A bad parameter or a missing or malformed ``path_table`` is logged at
 exitInitializationMode with status fmi2Error naming it, and every doStep then returns
 fmi2Discard (no exception: see the base).
 """
@@ -19,6 +19,8 @@ from nc_program.core import NcProgram as _Core
 from nc_program.variables import VARIABLES
 
 _OUTPUTS = tuple(v.name for v in VARIABLES if v.causality == "output")
+#: the axes' monitors' alarms, held over each step (the core's attributes of these names)
+_INPUTS = tuple(v.name for v in VARIABLES if v.causality == "input")
 
 
 class NcProgram(TableSlave):
@@ -54,7 +56,10 @@ class NcProgram(TableSlave):
         count = self.samples_in_step(current_time, step_size)
         if count is None:
             return False
-        step = self._core.step
+        core = self._core
+        for name in _INPUTS:
+            setattr(core, name, bool(getattr(self, name)))
+        step = core.step
         for _ in range(count):
             step()
         if count:

@@ -50,6 +50,9 @@ _AXES = tuple(
     for a in "xyz")
 
 VARIABLES: tuple[Variable, ...] = (
+    # --- inputs: the axes' collision monitors -------------------------------------------
+    *(Variable(f"alarm_{a}", "Boolean", "input", False, None,
+               f"Axis {a}'s collision monitor alarms (CollisionEstimator collision)") for a in "xyz"),
     # --- outputs: the interpolator's point for the drives' next sample ------------------
     *_AXES,
     _out("spindle_speed", "1/min", "The spindle's speed S while it turns (M3), 0 while it stands (M5)"),
@@ -59,12 +62,17 @@ VARIABLES: tuple[Variable, ...] = (
          "Integer"),
     _out("program_done", None, "The program has ended (M30 or its last line): the axes rest at its end point",
          "Boolean"),
+    _out("stop", None, "Stop to every drive: an alarm of any axis's monitor in the step before (the OR)", "Boolean"),
+    _out("held", None, "Feed hold: an alarm stopped the program, which does not go on (a new start resets it)",
+         "Boolean"),
     # --- parameters ---------------------------------------------------------------------
     Variable("path_table", "String", "parameter", "pocket_drill.path", None,
              "The planned program (dobguard machine --plan): a path, or a file name in the FMU's programs "
              "(the shipped examples)"),
     Variable("start_delay", "Real", "parameter", 0.01, "s", "Time the program starts after the start time",
              min=0.0, max=1e9),
+    Variable("feed_hold", "Boolean", "parameter", True, None,
+             "On an alarm the program stops where it is (the references hold, at rest) and does not go on"),
     Variable("sample_time", "Real", "parameter", 0.000125, "s",
              "The drives' sample time h: a communication step runs every sample t0 + n*h inside it", min=1e-7,
              max=0.1),
