@@ -487,9 +487,35 @@ def _cmd_report(args) -> int:
     return 0
 
 
+def _cmd_machine_study(args) -> int:
+    from .fmi.builds import DIST
+    from .studies.machine import MachineStudy, machine_report, read_machine_results, run_machine_study
+    from .studies.runner import finished_ids
+
+    study = MachineStudy.from_toml(args.spec)
+    if args.build:
+        from dataclasses import replace
+        study = replace(study, build=args.build)
+    out = Path(args.out) if args.out else DIST / "studies" / f"{study.name}.csv"
+    points = study.points()
+    done = len(finished_ids(out) & {p["id"] for p in points})
+    print(f"machine study {study.name}: {len(points)} points -> {out}" + (f" ({done} already there)" if done else ""))
+    run_machine_study(study, out, scheduler=args.scheduler, workers=args.workers, serial=args.serial)
+    rows = read_machine_results(out)
+    failed = [r for r in rows if r.get("error")]
+    files = machine_report(out)
+    print(files["summary"].read_text(), end="")
+    print(f"{len(rows)} points in {out}; {len(failed)} failed" + (f" (first: {failed[0]['error']})" if failed else ""))
+    print("report: " + ", ".join(str(p) for p in files.values()))
+    return 1 if failed else 0
+
+
 def _cmd_study(args) -> int:
+    from .studies.machine import is_machine_study
     from .studies.runner import StudySpec, read_results, run_study
 
+    if is_machine_study(args.spec):
+        return _cmd_machine_study(args)
     spec = StudySpec.from_toml(args.spec)
     from .fmi.builds import DIST
     from .studies.runner import finished_ids

@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from dobguard.fmi.docs import estimator_table, nc_table, plant_table
+from dobguard.fmi.docs import estimator_table, nc_table, plant_table, workspace_table
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -13,7 +13,8 @@ def test_the_fmu_page_has_the_generated_variable_tables():
     page = (ROOT / "docs" / "fmus.md").read_text()
     assert estimator_table() in page
     assert plant_table() in page
-    assert nc_table() in (ROOT / "docs" / "machine.md").read_text()
+    machine = (ROOT / "docs" / "machine.md").read_text()
+    assert nc_table() in machine and workspace_table() in machine
 
 
 def test_every_link_of_the_guide_resolves():

@@ -6,6 +6,7 @@ recorded signals (bit for bit); the shipped program runs without a crash or an a
 10 um of its reference; the crash scenarios give what their physics says, the stop shortens the travel
 after the crash, and the native and pythonfmu builds give the same rows."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -152,3 +153,69 @@ def test_the_crash_table_and_the_offset_sweep(dist, tmp_path):
     files = crashes.write(rows, sweep, tmp_path / "out")
     assert "| crash_x_minus | on | x 2 |" in files["summary"].read_text()
     assert files["figure"].stat().st_size > 10000
+
+
+def test_the_workspace_and_the_stop_are_wired_as_the_wiring_table_says(bench):
+    """The workspace's outputs of row k + 1 are its core's with the drives' true positions and velocities and
+    the NC's spindle speed of row k; the NC's stop of row k + 1 is the OR of the estimators' alarms of row k."""
+    from machine_workspace import Workspace
+
+    prog = crash_scenarios()["crash_z_minus"]
+    run = bench.run(Path(PROGRAMS_DIR) / "crash_z_minus.path", 1.2, seed=6, stop=True, crash_line=crash_line(prog))
+    rows = run.rows
+    ws = Workspace()
+    for a in AXES:
+        setattr(ws, f"position_{a}", float(rows[f"{a}.position_true"][0]))
+    ws.reset()
+    for k in range(len(rows) - 1):
+        for a in AXES:
+            setattr(ws, f"position_{a}", float(rows[f"{a}.position_true"][k]))
+            setattr(ws, f"velocity_{a}", float(rows[f"{a}.velocity_true"][k]))
+        ws.spindle_speed = float(rows["nc.spindle_speed"][k])
+        ws.step()
+        got = (ws.force_x, ws.force_y, ws.force_z, ws.force_peak)
+        want = tuple(float(rows[f"workspace.{n}"][k + 1]) for n in ("force_x", "force_y", "force_z", "force_peak"))
+        assert got == want, k
+    alarms = np.zeros(len(rows), bool)
+    for a in AXES:
+        alarms |= rows[f"{a}.estimator.detection_time"] >= 0.0
+    assert alarms.any() and np.array_equal(rows["nc.stop"][1:], alarms[:-1])
+    assert rows["workspace.force_peak"][-1] > 1000.0
+
+
+def test_a_machine_study_runs_resumes_and_reports(dist, tmp_path):
+    from dobguard.studies.machine import MachineStudy, machine_report, read_machine_results, run_machine_study
+    from dobguard.studies.runner import StudyError
+
+    spec = tmp_path / "m.toml"
+    spec.write_text('[study]\nkind = "machine"\nname = "m"\n\n[axes]\nprogram = ["crash_z_minus"]\n'
+                    'stop = [false, true]\nthreshold_factor = [1.0]\n')
+    study = MachineStudy.from_toml(spec)
+    out = tmp_path / "m.csv"
+    run_machine_study(study, out, serial=True, progress=False)
+    rows = read_machine_results(out)
+    assert [(r["stop"], r["first_detector"], r["error"]) for r in rows] == [(0.0, "z", ""), (1.0, "z", "")]
+    assert rows[1]["travel_after_crash"] < rows[0]["travel_after_crash"] / 3
+    run_machine_study(study, out, serial=True, progress=False)  # nothing left: no new rows
+    assert len(read_machine_results(out)) == 2
+    files = machine_report(out, tmp_path / "report")
+    assert "| crash_z_minus, offset +0 mm | on | z 1 |" in files["summary"].read_text()
+    for text, words in (('[study]\nkind = "machine"\n[axes]\noffset = [0.0]\n', "unknown axis 'offset'"),
+                        ('[study]\nkind = "machine"\nspeed = 1\n', "unknown [study] key(s) speed"),
+                        ('[study]\nkind = "machine"\n[axes]\nstop = [1]\n', "axis 'stop': 1 is not true/false")):
+        spec.write_text(text)
+        with pytest.raises(StudyError, match=re.escape(words)):
+            MachineStudy.from_toml(spec)
+    spec.write_text('[study]\nkind = "machine"\n[axes]\nprogram = ["nowhere"]\n')
+    with pytest.raises(StudyError, match="program 'nowhere' is neither a shipped program"):
+        run_machine_study(MachineStudy.from_toml(spec), tmp_path / "x.csv", serial=True, progress=False)
+
+
+def test_the_shipped_machine_study_file_reads():
+    from dobguard.studies.machine import MachineStudy
+    from dobguard.studies.runner import StudySpec  # noqa: F401 - the other kind's reader is not asked
+
+    study = MachineStudy.from_toml(Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies"
+                                   / "machine_offset.toml")
+    assert len(study.points()) == 56 and study.duration == 4.0
+    assert study.axes["offset_error"][-1] == pytest.approx(-0.039)

@@ -165,7 +165,7 @@ class MachineBench:
     def run(self, path_table: str | Path, duration: float, seed: int = 1, stop: bool = False,
             tool_length: float = 0.100, estimators: Mapping[str, Mapping[str, Any]] | None = None,
             workspace: Mapping[str, Any] | None = None, start: tuple | None = None,
-            crash_line: int | None = None, progress: bool = False) -> MachineRun:
+            crash_line: int | None = None, stop_category: int = 2, progress: bool = False) -> MachineRun:
         """Run the program of ``path_table`` for ``duration`` seconds.
 
         Parameters
@@ -178,6 +178,8 @@ class MachineBench:
             Noise seed of axis x (y and z get ``seed + 1000`` and ``seed + 2000``).
         stop : bool
             Wire the OR of the estimators' alarms to every drive's stop.
+        stop_category : int
+            The drives' stop reaction after braking: 1 torque off, 2 hold position.
         tool_length : float
             The true tool length [m] (the workspace's; the NC's offset table says what it believes).
         estimators : mapping, optional
@@ -217,7 +219,7 @@ class MachineBench:
         for i, a in enumerate(AXES):
             plant = {**preset_parameters(AXIS_PRESET[a], None), "reference_source": 1, "start_position": start[i],
                      "end_position": start[i] + 0.1, "seed": seed + SEED_OFFSET[a], "stop_enabled": bool(stop),
-                     "stop_category": 2, "position_command": nc_out[f"position_{a}"],
+                     "stop_category": int(stop_category), "position_command": nc_out[f"position_{a}"],
                      "velocity_command": nc_out[f"velocity_{a}"], "acceleration_command": nc_out[f"acceleration_{a}"]}
             f[f"plant_{a}"].initialize(plant, t0, t_end)
             est = {**PRESETS[AXIS_PRESET[a]], **dict((estimators or {}).get(a, {}))}
