@@ -826,7 +826,8 @@ def build_parser() -> argparse.ArgumentParser:
                                        "the stop: detection, latency, peak force, tool broken, travel")
     p.add_argument("--seeds", type=int, default=10, help="seeds per crash scenario and stop setting (default 10)")
     p.add_argument("--sweep-seeds", type=int, default=1, help="seeds per offset error (default 1)")
-    p.add_argument("--build", choices=["native", "fmi3", "python"], default=None)
+    p.add_argument("--build", choices=["native", "fmi3", "python"], default=None,
+                   help="which FMUs (default native where a C compiler is)")
     p.add_argument("--out", type=Path, default=None, help="folder (default dist/machine)")
     p.set_defaults(func=_cmd_crashes)
     p = sub.add_parser("docs", help="print a component's variable table (Markdown)")
