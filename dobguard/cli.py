@@ -46,14 +46,15 @@ def _cmd_machine(args) -> int:
 
     program = shipped(args.program)
     setup = Setup().with_offset_error(args.tool_offset_error, args.tool) if args.tool_offset_error else Setup()
-    table = plan_program(program, setup, MachineLimits(feed_override=args.feed_override))
+    wrong = (args.rapid_line,) if args.rapid_line else ()
+    table = plan_program(program, setup, MachineLimits(feed_override=args.feed_override), rapid_lines=wrong)
     duration = args.duration if args.duration is not None else round((table.end_time + 0.2) / 0.000125) * 0.000125
     with tempfile.TemporaryDirectory(prefix="dobguard_machine_") as tmp:
         path = Path(tmp) / "program.path"
         table.write(path)
         with MachineBench(build=args.build) as bench:
-            run = bench.run(path, duration, seed=args.seed, stop=args.stop, crash_line=crash_line(program),
-                            progress=args.progress)
+            run = bench.run(path, duration, seed=args.seed, stop=args.stop,
+                            crash_line=args.rapid_line or crash_line(program), progress=args.progress)
     s = run.summary()
     ms = (lambda t: "-" if t is None else f"{t:.6f} s")
     print(f"{program} ({len(table.blocks)} blocks, {duration:g} s, seed {args.seed}, stop {'on' if args.stop else 'off'}"
@@ -814,6 +815,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the tool length offset entered this far off [m] (negative: too short, the tool goes deeper)")
     p.add_argument("--tool", type=int, default=1, help="the offset number H the error is in (default 1)")
     p.add_argument("--feed-override", type=float, default=1.0, help="factor on every programmed feed (default 1)")
+    p.add_argument("--rapid-line", type=int, default=0,
+                   help="a program line whose G1 runs as a rapid G0 (a wrong program line; the crash is scored from it)")
     p.add_argument("--stop", action="store_true", help="the estimators' alarm (OR) stops every drive")
     p.add_argument("--seed", type=_seed, default=1, help="noise seed of axis x (y, z: +1000, +2000)")
     p.add_argument("--duration", type=float, default=None, help="simulated time [s] (default: the program's + 0.2 s)")

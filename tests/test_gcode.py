@@ -212,3 +212,14 @@ def test_the_plan_command_writes_the_table_and_names_a_bad_line(tmp_path, capsys
     assert main(["plan", str(bad), "--out", str(tmp_path / "bad.path")]) == 2
     assert "bad.nc:3: word 'T1' is not supported" in capsys.readouterr().err
     assert not (tmp_path / "bad.path").exists()
+
+
+def test_a_wrong_program_line_runs_its_g1_as_a_rapid():
+    text = "G21 G90\nG0 X10\nG1 X20 F600\nG1 X30\n"
+    right, wrong = read_program(text), read_program(text, rapid_lines=[3])
+    assert [b.kind for b in right.blocks] == ["rapid", "feed", "feed"]
+    assert [b.kind for b in wrong.blocks] == ["rapid", "rapid", "feed"] and wrong.blocks[1].feed == 0.0
+    assert [b.end for b in wrong.blocks] == [b.end for b in right.blocks]
+    assert wrong.blocks[2].feed == right.blocks[2].feed  # the modal feed stays the program's
+    with pytest.raises(ProgramError, match="program:2: rapid_lines: the line has no G1 move"):
+        read_program(text, rapid_lines=[2])

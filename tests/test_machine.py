@@ -213,9 +213,21 @@ def test_a_machine_study_runs_resumes_and_reports(dist, tmp_path):
 
 def test_the_shipped_machine_study_file_reads():
     from dobguard.studies.machine import MachineStudy
-    from dobguard.studies.runner import StudySpec  # noqa: F401 - the other kind's reader is not asked
 
     study = MachineStudy.from_toml(Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies"
                                    / "machine_offset.toml")
     assert len(study.points()) == 56 and study.duration == 4.0
     assert study.axes["offset_error"][-1] == pytest.approx(-0.039)
+
+
+def test_a_wrong_program_line_crashes_where_it_is_and_z_sees_it(bench, tmp_path):
+    """The shipped program's plunge (line 8, G1 Z-2. F600.) run as a rapid: into the stock at 50 m/min with
+    the spindle turning; z alarms within a millisecond of the contact and the stop ends the plunge 0.5 mm in."""
+    from dobguard.machine.programs import EXAMPLES_DIR, plan_program
+
+    table = plan_program(EXAMPLES_DIR / "pocket_drill.nc", rapid_lines=(8,))
+    path = tmp_path / "wrong.path"
+    table.write(path)
+    run = bench.run(path, 1.2, seed=8, stop=True, crash_line=8)
+    assert run.first_detector == "z" and 0.0 < run.latency < 0.001 and not run.tool_broken
+    assert run.travel_after_crash < 0.001

@@ -12,8 +12,8 @@ from fmpy.validation import validate_fmu
 
 from ballscrew_axis import BallScrewAxis
 from dobguard.fmi.fmurun import NC_OUTPUTS_BOOL, NC_OUTPUTS_REAL, FmuError, FmuInstance, run_nc_fmu
-from dobguard.machine.programs import Setup, example_tables
-from nc_program import NcProgram, PathTable, StateError, TableError
+from dobguard.machine.programs import example_tables
+from nc_program import NcProgram, StateError, TableError
 from nc_program.core import HEADER, _hex
 
 H = 0.000125
@@ -280,7 +280,6 @@ def test_the_nc_drives_three_axes_along_the_program():
     assert max(worst.values()) < 10e-6, worst
     for i, a in enumerate("xyz"):
         assert axes[a].position_true == pytest.approx(table.end[i], abs=2e-6)
-    assert Setup().tool_offsets == {1: 0.1}
 
 
 ASAN_SCRIPT = r"""

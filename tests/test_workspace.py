@@ -147,12 +147,10 @@ def test_the_workpiece_remembers_its_cut_floor():
     floor = ws.cut_floor
     assert floor == plunge[-1, 2] - 0.100 and floor < 0.05 - 0.0025
     up = drive(ws, straight((0.15, 0.10, floor + 0.100 + 0.0005), (0.0, 0.0, -0.001), 400, 0.0))
-    z = floor + 0.100 + 0.0005 - np.arange(400) * H * 0.001
     assert not up[:, 2].any() and not up[:, OUTPUTS.index("contact")].any()  # 0.5 mm above down to 0.45
     down = drive(ws, straight((0.15, 0.10, floor + 0.100 - 0.0001), (0.0, 0.0, -0.001), 10, 0.0))
     pen = floor - (floor + 0.100 - 0.0001 - np.arange(10) * H * 0.001 - 0.100)
     assert np.allclose(down[:, 2], -E * (math.pi * DE ** 2 / 4) / LO * pen, rtol=1e-9)
-    del z
 
 
 def test_away_from_every_body_nothing():

@@ -38,7 +38,7 @@ import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Iterable, Mapping
 
 #: metres per program unit: G21 millimetres, G20 inches
 UNITS = {21: 0.001, 20: 0.0254}
@@ -182,7 +182,8 @@ def _words(text: str, where: str, source: str) -> list[tuple[str, float, str]]:
 
 def read_program(source: str | Path, tool_offsets: Mapping[int, float] | None = None,
                  work_offset: tuple[float, float, float] = (0.0, 0.0, 0.0),
-                 start: tuple[float, float, float] = (0.0, 0.0, 0.0), name: str | None = None) -> Program:
+                 start: tuple[float, float, float] = (0.0, 0.0, 0.0), name: str | None = None,
+                 rapid_lines: Iterable[int] = ()) -> Program:
     """Read a part program into blocks in machine coordinates.
 
     Parameters
@@ -197,6 +198,9 @@ def read_program(source: str | Path, tool_offsets: Mapping[int, float] | None = 
         Machine position of the axes when the program starts [m].
     name : str, optional
         How messages name the program (default: the file's name, or ``program``).
+    rapid_lines : iterable of int, optional
+        Program lines whose ``G1`` move runs as a rapid ``G0``: the classic program error (a
+        ``G0`` typed for a ``G1``), for crash studies.  A line without a ``G1`` move is an error.
 
     Returns
     -------
@@ -216,6 +220,8 @@ def read_program(source: str | Path, tool_offsets: Mapping[int, float] | None = 
         text = str(source)
         name = name or "program"
     offsets = {int(k): float(v) for k, v in (tool_offsets or {}).items()}
+    wrong = {int(k) for k in rapid_lines}
+    made_rapid: set[int] = set()
     work = tuple(float(x) for x in work_offset)
     prog = Program(name=name)
     pos = [float(x) for x in start]
@@ -320,10 +326,13 @@ def read_program(source: str | Path, tool_offsets: Mapping[int, float] | None = 
             kind = {0: "rapid", 1: "feed", 2: "arc_cw", 3: "arc_ccw"}[motion]
             if motion != 0 and feed is None:
                 raise fail("a feed move with no feed rate F set")
+            if line_no in wrong and motion == 1:
+                kind = "rapid"  # the program error studied: this feed move runs at the rapid rate
+                made_rapid.add(line_no)
             center = None
             if motion in (2, 3):
                 center = _arc_center(pos, end, seen, scale, motion, fail)
-            block = Block(line_no, number, kind, tuple(pos), tuple(end), feed=0.0 if motion == 0 else feed,
+            block = Block(line_no, number, kind, tuple(pos), tuple(end), feed=0.0 if kind == "rapid" else feed,
                           center=center, spindle=spindle, spindle_speed=speed, source=src)
             if block.length > 0.0:
                 prog.blocks.append(block)
@@ -331,6 +340,9 @@ def read_program(source: str | Path, tool_offsets: Mapping[int, float] | None = 
         if m_code == 30:
             prog.end_line = line_no
             break
+    missed = sorted(wrong - made_rapid)
+    if missed:
+        raise ProgramError(f"{name}:{missed[0]}: rapid_lines: the line has no G1 move to run as a rapid")
     prog.final = tuple(pos)
     return prog
 

@@ -60,10 +60,11 @@ def crash_scenarios() -> dict[str, Path]:
 
 
 def plan_program(source, setup: Setup = Setup(), limits: MachineLimits = MachineLimits(),
-                 name: str | None = None) -> PathTable:
-    """A part program (text or a ``.nc`` path) read with ``setup`` and planned with ``limits``."""
+                 name: str | None = None, rapid_lines=()) -> PathTable:
+    """A part program (text or a ``.nc`` path) read with ``setup`` (and the ``G1`` of ``rapid_lines`` run as
+    ``G0``: :func:`dobguard.machine.gcode.read_program`) and planned with ``limits``."""
     program = read_program(source, tool_offsets=setup.tool_offsets, work_offset=setup.work_offset,
-                           start=setup.start, name=name)
+                           start=setup.start, name=name, rapid_lines=rapid_lines)
     return plan(program, limits)
 
 

@@ -17,6 +17,8 @@ Axes (``[axes]``; a list of values, or ``{start, stop, num}`` for a linear range
 ``stop_category``       the drives' stop: 1 torque off after braking, 2 hold position
 ``threshold_factor``    factor on each estimator's thresholds (the paper rule's, per axis preset)
 ``consecutive``         successive samples beyond a threshold that declare a collision
+``rapid_line``          the program line whose ``G1`` runs as a rapid ``G0`` (a wrong program line;
+                        0: none); the crash is then scored from that line on
 ``seed``                noise seed of axis x (y, z: +1000, +2000)
 ======================  ===================================================================
 
@@ -39,9 +41,10 @@ from typing import Any, Mapping
 from .runner import StudyError, _cell, finished_ids, map_on_dask, point_id
 
 AXES: dict[str, type] = {"program": str, "offset_error": float, "feed_override": float, "stop": bool,
-                         "stop_category": int, "threshold_factor": float, "consecutive": int, "seed": int}
+                         "stop_category": int, "threshold_factor": float, "consecutive": int, "seed": int,
+                         "rapid_line": int}
 DEFAULTS: dict[str, Any] = {"program": "pocket_drill", "offset_error": 0.0, "feed_override": 1.0, "stop": False,
-                            "stop_category": 2, "threshold_factor": 1.0, "consecutive": 3, "seed": 1}
+                            "stop_category": 2, "threshold_factor": 1.0, "consecutive": 3, "seed": 1, "rapid_line": 0}
 OUTPUTS = ("crash", "first_detector", "latency", "false_alarm", "peak_force", "tool_broken", "holder_contact",
            "travel_after_crash", "wall_time")
 
@@ -160,7 +163,8 @@ def evaluate_machine_point(point: Mapping[str, Any], duration: float, build: str
         bench = _WORKER[key]
         program = program_path(point["program"])
         setup = Setup().with_offset_error(point["offset_error"]) if point["offset_error"] else Setup()
-        table = plan_program(program, setup, MachineLimits(feed_override=point["feed_override"]))
+        wrong = (point["rapid_line"],) if point["rapid_line"] else ()
+        table = plan_program(program, setup, MachineLimits(feed_override=point["feed_override"]), rapid_lines=wrong)
         run_time = duration or round((table.end_time + 0.3) / 0.000125) * 0.000125
         estimators = {}
         for a, preset in AXIS_PRESET.items():
@@ -172,7 +176,8 @@ def evaluate_machine_point(point: Mapping[str, Any], duration: float, build: str
             path = Path(tmp) / "program.path"
             table.write(path)
             run = bench.run(path, run_time, seed=point["seed"], stop=point["stop"], estimators=estimators,
-                            stop_category=point["stop_category"], crash_line=crash_line(program))
+                            stop_category=point["stop_category"],
+                            crash_line=point["rapid_line"] or crash_line(program))
         s = run.summary()
         row.update({k: s[k] for k in OUTPUTS if k in s})
         row["error"] = ""
