@@ -104,8 +104,9 @@ class MachineRun:
 
 
 def machine_fmus(build: str | None = None, dest_dir: Path | None = None) -> dict[str, Path]:
-    """Model -> FMU path of one build (``native``, ``fmi3`` or ``python``), built where stale or missing."""
-    from ..fmi.builds import BUILDS, DIST, build as build_python, default_build, is_current
+    """Model -> FMU path of one build (``native``, ``fmi3`` or ``python``), built where stale or missing (the
+    natives copied from the package where it ships current ones)."""
+    from ..fmi.builds import BUILDS, DIST, build as build_python, default_build, install_prebuilt, is_current
     from ..fmi.nativebuild import build_native, fmu_path
     from ..fmi.nativebuild import is_current as native_current
 
@@ -122,7 +123,8 @@ def machine_fmus(build: str | None = None, dest_dir: Path | None = None) -> dict
         else:
             version = 2 if build == "native" else 3
             path = fmu_path(model, version, dest_dir)
-            if not native_current(model, version, dest_dir):
+            # the package's shipped build where it is current (a machine without a compiler), else built here
+            if not native_current(model, version, dest_dir) and install_prebuilt(model, version, dest_dir) is None:
                 build_native(model, version, dest_dir)
         out[model] = path
     return out
