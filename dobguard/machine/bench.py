@@ -217,12 +217,10 @@ class MachineBench:
         t0, t_end = 0.0, n * h
         f = self.fmu
         f["nc"].initialize({"path_table": str(Path(path_table).resolve()), "feed_hold": bool(stop)}, t0, t_end)
-        nc_out = f["nc"].get(list(NC_REAL))
         for i, a in enumerate(AXES):
             plant = {**preset_parameters(AXIS_PRESET[a], None), "reference_source": 1, "start_position": start[i],
                      "end_position": start[i] + 0.1, "seed": seed + SEED_OFFSET[a], "stop_enabled": bool(stop),
-                     "stop_category": int(stop_category), "position_command": nc_out[f"position_{a}"],
-                     "velocity_command": nc_out[f"velocity_{a}"], "acceleration_command": nc_out[f"acceleration_{a}"]}
+                     "stop_category": int(stop_category)}  # sample 0 holds start_position: no commands yet
             f[f"plant_{a}"].initialize(plant, t0, t_end)
             est = {**PRESETS[AXIS_PRESET[a]], **dict((estimators or {}).get(a, {}))}
             f[f"estimator_{a}"].initialize(est, t0, t_end)

@@ -21,8 +21,8 @@ from .programs import EXAMPLES_DIR, Setup, crash_line, crash_scenarios, plan_pro
 AFTER = 0.3
 
 
-def _rows_of(bench: MachineBench, name: str, program: Path, table_path: Path, duration: float, seeds, stops,
-             extra: dict, line: int | None) -> list[dict]:
+def _rows_of(bench: MachineBench, name: str, table_path: Path, duration: float, seeds, stops, extra: dict,
+             line: int | None) -> list[dict]:
     rows = []
     for stop in stops:
         for seed in seeds:
@@ -45,7 +45,7 @@ def crash_table(seeds: Iterable[int] = range(1, 11), stops: Sequence[bool] = (Fa
             path = Path(tmp) / f"{name}.path"
             table.write(path)
             duration = round((table.end_time + AFTER) / 0.000125) * 0.000125
-            rows += _rows_of(bench, name, program, path, duration, seeds, stops, {}, crash_line(program))
+            rows += _rows_of(bench, name, path, duration, seeds, stops, {}, crash_line(program))
     return rows
 
 
@@ -68,7 +68,7 @@ def offset_sweep(errors: Iterable[float] = OFFSET_ERRORS, seeds: Iterable[int] =
             table = plan_program(program, Setup().with_offset_error(error) if error else Setup())
             path = Path(tmp) / "program.path"
             table.write(path)
-            rows += _rows_of(bench, program.stem, program, path, duration, seeds, stops,
+            rows += _rows_of(bench, program.stem, path, duration, seeds, stops,
                              {"offset_error": float(error)}, None)
     return rows
 
