@@ -1,4 +1,4 @@
-"""Build the whole bench into ``dist/``: every FMU of every build, the SSP and the container, validated.
+"""Build the whole bench into ``dist/``: every FMU of every build, the SSPs and the containers, validated.
 
 Run from a source checkout: ``python build_fmu.py`` or ``dobguard build``.  This module sits above
 the FMI layer (:mod:`dobguard.fmi`: single FMUs) and the bench (:mod:`dobguard.bench`: the SSP and
@@ -54,6 +54,45 @@ def build_bench(dest_dir: Path = DIST, build_name: str | None = None) -> tuple[P
     return ssp, container
 
 
+def build_machine(dest_dir: Path = DIST, build_name: str | None = None) -> tuple[Path, Path]:
+    """Write the machine's SSP ``Machine.ssp`` (:mod:`dobguard.machine.ssp`) and its container ``Machine.fmu``
+    (:mod:`dobguard.machine.container`, validated) from the FMI 2.0 FMUs of ``build_name`` (default
+    :func:`default_build`), built here if missing."""
+    from fmpy.validation import validate_fmu
+
+    from .machine.bench import machine_fmus
+    from .machine.container import build_machine_container
+    from .machine.ssp import write_machine_ssp
+
+    dest_dir = Path(dest_dir)
+    build_name = build_name or default_build(dest_dir)
+    if build_name == "fmi3":
+        raise ValueError("the machine's SSP and container pack FMI 2.0 FMUs: use build 'native' or 'python'")
+    fmus = machine_fmus(build_name, dest_dir)
+    ssp = write_machine_ssp(dest_dir / "Machine.ssp", fmus)
+    container = build_machine_container(dest_dir / "Machine.fmu", fmus)
+    problems = validate_fmu(str(container))
+    if problems:
+        raise RuntimeError(f"{container} fails fmpy validation:\n" + "\n".join(problems))
+    stamp = f"{build_name} {_machine_stamp(fmus)}\n"
+    for path in (ssp, container):
+        path.with_suffix(path.suffix + ".sources").write_text(stamp)
+    return ssp, container
+
+
+def _machine_stamp(fmus) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for model in sorted(fmus):
+        h.update(model.encode() + b"\0" + Path(fmus[model]).read_bytes() + b"\0")
+    # the parameter sets come from the shipped programs and the start values' code
+    from .machine import bench, container, ssp
+    for module in (bench, container, ssp):
+        h.update(Path(module.__file__).read_bytes())
+    return h.hexdigest()
+
+
 def ensure_built(dest_dir: Path = DIST, build_name: str | None = None) -> bool:
     """Build what is missing or out of date in ``dest_dir``; True if it built anything.
 
@@ -77,6 +116,15 @@ def ensure_built(dest_dir: Path = DIST, build_name: str | None = None) -> bool:
     return built
 
 
+def machine_ssp_current(dest_dir: Path = DIST, build_name: str = "native") -> bool:
+    """``dest_dir/Machine.ssp`` was written from the present FMUs of ``build_name`` and the present code."""
+    from .machine.bench import machine_fmus
+
+    mark = Path(dest_dir) / "Machine.ssp.sources"
+    return mark.exists() and mark.read_text().strip() == \
+        f"{build_name} {_machine_stamp(machine_fmus(build_name, dest_dir))}"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Command line: build the named FMUs (default all, and the bench SSP and container)."""
     from .fmi.builds import PREBUILT, prebuilt_current
@@ -84,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
 
     parser = argparse.ArgumentParser(description="Build and validate the dobguard FMUs and the bench.")
     parser.add_argument("names", nargs="*", help=f"FMUs to build (default all: {', '.join(SPECS)}, "
-                                                 "then CollisionTestBench.ssp and .fmu)")
+                                                 "then CollisionTestBench.ssp and .fmu, Machine.ssp and .fmu)")
     parser.add_argument("--dest", type=Path, default=DIST, help="output folder (default: dist/)")
     parser.add_argument("--platforms", default=None,
                         help="binaries of the native FMUs: 'all' or a comma list of "
@@ -120,6 +168,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     if not args.names:
         ssp, container = build_bench(args.dest, "native")
+        print(f"written: {ssp}")
+        print(f"built and validated: {container}")
+        ssp, container = build_machine(args.dest, "native")
         print(f"written: {ssp}")
         print(f"built and validated: {container}")
     print("(each FMU's .fmu.sources beside it records what it was built from: the digest of its sources and "

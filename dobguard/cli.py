@@ -55,10 +55,18 @@ def _cmd_machine(args) -> int:
         with MachineBench(build=args.build) as bench:
             run = bench.run(path, duration, seed=args.seed, stop=args.stop,
                             crash_line=args.rapid_line or crash_line(program), progress=args.progress)
+    _print_machine_run(f"{program} ({len(table.blocks)} blocks, {duration:g} s, seed {args.seed}, stop "
+                       f"{'on' if args.stop else 'off'}"
+                       f"{f', tool offset {args.tool_offset_error:+g} m' if args.tool_offset_error else ''})", run)
+    if args.out is not None:
+        print(f"rows: {write_rows(run.rows, args.out)}")
+    return 0
+
+
+def _print_machine_run(title: str, run) -> None:
     s = run.summary()
     ms = (lambda t: "-" if t is None else f"{t:.6f} s")
-    print(f"{program} ({len(table.blocks)} blocks, {duration:g} s, seed {args.seed}, stop {'on' if args.stop else 'off'}"
-          f"{f', tool offset {args.tool_offset_error:+g} m' if args.tool_offset_error else ''}):")
+    print(f"{title}:")
     print(f"  first contact {ms(s['first_contact'])}; crash {ms(s['crash'])}")
     for a, t in s["detections"].items():
         print(f"  estimator {a}: {'no alarm' if t is None else f'alarm at {t:.6f} s'}")
@@ -66,8 +74,37 @@ def _cmd_machine(args) -> int:
     print(f"  first detector {s['first_detector'] or '-'}, latency {late}; false alarm: {s['false_alarm']}")
     print(f"  peak contact force {s['peak_force']:.1f} N; tool broken: {s['tool_broken']}; holder contact: "
           f"{s['holder_contact']}; travel after the crash {s['travel_after_crash'] * 1000:.2f} mm")
+
+
+def _cmd_machine_ssp(args) -> int:
+    from .build import build_machine, machine_ssp_current
+    from .fmi.builds import DIST
+    from .machine.bench import write_rows
+    from .machine.ssp import compare_result, machine_scenarios, run_machine_ssp
+
+    ssp = args.ssp
+    if args.write is not None:
+        from .machine.bench import machine_fmus
+        from .machine.ssp import write_machine_ssp
+
+        ssp = write_machine_ssp(args.write, machine_fmus(args.build), default=args.bind)
+        print(f"written: {ssp} (binds {args.bind}: a tool without a choice of set runs it)")
+    elif ssp is None:
+        ssp = DIST / "Machine.ssp"
+        if not ssp.exists() or not machine_ssp_current(DIST, "native"):
+            ssp, container = build_machine(DIST, None)
+            print(f"written: {ssp}, {container}")
+    if args.run is None and args.compare is None:
+        print(f"{ssp}: parameter sets " + ", ".join(machine_scenarios()))
+        return 0
+    run = run_machine_ssp(ssp, args.run)
+    _print_machine_run(f"{ssp} {args.run or '(its default parameter set)'} through FMPy", run)
     if args.out is not None:
         print(f"rows: {write_rows(run.rows, args.out)}")
+    if args.compare is not None:
+        report = compare_result(args.compare, run.rows)
+        print(report.text())
+        return 0 if report.equal else 1
     return 0
 
 
@@ -200,6 +237,7 @@ def _cmd_calibrate(args) -> int:
         from .fmi.builds import DIST
         from .build import ensure_built
         from .bench.master import Bench
+        from .bench.scenarios import PAPER_SCENARIOS
         from .detection.calibration import idle_estimates
         ensure_built(DIST, args.build)
         if args.seeds:
@@ -825,6 +863,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", type=Path, default=None, help="the rows to a .csv or .parquet file")
     p.add_argument("--progress", action="store_true", help="a progress bar")
     p.set_defaults(func=_cmd_machine)
+    p = sub.add_parser("machine-ssp", help="the machine's SSP (dist/Machine.ssp, for OMSimulator and FMPy): write it, "
+                                           "run a parameter set, compare another tool's result with it")
+    p.add_argument("--ssp", type=Path, default=None, help="the package (default dist/Machine.ssp, written if stale)")
+    p.add_argument("--write", type=Path, default=None, metavar="FILE",
+                   help="write a package to FILE (binding --bind's set), and use it")
+    p.add_argument("--bind", default="crash_z_minus", metavar="SET",
+                   help="with --write: the set the system binds, and its duration the default experiment's "
+                        "(default crash_z_minus)")
+    p.add_argument("--build", choices=["native", "python"], default=None,
+                   help="with --write: which FMI 2.0 FMUs it packs (default native where a C compiler is)")
+    p.add_argument("--run", default=None, metavar="SET",
+                   help="run this parameter set (crash_z_minus, crash_z_minus_nostop, pocket_drill, ...) through FMPy")
+    p.add_argument("--compare", type=Path, default=None, metavar="RESULT",
+                   help="another tool's result file of the same set (.mat or .csv, e.g. OMSimulator's): every "
+                        "machine column against the FMPy run's (exit 1 where any differs)")
+    p.add_argument("--out", type=Path, default=None, help="the FMPy run's rows to a .csv or .parquet file")
+    p.set_defaults(func=_cmd_machine_ssp)
     p = sub.add_parser("crashes", help="the machine's crash scenarios and the tool-offset sweep, with and without "
                                        "the stop: detection, latency, peak force, tool broken, travel")
     p.add_argument("--seeds", type=int, default=10, help="seeds per crash scenario and stop setting (default 10)")

@@ -364,7 +364,14 @@ def test_calibrate_from_a_trace_file(tmp_path, capsys, bench):
             fh.write(f"{float(t)!r},{float(i)!r},{float(z)!r}\n")
     assert cli(["calibrate", "--trace", str(trace), "--out", str(tmp_path / "cal.json")]) == 0
     assert "chi-square" in capsys.readouterr().out
-    assert 300 < load_parameters(tmp_path / "cal.json")["threshold"] < 500
+    from_trace = load_parameters(tmp_path / "cal.json")
+    assert 300 < from_trace["threshold"] < 500
+    # the same idle run calibrated on the bench (the command's default path): the same thresholds
+    assert cli(["calibrate", "--axis", "x", "--seeds", "1", "--out", str(tmp_path / "bench.json")]) == 0
+    assert "chi-square" in capsys.readouterr().out
+    on_bench = load_parameters(tmp_path / "bench.json")
+    for name in ("threshold", "threshold_lower", "consecutive"):
+        assert on_bench[name] == pytest.approx(from_trace[name], rel=1e-12), name
     bad = tmp_path / "bad.csv"
     bad.write_text("time,current_ref,position\n0,1,0\n0.000125,x,0\n")
     assert cli(["calibrate", "--trace", str(bad)]) == 2

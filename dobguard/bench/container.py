@@ -46,27 +46,64 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
         Whose start values and duration the container carries (default: 7 mm drill); its
         ``estimator_step`` (if any) is the container's fixed step.
     """
+    scenario = scenario or get_scenario(DEFAULT_SCENARIO)
+    # one fixed step for both: the estimator's communication step (the plant runs its samples inside it)
+    scenario.estimator_every()
+    step = SAMPLE_TIME if scenario.estimator_step is None else float(scenario.estimator_step)
+    fmus = {"plant": Path(plant_fmu).resolve(), "estimator": Path(estimator_fmu).resolve()}
+    platforms = common_platforms(*fmus.values())
+    return pack_container(
+        path, "CollisionTestBench", fmus,
+        {"plant": scenario.plant_parameters(), "estimator": scenario.estimator_parameters()},
+        [("plant", n) for n in PLANT_REAL + PLANT_BOOL] + [("estimator", n) for n in EST_REAL + EST_BOOL],
+        CONNECTIONS, step, scenario.duration,
+        "Container of BallScrewAxis.fmu and CollisionEstimator.fmu (fmpy.container_fmu), fixed step "
+        f"{step} s; start values: scenario {scenario.name}. Platforms: {', '.join(platforms)}.")
+
+
+def pack_container(path: str | Path, name: str, fmus: dict, starts: dict, outputs: list, connections,
+                   step: float, duration: float, description: str) -> Path:
+    """A container FMU of FMI 2.0 FMUs with ``fmpy.container_fmu`` (reproducible archive).
+
+    Parameters
+    ----------
+    path : path
+        Output ``.fmu``.
+    name : str
+        Its model name.
+    fmus : dict
+        Component name -> FMU path.
+    starts : dict
+        Component name -> start values over the FMU's defaults: every non-String parameter of each
+        component becomes a parameter ``<component>.<name>`` of the container with this start.
+    outputs : list of (str, str)
+        (component, variable) exposed as outputs ``<component>.<variable>``.
+    connections : iterable of tuple
+        (start component, connector, end component, connector).
+    step : float
+        The fixed internal step [s].
+    duration : float
+        The default experiment's stop time [s].
+    description : str
+        Its description (the runtime the components need is added).
+    """
     from fmpy import read_model_description
     from fmpy.container_fmu.cli import create_container_fmu
     from fmpy.container_fmu.config import Component, Configuration, Connection
     from fmpy.model_description import (BaseUnit, CoSimulation, DefaultExperiment, ModelDescription,
                                         ModelVariable, Unit, Unknown)
 
-    from ballscrew_axis.variables import VARIABLES as PLANT_VARS
-    from collision_estimator.variables import VARIABLES as EST_VARS
-
+    from ..fmi.builds import SPECS
     from ..fmi.fmubuild import BASE_UNITS
 
-    scenario = scenario or get_scenario(DEFAULT_SCENARIO)
-    starts = {"plant": scenario.plant_parameters(), "estimator": scenario.estimator_parameters()}
     path = Path(path).resolve()
-    plant_fmu, estimator_fmu = Path(plant_fmu).resolve(), Path(estimator_fmu).resolve()
-    components = {}
-    for name, fmu in (("plant", plant_fmu), ("estimator", estimator_fmu)):
+    fmus = {comp: Path(fmu).resolve() for comp, fmu in fmus.items()}
+    components, tables = {}, {}
+    for comp, fmu in fmus.items():
         md = read_model_description(str(fmu))
-        components[name] = (Component(name=name, filename=fmu, modelDescription=md),
+        components[comp] = (Component(name=comp, filename=fmu, modelDescription=md),
                             {v.name: v for v in md.modelVariables})
-    tables = {"plant": PLANT_VARS, "estimator": EST_VARS}
+        tables[comp] = SPECS[md.modelName].variables()
 
     variables: list[ModelVariable] = [ModelVariable(name="time", valueReference=0, type="Real",
                                                     causality="independent", variability="continuous",
@@ -74,7 +111,7 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
     variables[0].unit = "s"
     mappings: dict = {}
     units: set[str] = {"s"}
-    for comp in ("plant", "estimator"):
+    for comp in fmus:
         component, inner = components[comp]
         for var in tables[comp]:
             if var.causality != "parameter" or var.type == "String":
@@ -82,67 +119,59 @@ def build_container(path: str | Path, plant_fmu: str | Path, estimator_fmu: str 
             mv = ModelVariable(name=f"{comp}.{var.name}", valueReference=len(variables), type=var.type,
                                causality="parameter", variability="fixed", initial="exact",
                                description=var.description)
-            mv.start = _start_literal(var, starts[comp].get(var.name, var.start))
+            mv.start = _start_literal(var, starts.get(comp, {}).get(var.name, var.start))
             if var.type == "Real":
                 mv.unit = var.unit
                 units.add(var.unit)
             variables.append(mv)
             mappings[mv] = [(component, inner[var.name])]
-    outputs = []
-    for comp, reals, bools in (("plant", PLANT_REAL, PLANT_BOOL), ("estimator", EST_REAL, EST_BOOL)):
+    exposed = []
+    for comp, vname in outputs:
         component, inner = components[comp]
-        by_name = {v.name: v for v in tables[comp]}
-        for name in reals + bools:
-            var = by_name[name]
-            mv = ModelVariable(name=f"{comp}.{name}", valueReference=len(variables), type=var.type,
-                               causality="output", variability=var.variability, initial="calculated",
-                               description=var.description)
-            if var.type == "Real":
-                mv.unit = var.unit
-                units.add(var.unit)
-            variables.append(mv)
-            mappings[mv] = [(component, inner[name])]
-            outputs.append(mv)
+        var = {v.name: v for v in tables[comp]}[vname]
+        mv = ModelVariable(name=f"{comp}.{vname}", valueReference=len(variables), type=var.type,
+                           causality="output", variability=var.variability, initial="calculated",
+                           description=var.description)
+        if var.type == "Real":
+            mv.unit = var.unit
+            units.add(var.unit)
+        variables.append(mv)
+        mappings[mv] = [(component, inner[vname])]
+        exposed.append(mv)
 
-    def connector(comp: str, name: str) -> ModelVariable:
-        v = components[comp][1][name]
+    def connector(comp: str, vname: str) -> ModelVariable:
+        v = components[comp][1][vname]
         # fmpy 0.3.32's loader knows "Float64", not "Real", for connection variables.
         return ModelVariable(name=v.name, valueReference=v.valueReference,
                              type="Float64" if v.type == "Real" else v.type)
 
-    connections = [Connection(startElement=components[a][0], startConnectors=[connector(a, ac)],
-                              endElement=components[b][0], endConnectors=[connector(b, bc)])
-                   for a, ac, b, bc in CONNECTIONS]
-
-    # one fixed step for both: the estimator's communication step (the plant runs its samples inside it)
-    scenario.estimator_every()
-    step = SAMPLE_TIME if scenario.estimator_step is None else float(scenario.estimator_step)
-    platforms = common_platforms(plant_fmu, estimator_fmu)
-    native = all(not _is_pythonfmu(f) for f in (plant_fmu, estimator_fmu))
+    conns = [Connection(startElement=components[a][0], startConnectors=[connector(a, ac)],
+                        endElement=components[b][0], endConnectors=[connector(b, bc)])
+             for a, ac, b, bc in connections]
+    native = all(not _is_pythonfmu(f) for f in fmus.values())
     runtime = ("Native components: no Python needed." if native
                else "pythonfmu components: the host process must already run CPython 3.11 or later.")
-    md = ModelDescription(fmiVersion="2.0", modelName="CollisionTestBench",
-                          description=("Container of BallScrewAxis.fmu and CollisionEstimator.fmu "
-                                       f"(fmpy.container_fmu), fixed step {step} s; start values: "
-                                       f"scenario {scenario.name}. Platforms: {', '.join(platforms)}. {runtime}"),
+    platforms = common_platforms(*fmus.values())
+    md = ModelDescription(fmiVersion="2.0", modelName=name, description=f"{description} {runtime}",
                           generationTool="dobguard", variableNamingConvention="structured")
     md.coSimulation = CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=step)
-    md.defaultExperiment = DefaultExperiment(startTime="0.0", stopTime=repr(scenario.duration),
-                                             stepSize=repr(step))
+    md.defaultExperiment = DefaultExperiment(startTime="0.0", stopTime=repr(duration), stepSize=repr(step))
     md.modelVariables = variables
-    md.outputs = [Unknown(variable=v, dependencies=[]) for v in outputs]
-    md.initialUnknowns = [Unknown(variable=v) for v in outputs]
+    md.outputs = [Unknown(variable=v, dependencies=[]) for v in exposed]
+    md.initialUnknowns = [Unknown(variable=v) for v in exposed]
     for unit in sorted(units):
         exps = dict(BASE_UNITS[unit])
         md.unitDefinitions.append(Unit(name=unit, baseUnit=BaseUnit(**exps)))
-    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, "dobguard-container:" + hashlib.sha256(
-        plant_fmu.read_bytes() + estimator_fmu.read_bytes() + repr(sorted(
-            (v.name, v.start) for v in variables)).encode()).hexdigest())) + "}"
+    digest = hashlib.sha256()
+    for comp in sorted(fmus):
+        digest.update(fmus[comp].read_bytes())
+    digest.update(repr(sorted((v.name, v.start) for v in variables)).encode())
+    token = "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"dobguard-container:{name}:" + digest.hexdigest())) + "}"
     md.guid = token
     md.instantiationToken = token
     config = Configuration(parallelDoStep=False, modelDescription=md,
-                           components=[components["plant"][0], components["estimator"][0]],
-                           connections=connections, variableMappings=mappings)
+                           components=[components[c][0] for c in fmus],
+                           connections=conns, variableMappings=mappings)
     with tempfile.TemporaryDirectory(prefix="dobguard_container_") as tmp:
         work = Path(tmp) / "work"  # create_container_fmu deletes and recreates it
         work.mkdir()

@@ -97,33 +97,63 @@ def parameter_set(scenario: Scenario, calibration: Mapping[str, Any] | None = No
 def system_structure(duration: float, default_ssv: str, step: float = SAMPLE_TIME, strings: bool = True) -> ET.Element:
     """The SystemStructure.ssd tree (String connectors only with ``strings``: OMSimulator 3.0.0 refuses
     them, and no paper scenario sets one)."""
+    return ssd_tree("CollisionTestBench",
+                    f"Ball-screw axis plant and DOB collision estimator at 8 kHz, fixed step {step * 1e3:g} ms"
+                    + ("" if step == SAMPLE_TIME else " (the estimator as a slower host steps it)"),
+                    COMPONENTS, CONNECTIONS, duration, default_ssv, step, strings, "org.dobguard.bench")
+
+
+def ssd_tree(name: str, description: str, components: Mapping[str, str], connections, duration: float,
+             default_ssv: str, step: float, strings: bool, annotation: str) -> ET.Element:
+    """A SystemStructure.ssd tree of FMU components (component name -> model name, each packed as
+    ``resources/<model>.fmu``) with every connector of their variable tables (String ones only with
+    ``strings``), the connections (start component, connector, end component, connector), the units,
+    OMSimulator's fixed-step master and a default experiment; ``annotation`` names dobguard's own
+    annotation of the step.
+
+    Parameters
+    ----------
+    name, description : str
+        The system's name and description.
+    components : mapping
+        Component name -> model (a key of :data:`dobguard.fmi.builds.SPECS`).
+    connections : iterable of tuple
+        (start component, connector, end component, connector).
+    duration : float
+        The default experiment's stop time [s] (start 0).
+    default_ssv : str
+        The parameter set the system binds (``resources/<name>.ssv``).
+    step : float
+        The fixed communication step [s].
+    strings : bool
+        Carry String connectors.
+    annotation : str
+        The type of dobguard's annotation of the step (``org.dobguard.bench``, ``org.dobguard.machine``).
+    """
+    from ..fmi.builds import SPECS
     from ..fmi.fmubuild import BASE_UNITS
 
-    tables = _tables()
     root = ET.Element(_q("ssd", "SystemStructureDescription"),
-                      {"version": "1.0", "name": "CollisionTestBench", "generationTool": "dobguard"})
-    system = ET.SubElement(root, _q("ssd", "System"), {
-        "name": "CollisionTestBench",
-        "description": (f"Ball-screw axis plant and DOB collision estimator at 8 kHz, fixed step {step * 1e3:g} ms"
-                        + ("" if step == SAMPLE_TIME else " (the estimator as a slower host steps it)"))})
+                      {"version": "1.0", "name": name, "generationTool": "dobguard"})
+    system = ET.SubElement(root, _q("ssd", "System"), {"name": name, "description": description})
     bindings = ET.SubElement(system, _q("ssd", "ParameterBindings"))
     ET.SubElement(bindings, _q("ssd", "ParameterBinding"), {"source": default_ssv})
     elements = ET.SubElement(system, _q("ssd", "Elements"))
     units: set[str] = set()
-    for comp, fmu in COMPONENTS.items():
+    for comp, model in components.items():
         c = ET.SubElement(elements, _q("ssd", "Component"), {
-            "name": comp, "type": "application/x-fmu-sharedlibrary", "source": f"resources/{fmu}.fmu"})
+            "name": comp, "type": "application/x-fmu-sharedlibrary", "source": f"resources/{model}.fmu"})
         connectors = ET.SubElement(c, _q("ssd", "Connectors"))
-        for var in tables[comp]:
+        for var in SPECS[model].variables():
             if var.type == "String" and not strings:
                 continue
             conn = ET.SubElement(connectors, _q("ssd", "Connector"), {"name": var.name, "kind": var.causality})
             _type_element(conn, var, "ssc")
             if var.type == "Real" and var.unit:
                 units.add(var.unit)
-    connections = ET.SubElement(system, _q("ssd", "Connections"))
-    for a, ac, b, bc in CONNECTIONS:
-        ET.SubElement(connections, _q("ssd", "Connection"),
+    connections_el = ET.SubElement(system, _q("ssd", "Connections"))
+    for a, ac, b, bc in connections:
+        ET.SubElement(connections_el, _q("ssd", "Connection"),
                       {"startElement": a, "startConnector": ac, "endElement": b, "endConnector": bc})
     # The step where OMSimulator reads it (the system's "org.openmodelica" annotation, after
     # its connections): without it OMSimulator runs at its default 1 ms.
@@ -142,8 +172,8 @@ def system_structure(duration: float, default_ssv: str, step: float = SAMPLE_TIM
     # OMSimulator 3.0.0 reads the first annotation only: its own first
     a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.openmodelica"})
     ET.SubElement(ET.SubElement(a, f"{{{OMS_NS}}}Annotations"), f"{{{OMS_NS}}}SimulationInformation",
-                  {"resultFile": "CollisionTestBench_res.csv", "loggingInterval": "0.0", "bufferSize": "10"})
-    a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": "org.dobguard.bench"})
+                  {"resultFile": f"{name}_res.csv", "loggingInterval": "0.0", "bufferSize": "10"})
+    a = ET.SubElement(ann, _q("ssc", "Annotation"), {"type": annotation})
     ET.SubElement(a, "FixedStep", {"stepSize": repr(step)})
     return root
 

@@ -85,6 +85,8 @@ class TableSlave(Fmi2Slave):
         self._time = 0.0          # the FMU's time: the end of the last communication step
         self._terminated = False
         self._warned_step = False  # a step that is not a multiple of h is said once per instance
+        self._initial_stale = False  # Initialization Mode: a set since the initial values were computed
+        self._not_initialized = "not initialized"
 
     # ------------------------------------------------------------ core
     def make_core(self, parameters):
@@ -101,6 +103,21 @@ class TableSlave(Fmi2Slave):
     def terminate(self):
         self._terminated = True
 
+    def enter_initialization_mode(self):
+        self._initial_stale = True
+
+    def _initial_values(self):
+        """Initialization Mode: the outputs the parameters and inputs set so far give (``calculated``),
+        as exitInitializationMode will, for a master that passes them on before it leaves the mode
+        (OMSimulator does); the native layer's rule.  The core is dropped again: still in the mode."""
+        self._initial_stale = False
+        self._not_initialized = "has no initial values"
+        try:
+            self.exit_initialization_mode()
+        finally:
+            self._not_initialized = "not initialized"
+            self._core, self._error = None, None
+
     def init_core(self):
         """Build the core at exitInitializationMode; log (never raise) a refusal.
 
@@ -113,7 +130,7 @@ class TableSlave(Fmi2Slave):
             self._core = self.make_core({name: getattr(self, name) for name in self._parameters})
         except Exception as exc:  # noqa: BLE001 - an exception here would be fmi2Fatal
             self._core = None
-            self._error = f"{self.modelName} not initialized: {exc}"
+            self._error = f"{self.modelName} {self._not_initialized}: {exc}"
             self.log(self._error, Fmi2Status.error)
             return False
         self._error = None
@@ -172,6 +189,8 @@ class TableSlave(Fmi2Slave):
 
     # ------------------------------------------------------------ fast accessors
     def _get(self, kind, vrs):
+        if self._initial_stale and self._core is None and self._error is None and vrs:
+            self._initial_values()
         d, names = self.__dict__, self._names[kind]
         try:
             return [d[names[vr]] for vr in vrs]
@@ -197,6 +216,8 @@ class TableSlave(Fmi2Slave):
                 return
         for vr, value in zip(vrs, values):
             d[names[vr]] = value
+        if not initialized:
+            self._initial_stale = True
 
     def get_real(self, vrs):
         return self._get("Real", vrs)

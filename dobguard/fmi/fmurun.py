@@ -199,6 +199,13 @@ class FmuInstance:
         FmuError
             The FMU rejected the initialization; the message carries its log.
         """
+        self.enter_initialization(start_values, start_time, stop_time)
+        self.exit_initialization()
+
+    def enter_initialization(self, start_values: Mapping[str, Any] | None = None, start_time: float = 0.0,
+                             stop_time: float | None = None) -> None:
+        """(Reset if used before,) enter Initialization Mode and set start values: a master passes its
+        connections then (the FMU's outputs are its initial values), before :meth:`exit_initialization`."""
         start_values = dict(start_values or {})
         unknown = [k for k in start_values if k not in self.variables]
         if unknown:
@@ -214,6 +221,13 @@ class FmuInstance:
                 self.fmu.setupExperiment(startTime=start_time, stopTime=stop_time)
                 self.fmu.enterInitializationMode()
             self.set(start_values)
+        except Exception as exc:  # FMICallException: re-raise with the FMU's own words
+            status = getattr(exc, "status", 3)
+            raise FmuError(getattr(exc, "function", "initialization"), status, self.messages) from exc
+
+    def exit_initialization(self) -> None:
+        """Leave Initialization Mode (see :meth:`enter_initialization`)."""
+        try:
             self.fmu.exitInitializationMode()
         except Exception as exc:  # FMICallException: re-raise with the FMU's own words
             status = getattr(exc, "status", 3)

@@ -184,7 +184,7 @@ def nc_model() -> NativeModel:
     """The NC as a native FMU (the shipped programs' path tables under ``resources/programs``)."""
     import nc_program
     from nc_program.core import PROGRAMS_DIR
-    from nc_program.variables import VARIABLES
+    from nc_program.variables import PROGRAMS, VARIABLES
 
     return NativeModel(
         "NcProgram", VARIABLES, Path(nc_program.__file__).resolve().parent,
@@ -193,7 +193,7 @@ def nc_model() -> NativeModel:
         "and the program line. Native C build, bit-equal to the Python core. Runtime: none (C99, libc and libm "
         "only). A bare path_table file name is looked up in the FMU's resources/ and resources/programs/.",
         (0.0, 12.0, 0.000125), output_initial="calculated",
-        resource_dirs=(("programs", Path(PROGRAMS_DIR)),))
+        resource_dirs=(("programs", Path(PROGRAMS_DIR)),), string_lists=(("NC_PROGRAMS", PROGRAMS),))
 
 
 def workspace_model() -> NativeModel:

@@ -67,6 +67,9 @@ class NativeModel:
     resource_dirs : tuple of (str, Path)
         Folders packed under ``resources/``: (name there, folder), e.g. the
         plant's impact profiles.
+    string_lists : tuple of (str, tuple of str)
+        Lists of names the C core reads from ``variables.h``: (C name, names), each a
+        ``const char *const NAME[]`` with ``NAME_COUNT`` (the NC's shipped programs).
     """
 
     name: str
@@ -77,6 +80,7 @@ class NativeModel:
     output_initial: str = "exact"
     core_files: tuple = field(default=("core.h", "core.c"))
     resource_dirs: tuple = ()
+    string_lists: tuple = ()
 
     def resource_files(self) -> dict[str, Path]:
         """Files under the FMU's ``resources/``: path there to file."""
@@ -96,7 +100,7 @@ class NativeModel:
     def digest(self) -> str:
         """SHA-256 over the table, the C sources of both versions and this generator."""
         h = hashlib.sha256(self.name.encode() + b"\0" + repr(self.variables).encode() + b"\0"
-                           + repr((self.description, self.default_experiment, self.output_initial)).encode())
+                           + repr((self.description, self.default_experiment, self.output_initial, self.string_lists)).encode())
         paths = {**self.source_files(2), **self.source_files(3)}
         paths.update({f"resources/{name}": path for name, path in self.resource_files().items()})
         for name in sorted(paths):
@@ -160,7 +164,11 @@ def variables_header(model: NativeModel) -> str:
             continue
         value = _c_double(var.start) if var.type == "Real" else str(int(var.start))
         lines.append(f"    v->{var.name} = {value}; /* {var.start!r} */")
-    lines += ["}", "", "#endif", ""]
+    lines += ["}", ""]
+    for cname, names in model.string_lists:
+        lines += [f"#define {cname}_COUNT {len(names)}",
+                  f"static DOB_UNUSED const char *const {cname}[] = {{{', '.join(_c_string(x) for x in names)}}};", ""]
+    lines += ["#endif", ""]
     return "\n".join(lines)
 
 

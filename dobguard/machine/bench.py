@@ -11,9 +11,9 @@ communication point t_k the master reads every FMU's outputs of t_k, then sets
 - each estimator's ``current_ref`` and ``position`` to its drive's, and ``cutting`` to the NC's;
 - the workspace's gauge point and velocity to the drives' true positions and velocities, its
   spindle speed to the NC's;
-- with the stop reaction, the NC's ``alarm_x``, ``alarm_y``, ``alarm_z`` to the estimators'
-  ``collision`` and every drive's ``stop`` to the NC's ``stop`` (their OR, one NC cycle later; the NC
-  holds its program: ``feed_hold``);
+- the NC's ``alarm_x``, ``alarm_y``, ``alarm_z`` to the estimators' ``collision`` and every drive's
+  ``stop`` to the NC's ``stop`` (their OR, one NC cycle later); with the stop reaction the drives brake on
+  it (``stop_enabled``) and the NC holds its program (``feed_hold``), without it both ignore it;
 
 then steps all eight from t_k to t_k+1 (the connections of :mod:`dobguard.machine.wiring`).  The
 contact force a drive feels over [t_k, t_k+1] is the workspace's of the positions of t_k-1 (one
@@ -130,6 +130,35 @@ def machine_fmus(build: str | None = None, dest_dir: Path | None = None) -> dict
     return out
 
 
+def start_values(path_table: str, seed: int = 1, stop: bool = False, tool_length: float = 0.100,
+                 estimators: Mapping[str, Mapping[str, Any]] | None = None,
+                 workspace: Mapping[str, Any] | None = None, start: tuple | None = None,
+                 stop_category: int = 2) -> dict[str, dict[str, Any]]:
+    """Component -> the start values a machine run sets (over each FMU's defaults); the arguments are
+    :meth:`MachineBench.run`'s.  The bench and the machine's SSP (:mod:`dobguard.machine.ssp`) both set these.
+
+    ``path_table`` is what the NC is given: a path, or a file name among the NC's shipped programs.  Without
+    the stop, the drives ignore the NC's stop (``stop_enabled`` false) and the NC plays on (``feed_hold``
+    false): the wiring stays the same, so the NC's ``stop`` still shows the alarms' OR.
+    """
+    from ballscrew_axis.presets import preset_parameters
+    from collision_estimator.variables import PRESETS
+    from nc_program.core import PathTable
+
+    if start is None:
+        start = PathTable.load(str(path_table)).start
+    values: dict[str, dict[str, Any]] = {"nc": {"path_table": str(path_table), "feed_hold": bool(stop)}}
+    for i, a in enumerate(AXES):
+        # sample 0 holds start_position: the commands are read from the first step on
+        values[f"plant_{a}"] = {**preset_parameters(AXIS_PRESET[a], None), "reference_source": 1,
+                                "start_position": float(start[i]), "end_position": float(start[i]) + 0.1,
+                                "seed": int(seed) + SEED_OFFSET[a], "stop_enabled": bool(stop),
+                                "stop_category": int(stop_category)}
+        values[f"estimator_{a}"] = {**PRESETS[AXIS_PRESET[a]], **dict((estimators or {}).get(a, {}))}
+    values["workspace"] = {**dict(workspace or {}), "tool_length": float(tool_length)}
+    return values
+
+
 class MachineBench:
     """The machine on the bench (the module docstring has the scheme).
 
@@ -172,14 +201,16 @@ class MachineBench:
 
         Parameters
         ----------
-        path_table : path
-            The NC's planned program (``dobguard plan``, :func:`dobguard.machine.programs.plan_program`).
+        path_table : path or str
+            The NC's planned program (``dobguard plan``, :func:`dobguard.machine.programs.plan_program`), or the
+            file name of a shipped one (``crash_z_minus.path``: the NC's programs).
         duration : float
             Simulated time [s] (a whole number of samples).
         seed : int
             Noise seed of axis x (y and z get ``seed + 1000`` and ``seed + 2000``).
         stop : bool
-            Wire the OR of the estimators' alarms to every drive's stop.
+            The stop reaction: every drive brakes on the OR of the estimators' alarms (the NC's ``stop``)
+            and the NC holds its program.  Off, the same wiring with both ignoring it.
         stop_category : int
             The drives' stop reaction after braking: 1 torque off, 2 hold position.
         tool_length : float
@@ -202,35 +233,29 @@ class MachineBench:
         FmuError
             An FMU refused initialization or a step; ``exc.partial`` holds the rows before.
         """
-        from ballscrew_axis.presets import preset_parameters
-        from collision_estimator.variables import PRESETS
-        from nc_program.core import PathTable
-
         from ..bench.scenarios import SAMPLE_TIME
 
         h = SAMPLE_TIME
         n = int(round(duration / h))
         if n < 1 or abs(n * h - duration) > 1e-9 * max(1.0, duration):
             raise ValueError(f"duration {duration!r} s is not a positive whole number of samples of {h} s")
-        table = PathTable.load(str(path_table))
-        start = tuple(start) if start is not None else table.start
+        # a file here by its absolute path (the NC resolves its own way), else a shipped program's name
+        table = Path(path_table).resolve() if Path(path_table).exists() else path_table
+        values = start_values(str(table), seed, stop, tool_length, estimators, workspace, start, stop_category)
         t0, t_end = 0.0, n * h
         f = self.fmu
-        f["nc"].initialize({"path_table": str(Path(path_table).resolve()), "feed_hold": bool(stop)}, t0, t_end)
-        for i, a in enumerate(AXES):
-            plant = {**preset_parameters(AXIS_PRESET[a], None), "reference_source": 1, "start_position": start[i],
-                     "end_position": start[i] + 0.1, "seed": seed + SEED_OFFSET[a], "stop_enabled": bool(stop),
-                     "stop_category": int(stop_category)}  # sample 0 holds start_position: no commands yet
-            f[f"plant_{a}"].initialize(plant, t0, t_end)
-            est = {**PRESETS[AXIS_PRESET[a]], **dict((estimators or {}).get(a, {}))}
-            f[f"estimator_{a}"].initialize(est, t0, t_end)
+        f["nc"].initialize(values["nc"], t0, t_end)
+        for a in AXES:
+            f[f"plant_{a}"].initialize(values[f"plant_{a}"], t0, t_end)
+            f[f"estimator_{a}"].initialize(values[f"estimator_{a}"], t0, t_end)
+        # the workspace's inputs at initialization: the drives' initial positions (what a master passing the
+        # connections in Initialization Mode gives it; the drives' commands are not read before the first step)
         pos0 = {a: f[f"plant_{a}"].get(["position_true"])["position_true"] for a in AXES}
-        f["workspace"].initialize({**dict(workspace or {}), "tool_length": tool_length,
-                                   **{f"position_{a}": pos0[a] for a in AXES}}, t0, t_end)
-        rows = self._loop(n, h, t0, bool(stop), progress)
+        f["workspace"].initialize({**values["workspace"], **{f"position_{a}": pos0[a] for a in AXES}}, t0, t_end)
+        rows = self._loop(n, h, t0, progress)
         return _score(rows, h, crash_line)
 
-    def _loop(self, n: int, h: float, t0: float, stop: bool, progress: bool) -> np.ndarray:
+    def _loop(self, n: int, h: float, t0: float, progress: bool) -> np.ndarray:
         f = self.fmu
         nc, ws = f["nc"], f["workspace"]
         plants, ests = [f[f"plant_{a}"] for a in AXES], [f[f"estimator_{a}"] for a in AXES]
@@ -295,7 +320,7 @@ class MachineBench:
                     break
                 cutting = bool(nc_b[i_cut])
                 nc_stop = bool(nc_b[i_stop])
-                if stop and alarms != alarms_state:
+                if alarms != alarms_state:
                     alarm_buf[0], alarm_buf[1], alarm_buf[2] = alarms
                     nc.raw_set_boolean(nc.c, vr_nc_alarm, 3, alarm_buf)
                     alarms_state = alarms
@@ -303,7 +328,7 @@ class MachineBench:
                     buf = p_in[i]
                     buf[0], buf[1], buf[2], buf[3] = nc_r[i], nc_r[3 + i], nc_r[6 + i], w_r[i]
                     p.raw_set_real(p.c, vr_p_in[i], 4, buf)
-                    if stop and nc_stop != stop_state:
+                    if nc_stop != stop_state:
                         stop_buf[i][0] = nc_stop
                         p.raw_set_boolean(p.c, vr_p_stop[i], 1, stop_buf[i])
                     e_in[i][0], e_in[i][1] = p_r[i][0], p_r[i][1]
@@ -312,7 +337,7 @@ class MachineBench:
                         cut_buf[i][0] = cutting
                         e.raw_set_boolean(e.c, vr_e_cut[i], 1, cut_buf[i])
                     w_in[i], w_in[3 + i] = p_r[i][i_pos], p_r[i][i_vel]
-                stop_state = nc_stop if stop else stop_state
+                stop_state = nc_stop
                 cut_state = cutting
                 w_in[6] = nc_r[9]
                 ws.raw_set_real(ws.c, vr_w_in, 7, w_in)

@@ -361,7 +361,9 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
                       size_t n)
 {
     memset(s, 0, sizeof *s);
-    if (nc_load_table(s, v->path_table, resource_dir, msg, n)) return 1;
+    /* table_spec: the shipped program numbered `program` (declared 0..NC_PROGRAMS_COUNT), else path_table */
+    if (nc_load_table(s, v->program > 0 ? NC_PROGRAMS[v->program - 1] : v->path_table, resource_dir, msg, n))
+        return 1;
     s->h = v->sample_time;
     s->start_delay = v->start_delay;
     s->start_time = start_time;

@@ -48,7 +48,7 @@ import struct
 from dataclasses import dataclass, field
 from typing import Any
 
-from .variables import DEFAULTS, PARAMETERS
+from .variables import DEFAULTS, PARAMETERS, PROGRAMS
 
 #: Block kinds of the table
 KINDS = {"rapid": 0, "feed": 1, "arc_cw": 2, "arc_ccw": 3, "dwell": 4}
@@ -225,6 +225,13 @@ class PathTable:
             return cls.parse(fh.read(), path)
 
 
+def table_spec(parameters: dict[str, Any]) -> str:
+    """The table the NC plays: the shipped program numbered ``program`` (``variables.PROGRAMS``), or
+    ``path_table`` where ``program`` is 0."""
+    k = parameters.get("program", 0)
+    return PROGRAMS[k - 1] if k else parameters["path_table"]
+
+
 def validate(values: dict[str, Any]) -> dict[str, Any]:
     """Merge ``values`` over the defaults and check them; :class:`ParameterError` names the parameter."""
     unknown = set(values) - set(DEFAULTS)
@@ -250,6 +257,15 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
             if not isinstance(raw, (bool, int)) or raw not in (0, 1):
                 raise ParameterError(f"parameter '{var.name}' must be a Boolean, got {raw!r}")
             p[var.name] = bool(raw)
+        elif var.type == "Integer":
+            if isinstance(raw, bool) or not isinstance(raw, int):
+                raise ParameterError(f"parameter '{var.name}' must be an Integer, got {raw!r}")
+            # the native layer's words (its declared range)
+            if var.min is not None and raw < var.min:
+                raise ParameterError(f"parameter '{var.name}' must be >= {int(var.min)}, got {raw}")
+            if var.max is not None and raw > var.max:
+                raise ParameterError(f"parameter '{var.name}' must be <= {int(var.max)}, got {raw}")
+            p[var.name] = int(raw)
         else:
             p[var.name] = str(raw)
     return p
@@ -278,7 +294,7 @@ class NcProgram:
 
     def __init__(self, table: PathTable | None = None, resource_dir: str | None = None, **parameters: Any) -> None:
         self.p = p = validate(parameters)
-        self.table = table if table is not None else PathTable.load(p["path_table"], resource_dir)
+        self.table = table if table is not None else PathTable.load(table_spec(p), resource_dir)
         self.h = p["sample_time"]
         self.start_delay = p["start_delay"]
         self._times = [ph[0] for ph in self.table.phases]

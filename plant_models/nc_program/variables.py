@@ -49,6 +49,11 @@ _AXES = tuple(
                                ("acceleration", "m/s2", "Acceleration feed-forward", "acceleration_command"))
     for a in "xyz")
 
+#: The shipped programs (files of ``programs/``, in the FMU's resources) by number, from 1: the ``program``
+#: parameter's values.  A new program is appended, so that a number keeps its program.
+PROGRAMS = ("crash_diagonal.path", "crash_x_minus.path", "crash_x_plus.path", "crash_y_minus.path",
+            "crash_y_plus.path", "crash_z_minus.path", "pocket_drill.path")
+
 VARIABLES: tuple[Variable, ...] = (
     # --- inputs: the axes' collision monitors -------------------------------------------
     *(Variable(f"alarm_{a}", "Boolean", "input", False, None,
@@ -76,6 +81,10 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("sample_time", "Real", "parameter", 0.000125, "s",
              "The drives' sample time h: a communication step runs every sample t0 + n*h inside it", min=1e-7,
              max=0.1),
+    Variable("program", "Integer", "parameter", 0, None,
+             "A shipped program by its number, for a tool without String parameters (OMSimulator): "
+             + ", ".join(f"{k} {name[:-5]}" for k, name in enumerate(PROGRAMS, start=1))
+             + "; 0 plays path_table", min=0, max=len(PROGRAMS)),
 )
 
 BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}

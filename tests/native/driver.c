@@ -479,6 +479,14 @@ static int any_bad(const Model *m)
     return 0;
 }
 
+/* A get's status where the phase allows it: in Initialization Mode the FMU computes the initial values
+ * the parameters set so far give, which a bad one refuses (as exitInitializationMode does). */
+static int get_status(const Model *m, int allowed)
+{
+    if (!allowed) return 3;
+    return m->phase == INIT && any_bad(m) ? 3 : 0;
+}
+
 /* One field of a state changed as a crafted file would: a double, an int32, an int64 or a run of
  * bytes without NUL, where the fields are (the layer's, the variables, both ends of the model's). */
 static void forge(unsigned char *bytes)
@@ -642,7 +650,7 @@ static int run_fuzz(uint64_t seed, int sequences, int calls)
                 const char *text = NULL;
                 unsigned vr = VR_impact_table;
                 int ok = p == INIT || p == STEP || p == TERM || p == ERR || (version == 3 && p == INST), st;
-                EXPECT("get String", ok ? 0 : 3, st = api.get_string(c, &vr, 1, &text));
+                EXPECT("get String", get_status(&m, ok), st = api.get_string(c, &vr, 1, &text));
                 if (st == 0 && (!text || strlen(text) >= DOB_STRING_LENGTH))
                     fail_at(seed, seq, call, "a string past its buffer", 0, 0);
 #else
@@ -667,19 +675,19 @@ static int run_fuzz(uint64_t seed, int sequences, int calls)
                 int b[N_OUT_BOOL], st;
                 size_t i;
                 int ok = p == INIT || p == STEP || p == TERM || p == ERR || (version == 3 && p == INST);
-                EXPECT("get Real outputs", ok ? 0 : 3, st = api.get_real(c, VR_OUT_REAL, N_OUT_REAL, v));
+                EXPECT("get Real outputs", get_status(&m, ok), st = api.get_real(c, VR_OUT_REAL, N_OUT_REAL, v));
                 for (i = 0; st == 0 && i < N_OUT_REAL; ++i)
                     if (!isfinite(v[i])) fail_at(seed, seq, call, "non-finite output after an OK status", 0, 0);
                 p = m.phase;
                 ok = p == INIT || p == STEP || p == TERM || p == ERR || (version == 3 && p == INST);
-                EXPECT("get Boolean outputs", ok ? 0 : 3, api.get_bool(c, VR_OUT_BOOL, N_OUT_BOOL, b));
+                EXPECT("get Boolean outputs", get_status(&m, ok), api.get_bool(c, VR_OUT_BOOL, N_OUT_BOOL, b));
 #if !PLANT
                 {
                     int n;
                     unsigned vi = VR_detection_count;
                     p = m.phase;
                     ok = p == INIT || p == STEP || p == TERM || p == ERR || (version == 3 && p == INST);
-                    EXPECT("get Integer output", ok ? 0 : 3, api.get_int(c, &vi, 1, &n));
+                    EXPECT("get Integer output", get_status(&m, ok), api.get_int(c, &vi, 1, &n));
                 }
 #endif
             } else if (op < 71) { /* bad references, wrong types, outputs set, NULL arrays */

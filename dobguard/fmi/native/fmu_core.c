@@ -229,6 +229,7 @@ static Status fc_enter_initialization(Instance *I, const char *func)
 {
     if (!fc_allowed(I, func, PHASES(PH_INSTANTIATED))) return ST_ERROR;
     I->cur.phase = PH_INITIALIZATION;
+    I->initial_stale = 1;
     return ST_OK;
 }
 
@@ -276,17 +277,37 @@ static int fc_check_parameters(const ModelVars *vars, char *msg, size_t n)
     return 0;
 }
 
-/* The declared ranges, then the model's own checks and derivations. */
+/* The declared ranges, then the model's own checks and derivations: 0, or why not in msg. */
+static int fc_model_init(Instance *I, char *msg, size_t n)
+{
+    msg[0] = '\0';
+    if (!fc_check_parameters(&I->cur.vars, msg, n)
+        && model_init(&I->cur.ms, &I->cur.vars, I->cur.start_time, I->resource_dir, msg, n) && msg[0] == '\0')
+        snprintf(msg, n, "the model refused its parameters");
+    return msg[0] != '\0';
+}
+
+/* Initialization Mode: a get returns the initial values of the parameters and inputs set so far (the
+ * outputs are "calculated"), as exitInitializationMode will: a master that passes them on before it
+ * leaves the mode (OMSimulator does) gives the next FMU the values of the run.  Computed again at the
+ * first get after a set; exitInitializationMode computes them once more from the final values. */
+static int fc_initial_values(Instance *I, const char *func)
+{
+    char msg[MESSAGE_LENGTH];
+    if (I->cur.phase != PH_INITIALIZATION || !I->initial_stale) return 1;
+    if (fc_model_init(I, msg, sizeof msg)) {
+        fc_fail(I, func, "%s has no initial values: %s", MODEL_NAME, msg);
+        return 0;
+    }
+    I->initial_stale = 0;
+    return 1;
+}
+
 static Status fc_exit_initialization(Instance *I, const char *func)
 {
     char msg[MESSAGE_LENGTH], a[32], b[32];
     if (!fc_allowed(I, func, PHASES(PH_INITIALIZATION))) return ST_ERROR;
-    msg[0] = '\0';
-    if (!fc_check_parameters(&I->cur.vars, msg, sizeof msg)
-        && model_init(&I->cur.ms, &I->cur.vars, I->cur.start_time, I->resource_dir, msg, sizeof msg)
-        && msg[0] == '\0')
-        snprintf(msg, sizeof msg, "the model refused its parameters");
-    if (msg[0] != '\0') return fc_fail(I, func, "%s not initialized: %s", MODEL_NAME, msg);
+    if (fc_model_init(I, msg, sizeof msg)) return fc_fail(I, func, "%s not initialized: %s", MODEL_NAME, msg);
     I->cur.time = I->cur.start_time;
     I->cur.phase = PH_STEP;
     {
@@ -361,6 +382,8 @@ static int fc_prepare(Instance *I, const char *func, const unsigned vr[], size_t
     }
     for (i = 0; i < n; ++i)
         if (!fc_variable(I, func, vr[i], type, set)) return 0;
+    if (set) I->initial_stale = 1;
+    else if (n > 0 && !fc_initial_values(I, func)) return 0;
     return 1;
 }
 

@@ -67,6 +67,7 @@ struct Instance {
     size_t n_states;
     int warned_step;  /* the warning of a step that is not a multiple of sample_time: once per instance */
     int warned_model; /* the model's own warning about a step (model_do_step): once per instance */
+    int initial_stale; /* Initialization Mode: a set since the initial values were last computed */
     Snapshot cur;
 };
 
