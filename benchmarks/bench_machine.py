@@ -1,5 +1,6 @@
 """Machine bench speed: steps per second and real-time factor of the eight-FMU machine (NC, three drives,
-three estimators, workspace) with the native FMI 2.0 builds and the pythonfmu builds, in one run.
+three estimators, workspace): the native FMI 2.0 builds in the C loop and in the Python loop, and the
+pythonfmu builds, in one run.
 
 Usage: ``python benchmarks/bench_machine.py [--seconds 0.9]`` (simulated seconds of the crash_z_minus
 scenario per build, with the stop).  CPU time of this process (``time.process_time``).
@@ -28,16 +29,20 @@ def main() -> None:
     path = Path(PROGRAMS_DIR) / "crash_z_minus.path"
     with tempfile.TemporaryDirectory() as tmp:
         rates = {}
-        for build in ("native", "python"):
+        for label, build, python_loop in (("native, C loop", "native", False), ("native, Python loop", "native", True),
+                                          ("pythonfmu", "python", True)):
             with MachineBench(fmus=machine_fmus(build, Path(tmp))) as bench:
+                if python_loop:
+                    bench._loop_c = bench._loop_python
                 t0 = time.process_time()
                 run = bench.run(path, args.seconds, seed=1, stop=True)
                 cpu = time.process_time() - t0
             steps = len(run.rows) - 1
-            rates[build] = steps / cpu
-            print(f"{build}: {steps} machine steps (8 FMUs each) in {cpu:.2f} s CPU: {steps / cpu:,.0f} steps/s, "
+            rates[label] = steps / cpu
+            print(f"{label}: {steps} machine steps (8 FMUs each) in {cpu:.3f} s CPU: {steps / cpu:,.0f} steps/s, "
                   f"{args.seconds / cpu:.2f}x real time")
-        print(f"native / pythonfmu: {rates['native'] / rates['python']:.1f}x")
+        print(f"C loop / Python loop (native): {rates['native, C loop'] / rates['native, Python loop']:.1f}x; "
+              f"native / pythonfmu: {rates['native, C loop'] / rates['pythonfmu']:.1f}x")
 
 
 if __name__ == "__main__":

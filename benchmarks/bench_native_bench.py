@@ -80,15 +80,21 @@ def main() -> None:
         py = (build("BallScrewAxis", tmp / "py", validate=False), build("CollisionEstimator", tmp / "py", validate=False))
         rates: dict[str, float] = {}
         with Bench(nat["BallScrewAxis"], nat["CollisionEstimator"]) as native, Bench(*triv) as trivial, \
-                Bench(*py) as python:
+                Bench(*py) as python, Bench(nat["BallScrewAxis"], nat["CollisionEstimator"]) as native_py, \
+                Bench(*triv) as trivial_py:
+            for b in (native_py, trivial_py):
+                b._loop_c = b._loop_python  # the same FMUs through the master's Python loop
             for _ in range(3):  # interleaved rounds, best of each: the machine is shared
                 for label, bench in (("two trivial C FMUs", trivial), ("native FMUs", native),
+                                     ("trivial, Python loop", trivial_py), ("native, Python loop", native_py),
                                      ("pythonfmu FMUs", python)):
                     rates[label] = max(rates.get(label, 0.0), rate(bench, scenario))
-        print(f"master loop (dobguard.bench.master.Bench), {scenario.steps()} steps of {scenario.name}, best of 3:")
+        print(f"master loop (dobguard.bench.master.Bench: the C loop for native FMUs, the Python loop for "
+              f"pythonfmu), {scenario.steps()} steps of {scenario.name}, best of 3:")
         for label, r in rates.items():
-            print(f"  {label:20s} {r / 1e3:7.1f} k steps/s  ({r * H:5.1f}x real time)")
+            print(f"  {label:20s} {r / 1e3:7.1f} k steps/s  ({r * H:6.1f}x real time)")
         print(f"  ratio native / trivial C : {rates['native FMUs'] / rates['two trivial C FMUs']:.2f}  (target >= 0.8)")
+        print(f"  ratio C loop / Python loop (native FMUs): {rates['native FMUs'] / rates['native, Python loop']:.1f}")
         print(f"  ratio native / pythonfmu : {rates['native FMUs'] / rates['pythonfmu FMUs']:.2f}")
 
         container = build_container(tmp / "CollisionTestBench.fmu", nat["BallScrewAxis"], nat["CollisionEstimator"])

@@ -172,7 +172,8 @@ def test_no_import_circle():
 def test_the_circle_finder_finds_a_planted_circle():
     graph = {m: set(t) for m, t in GRAPH.items()}
     graph["dobguard.fmi.fmurun"].add("dobguard.bench.master")  # bench.master imports fmi.fmurun
-    assert ["dobguard.bench.master", "dobguard.fmi.fmurun"] in _cycles(graph)
+    # the planted edge closes a circle through both (and whatever else links them)
+    assert any({"dobguard.bench.master", "dobguard.fmi.fmurun"} <= set(c) for c in _cycles(graph))
     assert "dobguard.fmi.fmurun" in GRAPH["dobguard.bench.master"]
 
 

@@ -340,6 +340,24 @@ def test_the_paper_rule_at_the_budget_sits_k_sigma_either_side_of_the_mean():
     assert false_alarms_per_hour(rule["k"], rule["k"], rho, 3, H) == pytest.approx(1e-3, rel=0.01)
 
 
+@pytest.mark.parametrize("budget", [1e-5, 1e-3, 0.1, 3.0, 1e-9])
+def test_paper_k_is_the_root_of_the_orthant_prediction_itself(budget):
+    """paper_k finds the root on a spline of the prediction's logarithm over a grid of k (13 orthant
+    integrals per autocorrelation instead of 16 a budget): against the root of the integrals themselves
+    (brentq to 1e-7), within 3e-5 in k (the integrals' own accuracy, 1e-4 relative, over the log-rate's
+    slope of about 6 per unit k; the spline's error is far below it); a budget beyond the grid's rates
+    (1e-9: k > 9) takes the integrals' own root.  Two autocorrelations: the bench's x estimate's and a
+    slower one."""
+    from scipy.optimize import brentq
+
+    from dobguard.detection.calibration import false_alarms_per_hour
+
+    for rho in ((1.0, 0.99187, 0.97041, 0.93647, 0.89223), (1.0, 0.95, 0.85, 0.72, 0.58)):
+        exact = brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, 3, H)) - math.log(budget),
+                       2.0, 12.0, xtol=1e-7)
+        assert B.paper_k(rho, 3, budget, H) == pytest.approx(exact, abs=3e-5 if budget > 1e-8 else 1e-4)
+
+
 def test_the_comparisons_summary_counts_the_detections_within_7_ms():
     """summary(): latencies in ms, the 7 ms window in ms too (in seconds it would count none)."""
     from dobguard.detection.detectors import Comparison

@@ -231,6 +231,47 @@ class Bench:
 
     def _loop(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink",
               every: int = 1) -> None:
+        from ..fmi.hostloop import usable
+
+        if usable([self.plant, self.estimator]):
+            return self._loop_c(n, h, t0, stop_reaction, progress, sink, every)
+        return self._loop_python(n, h, t0, stop_reaction, progress, sink, every)
+
+    def _loop_c(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink",
+                every: int) -> None:
+        """The same steps as :meth:`_loop_python` in :mod:`dobguard.fmi.hostloop`'s C loop (native FMUs):
+        the same calls, so the same bits (tested); the estimator's ``collision`` read only where the
+        stop reaction passes it on."""
+        from ..fmi.hostloop import HostLoop
+
+        est_out = {"Real": EST_REAL, **({"Boolean": EST_BOOL} if stop_reaction else {})}
+        conns = [(0, a, 1, b) for a, b in PLANT_TO_ESTIMATOR_REAL + PLANT_TO_ESTIMATOR_BOOL]
+        if stop_reaction:
+            conns += [(1, a, 0, b) for a, b in ESTIMATOR_TO_PLANT]
+        loop = HostLoop([self.plant, self.estimator], [{"Real": PLANT_REAL, "Boolean": PLANT_BOOL}, est_out],
+                        conns, [1, every])
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
+        k = 0
+        try:
+            while k <= n:
+                try:
+                    raw = loop.run(k, k + CHUNK_ROWS, n, t0, h)
+                except FmuError as err:
+                    err.partial = sink.select(_rows_of(err.partial))
+                    raise
+                sink.put_array(_rows_of(raw))
+                k += len(raw)
+                if bar is not None:
+                    bar.update(len(raw))
+        finally:
+            if bar is not None:
+                bar.close()
+
+    def _loop_python(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink",
+                     every: int = 1) -> None:
         p, e = self.plant, self.estimator
         vr_pr, vr_pb, vr_stop, vr_ein, vr_er, vr_ecut = self._vr
         n_pr, n_pb, n_er = len(PLANT_REAL), len(PLANT_BOOL), len(EST_REAL)
@@ -293,6 +334,19 @@ class Bench:
             if bar is not None:
                 bar.close()
         sink.put(rows)
+
+
+def _rows_of(raw: np.ndarray) -> np.ndarray:
+    """The C loop's float rows (time, plant Reals, plant Booleans, estimator Reals[, collision]) as
+    :data:`DTYPE` rows; ``collision`` is ``detection_time >= 0``, as the Python loop reads it."""
+    rows = np.empty(len(raw), dtype=DTYPE)
+    c = 0
+    for name in ("time",) + tuple(f"plant.{n}" for n in PLANT_REAL + PLANT_BOOL) \
+            + tuple(f"estimator.{n}" for n in EST_REAL):
+        rows[name] = raw[:, c] if rows.dtype[name] != bool else raw[:, c] != 0.0
+        c += 1
+    rows["estimator.collision"] = rows["estimator.detection_time"] >= 0.0
+    return rows
 
 
 def _kept_columns(columns: Sequence[str] | None) -> tuple[str, ...]:
@@ -360,13 +414,20 @@ class _Sink:
             self.writer = ResultWriter(self.path)
 
     def chunk(self, rows: list) -> np.ndarray:
-        full = np.array(rows, dtype=DTYPE)
+        return self.select(np.array(rows, dtype=DTYPE))
+
+    def select(self, full: np.ndarray) -> np.ndarray:
+        """Full rows (:data:`DTYPE`) as the kept columns."""
         return full if self.keep == DTYPE.names else _select(full, self.keep)
 
     def put(self, rows: list) -> None:
-        if not rows:
+        if rows:
+            self.put_array(np.array(rows, dtype=DTYPE))
+
+    def put_array(self, full: np.ndarray) -> None:
+        """Full rows (:data:`DTYPE`) to the file or the kept columns."""
+        if not full.size:
             return
-        full = np.array(rows, dtype=DTYPE)
         if self.writer is not None:
             self.writer.write(full)
             self.track.update(full)

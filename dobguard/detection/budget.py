@@ -423,12 +423,34 @@ def paper_k(rho: Sequence[float], consecutive: int, budget: float, sample_time: 
     return _paper_k_cached(tuple(float(r) for r in rho), int(consecutive), float(budget), float(sample_time))
 
 
+#: The k at which the paper rule's predicted rate is computed once per autocorrelation: the root for
+#: any budget between their rates is found on a cubic spline of the rate's logarithm through them
+PAPER_K_GRID = tuple(3.0 + 0.5 * i for i in range(13))
+
+
+@lru_cache(maxsize=64)
+def _paper_rate_spline(rho: tuple, consecutive: int, sample_time: float):
+    """log(predicted rate per hour) over :data:`PAPER_K_GRID`, as a cubic spline in k: smooth (the
+    Gaussian tail's -k^2/2 and a slow factor), so its interpolation error (about 1e-6 in the log on this
+    grid, measured) is far below the orthant integrals' own 1e-4."""
+    from scipy.interpolate import CubicSpline
+
+    logs = [math.log(false_alarms_per_hour(k, k, rho, consecutive, sample_time)) for k in PAPER_K_GRID]
+    return CubicSpline(PAPER_K_GRID, logs)
+
+
 @lru_cache(maxsize=256)
 def _paper_k_cached(rho: tuple, consecutive: int, budget: float, sample_time: float) -> float:
     from scipy.optimize import brentq
 
+    target = math.log(budget)
+    spline = _paper_rate_spline(rho, consecutive, sample_time)
+    lo, hi = PAPER_K_GRID[0], PAPER_K_GRID[-1]
+    if float(spline(hi)) < target < float(spline(lo)):
+        return float(brentq(lambda k: float(spline(k)) - target, lo, hi, xtol=1e-9))
+    # a budget beyond the grid's rates: the root of the orthant integrals themselves
     return float(brentq(lambda k: math.log(false_alarms_per_hour(k, k, rho, consecutive, sample_time))
-                        - math.log(budget), 2.0, 12.0, xtol=1e-4))
+                        - target, 2.0, 12.0, xtol=1e-4))
 
 
 def paper_rule_at_budget(values: np.ndarray, budget: float, consecutive: int = 3,

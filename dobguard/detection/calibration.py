@@ -129,8 +129,21 @@ def orthant_probability(u: float, rho: Sequence[float], m: int) -> float:
 
 
 def run_start_probability(u: float, rho: Sequence[float], consecutive: int) -> float:
-    """Probability per sample that a run beyond ``u`` (in sigma) reaches ``consecutive`` samples there."""
-    return max(orthant_probability(u, rho, consecutive) - orthant_probability(u, rho, consecutive + 1), 0.0)
+    """Probability per sample that a run beyond ``u`` (in sigma) reaches ``consecutive`` samples there:
+    P(X_0 <= u, X_1 > u, ..., X_c > u), one Gaussian orthant of c + 1 samples with X_0's sign turned
+    (by stationarity the difference of the c- and (c+1)-sample orthants, but computed without that
+    difference's cancellation: with rho_1 near 1 nearly every run of c goes on, and the two orthants
+    agree to a few parts in a thousand)."""
+    from scipy import stats
+
+    cov = correlation_matrix(rho, consecutive + 1).copy()
+    cov[0, 1:] *= -1.0
+    cov[1:, 0] *= -1.0
+    limits = np.full(consecutive + 1, -u)
+    limits[0] = u  # -X_0 >= -u, X_i > u: the orthant of (-X_0, X_1, ..., X_c) above (-u, u, ..., u)
+    return float(stats.multivariate_normal.cdf(limits, mean=np.zeros(consecutive + 1), cov=cov, allow_singular=True,
+                                               abseps=1e-300, releps=1e-4, maxpts=50_000 * (consecutive + 1),
+                                               rng=0))
 
 
 def false_alarms_per_hour(u_upper: float, u_lower: float, rho: Sequence[float], consecutive: int,

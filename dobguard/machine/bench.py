@@ -256,6 +256,49 @@ class MachineBench:
         return _score(rows, h, crash_line)
 
     def _loop(self, n: int, h: float, t0: float, progress: bool) -> np.ndarray:
+        from ..fmi.hostloop import usable
+
+        if usable(list(self.fmu.values())):
+            return self._loop_c(n, h, t0, progress)
+        return self._loop_python(n, h, t0, progress)
+
+    def _loop_c(self, n: int, h: float, t0: float, progress: bool) -> np.ndarray:
+        """The steps of :meth:`_loop_python` in :mod:`dobguard.fmi.hostloop`'s C loop (native FMUs): the
+        connections of the wiring table, the same calls, the same bits (tested)."""
+        from ..fmi.hostloop import HostLoop
+        from .wiring import CONNECTIONS
+
+        names = list(self.fmu)
+        outputs = {"nc": {"Real": NC_REAL, "Boolean": NC_BOOL, "Integer": ("line",)},
+                   "workspace": {"Real": WS_REAL, "Boolean": WS_BOOL},
+                   **{f"plant_{a}": {"Real": PLANT_REAL, "Boolean": PLANT_BOOL} for a in AXES},
+                   **{f"estimator_{a}": {"Real": EST_REAL, "Boolean": ("collision",)} for a in AXES}}
+        loop = HostLoop([self.fmu[c] for c in names], [outputs[c] for c in names],
+                        [(names.index(a), ac, names.index(b), bc) for a, ac, b, bc in CONNECTIONS])
+        where = {(names[i], name): 1 + k for k, (i, name) in enumerate(loop.columns)}
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
+        parts = []
+        k = 0
+        try:
+            while k <= n:
+                try:
+                    raw = loop.run(k, k + 16384, n, t0, h)
+                except FmuError as err:
+                    err.partial = np.concatenate(parts + [_machine_rows(err.partial, where)])
+                    raise
+                parts.append(_machine_rows(raw, where))
+                k += len(raw)
+                if bar is not None:
+                    bar.update(len(raw))
+        finally:
+            if bar is not None:
+                bar.close()
+        return np.concatenate(parts)
+
+    def _loop_python(self, n: int, h: float, t0: float, progress: bool) -> np.ndarray:
         f = self.fmu
         nc, ws = f["nc"], f["workspace"]
         plants, ests = [f[f"plant_{a}"] for a in AXES], [f[f"estimator_{a}"] for a in AXES]
@@ -355,6 +398,27 @@ class MachineBench:
             if bar is not None:
                 bar.close()
         return _array(rows)
+
+
+def _source(column: str) -> tuple[str, str]:
+    """A column (``x.position``, ``x.estimator.force_collision``, ``nc.line``) -> (component, variable)."""
+    head, _, rest = column.partition(".")
+    if head in AXES:
+        if rest.startswith("estimator."):
+            return f"estimator_{head}", rest[len("estimator."):]
+        return f"plant_{head}", rest
+    return head, rest
+
+
+def _machine_rows(raw: np.ndarray, where: Mapping[tuple[str, str], int]) -> np.ndarray:
+    """The C loop's float rows as :data:`DTYPE` rows (``where``: (component, variable) -> column)."""
+    rows = np.empty(len(raw), dtype=DTYPE)
+    rows["time"] = raw[:, 0]
+    for name in DTYPE.names[1:]:
+        col = raw[:, where[_source(name)]]
+        kind = DTYPE[name]
+        rows[name] = col != 0.0 if kind == bool else col.astype(kind) if kind != float else col
+    return rows
 
 
 def _dtype() -> np.dtype:

@@ -340,6 +340,27 @@ def _master(instances, parameters, connections, n: int, h: float, progress: bool
         raise FmuError("initialization", 3, ["the connections' initial values do not settle"])
     for inst in instances.values():
         inst.exit_initialization()
+    from ..fmi.hostloop import HostLoop, usable
+
+    if usable(list(instances.values())):
+        # the same steps in the C loop (native FMUs): the same calls, the same bits (tested)
+        names = list(instances)
+        loop = HostLoop([instances[c] for c in names], [ports[c].names for c in names],
+                        [(names.index(a), ac, names.index(b), bc) for a, ac, b, bc in connections])
+        parts, k = [], 0
+        while k <= n:
+            try:
+                raw = loop.run(k, k + 16384, n, t0, h)
+            except FmuError as err:
+                done = np.concatenate(parts + [err.partial])
+                err.partial = {f"{names[i]}.{v}": done[:, 1 + j] for j, (i, v) in enumerate(loop.columns)}
+                raise
+            parts.append(raw)
+            k += len(raw)
+        done = np.concatenate(parts)
+        out = {f"{names[i]}.{v}": done[:, 1 + j] for j, (i, v) in enumerate(loop.columns)}
+        out["time"] = t0 + np.arange(n + 1) * h
+        return out
     columns = {f"{name}.{v}": [] for name, p in ports.items() for t in p.names for v in p.names[t]}
     record = [(columns[f"{name}.{v}"], p.buf[t], i) for name, p in ports.items() for t in p.names
               for i, v in enumerate(p.names[t])]
@@ -378,12 +399,9 @@ def _master(instances, parameters, connections, n: int, h: float, progress: bool
 
 def _column_source(column: str) -> str:
     """A machine run's column (``x.position``, ``x.estimator.force_collision``) -> its SSP signal."""
-    head, _, rest = column.partition(".")
-    if head in ("x", "y", "z"):
-        if rest.startswith("estimator."):
-            return f"estimator_{head}.{rest[len('estimator.'):]}"
-        return f"plant_{head}.{rest}"
-    return column
+    from .bench import _source
+
+    return column if column == "time" else ".".join(_source(column))
 
 
 def _machine_rows(outputs: Mapping[str, np.ndarray]) -> np.ndarray:
