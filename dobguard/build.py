@@ -32,8 +32,6 @@ def build_bench(dest_dir: Path = DIST, build_name: str | None = None) -> tuple[P
         native FMI 2.0 FMUs where a C compiler is found, so a tool without
         Python runs them); built here if missing.
     """
-    from fmpy.validation import validate_fmu
-
     from .bench.container import build_container
     from .bench.ssp import write_ssp
 
@@ -45,21 +43,25 @@ def build_bench(dest_dir: Path = DIST, build_name: str | None = None) -> tuple[P
     plant, est = fmu_paths(build_name, dest_dir)
     ssp = write_ssp(dest_dir / "CollisionTestBench.ssp", plant, est)
     container = build_container(dest_dir / "CollisionTestBench.fmu", plant, est)
+    _validated_and_stamped(ssp, container, f"{build_name} {_bench_stamp(plant, est)}")
+    return ssp, container
+
+
+def _validated_and_stamped(ssp: Path, container: Path, stamp: str) -> None:
+    """Validate the container with fmpy; the record of what both were written from beside each."""
+    from fmpy.validation import validate_fmu
+
     problems = validate_fmu(str(container))
     if problems:
         raise RuntimeError(f"{container} fails fmpy validation:\n" + "\n".join(problems))
-    stamp = f"{build_name} {_bench_stamp(plant, est)}\n"
     for path in (ssp, container):
-        path.with_suffix(path.suffix + ".sources").write_text(stamp)
-    return ssp, container
+        path.with_suffix(path.suffix + ".sources").write_text(stamp + "\n")
 
 
 def build_machine(dest_dir: Path = DIST, build_name: str | None = None) -> tuple[Path, Path]:
     """Write the machine's SSP ``Machine.ssp`` (:mod:`dobguard.machine.ssp`) and its container ``Machine.fmu``
     (:mod:`dobguard.machine.container`, validated) from the FMI 2.0 FMUs of ``build_name`` (default
     :func:`default_build`), built here if missing."""
-    from fmpy.validation import validate_fmu
-
     from .machine.bench import machine_fmus
     from .machine.container import build_machine_container
     from .machine.ssp import write_machine_ssp
@@ -71,12 +73,7 @@ def build_machine(dest_dir: Path = DIST, build_name: str | None = None) -> tuple
     fmus = machine_fmus(build_name, dest_dir)
     ssp = write_machine_ssp(dest_dir / "Machine.ssp", fmus)
     container = build_machine_container(dest_dir / "Machine.fmu", fmus)
-    problems = validate_fmu(str(container))
-    if problems:
-        raise RuntimeError(f"{container} fails fmpy validation:\n" + "\n".join(problems))
-    stamp = f"{build_name} {_machine_stamp(fmus)}\n"
-    for path in (ssp, container):
-        path.with_suffix(path.suffix + ".sources").write_text(stamp)
+    _validated_and_stamped(ssp, container, f"{build_name} {_machine_stamp(fmus)}")
     return ssp, container
 
 

@@ -254,18 +254,14 @@ class Bench:
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
-        k = 0
         try:
-            while k <= n:
-                try:
-                    raw = loop.run(k, k + CHUNK_ROWS, n, t0, h)
-                except FmuError as err:
-                    err.partial = sink.select(_rows_of(err.partial))
-                    raise
+            for raw in loop.chunks(n, t0, h, CHUNK_ROWS):
                 sink.put_array(_rows_of(raw))
-                k += len(raw)
                 if bar is not None:
                     bar.update(len(raw))
+        except FmuError as err:
+            err.partial = sink.select(_rows_of(err.partial))
+            raise
         finally:
             if bar is not None:
                 bar.close()

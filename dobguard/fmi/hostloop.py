@@ -209,6 +209,20 @@ class HostLoop:
         self._keep.append(arr)
         return arr
 
+    def chunks(self, n: int, t0: float, h: float, size: int = 1 << 14):
+        """The rows of the points 0 .. n, ``size`` at a time (a generator; memory bounded by ``size``).
+
+        Raises
+        ------
+        FmuError
+            As :meth:`run`: ``exc.partial`` holds the rows of the failing chunk before the refusal.
+        """
+        k = 0
+        while k <= n:
+            raw = self.run(k, k + size, n, t0, h)
+            yield raw
+            k += len(raw)
+
     def run(self, k_begin: int, k_end: int, n: int, t0: float, h: float) -> np.ndarray:
         """Rows of the points k_begin .. k_end - 1 (the last at most n: n has no step after it), as a
         float array (rows, 1 + len(columns)).

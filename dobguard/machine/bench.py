@@ -281,18 +281,14 @@ class MachineBench:
             from tqdm import tqdm
             bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
         parts = []
-        k = 0
         try:
-            while k <= n:
-                try:
-                    raw = loop.run(k, k + 16384, n, t0, h)
-                except FmuError as err:
-                    err.partial = np.concatenate(parts + [_machine_rows(err.partial, where)])
-                    raise
+            for raw in loop.chunks(n, t0, h):
                 parts.append(_machine_rows(raw, where))
-                k += len(raw)
                 if bar is not None:
                     bar.update(len(raw))
+        except FmuError as err:
+            err.partial = np.concatenate(parts + [_machine_rows(err.partial, where)])
+            raise
         finally:
             if bar is not None:
                 bar.close()

@@ -31,7 +31,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from ..bench.ssp import NS, _q, _value_element, _xml_bytes, ssd_tree
+from ..bench.ssp import NS, _parse_value, _q, _value_element, _xml_bytes, ssd_tree
 from .wiring import COMPONENTS, CONNECTIONS
 
 SYSTEM = "Machine"
@@ -170,16 +170,6 @@ def _run_annotation(ssv_bytes: bytes) -> dict[str, str]:
         if ann.get("type") == ANNOTATION and ann.find("Run") is not None:
             return dict(ann.find("Run").attrib)
     return {}
-
-
-def _parse_value(p) -> Any:
-    if p.type == "Real":
-        return float(p.value)
-    if p.type == "Integer":
-        return int(p.value)
-    if p.type == "Boolean":
-        return p.value in ("true", "1")
-    return p.value
 
 
 def _default_stop_time(root: ET.Element) -> float:
@@ -347,16 +337,13 @@ def _master(instances, parameters, connections, n: int, h: float, progress: bool
         names = list(instances)
         loop = HostLoop([instances[c] for c in names], [ports[c].names for c in names],
                         [(names.index(a), ac, names.index(b), bc) for a, ac, b, bc in connections])
-        parts, k = [], 0
-        while k <= n:
-            try:
-                raw = loop.run(k, k + 16384, n, t0, h)
-            except FmuError as err:
-                done = np.concatenate(parts + [err.partial])
-                err.partial = {f"{names[i]}.{v}": done[:, 1 + j] for j, (i, v) in enumerate(loop.columns)}
-                raise
-            parts.append(raw)
-            k += len(raw)
+        parts: list = []
+        try:
+            parts.extend(loop.chunks(n, t0, h))
+        except FmuError as err:
+            done = np.concatenate(parts + [err.partial])
+            err.partial = {f"{names[i]}.{v}": done[:, 1 + j] for j, (i, v) in enumerate(loop.columns)}
+            raise
         done = np.concatenate(parts)
         out = {f"{names[i]}.{v}": done[:, 1 + j] for j, (i, v) in enumerate(loop.columns)}
         out["time"] = t0 + np.arange(n + 1) * h
