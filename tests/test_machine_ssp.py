@@ -209,7 +209,7 @@ def container(fmus, tmp_path_factory):
     return build_machine_container(tmp_path_factory.mktemp("machine_fmu") / "Machine.fmu", fmus)
 
 
-def test_the_container_validates_and_fmpy_simulate_with_its_defaults_is_the_bench(container, bench):
+def test_the_container_validates_and_fmpy_simulate_with_its_defaults_is_the_bench(container, bench, fmus):
     """No options: fmpy picks its output interval (2 ms here); the container steps its eight FMUs at the
     sample time inside, so every row it returns is the bench's row of that instant."""
     from fmpy import simulate_fmu, supported_platforms
@@ -217,8 +217,12 @@ def test_the_container_validates_and_fmpy_simulate_with_its_defaults_is_the_benc
 
     from dobguard.machine.ssp import _column_source
 
+    from dobguard.bench.container import common_platforms
+
     assert validate_fmu(str(container)) == []
-    assert supported_platforms(str(container)) == ["linux64"]
+    # the binaries all eight have (this machine's where built here; every platform where the package ships them)
+    assert supported_platforms(str(container)) == common_platforms(*fmus.values()) and "linux64" in \
+        supported_platforms(str(container))
     sc = machine_scenarios()["crash_z_minus"]
     ref = bench.run(sc.program, sc.duration, seed=sc.seed, stop=True, crash_line=sc.crash_line).rows
     res = simulate_fmu(str(container))
