@@ -29,3 +29,10 @@ static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n)
     *t0 = s->start_time;
     *n = s->n;
 }
+
+/* A restored state: its sample count within the run (the layer checks the rest). */
+static int model_check_state(const ModelState *s, const ModelVars *v, double start_time, char *msg, size_t n)
+{
+    (void)v, (void)start_time;
+    return dob_check_within(msg, n, "n", s->n, 0, DOB_MAX_SAMPLE_INDEX);
+}
