@@ -85,6 +85,7 @@ class TableSlave(Fmi2Slave):
         self._time = 0.0          # the FMU's time: the end of the last communication step
         self._terminated = False
         self._warned_step = False  # a step that is not a multiple of h is said once per instance
+        self._initializing = False  # entered Initialization Mode (its gets compute the initial values)
         self._initial_stale = False  # Initialization Mode: a set since the initial values were computed
         self._not_initialized = "not initialized"
 
@@ -104,7 +105,7 @@ class TableSlave(Fmi2Slave):
         self._terminated = True
 
     def enter_initialization_mode(self):
-        self._initial_stale = True
+        self._initializing = self._initial_stale = True
 
     def _initial_values(self):
         """Initialization Mode: the outputs the parameters and inputs set so far give (``calculated``),
@@ -189,7 +190,7 @@ class TableSlave(Fmi2Slave):
 
     # ------------------------------------------------------------ fast accessors
     def _get(self, kind, vrs):
-        if self._initial_stale and self._core is None and self._error is None and vrs:
+        if self._initial_stale and self._initializing and self._core is None and self._error is None and vrs:
             self._initial_values()
         d, names = self.__dict__, self._names[kind]
         try:
@@ -216,7 +217,7 @@ class TableSlave(Fmi2Slave):
                 return
         for vr, value in zip(vrs, values):
             d[names[vr]] = value
-        if not initialized:
+        if self._initializing and not initialized:
             self._initial_stale = True
 
     def get_real(self, vrs):
