@@ -373,7 +373,7 @@ def test_an_interrupted_streamed_run_leaves_no_truncated_file_under_its_name(tmp
 
     out = tmp_path / "run.csv"
     calls = {"n": 0}
-    real = master._Sink.put
+    real = master._Sink.put_array  # where every chunk of either loop goes
 
     def put(self, rows):
         calls["n"] += 1
@@ -382,11 +382,11 @@ def test_an_interrupted_streamed_run_leaves_no_truncated_file_under_its_name(tmp
         real(self, rows)
 
     with Bench(native_plant[2], native_estimator[2]) as bench:
-        monkeypatch.setattr(master._Sink, "put", put)
+        monkeypatch.setattr(master._Sink, "put_array", put)
         with pytest.raises(KeyboardInterrupt):
             bench.run(PAPER_SCENARIOS["idle_x"].__class__(name="long", duration=3.0), out=out)
         assert not out.exists() and (tmp_path / ".run.csv.part").stat().st_size > 0
-        monkeypatch.setattr(master._Sink, "put", real)
+        monkeypatch.setattr(master._Sink, "put_array", real)
         s = bench.run(PAPER_SCENARIOS["drill_7mm_x"], out=out)
     assert out.exists() and not (tmp_path / ".run.csv.part").exists() and s.rows == 4401
 
