@@ -153,6 +153,37 @@ def test_a_mismatched_plant_is_absorbed_on_the_fast_path(glr):
     assert tracked.est.adaptation[4] == pytest.approx(expected, rel=0.02)
 
 
+def test_each_filter_tracks_its_own_variance(glr):
+    """Noise +20 %: the long windows' sums grow more than the innovation (the noise changed the estimate's
+    spectrum, the whitening is fixed).  Each filter's tracked variance V_f is the mean square of its sum over
+    norm that the bank's own taps, run by numpy over the innovation whitened by scipy from the run's
+    estimate, give relative to the innovation's; at nominal noise every V_f stays near 1.  (glr_mean = 0:
+    the adapted estimate has no idle mean; the paper thresholds, whose half band sets the learning's
+    guard, where a budget calibration of x puts them: 6.37 idle sigmas.)"""
+    from scipy.signal import lfilter
+
+    from dobguard.detection.fastpath import FastIdle
+
+    est = {**glr, "settle_time": 0.05, "glr_mean": 0.0, "adapt": 1, "threshold": 516.0, "threshold_lower": -516.0}
+    a = [glr[f"whiten_{i}"] for i in range(1, 17)]
+    bank = CollisionEstimator(**est).bank
+    for noise, seed in ((1.2, 12), (1.0, 13)):
+        tracked = FastIdle(plant={"noise_force_std": 130.0 * noise}, axis="x", seed=seed, estimator=est)
+        tracked.est.run(*tracked.chunk(int(180.0 / H)), auto_acknowledge=True)
+        x = tracked.est.run(*tracked.chunk(int(120.0 / H)), auto_acknowledge=True).force_collision
+        u = lfilter(np.r_[1.0, -np.array(a)], [1.0], x)[100:]
+        expected = np.array([np.mean(np.convolve(u, taps, "valid") ** 2) / norm ** 2
+                             for _, taps, norm in bank]) / np.mean(u * u)
+        got = np.array(tracked.est.learnt()["adapt_filter_variance"])
+        assert got.shape == (len(bank),)
+        np.testing.assert_allclose(got, expected, rtol=0.06)
+        if noise == 1.0:
+            np.testing.assert_allclose(got, 1.0, atol=0.06)
+        else:
+            assert expected[-4:].min() > 1.1  # the longest windows: 10 % and more beyond the innovation's
+            assert got[-4:].min() > 1.1
+
+
 @pytest.mark.parametrize("build", ["vectors", "portable"])
 @pytest.mark.parametrize("detector", [0, 1])
 def test_the_c_core_learns_the_same_bits(lib, monkeypatch, tmp_path, glr, detector, build):
@@ -195,7 +226,7 @@ def test_frozen_means_frozen():
     cut[int(3.0 / H):int(3.5 / H)] = True
     cur[int(4.5 / H):int(4.52 / H)] += 20.0  # a collision at 4.5 s, never acknowledged before 5.5 s
     est = CollisionEstimator(**{**ADAPT, "threshold": 391.8, "threshold_lower": -421.2})
-    keys = ("adapt_information", "adapt_vector", "adapt_parameters", "adapt_variance")
+    keys = ("adapt_information", "adapt_vector", "adapt_parameters", "adapt_variance", "adapt_filter_variance")
     learnt = []
     for k in range(n):
         est.step(float(cur[k]), float(pos[k]), k == int(5.5 / H), bool(cut[k]))
@@ -270,6 +301,10 @@ def test_a_forged_learnt_model_is_refused():
         est.load_learnt(dict(good, adapt_variance=-1.0))
     with pytest.raises(StateError, match="not positive definite"):
         est.load_learnt(dict(good, adapt_information=[-1.0] + good["adapt_information"][1:]))
+    with pytest.raises(StateError, match=r"adapt_filter_variance\[5\] = -2.0 is not > 0"):
+        est.load_learnt(dict(good, adapt_filter_variance=[1.0] * 5 + [-2.0] + [1.0] * 21))
+    with pytest.raises(StateError, match="adapt_filter_variance"):
+        est.load_learnt(dict(good, adapt_filter_variance=[1.0] * 26))
     assert est.learnt() == good
 
 

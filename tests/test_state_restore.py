@@ -68,6 +68,8 @@ ESTIMATOR_CASES = [
      "adapt_vector", ("adapt_parameters", (2, 0.5))),
     ("ms.adapt_var=0", "adapt_variance = 0.0 is not > 0", ("adapt_variance", 0.0)),
     ("ms.adapt_var=-inf", "adapt_variance = -inf is not finite", ("adapt_variance", -math.inf)),
+    ("ms.adapt_fvar[3]=nan", "adapt_filter_variance[3] = nan is not finite", ("adapt_filter_variance", (3, math.nan))),
+    ("ms.adapt_fvar[26]=0", "adapt_filter_variance[26] = 0.0 is not > 0", ("adapt_filter_variance", (26, 0.0))),
     ("ms.adapt_quiet=2", "adapt_quiet = 2 is outside [0, 1]", ("adapt_quiet", 2)),
     # only in the C state: the ring of residuals, the derived constants, the layer's fields
     ("ms.rpos=128", "rpos = 128 is outside [0, 127]", None),

@@ -223,7 +223,8 @@ class NativeEstimator:
         self._lib.est_learnt_get(self._state, buf)
         t = ADAPT_TERMS
         return {"adapt_information": buf[:ADAPT_INFO].tolist(), "adapt_vector": buf[ADAPT_INFO:ADAPT_INFO + t].tolist(),
-                "adapt_parameters": buf[ADAPT_INFO + t:ADAPT_INFO + 2 * t].tolist(), "adapt_variance": float(buf[-1])}
+                "adapt_parameters": buf[ADAPT_INFO + t:ADAPT_INFO + 2 * t].tolist(),
+                "adapt_variance": float(buf[ADAPT_INFO + 2 * t]), "adapt_filter_variance": buf[ADAPT_INFO + 2 * t + 1:].tolist()}
 
     def load_learnt(self, learnt: dict[str, Any]) -> None:
         """Start the adaptation from a learnt model (see :meth:`CollisionEstimator.load_learnt`: its checks)."""
@@ -233,7 +234,7 @@ class NativeEstimator:
         check.load_learnt(learnt)  # refuses what a run cannot produce, with the core's words
         model = check.learnt()
         buf = np.array(model["adapt_information"] + model["adapt_vector"] + model["adapt_parameters"]
-                       + [model["adapt_variance"]])
+                       + [model["adapt_variance"]] + model["adapt_filter_variance"])
         self._lib.est_learnt_set(self._state, buf)
 
     def snapshot(self) -> tuple[bytes, bytes, float]:

@@ -114,11 +114,13 @@ static void reset_run(ModelState *s, double start_time)
     /* host_step: no communication point yet (the first step holds) */
     s->host_primed = 0;
     s->host_t = s->host_cur = s->host_pos = 0.0;
-    /* adaptation: the regressor's filter at rest, the prior alone, the terms at nominal, var = glr_sigma^2 */
+    /* adaptation: the regressor's filter at rest, the prior alone, the terms at nominal, var = glr_sigma^2,
+     * the filters' variances at 1 */
     s->adapt_vprev = s->adapt_sa = 0.0;
     for (i = 0; i < EST_ADAPT_INFO; ++i) s->adapt_info[i] = s->adapt_info0[i];
     for (i = 0; i < EST_ADAPT_TERMS; ++i) s->adapt_vec[i] = s->adapt_theta[i] = 0.0;
     s->adapt_var = s->glr_sigma * s->glr_sigma;
+    for (i = 0; i < EST_GLR_FILTERS; ++i) s->adapt_fvar[i] = 1.0;
     s->adapt_quiet = 1;
 }
 
@@ -276,6 +278,11 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->adapt_scale[3] = v->adapt_band * v->mass_total;
     s->adapt_weight = v->sample_time / v->adapt_time;
     s->adapt_lambda = 1.0 - s->adapt_weight;
+    /* W = min(1, 16 w): the filters' variances learn every 16th sample */
+    {
+        const double w16 = EST_ADAPT_FILTER_EVERY * s->adapt_weight;
+        s->adapt_filter_weight = w16 < 1.0 ? w16 : 1.0;
+    }
     {
         const double rho2 = v->adapt_prior * v->adapt_prior;
         int i, j, k = 0;
@@ -362,11 +369,38 @@ static double glr_statistic(const ModelState *s, const double *end)
     return best;
 }
 
+/* glr_statistic with the adaptation: T_f = sum / (norm sqrt(V_f)); where learn (a learning sample whose index
+ * is a multiple of 16), V_f += W ((sum / norm)^2 - V_f) after T_f */
+static double glr_statistic_adapt(ModelState *s, const double *end, int learn)
+{
+    double best = 0.0, acc, t, u, v_f;
+    int f, j;
+    for (f = 0; f < EST_GLR_FILTERS; ++f) {
+        const int32_t w = s->filter_window[f];
+        const double *q = s->shape[s->filter_ramp[f]];
+        const double *rw = end - w;
+        const double norm = s->filter_norm[f];
+        acc = 0.0;
+        for (j = 0; j < w; ++j) acc += q[j] * rw[j];
+        v_f = s->adapt_fvar[f];
+        t = acc / (norm * sqrt(v_f));
+        if (learn) {
+            u = acc / norm;
+            s->adapt_fvar[f] = v_f + s->adapt_filter_weight * (u * u - v_f);
+        }
+        if (fabs(t) > fabs(best)) best = t;
+    }
+    return best;
+}
+
 /* CollisionEstimator._glr_step: whiten, push the residual, the bank's signed statistic of largest magnitude */
 static double glr_step(ModelState *s, double value, int64_t n, int mute, int learn)
 {
+    const double *end;
     glr_push(s, glr_whiten(s, value, n, mute, learn));
-    s->statistic = glr_statistic(s, s->rbuf + s->rpos + EST_GLR_HISTORY + 1);
+    end = s->rbuf + s->rpos + EST_GLR_HISTORY + 1;
+    s->statistic = s->adapt ? glr_statistic_adapt(s, end, learn && n % EST_ADAPT_FILTER_EVERY == 0)
+                            : glr_statistic(s, end);
     return s->statistic;
 }
 
@@ -632,6 +666,7 @@ static const DobConstant EST_CONSTANTS[] = {
     EST_CONSTANT(cut_mid), EST_CONSTANT(rule_upper), EST_CONSTANT(rule_lower), EST_CONSTANT(rule_count),
     EST_CONSTANT(n_cut_settle), EST_CONSTANT(interpolate), EST_CONSTANT(adapt), EST_CONSTANT(adapt_scale),
     EST_CONSTANT(adapt_lambda), EST_CONSTANT(adapt_weight), EST_CONSTANT(adapt_prior), EST_CONSTANT(adapt_info0),
+    EST_CONSTANT(adapt_filter_weight),
     EST_CONSTANT(adapt_guard), EST_CONSTANT(adapt_mid), EST_CONSTANT(adapt_band), EST_CONSTANT(adapt_acceleration),
 };
 
@@ -709,6 +744,15 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *v,
         char a[32];
         snprintf(msg, n, "%s: adapt_variance = %s is not > 0", MODEL_STATE_LABEL, dob_repr(s->adapt_var, a));
         return 1;
+    }
+    if (dob_check_finite_array(msg, n, "adapt_filter_variance", s->adapt_fvar, EST_GLR_FILTERS)) return 1;
+    for (j = 0; j < EST_GLR_FILTERS; ++j) {
+        if (!(s->adapt_fvar[j] > 0.0)) {
+            char a[32];
+            snprintf(msg, n, "%s: adapt_filter_variance[%d] = %s is not > 0", MODEL_STATE_LABEL, j,
+                     dob_repr(s->adapt_fvar[j], a));
+            return 1;
+        }
     }
     if (dob_check_within(msg, n, "adapt_quiet", s->adapt_quiet, 0, 1)) return 1;
     /* the constants: what model_init derives from these parameters and start time, bit for bit (sqrt and

@@ -12,6 +12,8 @@
 #define EST_GLR_WINDOWS 14
 #define EST_GLR_HISTORY 128
 #define EST_GLR_FILTERS (2 * EST_GLR_WINDOWS - 1)
+/* core.py ADAPT_FILTER_EVERY: the filters' variances learn on sample indices that are multiples of it */
+#define EST_ADAPT_FILTER_EVERY 16
 /* core.py HOST_SNAP: a sample within HOST_SNAP*h of its communication point's instant takes its inputs exactly */
 #define EST_HOST_SNAP 1e-6
 /* core.py ADAPT_TERMS (static force, viscous, Coulomb, mass) and ADAPT_INFO (their packed upper triangle) */
@@ -37,9 +39,10 @@ typedef struct {
     int32_t interpolate;
     /* adaptation (adapt == 1): the terms' scales (band x nominal), forgetting lam = 1 - w, w = h/tau, the prior
      * w rho^2 on the diagonal and the information matrix it starts from, the guard (guard x the paper
-     * thresholds' half band) and their midpoint, band */
+     * thresholds' half band) and their midpoint, band; the filters' variances' weight W = min(1, 16 w) */
     int32_t adapt;
     double adapt_scale[EST_ADAPT_TERMS], adapt_lambda, adapt_weight, adapt_prior, adapt_info0[EST_ADAPT_INFO];
+    double adapt_filter_weight;
     double adapt_guard, adapt_mid, adapt_band, adapt_acceleration;
     /* run state (core.py _STATE_KEYS) */
     int32_t primed, latched;
@@ -57,9 +60,10 @@ typedef struct {
     int32_t host_primed;
     double host_t, host_cur, host_pos;
     /* adaptation: the acceleration regressor's filter (v_prev, its state), the weighted sums A (packed upper
-     * triangle) and b, the terms theta = A^-1 b, the innovation variance, whether the last test was quiet */
+     * triangle) and b, the terms theta = A^-1 b, the innovation variance, the variance of each filter's
+     * sum / norm, whether the last test was quiet */
     double adapt_vprev, adapt_sa, adapt_info[EST_ADAPT_INFO], adapt_vec[EST_ADAPT_TERMS];
-    double adapt_theta[EST_ADAPT_TERMS], adapt_var;
+    double adapt_theta[EST_ADAPT_TERMS], adapt_var, adapt_fvar[EST_GLR_FILTERS];
     int32_t adapt_quiet;
 } ModelState;
 

@@ -121,8 +121,12 @@ nominal_i``; the static force's nominal is ``Can + |Mzn g|``)::
 that learn: moving (``|v| > velocity_deadband``), not cutting nor in its pause, after ``settle_time``,
 no alarm latched, and the previous estimate within ``adapt_guard`` of the paper thresholds' half band
 from their midpoint; the mass term only where ``|a| > adapt_acceleration``.  Detector 1 divides its
-innovation ``u`` by ``sqrt(var)``, ``var += w (u^2 - var)`` on the same samples.  docs/detectors.md
-says what it can absorb and what not.
+innovation ``u`` by ``sqrt(var)``, ``var += w (u^2 - var)`` on the same samples, and each filter's
+sum by its tracked norm: ``T_f = sum_f / (norm_f sqrt(V_f))``, where ``V_f`` tracks the variance of
+``t_f = sum_f / norm_f`` (1 at nominal) as ``V_f += W (t_f^2 - V_f)``, ``W = min(1, 16 w)``, on every
+16th sample index that learns (a change of the noise changes the estimate's spectrum, not only its scale:
+the long windows' sums grow more than the innovation).  docs/detectors.md says what it can absorb and
+what not.
 """
 
 from __future__ import annotations
@@ -147,6 +151,11 @@ HOST_SNAP = 1e-6
 GLR_WINDOWS = (1, 2, 3, 4, 6, 8, 12, 16, 24, 32, 48, 64, 96, 128)
 #: Longest window: the length of the whitened-residual history.
 GLR_HISTORY = GLR_WINDOWS[-1]
+#: Detector 1's filters: a step per window, a ramp for each window of 2 samples or more.
+GLR_FILTERS = 2 * len(GLR_WINDOWS) - 1
+#: With the adaptation, the filters' variances learn on sample indices that are multiples of this
+#: (the long windows' sums change little in 2 ms; the offline path's selection runs between them).
+ADAPT_FILTER_EVERY = 16
 
 #: Sample index of the last change of ``cutting`` before there was one.
 NO_EDGE = -(1 << 62)
@@ -443,7 +452,7 @@ _STATE_KEYS = ("primed", "s1", "sv", "s2", "z_prev", "run_up", "run_lo", "latche
                "whiten_history", "residual_history", "statistic", "cutting", "cutting_level", "cutting_edge",
                "host_primed", "host_time", "host_current_ref", "host_position",
                "adapt_velocity", "adapt_acceleration_state", "adapt_information", "adapt_vector",
-               "adapt_parameters", "adapt_variance", "adapt_quiet")
+               "adapt_parameters", "adapt_variance", "adapt_filter_variance", "adapt_quiet")
 
 #: The adaptation's outputs, in the order of :attr:`CollisionEstimator.adaptation`.
 ADAPTATION_OUTPUTS = ("adapt_force_offset", "adapt_damping_ratio", "adapt_coulomb_ratio", "adapt_mass_ratio",
@@ -525,7 +534,7 @@ class CollisionEstimator:
                  "_lam", "_n_cut_settle", "_cut_mid", "_rule", "_cut", "_level", "_cut_edge",
                  "_interp", "_host_primed", "_host_t", "_host_c", "_host_p",
                  "_adapt", "_a_scale", "_a_lam", "_a_w", "_a_prior", "_a_guard", "_a_mid", "_a_info0", "_a_acc",
-                 "_a_vprev", "_a_sa", "_theta", "_info", "_vec", "_var", "_quiet", "_learn")
+                 "_a_vprev", "_a_sa", "_theta", "_info", "_vec", "_var", "_fvar", "_a_wf", "_quiet", "_learn")
 
     def __init__(self, preset: str | None = None, **parameters: Any) -> None:
         base: dict[str, Any] = {}
@@ -568,6 +577,7 @@ class CollisionEstimator:
                          band * p.mass_total)
         self._a_w = p.sample_time / p.adapt_time
         self._a_lam = 1.0 - self._a_w
+        self._a_wf = min(1.0, ADAPT_FILTER_EVERY * self._a_w)
         rho2 = p.adapt_prior * p.adapt_prior
         self._a_prior = self._a_w * rho2
         self._a_info0 = [rho2 if i == j else 0.0 for i in range(ADAPT_TERMS) for j in range(i, ADAPT_TERMS)]
@@ -606,12 +616,13 @@ class CollisionEstimator:
         self._host_primed = False
         self._host_t = self._host_c = self._host_p = 0.0
         # adaptation: the acceleration regressor's filter, the weighted sums (prior alone), the terms at
-        # nominal, the innovation variance at glr_sigma^2
+        # nominal, the innovation variance at glr_sigma^2, the filters' variances at 1
         self._a_vprev = self._a_sa = 0.0
         self._info = list(self._a_info0)
         self._vec = [0.0] * ADAPT_TERMS
         self._theta = [0.0] * ADAPT_TERMS
         self._var = self.params.glr_sigma * self.params.glr_sigma
+        self._fvar = [1.0] * GLR_FILTERS
         self._quiet = True
         self._learn = False
 
@@ -638,7 +649,8 @@ class CollisionEstimator:
                 "host_current_ref": self._host_c, "host_position": self._host_p,
                 "adapt_velocity": self._a_vprev, "adapt_acceleration_state": self._a_sa,
                 "adapt_information": list(self._info), "adapt_vector": list(self._vec),
-                "adapt_parameters": list(self._theta), "adapt_variance": self._var, "adapt_quiet": self._quiet}
+                "adapt_parameters": list(self._theta), "adapt_variance": self._var,
+                "adapt_filter_variance": list(self._fvar), "adapt_quiet": self._quiet}
 
     def set_state(self, state: dict[str, Any]) -> None:
         """Restore a state from :meth:`get_state` (values are copied).
@@ -676,7 +688,7 @@ class CollisionEstimator:
         host_t, host_c = check.finite("host_time"), check.finite("host_current_ref")
         host_p = check.finite("host_position")
         a_vprev, a_sa = check.finite("adapt_velocity"), check.finite("adapt_acceleration_state")
-        info, vec, theta, var = _checked_learnt(check)
+        info, vec, theta, var, fvar = _checked_learnt(check)
         quiet = check.within("adapt_quiet", 0, 1)
         # all checked: now the estimator changes
         self._primed, self._s1, self._sv, self._s2, self._z_prev = bool(primed), s1, sv, s2, z_prev
@@ -689,13 +701,15 @@ class CollisionEstimator:
         self._cut, self._level, self._cut_edge = bool(cutting), level, edge
         self._host_primed, self._host_t, self._host_c, self._host_p = bool(host_primed), host_t, host_c, host_p
         self._a_vprev, self._a_sa, self._info, self._vec, self._theta = a_vprev, a_sa, info, vec, theta
-        self._var, self._quiet = var, bool(quiet)
+        self._var, self._fvar, self._quiet = var, fvar, bool(quiet)
 
     def learnt(self) -> dict[str, Any]:
-        """The adaptation's learnt model: the weighted sums, the terms and the innovation variance
-        (the ``adapt_*`` fields of :meth:`get_state` a later run may start from, :meth:`load_learnt`)."""
+        """The adaptation's learnt model: the weighted sums, the terms, the innovation variance and the
+        filters' variances (the ``adapt_*`` fields of :meth:`get_state` a later run may start from,
+        :meth:`load_learnt`)."""
         return {"adapt_information": list(self._info), "adapt_vector": list(self._vec),
-                "adapt_parameters": list(self._theta), "adapt_variance": self._var}
+                "adapt_parameters": list(self._theta), "adapt_variance": self._var,
+                "adapt_filter_variance": list(self._fvar)}
 
     def load_learnt(self, learnt: dict[str, Any]) -> None:
         """Start the adaptation from a model another run of the same parameters learnt (:meth:`learnt`),
@@ -706,7 +720,7 @@ class CollisionEstimator:
         StateError
             A field that is not one a run produces (the restore check's words); nothing changes.
         """
-        self._info, self._vec, self._theta, self._var = _checked_learnt(_StateCheck("learnt model", learnt))
+        self._info, self._vec, self._theta, self._var, self._fvar = _checked_learnt(_StateCheck("learnt model", learnt))
 
     def _residuals(self) -> list[float]:
         # The last GLR_HISTORY whitened residuals, oldest first.
@@ -935,13 +949,30 @@ class CollisionEstimator:
         # T = max over the bank of |sum_j q_j r[k-L+1+j]| / norm, signed
         end = p + GLR_HISTORY + 1
         best = 0.0
-        for window, taps, norm in self.bank:
-            acc = 0.0
-            for q_j, r_j in zip(taps, buf[end - window:end]):
-                acc += q_j * r_j
-            t = acc / norm
-            if abs(t) > abs(best):
-                best = t
+        if not self._adapt:
+            for window, taps, norm in self.bank:
+                acc = 0.0
+                for q_j, r_j in zip(taps, buf[end - window:end]):
+                    acc += q_j * r_j
+                t = acc / norm
+                if abs(t) > abs(best):
+                    best = t
+        else:
+            # T_f = sum / (norm sqrt(V_f)); V_f += W ((sum / norm)^2 - V_f) on every 16th sample that learns
+            fvar = self._fvar
+            learn = self._learn and n % ADAPT_FILTER_EVERY == 0
+            wf = self._a_wf
+            for f, (window, taps, norm) in enumerate(self.bank):
+                acc = 0.0
+                for q_j, r_j in zip(taps, buf[end - window:end]):
+                    acc += q_j * r_j
+                v_f = fvar[f]
+                t = acc / (norm * math.sqrt(v_f))
+                if learn:
+                    u = acc / norm
+                    fvar[f] = v_f + wf * (u * u - v_f)
+                if abs(t) > abs(best):
+                    best = t
         self._stat = best
         return best
 
@@ -1304,7 +1335,7 @@ class CollisionEstimator:
             yield self.run(cur, pos)
 
 
-def _checked_learnt(check: _StateCheck) -> tuple[list[float], list[float], list[float], float]:
+def _checked_learnt(check: _StateCheck) -> tuple[list[float], list[float], list[float], float, list[float]]:
     # the learnt model's fields (set_state, load_learnt), in the C restore check's order and words
     info = check.finite_list("adapt_information", ADAPT_INFO)
     vec = check.finite_list("adapt_vector", ADAPT_TERMS)
@@ -1313,7 +1344,11 @@ def _checked_learnt(check: _StateCheck) -> tuple[list[float], list[float], list[
     var = check.finite("adapt_variance")
     if not var > 0.0:
         raise StateError(f"{check.label}: adapt_variance = {var!r} is not > 0")
-    return info, vec, theta, var
+    fvar = check.finite_list("adapt_filter_variance", GLR_FILTERS)
+    for f, v_f in enumerate(fvar):
+        if not v_f > 0.0:
+            raise StateError(f"{check.label}: adapt_filter_variance[{f}] = {v_f!r} is not > 0")
+    return info, vec, theta, var, fvar
 
 
 def _check_adaptation(label: str, info: list[float], vec: list[float], theta: list[float]) -> None:

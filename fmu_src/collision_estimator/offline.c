@@ -84,8 +84,9 @@ EST_EXPORT int est_get(const ModelVars *v, uint32_t vr, double *value)
 EST_EXPORT void est_adaptation_outputs(const ModelState *s, ModelVars *v) { adapt_outputs(s, v); }
 
 /* The adaptation's learnt model (CollisionEstimator.learnt): the sums A (packed) and b, the terms, the
- * innovation variance, in that order into or from EST_ADAPT_INFO + 2 EST_ADAPT_TERMS + 1 doubles. */
-EST_EXPORT size_t est_learnt_size(void) { return EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS + 1; }
+ * innovation variance, the filters' variances, in that order into or from
+ * EST_ADAPT_INFO + 2 EST_ADAPT_TERMS + 1 + EST_GLR_FILTERS doubles. */
+EST_EXPORT size_t est_learnt_size(void) { return EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS + 1 + EST_GLR_FILTERS; }
 
 EST_EXPORT void est_learnt_get(const ModelState *s, double *out)
 {
@@ -93,6 +94,7 @@ EST_EXPORT void est_learnt_get(const ModelState *s, double *out)
     memcpy(out + EST_ADAPT_INFO, s->adapt_vec, sizeof s->adapt_vec);
     memcpy(out + EST_ADAPT_INFO + EST_ADAPT_TERMS, s->adapt_theta, sizeof s->adapt_theta);
     out[EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS] = s->adapt_var;
+    memcpy(out + EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS + 1, s->adapt_fvar, sizeof s->adapt_fvar);
 }
 
 /* (the caller has checked the model: CollisionEstimator.load_learnt's checks) */
@@ -102,6 +104,7 @@ EST_EXPORT void est_learnt_set(ModelState *s, const double *in)
     memcpy(s->adapt_vec, in + EST_ADAPT_INFO, sizeof s->adapt_vec);
     memcpy(s->adapt_theta, in + EST_ADAPT_INFO + EST_ADAPT_TERMS, sizeof s->adapt_theta);
     s->adapt_var = in[EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS];
+    memcpy(s->adapt_fvar, in + EST_ADAPT_INFO + 2 * EST_ADAPT_TERMS + 1, sizeof s->adapt_fvar);
 }
 
 /* model_init: 0, or 1 with the reason in msg (the caller has checked the declared ranges). */
@@ -273,20 +276,21 @@ DOB_INLINE void whiten_sums_body(const ModelState *s, const Work *wk, double *ac
     }
 }
 
-/* glr_statistic()'s selection for samples [0, m): the filters in order, t = sum / norm, kept where
- * |t| > |best| (so the first on ties, and +0 where every sum is 0), into wk->stat. */
-DOB_INLINE void select_statistic_body(const ModelState *s, Work *wk, int m)
+/* glr_statistic()'s selection for samples [i0, i1): the filters in order, t = sum / norm_f, kept where
+ * |t| > |best| (so the first on ties, and +0 where every sum is 0), into wk->stat; norms: the filters' norms
+ * (or, with the adaptation, glr_statistic_adapt's denominators norm_f sqrt(V_f)). */
+DOB_INLINE void select_statistic_body(const double *norms, Work *wk, int i0, int i1)
 {
     int i, f;
-    for (i = 0; i < m; ++i) wk->stat[i] = 0.0;
+    for (i = i0; i < i1; ++i) wk->stat[i] = 0.0;
     for (f = 0; f < EST_GLR_FILTERS; ++f) {
-        const double norm = s->filter_norm[f];
+        const double norm = norms[f];
         const double *sum = wk->sums[f];
 #ifdef OFF_VECTORS
         typedef int64_t Mask __attribute__((vector_size(4 * sizeof(int64_t))));
         const Lanes vn = {norm, norm, norm, norm};
         const Mask magnitude = {INT64_MAX, INT64_MAX, INT64_MAX, INT64_MAX};
-        for (i = 0; i + 4 <= m; i += 4) {
+        for (i = i0; i + 4 <= i1; i += 4) {
             Lanes t, best;
             Mask keep;
             memcpy(&t, sum + i, sizeof t);
@@ -298,9 +302,9 @@ DOB_INLINE void select_statistic_body(const ModelState *s, Work *wk, int m)
             memcpy(wk->stat + i, &best, sizeof best);
         }
 #else
-        i = 0;
+        i = i0;
 #endif
-        for (; i < m; ++i) {
+        for (; i < i1; ++i) {
             const double t = sum[i] / norm;
             if (fabs(t) > fabs(wk->stat[i])) wk->stat[i] = t;
         }
@@ -312,7 +316,10 @@ static void whiten_sums_generic(const ModelState *s, const Work *wk, double *acc
     whiten_sums_body(s, wk, acc, m);
 }
 
-static void select_statistic_generic(const ModelState *s, Work *wk, int m) { select_statistic_body(s, wk, m); }
+static void select_statistic_generic(const double *norms, Work *wk, int i0, int i1)
+{
+    select_statistic_body(norms, wk, i0, i1);
+}
 
 #ifdef OFF_HAVE_AVX2
 __attribute__((target("avx2"))) static void whiten_sums_avx2(const ModelState *s, const Work *wk, double *acc, int m)
@@ -320,9 +327,9 @@ __attribute__((target("avx2"))) static void whiten_sums_avx2(const ModelState *s
     whiten_sums_body(s, wk, acc, m);
 }
 
-__attribute__((target("avx2"))) static void select_statistic_avx2(const ModelState *s, Work *wk, int m)
+__attribute__((target("avx2"))) static void select_statistic_avx2(const double *norms, Work *wk, int i0, int i1)
 {
-    select_statistic_body(s, wk, m);
+    select_statistic_body(norms, wk, i0, i1);
 }
 #endif
 
@@ -337,15 +344,39 @@ static void whiten_sums(const ModelState *s, const Work *wk, double *acc, int m)
     whiten_sums_generic(s, wk, acc, m);
 }
 
-static void select_statistic(const ModelState *s, Work *wk, int m)
+static void select_statistic(const double *norms, Work *wk, int i0, int i1)
 {
 #ifdef OFF_HAVE_AVX2
     if (__builtin_cpu_supports("avx2")) {
-        select_statistic_avx2(s, wk, m);
+        select_statistic_avx2(norms, wk, i0, i1);
         return;
     }
 #endif
-    select_statistic_generic(s, wk, m);
+    select_statistic_generic(norms, wk, i0, i1);
+}
+
+/* glr_statistic_adapt for samples [0, m) from the bank's sums: between two samples whose filters' variances
+ * learn (front[].learn at an index that is a multiple of 16) the denominators norm_f sqrt(V_f) are fixed, so
+ * each stretch up to and including such a sample is one selection; then V_f += W ((sum / norm)^2 - V_f). */
+static void select_adapt(ModelState *s, Work *wk, int m)
+{
+    double denom[EST_GLR_FILTERS];
+    int f, i0 = 0, u;
+    for (f = 0; f < EST_GLR_FILTERS; ++f) denom[f] = s->filter_norm[f] * sqrt(s->adapt_fvar[f]);
+    while (i0 < m) {
+        for (u = i0; u < m; ++u) {
+            if (wk->front[u].learn && wk->front[u].n % EST_ADAPT_FILTER_EVERY == 0) break;
+        }
+        /* the learning sample itself is selected with the variances before it */
+        select_statistic(denom, wk, i0, u < m ? u + 1 : m);
+        if (u == m) break;
+        for (f = 0; f < EST_GLR_FILTERS; ++f) {
+            const double norm = s->filter_norm[f], v_f = s->adapt_fvar[f], t = wk->sums[f][u] / norm;
+            s->adapt_fvar[f] = v_f + s->adapt_filter_weight * (t * t - v_f);
+            denom[f] = norm * sqrt(s->adapt_fvar[f]);
+        }
+        i0 = u + 1;
+    }
 }
 
 /* ------------------------------------------------------------------------------------------------ */
@@ -530,10 +561,15 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
     /* the 127 residuals before the block, oldest first (the ring's newest is rbuf[rpos + 128]) */
     memcpy(wk->ext, s->rbuf + s->rpos + 2, (EST_GLR_HISTORY - 1) * sizeof(double));
     /* 3. the bank's sums, then glr_statistic()'s selection: largest |sum / norm|, first on ties (or, for
-     * counts at levels >= screen only, the exact statistic only where it may reach them) */
-    if (!(screen > OFF_SCREEN_MARGIN && screen_statistic(s, wk, m, screen))) {
+     * counts at levels >= screen only, the exact statistic only where it may reach them; with the
+     * adaptation every sample's: the filters' variances learn from the sums) */
+    if (s->adapt) {
         bank_sums(s, wk, m);
-        select_statistic(s, wk, m);
+        select_adapt(s, wk, m);
+        wk->exact += m;
+    } else if (!(screen > OFF_SCREEN_MARGIN && screen_statistic(s, wk, m, screen))) {
+        bank_sums(s, wk, m);
+        select_statistic(s->filter_norm, wk, 0, m);
         wk->exact += m;
     }
     /* the ring as m glr_push() calls leave it: the last (up to 128) residuals in their slots */

@@ -845,7 +845,7 @@ static const Field FIELDS[] = {
     D(ms.host_cur), D(ms.host_pos), D(ms.alpha), D(ms.sample_time), L(ms.n_settle), I(ms.glr),
     I(ms.filter_window), D(ms.filter_norm), D(ms.shape), L(ms.n_required), D(ms.adapt_vprev), D(ms.adapt_sa),
     D(ms.adapt_info), D(ms.adapt_vec), D(ms.adapt_theta), D(ms.adapt_var), I(ms.adapt_quiet), I(ms.adapt),
-    D(ms.adapt_lambda), D(ms.adapt_info0),
+    D(ms.adapt_lambda), D(ms.adapt_info0), D(ms.adapt_fvar),
 #endif
 };
 
