@@ -193,10 +193,11 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("adapt", "Integer", "parameter", 0, None,
              "1: during non-cutting motion with nothing suspected, the nominal model (static force, viscous and "
              "Coulomb friction, mass) follows the machine by exponentially weighted least squares, and detector 1's "
-             "innovation sigma is tracked; 0: the fixed nominal model (the paper's)",
+             "innovation sigma and each of its filters' scales are tracked; 0: the fixed nominal model (the paper's)",
              min=0, max=1),
     Variable("adapt_time", "Real", "parameter", 60.0, "s",
-             "adapt = 1: memory (forgetting time constant) of the learnt model and sigma, counted in learning samples",
+             "adapt = 1: memory (forgetting time constant) of the learnt model, sigma and filter scales, counted in "
+             "learning samples",
              min=1e-06, max=1e9),
     Variable("adapt_guard", "Real", "parameter", 0.5, "1",
              "adapt = 1: learning pauses after a sample whose force_collision is this fraction of the paper "
