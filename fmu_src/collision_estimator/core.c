@@ -351,43 +351,54 @@ static void glr_push(ModelState *s, double r)
     s->rpos = p;
 }
 
+/* Filter f's sum_j q_j r[k-L+1+j], j in order; end[-1] is the newest residual */
+DOB_INLINE double glr_filter_sum(const ModelState *s, int f, const double *end)
+{
+    const int32_t w = s->filter_window[f];
+    const double *q = s->shape[s->filter_ramp[f]];
+    const double *rw = end - w;
+    double acc = 0.0;
+    int j;
+    for (j = 0; j < w; ++j) acc += q[j] * rw[j];
+    return acc;
+}
+
+/* With the adaptation, filter f's denominator: norm sqrt(V_f) */
+DOB_INLINE double adapt_filter_denominator(const ModelState *s, int f)
+{
+    return s->filter_norm[f] * sqrt(s->adapt_fvar[f]);
+}
+
+/* V_f += W ((sum / norm)^2 - V_f): filter f's variance learns from its sum (offline.c calls it too) */
+DOB_INLINE void adapt_filter_learn(ModelState *s, int f, double sum)
+{
+    const double v_f = s->adapt_fvar[f], u = sum / s->filter_norm[f];
+    s->adapt_fvar[f] = v_f + s->adapt_filter_weight * (u * u - v_f);
+}
+
 /* T = the filter output (sum_j q_j r[k-L+1+j]) / norm of largest |T|, first on ties; end[-1] is the newest
  * residual (offline.c computes the same sums for a block of samples at once) */
 static double glr_statistic(const ModelState *s, const double *end)
 {
-    double best = 0.0, acc, t;
-    int f, j;
+    double best = 0.0, t;
+    int f;
     for (f = 0; f < EST_GLR_FILTERS; ++f) {
-        const int32_t w = s->filter_window[f];
-        const double *q = s->shape[s->filter_ramp[f]];
-        const double *rw = end - w;
-        acc = 0.0;
-        for (j = 0; j < w; ++j) acc += q[j] * rw[j];
-        t = acc / s->filter_norm[f];
+        t = glr_filter_sum(s, f, end) / s->filter_norm[f];
         if (fabs(t) > fabs(best)) best = t;
     }
     return best;
 }
 
 /* glr_statistic with the adaptation: T_f = sum / (norm sqrt(V_f)); where learn (a learning sample whose index
- * is a multiple of 16), V_f += W ((sum / norm)^2 - V_f) after T_f */
+ * is a multiple of 16), V_f learns after T_f */
 static double glr_statistic_adapt(ModelState *s, const double *end, int learn)
 {
-    double best = 0.0, acc, t, u, v_f;
-    int f, j;
+    double best = 0.0, acc, t;
+    int f;
     for (f = 0; f < EST_GLR_FILTERS; ++f) {
-        const int32_t w = s->filter_window[f];
-        const double *q = s->shape[s->filter_ramp[f]];
-        const double *rw = end - w;
-        const double norm = s->filter_norm[f];
-        acc = 0.0;
-        for (j = 0; j < w; ++j) acc += q[j] * rw[j];
-        v_f = s->adapt_fvar[f];
-        t = acc / (norm * sqrt(v_f));
-        if (learn) {
-            u = acc / norm;
-            s->adapt_fvar[f] = v_f + s->adapt_filter_weight * (u * u - v_f);
-        }
+        acc = glr_filter_sum(s, f, end);
+        t = acc / adapt_filter_denominator(s, f);
+        if (learn) adapt_filter_learn(s, f, acc);
         if (fabs(t) > fabs(best)) best = t;
     }
     return best;

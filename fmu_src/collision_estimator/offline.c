@@ -357,12 +357,12 @@ static void select_statistic(const double *norms, Work *wk, int i0, int i1)
 
 /* glr_statistic_adapt for samples [0, m) from the bank's sums: between two samples whose filters' variances
  * learn (front[].learn at an index that is a multiple of 16) the denominators norm_f sqrt(V_f) are fixed, so
- * each stretch up to and including such a sample is one selection; then V_f += W ((sum / norm)^2 - V_f). */
+ * each stretch up to and including such a sample is one selection; then V_f learns (adapt_filter_learn). */
 static void select_adapt(ModelState *s, Work *wk, int m)
 {
     double denom[EST_GLR_FILTERS];
     int f, i0 = 0, u;
-    for (f = 0; f < EST_GLR_FILTERS; ++f) denom[f] = s->filter_norm[f] * sqrt(s->adapt_fvar[f]);
+    for (f = 0; f < EST_GLR_FILTERS; ++f) denom[f] = adapt_filter_denominator(s, f);
     while (i0 < m) {
         for (u = i0; u < m; ++u) {
             if (wk->front[u].learn && wk->front[u].n % EST_ADAPT_FILTER_EVERY == 0) break;
@@ -371,9 +371,8 @@ static void select_adapt(ModelState *s, Work *wk, int m)
         select_statistic(denom, wk, i0, u < m ? u + 1 : m);
         if (u == m) break;
         for (f = 0; f < EST_GLR_FILTERS; ++f) {
-            const double norm = s->filter_norm[f], v_f = s->adapt_fvar[f], t = wk->sums[f][u] / norm;
-            s->adapt_fvar[f] = v_f + s->adapt_filter_weight * (t * t - v_f);
-            denom[f] = norm * sqrt(s->adapt_fvar[f]);
+            adapt_filter_learn(s, f, wk->sums[f][u]);
+            denom[f] = adapt_filter_denominator(s, f);
         }
         i0 = u + 1;
     }
