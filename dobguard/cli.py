@@ -351,6 +351,9 @@ def _calibrate_budget(args, nominal) -> int:
     print(f"  the paper's rule at this budget: k = {pr['k']:.3f} (mu +- k sigma: {pr['threshold']:.1f} / "
           f"{pr['threshold_lower']:.1f} N, {pr['consecutive']} samples); at k = 5 it predicts "
           f"{pr['predicted_per_hour_at_5']:.3g} per hour")
+    if "learning_std" in pr:
+        print(f"  with the adaptation its thresholds follow F_col's tracked sigma: force_collision_sigma = "
+              f"{pr['learning_std']:.3f} N (the std {pr['std']:.3f} N on all samples)")
     print(f"  written: {out} and {out.with_suffix('.ssv')} (start values of "
           f"{'detector 1' if bc.primary == 'glr' else 'the paper rule at the budget'}; the paper rule's at "
           f"the budget under 'paper_rule_parameters', detector 1's under 'glr_parameters')")

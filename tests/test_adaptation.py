@@ -184,11 +184,54 @@ def test_each_filter_tracks_its_own_variance(glr):
             assert got[-4:].min() > 1.1
 
 
+def test_the_paper_rule_follows_the_noise():
+    """Detector 0 with force_collision_sigma: F_col's tracked sigma is the RMS about the thresholds' midpoint
+    that numpy gives of the run's own estimate (on the samples that learn), at nominal noise and at +20 %;
+    and the share of samples beyond the thresholds (3 idle sigmas) stays the nominal one, while the fixed
+    thresholds' share grows as the Gaussian tail at 3 / 1.2 sigmas says.  (The guard at the thresholds, in
+    the tracked scale as they are: learning pauses after a sample beyond them, and the reference leaves those
+    out too.)"""
+    from scipy.stats import norm
+
+    from dobguard.detection.fastpath import FastIdle
+
+    nominal = FastIdle(axis="x", seed=21, estimator={"settle_time": 0.05, "adapt": 1})
+    nominal.est.run(*nominal.chunk(int(60.0 / H)))
+    sigma0 = float(np.sqrt(np.mean(nominal.est.run(*nominal.chunk(int(120.0 / H))).force_collision ** 2)))
+    assert 70.0 < sigma0 < 95.0  # the x axis's idle sigma (81.5 N in a budget calibration)
+    rule = {"settle_time": 0.05, "adapt": 1, "threshold": 3.0 * sigma0, "threshold_lower": -3.0 * sigma0,
+            "consecutive": 1, "adapt_guard": 1.0}
+    share = {}
+    for noise, seed in ((1.0, 22), (1.2, 23)):
+        for sigma in (0.0, sigma0):
+            fast = FastIdle(plant={"noise_force_std": 130.0 * noise}, axis="x", seed=seed,
+                            estimator={**rule, "force_collision_sigma": sigma})
+            fast.est.run(*fast.chunk(int(180.0 / H)), auto_acknowledge=True)
+            res = fast.est.run(*fast.chunk(int(120.0 / H)), auto_acknowledge=True)
+            x = res.force_collision
+            share[noise, sigma > 0.0] = float(np.mean(np.abs(x) > 3.0 * sigma0))
+            if sigma > 0.0:
+                # the last 60 s weigh 63 % of var (adapt_time 60 s): the RMS of the run's last 120 s over
+                # the samples that learn (the one before within the guard)
+                learn = np.abs(x[:-1]) < 3.0 * sigma0 * fast.est.adaptation[4]
+                expected = float(np.sqrt(np.mean(x[1:][learn] ** 2))) / sigma0
+                assert fast.est.adaptation[4] == pytest.approx(expected, rel=0.03)
+                assert fast.est.adaptation[4] == pytest.approx(noise, rel=0.04)
+                # the decisions: beyond mid +- 3 sigma0 sqrt(var) / sigma0, nearly the nominal share
+                share[noise, "scaled"] = float(np.mean(res.exceeding))
+    gauss = 2.0 * norm.sf(3.0)
+    assert 0.4 * gauss < share[1.0, False] < 2.5 * gauss
+    assert share[1.2, False] > 2.5 * share[1.0, False]  # the fixed thresholds: 2 Phi(-2.5) / 2 Phi(-3) = 4.6
+    assert 0.4 * share[1.0, False] < share[1.2, "scaled"] < 2.0 * share[1.0, False]
+    assert share[1.2, "scaled"] < 0.5 * share[1.2, False]
+
+
 @pytest.mark.parametrize("build", ["vectors", "portable"])
-@pytest.mark.parametrize("detector", [0, 1])
-def test_the_c_core_learns_the_same_bits(lib, monkeypatch, tmp_path, glr, detector, build):
+@pytest.mark.parametrize("detector, sigma0", [(0, 0.0), (0, 80.0), (1, 0.0)])
+def test_the_c_core_learns_the_same_bits(lib, monkeypatch, tmp_path, glr, detector, sigma0, build):
     """Every output bit of the C core's arrays against the Python core, with a detection inside a block
-    (the block runs again sample by sample), a cut, an acknowledge, auto-acknowledge and odd chunks."""
+    (the block runs again sample by sample), a cut, an acknowledge, auto-acknowledge and odd chunks
+    (detector 0 with fixed thresholds, and with F_col's sigma tracked: force_collision_sigma > 0)."""
     from dobguard.detection.fastpath import FastIdle
 
     path = lib if build == "vectors" else corelib.build_library(tmp_path, defines=("-DOFF_PORTABLE",))
@@ -200,7 +243,7 @@ def test_the_c_core_learns_the_same_bits(lib, monkeypatch, tmp_path, glr, detect
     cut[40_000:42_000] = True
     ack = np.zeros(cur.size, bool)
     ack[35_000] = True
-    params = {**glr, "detector": detector, "adapt": 1, "settle_time": 0.05}
+    params = {**glr, "detector": detector, "adapt": 1, "settle_time": 0.05, "force_collision_sigma": sigma0}
     for acknowledge, auto in ((None, False), (None, True), (ack, False)):
         py = CollisionEstimator(**params)
         ref = py.run(cur, pos, acknowledge, cut, auto_acknowledge=auto)
@@ -215,6 +258,8 @@ def test_the_c_core_learns_the_same_bits(lib, monkeypatch, tmp_path, glr, detect
             assert got.tobytes() == getattr(ref, name).tobytes(), (name, acknowledge is not None, auto)
         assert c.adaptation == py.adaptation and c.learnt() == py.learnt()
         assert ref.detections.size >= 1 and py.adaptation[1] > 1.1  # it detected, and it learnt
+        # with sigma0 the force's sigma was tracked (its ratio moved off 1); without, nothing tracks it
+        assert (py.adaptation[4] != 1.0) == (sigma0 > 0.0 or detector == 1)
 
 
 def test_frozen_means_frozen():

@@ -95,6 +95,30 @@ def test_an_idle_task_counts_what_idle_counts_counts(calibration):
     assert math.isnan(R.rate(0, 0.0)["per_hour"])
 
 
+def test_the_adaptive_paper_rule_runs_as_its_own_estimator(calibration, calibration_adapt):
+    """The adaptive calibration's paper rule tracks F_col's sigma: its start value is the RMS of the
+    calibration's estimates on the samples that learn (a little below their std: the guard leaves out the
+    samples after a loud one); an idle task runs it as its own estimator on the same seed, and the table
+    says so.  The fixed calibration's rule stays fixed, counted on detector 1's estimates."""
+    from dataclasses import asdict
+
+    from dobguard.detection.budget import idle_counts
+
+    pr = calibration_adapt.paper_rule
+    paper = R.detector_settings(calibration_adapt, True)["paper rule"]
+    assert paper["detector"] == 0 and paper["force_collision_sigma"] == pr["learning_std"]
+    assert 0.97 * pr["std"] < pr["learning_std"] < pr["std"]
+    assert "force_collision_sigma" not in R.detector_settings(calibration, True)["paper rule"]
+    assert "paper_rule" not in R.idle_task("x", asdict(calibration), "nominal", True, 0.005, 2001, warmup=1.0)
+    row = R.idle_task("x", asdict(calibration_adapt), "noise +20 %", True, 0.01, 2001, warmup=30.0)
+    c = idle_counts("x", paper, 0.01 + 30.0 / 3600.0, [], 2001, plant=R.plant_overrides("x", "noise +20 %"),
+                    settle=30.0, acknowledge=True)
+    assert row["paper_rule"] == c.detections and c.samples == pytest.approx(0.01 * 3600 / 1.25e-4, abs=1)
+    line = R.table({"x": {"idle": {"noise +20 %, adapt": {
+        "tasks": 1, "detector 1": R.rate(0, 300.0), "paper rule": {**R.rate(1, 100.0), "tracked": True}}}}})
+    assert "| noise +20 % | adapt | 0 (0, 0-0.0123) | 300 | 1 (0.01, 100 h, tracked) |" in line
+
+
 def test_every_mismatch_is_a_plant_both_axes_accept():
     from ballscrew_axis import BallScrewAxis
 

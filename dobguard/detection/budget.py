@@ -390,10 +390,13 @@ class BudgetCalibration:
         return out
 
     def paper_parameters(self) -> dict[str, Any]:
-        """Estimator start values for the paper's rule at the budget (detector 0)."""
+        """Estimator start values for the paper's rule at the budget (detector 0; with the adaptation, the
+        thresholds follow F_col's tracked sigma: ``force_collision_sigma``)."""
         p = self.paper_rule
         out = {**self.model, "detector": 0, "threshold": p["threshold"], "threshold_lower": p["threshold_lower"],
                "consecutive": p["consecutive"]}
+        if "learning_std" in p and int(self.model.get("adapt", 0)) == 1:
+            out["force_collision_sigma"] = p["learning_std"]
         if self.host_step > 0.0:
             out["calibration_step"] = self.host_step
         return out
@@ -454,15 +457,32 @@ def _paper_k_cached(rho: tuple, consecutive: int, budget: float, sample_time: fl
 
 
 def paper_rule_at_budget(values: np.ndarray, budget: float, consecutive: int = 3,
-                         sample_time: float = 0.000125) -> dict[str, Any]:
-    """The paper's mu +- k sigma rule with k set so its predicted rate equals ``budget`` per hour."""
+                         sample_time: float = 0.000125, guard: float | None = None) -> dict[str, Any]:
+    """The paper's mu +- k sigma rule with k set so its predicted rate equals ``budget`` per hour.
+
+    ``guard`` (the estimator's ``adapt_guard``, with ``adapt = 1``): also ``learning_std``, the RMS about mu
+    of the samples whose predecessor is within ``guard`` of the half band k sigma: the value the
+    adaptation's tracked sigma of F_col settles at on these estimates (``force_collision_sigma``).
+    """
     x = np.asarray(values, dtype=float)
     mu, sigma = float(x.mean()), float(x.std())
     rho = autocorrelation(x, consecutive + 1)
     k = paper_k(rho, consecutive, budget, sample_time)
-    return {"mean": mu, "std": sigma, "autocorrelation": [float(r) for r in rho], "k": k, "consecutive": consecutive,
-            "threshold": mu + k * sigma, "threshold_lower": mu - k * sigma,
-            "predicted_per_hour_at_5": false_alarms_per_hour(5.0, 5.0, rho, consecutive, sample_time)}
+    out = {"mean": mu, "std": sigma, "autocorrelation": [float(r) for r in rho], "k": k, "consecutive": consecutive,
+           "threshold": mu + k * sigma, "threshold_lower": mu - k * sigma,
+           "predicted_per_hour_at_5": false_alarms_per_hour(5.0, 5.0, rho, consecutive, sample_time)}
+    if guard is not None:
+        d = x - mu
+        learn = np.abs(d[:-1]) < guard * (k * sigma)  # the sample before was quiet
+        out["learning_std"] = float(np.sqrt(np.mean(d[1:][learn] ** 2)))
+    return out
+
+
+def _adapt_guard(model: Mapping[str, Any]) -> float | None:
+    """The model's ``adapt_guard`` where it adapts (``adapt = 1``), else None."""
+    from collision_estimator.variables import DEFAULTS
+
+    return float(model.get("adapt_guard", DEFAULTS["adapt_guard"])) if int(model.get("adapt", 0)) == 1 else None
 
 
 def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit_hours: float = 1.0,
@@ -535,7 +555,7 @@ def calibrate_budget(axis: str | None = "x", budget: float = DEFAULT_BUDGET, fit
     fit = idle_counts(axis, glr, fit_hours, fit_levels, seed + 1, plant, host_every=every, progress=progress)
     tail = TailModel.fit(fit_levels, fit.counts, fit.samples * h / SECONDS_PER_HOUR)
     u_star = tail.level(budget)
-    paper = paper_rule_at_budget(x_fit, budget, int(model.get("consecutive", 3)), h)
+    paper = paper_rule_at_budget(x_fit, budget, int(model.get("consecutive", 3)), h, _adapt_guard(model))
     rules = {"paper_budget": (paper["threshold"], paper["threshold_lower"], paper["consecutive"]),
              **dict(paper_thresholds or {})}
     say(f"check: alarms at {list(check_levels)} sigma over {check_hours:g} idle hours (seed {seed + 2}) ...")
@@ -654,7 +674,7 @@ def calibrate_budget_trace(current_ref: np.ndarray, position: np.ndarray, budget
     hours = chk.samples * h / SECONDS_PER_HOUR
     check = check_rows(tail, check_levels, chk.counts, hours)
     paper = paper_rule_at_budget(np.concatenate([f[s:e] for s, e in fit_segs]), budget,
-                                 int(model.get("consecutive", 3)), h)
+                                 int(model.get("consecutive", 3)), h, _adapt_guard(model))
     paper["consecutive"] = int(paper["consecutive"])
     return BudgetCalibration(
         axis=axis, budget=budget, sample_time=h, order=order, glr_mean=mean, glr_sigma=sigma, whitening=a,

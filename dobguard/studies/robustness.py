@@ -95,17 +95,25 @@ def detector_settings(cal: BudgetCalibration, adapt: bool) -> dict[str, dict[str
 def idle_task(axis: str, calibration: Mapping[str, Any], mismatch: str, adapt: bool, hours: float, seed: int,
               warmup: float = 300.0) -> dict[str, Any]:
     """One idle task: ``hours`` of cruise after ``warmup`` seconds (not counted) on ``seed``, detector 1's
-    alarms and the paper rule's at the budget on the same estimates (a JSON-able row)."""
+    alarms and the paper rule's at the budget on the same estimates (a JSON-able row).  With the adaptation
+    and a calibration whose paper rule tracks F_col's sigma (``force_collision_sigma``), the paper rule
+    also runs as its own estimator (detector 0) on the same idle run: its alarms are ``paper_rule``."""
     cal = _calibration(calibration)
     pr = cal.paper_rule
-    est = detector_settings(cal, adapt)["detector 1"]
-    c = idle_counts(axis, est, hours + warmup / 3600.0, [cal.glr_threshold], seed,
+    settings = detector_settings(cal, adapt)
+    c = idle_counts(axis, settings["detector 1"], hours + warmup / 3600.0, [cal.glr_threshold], seed,
                     plant=plant_overrides(axis, mismatch), settle=max(warmup, 0.05),
                     rules={"paper_budget": (pr["threshold"], pr["threshold_lower"], int(pr["consecutive"]))},
                     acknowledge=adapt)
-    return {"axis": axis, "mismatch": mismatch, "adapt": bool(adapt), "seed": seed, "hours_asked": hours,
-            "hours": c.samples * cal.sample_time / 3600.0, "detector_1": int(c.detections),
-            "statistic": int(c.counts[0]), "paper_budget": int(c.rule_counts["paper_budget"])}
+    row = {"axis": axis, "mismatch": mismatch, "adapt": bool(adapt), "seed": seed, "hours_asked": hours,
+           "hours": c.samples * cal.sample_time / 3600.0, "detector_1": int(c.detections),
+           "statistic": int(c.counts[0]), "paper_budget": int(c.rule_counts["paper_budget"])}
+    if adapt and "force_collision_sigma" in settings["paper rule"]:
+        # the rule's own adaptation (its guard and its freezes are its own) and its tracked thresholds
+        p = idle_counts(axis, settings["paper rule"], hours + warmup / 3600.0, [], seed,
+                        plant=plant_overrides(axis, mismatch), settle=max(warmup, 0.05), acknowledge=True)
+        row["paper_rule"] = int(p.detections)
+    return row
 
 
 def _calibration(c) -> BudgetCalibration:
@@ -410,9 +418,14 @@ def robustness(axes: Iterable[str] = ("x", "z"), hours: float = 300.0, hours_fix
     tasks = idle_hours(axes, cals, out, hours, hours_fixed, task_hours, rows, scheduler, workers, serial, progress)
     for (axis, mismatch, adapt), done in tasks.items():
         h = float(sum(r["hours"] for r in done))
+        # the paper rule as its own estimator where the tasks ran it (its tracked thresholds), else counted
+        # on detector 1's estimates
+        own = [r for r in done if "paper_rule" in r]
+        paper = (rate(sum(r["paper_rule"] for r in own), float(sum(r["hours"] for r in own))) if own
+                 else rate(sum(r["paper_budget"] for r in done), h))
         result[axis]["idle"][f"{mismatch}, {'adapt' if adapt else 'fixed'}"] = {
             "tasks": len(done), "detector 1": rate(sum(r["detector_1"] for r in done), h),
-            "paper rule": rate(sum(r["paper_budget"] for r in done), h)}
+            "paper rule": {**paper, "tracked": bool(own)}}
     save()
     return result
 
@@ -429,9 +442,11 @@ def table(results: Mapping[str, Any]) -> str:
         for key, e in idle.items():
             mismatch, model = key.rsplit(", ", 1)
             d, p = e["detector 1"], e["paper rule"]
+            # the tracked paper rule ran on part of the hours: say how many
+            own = f", {p['hours']:.4g} h, tracked" if p.get("tracked") else ""
             lines.append(f"| {mismatch} | {model} | {d['counted']} ({d['per_hour']:.3g}, "
                          f"{d['per_hour_95'][0]:.3g}-{d['per_hour_95'][1]:.3g}) | {d['hours']:.4g} "
-                         f"| {p['counted']} ({p['per_hour']:.3g}) |")
+                         f"| {p['counted']} ({p['per_hour']:.3g}{own}) |")
         if r.get("motion"):
             lines += ["", f"### {axis} axis: moves and the drill on the bench", "",
                       "| plant vs model | detector, model | half-strokes with an alarm | reversals with an alarm "

@@ -114,12 +114,15 @@ static void reset_run(ModelState *s, double start_time)
     /* host_step: no communication point yet (the first step holds) */
     s->host_primed = 0;
     s->host_t = s->host_cur = s->host_pos = 0.0;
-    /* adaptation: the regressor's filter at rest, the prior alone, the terms at nominal, var = glr_sigma^2,
-     * the filters' variances at 1 */
+    /* adaptation: the regressor's filter at rest, the prior alone, the terms at nominal, var = glr_sigma^2
+     * (detector 0: force_collision_sigma^2), the filters' variances at 1 */
     s->adapt_vprev = s->adapt_sa = 0.0;
     for (i = 0; i < EST_ADAPT_INFO; ++i) s->adapt_info[i] = s->adapt_info0[i];
     for (i = 0; i < EST_ADAPT_TERMS; ++i) s->adapt_vec[i] = s->adapt_theta[i] = 0.0;
-    s->adapt_var = s->glr_sigma * s->glr_sigma;
+    {
+        const double sigma0 = s->adapt_sigma0 > 0.0 ? s->adapt_sigma0 : s->glr_sigma;
+        s->adapt_var = sigma0 * sigma0;
+    }
     for (i = 0; i < EST_GLR_FILTERS; ++i) s->adapt_fvar[i] = 1.0;
     s->adapt_quiet = 1;
 }
@@ -294,6 +297,8 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->adapt_acceleration = v->adapt_acceleration;
     s->adapt_mid = (v->threshold + v->threshold_lower) / 2.0;
     s->adapt_guard = v->adapt_guard * ((v->threshold - v->threshold_lower) / 2.0);
+    /* detector 0: the thresholds' scale follows F_col's tracked sigma over the calibration's (0: fixed) */
+    s->adapt_sigma0 = s->adapt && !s->glr ? v->force_collision_sigma : 0.0;
     reset_run(s, start_time);
     return 0;
 }
@@ -507,8 +512,10 @@ DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref,
         adapt_learn(s, phi, f_nom);
     }
     if (s->adapt) {
-        /* quiet (the next sample may learn): this sample's estimate stayed within the guard */
-        const double d = f_col - s->adapt_mid;
+        /* quiet (the next sample may learn): this sample's estimate stayed within the guard (detector 0 with
+         * F_col's sigma tracked: in the tracked scale, as its thresholds) */
+        double d = f_col - s->adapt_mid;
+        if (s->adapt_sigma0 > 0.0) d = d * (s->adapt_sigma0 / sqrt(s->adapt_var));
         s->adapt_quiet = -s->adapt_guard < d && d < s->adapt_guard;
     }
     if (cutting) {
@@ -532,6 +539,16 @@ DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref,
     } else {
         o->test = f_col;
     }
+    if (s->adapt_sigma0 > 0.0) {
+        /* detector 0: test = mid + (test - mid) sigma0 / sqrt(var); var += w ((F_col - mid)^2 - var) where
+         * learning (the paper rule's mu +- k sigma with sigma tracked) */
+        const double mid = s->adapt_mid;
+        o->test = mid + (o->test - mid) * (s->adapt_sigma0 / sqrt(s->adapt_var));
+        if (o->learn) {
+            const double e = f_col - mid;
+            s->adapt_var = s->adapt_var + s->adapt_weight * (e * e - s->adapt_var);
+        }
+    }
 }
 
 /* CollisionEstimator.adaptation: the learnt offset, the ratios to nominal (theta_i in bands of nominal_i:
@@ -545,6 +562,7 @@ static void adapt_outputs(const ModelState *s, ModelVars *v)
     int32_t health = 0;
     int i;
     if (s->adapt && s->glr) sigma = sqrt(s->adapt_var) / s->glr_sigma;
+    else if (s->adapt_sigma0 > 0.0) sigma = sqrt(s->adapt_var) / s->adapt_sigma0;
     for (i = 0; i < EST_ADAPT_TERMS; ++i) {
         if (th[i] > 1.0 || th[i] < -1.0) health += 1 << i;
     }
@@ -679,6 +697,7 @@ static const DobConstant EST_CONSTANTS[] = {
     EST_CONSTANT(adapt_lambda), EST_CONSTANT(adapt_weight), EST_CONSTANT(adapt_prior), EST_CONSTANT(adapt_info0),
     EST_CONSTANT(adapt_filter_weight),
     EST_CONSTANT(adapt_guard), EST_CONSTANT(adapt_mid), EST_CONSTANT(adapt_band), EST_CONSTANT(adapt_acceleration),
+    EST_CONSTANT(adapt_sigma0),
 };
 
 /* CollisionEstimator.set_state's checks, in its order and with its messages (sample_index first: the

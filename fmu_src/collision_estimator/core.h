@@ -44,6 +44,8 @@ typedef struct {
     double adapt_scale[EST_ADAPT_TERMS], adapt_lambda, adapt_weight, adapt_prior, adapt_info0[EST_ADAPT_INFO];
     double adapt_filter_weight;
     double adapt_guard, adapt_mid, adapt_band, adapt_acceleration;
+    /* detector 0: force_collision_sigma, F_col's idle sigma the thresholds were set from (0: fixed thresholds) */
+    double adapt_sigma0;
     /* run state (core.py _STATE_KEYS) */
     int32_t primed, latched;
     double s1, sv, s2, z_prev;
@@ -60,7 +62,7 @@ typedef struct {
     int32_t host_primed;
     double host_t, host_cur, host_pos;
     /* adaptation: the acceleration regressor's filter (v_prev, its state), the weighted sums A (packed upper
-     * triangle) and b, the terms theta = A^-1 b, the innovation variance, the variance of each filter's
+     * triangle) and b, the terms theta = A^-1 b, the tracked variance (detector 1: the innovation's; detector 0: F_col's), the variance of each filter's
      * sum / norm, whether the last test was quiet */
     double adapt_vprev, adapt_sa, adapt_info[EST_ADAPT_INFO], adapt_vec[EST_ADAPT_TERMS];
     double adapt_theta[EST_ADAPT_TERMS], adapt_var, adapt_fvar[EST_GLR_FILTERS];

@@ -125,8 +125,10 @@ innovation ``u`` by ``sqrt(var)``, ``var += w (u^2 - var)`` on the same samples,
 sum by its tracked norm: ``T_f = sum_f / (norm_f sqrt(V_f))``, where ``V_f`` tracks the variance of
 ``t_f = sum_f / norm_f`` (1 at nominal) as ``V_f += W (t_f^2 - V_f)``, ``W = min(1, 16 w)``, on every
 16th sample index that learns (a change of the noise changes the estimate's spectrum, not only its scale:
-the long windows' sums grow more than the innovation).  docs/detectors.md says what it can absorb and
-what not.
+the long windows' sums grow more than the innovation).  Detector 0 with ``force_collision_sigma`` (sigma0)
+> 0 tracks F_col's variance about the thresholds' midpoint m on the same samples and tests in the
+calibration's units: ``test = m + (test - m) sigma0 / sqrt(var)``, ``var += w ((F_col - m)^2 - var)``
+(its guard in the same scale).  docs/detectors.md says what it can absorb and what not.
 """
 
 from __future__ import annotations
@@ -250,6 +252,7 @@ class EstimatorParameters:
     adapt_band: float
     adapt_acceleration: float
     adapt_prior: float
+    force_collision_sigma: float
     whiten_1: float
     whiten_2: float
     whiten_3: float
@@ -534,7 +537,8 @@ class CollisionEstimator:
                  "_lam", "_n_cut_settle", "_cut_mid", "_rule", "_cut", "_level", "_cut_edge",
                  "_interp", "_host_primed", "_host_t", "_host_c", "_host_p",
                  "_adapt", "_a_scale", "_a_lam", "_a_w", "_a_prior", "_a_guard", "_a_mid", "_a_info0", "_a_acc",
-                 "_a_vprev", "_a_sa", "_theta", "_info", "_vec", "_var", "_fvar", "_a_wf", "_quiet", "_learn")
+                 "_a_vprev", "_a_sa", "_theta", "_info", "_vec", "_var", "_fvar", "_a_wf", "_quiet", "_learn",
+                 "_a_sigma0")
 
     def __init__(self, preset: str | None = None, **parameters: Any) -> None:
         base: dict[str, Any] = {}
@@ -584,6 +588,8 @@ class CollisionEstimator:
         self._a_acc = p.adapt_acceleration
         self._a_mid = (p.threshold + p.threshold_lower) / 2.0
         self._a_guard = p.adapt_guard * ((p.threshold - p.threshold_lower) / 2.0)
+        # detector 0: the thresholds' scale follows F_col's tracked sigma over the calibration's (0: fixed)
+        self._a_sigma0 = p.force_collision_sigma if self._adapt and not self._glr else 0.0
         self.reset()
 
     # ------------------------------------------------------------------ state
@@ -616,12 +622,14 @@ class CollisionEstimator:
         self._host_primed = False
         self._host_t = self._host_c = self._host_p = 0.0
         # adaptation: the acceleration regressor's filter, the weighted sums (prior alone), the terms at
-        # nominal, the innovation variance at glr_sigma^2, the filters' variances at 1
+        # nominal, the tracked variance at glr_sigma^2 (detector 0: force_collision_sigma^2), the filters'
+        # variances at 1
         self._a_vprev = self._a_sa = 0.0
         self._info = list(self._a_info0)
         self._vec = [0.0] * ADAPT_TERMS
         self._theta = [0.0] * ADAPT_TERMS
-        self._var = self.params.glr_sigma * self.params.glr_sigma
+        sigma0 = self._a_sigma0 if self._a_sigma0 > 0.0 else self.params.glr_sigma
+        self._var = sigma0 * sigma0
         self._fvar = [1.0] * GLR_FILTERS
         self._quiet = True
         self._learn = False
@@ -772,6 +780,8 @@ class CollisionEstimator:
         sigma = 1.0
         if self._adapt and self._glr:
             sigma = math.sqrt(self._var) / self.params.glr_sigma
+        elif self._a_sigma0 > 0.0:
+            sigma = math.sqrt(self._var) / self._a_sigma0
         health = 0
         for i in range(ADAPT_TERMS):
             if th[i] > 1.0 or th[i] < -1.0:
@@ -865,8 +875,12 @@ class CollisionEstimator:
                 # the mass only from commanded accelerations (the random force's would teach it to cancel noise)
                 amin = self._a_acc
                 self._learn_model(p0, p1, p2, p3 if (acc > amin or acc < -amin) else 0.0, f_nom)
-            # quiet (the next sample may learn): this sample's estimate stayed within the guard
-            self._quiet = -self._a_guard < f_col - self._a_mid < self._a_guard
+            # quiet (the next sample may learn): this sample's estimate stayed within the guard (detector 0
+            # with F_col's sigma tracked: in the tracked scale, as its thresholds)
+            d = f_col - self._a_mid
+            if self._a_sigma0 > 0.0:
+                d = d * (self._a_sigma0 / math.sqrt(self._var))
+            self._quiet = -self._a_guard < d < self._a_guard
         up_ok = lo_ok = True
         if cutting:
             # L += lam ((F_col - mean) - L): the cutting level; the paper's rule on F_col - L
@@ -882,6 +896,14 @@ class CollisionEstimator:
             up_ok, lo_ok = v >= -db, v <= db
         else:
             test = f_col
+        if self._a_sigma0 > 0.0:
+            # detector 0: test = mid + (test - mid) sigma0 / sqrt(var); var += w ((F_col - mid)^2 - var) where
+            # learning (the paper rule's mu +- k sigma with sigma tracked)
+            mid = self._a_mid
+            test = mid + (test - mid) * (self._a_sigma0 / math.sqrt(self._var))
+            if self._learn:
+                e = f_col - mid
+                self._var = self._var + self._a_w * (e * e - self._var)
         if acknowledge:
             self._latched = False
             self._det_index = -1

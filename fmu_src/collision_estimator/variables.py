@@ -117,7 +117,8 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("adapt_mass_ratio", "Real", "output", 1.0, "1",
              "adapt = 1: the learnt moving mass over the nominal mass_total (1 without adaptation)"),
     Variable("adapt_sigma_ratio", "Real", "output", 1.0, "1",
-             "adapt = 1 with detector 1: the tracked innovation sigma over glr_sigma (1 otherwise)"),
+             "adapt = 1: with detector 1 the tracked innovation sigma over glr_sigma, with detector 0 and "
+             "force_collision_sigma > 0 the tracked sigma of force_collision over it (1 otherwise)"),
     Variable("model_health", "Integer", "output", 0, None,
              "adapt = 1: 0 while every learnt term is within adapt_band of nominal; else the sum of 1 static force, "
              "2 damping, 4 Coulomb, 8 mass, 16 noise sigma beyond it (a maintenance warning, not a collision)"),
@@ -193,7 +194,8 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("adapt", "Integer", "parameter", 0, None,
              "1: during non-cutting motion with nothing suspected, the nominal model (static force, viscous and "
              "Coulomb friction, mass) follows the machine by exponentially weighted least squares, and detector 1's "
-             "innovation sigma and each of its filters' scales are tracked; 0: the fixed nominal model (the paper's)",
+             "innovation sigma and each of its filters' scales are tracked (detector 0: force_collision's sigma, with "
+             "force_collision_sigma > 0); 0: the fixed nominal model (the paper's)",
              min=0, max=1),
     Variable("adapt_time", "Real", "parameter", 60.0, "s",
              "adapt = 1: memory (forgetting time constant) of the learnt model, sigma and filter scales, counted in "
@@ -216,6 +218,13 @@ VARIABLES: tuple[Variable, ...] = (
              "adapt = 1: weight of the nominal model as the steady residual force one band's change of a term is "
              "worth; keeps what motion does not excite (mass at constant feed) at nominal",
              min=1e-06, max=1e9),
+    Variable("force_collision_sigma", "Real", "parameter", 0.0, "N",
+             "adapt = 1 with detector 0: the idle standard deviation of force_collision that threshold and "
+             "threshold_lower were set from (mu +- k sigma; dobguard calibrate --budget --adapt writes it); the "
+             "force's sigma is then tracked on the samples that learn, and the test's distance from the thresholds' "
+             "midpoint is divided by its ratio to this, so the thresholds follow a change of the noise. 0: fixed "
+             "thresholds",
+             min=0.0, max=1e9),
     Variable("calibration_step", "Real", "parameter", 0.0, "s",
              "The host's communication step the thresholds were calibrated for (dobguard calibrate --host-step); "
              "a step of another size is said once as a warning. 0: not stated",
