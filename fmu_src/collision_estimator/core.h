@@ -62,8 +62,8 @@ typedef struct {
     int32_t host_primed;
     double host_t, host_cur, host_pos;
     /* adaptation: the acceleration regressor's filter (v_prev, its state), the weighted sums A (packed upper
-     * triangle) and b, the terms theta = A^-1 b, the tracked variance (detector 1: the innovation's; detector 0: F_col's), the variance of each filter's
-     * sum / norm, whether the last test was quiet */
+     * triangle) and b, the terms theta = A^-1 b, the tracked variance (detector 1: the innovation's;
+     * detector 0: F_col's), the variance of each filter's sum / norm, whether the last test was quiet */
     double adapt_vprev, adapt_sa, adapt_info[EST_ADAPT_INFO], adapt_vec[EST_ADAPT_TERMS];
     double adapt_theta[EST_ADAPT_TERMS], adapt_var, adapt_fvar[EST_GLR_FILTERS];
     int32_t adapt_quiet;
