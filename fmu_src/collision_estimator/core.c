@@ -439,7 +439,7 @@ typedef struct {
 DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref, double position, SampleFront *o)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
-    double f_in, f_f, vel, w, y, f_l, sgn, f_col, f_nom = 0.0, acc = 0.0, phi[EST_ADAPT_TERMS];
+    double f_in, f_f, vel, w, y, f_l, sgn, f_col, f_nom = 0.0, acc = 0.0, phi[EST_ADAPT_TERMS], scale = 1.0;
     int64_t n;
 
     if (!s->primed) prime(s, current_ref, position);
@@ -515,7 +515,13 @@ DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref,
         /* quiet (the next sample may learn): this sample's estimate stayed within the guard (detector 0 with
          * F_col's sigma tracked: in the tracked scale, as its thresholds) */
         double d = f_col - s->adapt_mid;
-        if (s->adapt_sigma0 > 0.0) d = d * (s->adapt_sigma0 / sqrt(s->adapt_var));
+        if (s->adapt_sigma0 > 0.0) {
+            /* detector 0: scale = sigma0 / sqrt(var) (this sample's, before it learns: the test's below);
+             * var += w ((F_col - mid)^2 - var) where learning (the paper rule's mu +- k sigma, sigma tracked) */
+            scale = s->adapt_sigma0 / sqrt(s->adapt_var);
+            if (o->learn) s->adapt_var = s->adapt_var + s->adapt_weight * (d * d - s->adapt_var);
+            d = d * scale;
+        }
         s->adapt_quiet = -s->adapt_guard < d && d < s->adapt_guard;
     }
     if (cutting) {
@@ -539,16 +545,8 @@ DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref,
     } else {
         o->test = f_col;
     }
-    if (s->adapt_sigma0 > 0.0) {
-        /* detector 0: test = mid + (test - mid) sigma0 / sqrt(var); var += w ((F_col - mid)^2 - var) where
-         * learning (the paper rule's mu +- k sigma with sigma tracked) */
-        const double mid = s->adapt_mid;
-        o->test = mid + (o->test - mid) * (s->adapt_sigma0 / sqrt(s->adapt_var));
-        if (o->learn) {
-            const double e = f_col - mid;
-            s->adapt_var = s->adapt_var + s->adapt_weight * (e * e - s->adapt_var);
-        }
-    }
+    /* detector 0: test = mid + (test - mid) sigma0 / sqrt(var), in the calibration's units */
+    if (s->adapt_sigma0 > 0.0) o->test = s->adapt_mid + (o->test - s->adapt_mid) * scale;
 }
 
 /* CollisionEstimator.adaptation: the learnt offset, the ratios to nominal (theta_i in bands of nominal_i:

@@ -879,7 +879,12 @@ class CollisionEstimator:
             # with F_col's sigma tracked: in the tracked scale, as its thresholds)
             d = f_col - self._a_mid
             if self._a_sigma0 > 0.0:
-                d = d * (self._a_sigma0 / math.sqrt(self._var))
+                # detector 0: scale = sigma0 / sqrt(var) (this sample's, before it learns: the test's below);
+                # var += w ((F_col - mid)^2 - var) where learning (the paper rule's mu +- k sigma, sigma tracked)
+                scale = self._a_sigma0 / math.sqrt(self._var)
+                if learn:
+                    self._var = self._var + self._a_w * (d * d - self._var)
+                d = d * scale
             self._quiet = -self._a_guard < d < self._a_guard
         up_ok = lo_ok = True
         if cutting:
@@ -897,13 +902,8 @@ class CollisionEstimator:
         else:
             test = f_col
         if self._a_sigma0 > 0.0:
-            # detector 0: test = mid + (test - mid) sigma0 / sqrt(var); var += w ((F_col - mid)^2 - var) where
-            # learning (the paper rule's mu +- k sigma with sigma tracked)
-            mid = self._a_mid
-            test = mid + (test - mid) * (self._a_sigma0 / math.sqrt(self._var))
-            if self._learn:
-                e = f_col - mid
-                self._var = self._var + self._a_w * (e * e - self._var)
+            # detector 0: test = mid + (test - mid) sigma0 / sqrt(var), in the calibration's units
+            test = self._a_mid + (test - self._a_mid) * scale
         if acknowledge:
             self._latched = False
             self._det_index = -1
