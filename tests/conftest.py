@@ -30,14 +30,12 @@ def nc_fmu(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def lib(tmp_path_factory):
-    """The estimator's offline C library (dobguard.fmi.corelib) built into a temporary folder."""
+    """The estimator's offline C library (dobguard.fmi.corelib) built into a temporary folder (a compile
+    error fails the tests that use it: native_or_skip)."""
     from dobguard.fmi import corelib
-    from dobguard.fmi.nativebuild import NativeBuildError
 
-    try:
-        return corelib.build_library(tmp_path_factory.mktemp("corelib"))
-    except NativeBuildError as exc:
-        pytest.skip(f"no C compiler: {exc}")
+    dest = tmp_path_factory.mktemp("corelib")
+    return native_or_skip(lambda: corelib.build_library(dest))
 
 
 def native_or_skip(build):

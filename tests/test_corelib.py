@@ -242,3 +242,69 @@ def test_the_screen_counts_what_the_exact_bank_counts(lib, monkeypatch, levels):
     assert screened == exact and s_state == e_state
     assert min(exact[0]) > 0 and exact[1] > 0  # alarms at every level and of the estimator
     assert e_exact == 600_000 and s_exact < 600_000 * (0.8 if min(levels) < 3 else 0.2)
+
+
+#: a budget calibration's whitening of x (dobguard calibrate --budget, rounded): the AR(12) of the idle F_col^
+BUDGET_WHITENING = {f"whiten_{i + 1}": a for i, a in enumerate(
+    (1.52159, -0.05983, -0.40879, -0.20261, 0.01692, 0.08581, 0.05089, 0.00560, -0.01241, -0.01269, -0.00164,
+     0.00345))}
+
+
+def screen_residuals(taps, kind, m=1024, seed=3):
+    """127 + m residuals for the screen's bound: white, or built to defeat it (each long filter's taps
+    beyond the screen's head line up with the window of a sample, scaled to the largest residual the
+    screen takes, and the same taps minus their straight line, what the bound's miss term is for)."""
+    rng = np.random.default_rng(seed)
+    r = rng.standard_normal(127 + m)
+    if kind == "white":
+        return r
+    r *= 0.5
+    at = 127 + 40
+    for window, q, _ in taps:
+        if window < 24:
+            continue
+        q = np.asarray(q)
+        tail = q.copy()
+        j = np.arange(16, window)
+        line = np.polyval(np.polyfit(j - 16, q[16:], 1), j - 16)
+        tail[16:] = q[16:] - line
+        for shape in (q, tail):
+            if at + 128 > r.size:
+                break
+            seg = shape[:window] / np.abs(shape[:window]).max() * (60.0 if kind == "large" else 3.0)
+            r[at - window + 1:at + 1] = seg * rng.choice((-1.0, 1.0))
+            at += 150
+    return np.clip(r, -63.9, 63.9)
+
+
+@pytest.mark.parametrize("kind", ["white", "aligned", "large"])
+@pytest.mark.parametrize("whitening", [GLR, BUDGET_WHITENING], ids=("short", "budget"))
+def test_the_screens_bound_holds_against_the_exact_statistic(lib, monkeypatch, whitening, kind):
+    """The screen's bound on detector 1's |T| (the head's taps in float, the long windows' tails as a
+    line plus what the line misses) against the exact statistic of every sample, each filter's
+    sum in float64 here (numpy, independent of the C code's order): |T| <= bound + 0.01 always,
+    on white residuals, on residuals shaped like the filters' taps and their distance from the line
+    (where Cauchy-Schwarz is tight), and at the largest residuals it takes; and on white residuals
+    the bound is close enough to be useful (within 0.25 of |T| at the median)."""
+    monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
+    params = {**GLR, **whitening}
+    core = CollisionEstimator(**params)
+    est = corelib.NativeEstimator(**params)
+    r = screen_residuals(core.bank, kind)
+    m = r.size - 127
+    bound = np.empty(m)
+    assert lib_call(est, r, m, bound) == 0
+    # T_k = max over filters of |sum_j q_j r[k - L + 1 + j]| / norm
+    exact = np.zeros(m)
+    for window, taps, norm in core.bank:
+        sums = np.correlate(r, np.asarray(taps), mode="valid")[128 - window:128 - window + m]
+        exact = np.maximum(exact, np.abs(sums) / norm)
+    assert np.all(exact <= bound + 0.01), float(np.max(exact - bound))
+    if kind == "white":
+        assert np.median(bound - exact) < 0.25
+    else:
+        assert np.max(exact) > 5.0  # shaped to reach a counted level
+
+
+def lib_call(est, r, m, bound):
+    return est._lib.est_screen_bound(est._state, np.ascontiguousarray(r), m, bound)

@@ -573,11 +573,11 @@ static void adapt_outputs(const ModelState *s, ModelVars *v)
     v->model_health = health;
 }
 
-/* CollisionEstimator.step, last part: the decision on the tested value, and the outputs */
-DOB_INLINE void sample_back(ModelState *s, ModelVars *v, const SampleFront *o)
+/* CollisionEstimator.step, last part: the decision on the tested value (acknowledge: this sample's input) */
+DOB_INLINE void sample_decide(ModelState *s, int32_t acknowledge, const SampleFront *o)
 {
     const int64_t n = o->n;
-    if (v->acknowledge) {
+    if (acknowledge) {
         s->latched = 0;
         s->detection_index = -1;
         s->run_up = s->run_lo = 0;
@@ -595,6 +595,11 @@ DOB_INLINE void sample_back(ModelState *s, ModelVars *v, const SampleFront *o)
     } else {
         s->run_up = s->run_lo = 0;
     }
+}
+
+/* The outputs after a sample (offline.c writes them after a block's last) */
+DOB_INLINE void sample_outputs(const ModelState *s, ModelVars *v, const SampleFront *o)
+{
     v->force_disturbance = o->f_l;
     v->force_collision = o->f_col;
     v->velocity = o->vel;
@@ -617,7 +622,8 @@ static void sample(ModelState *s, ModelVars *v, double current_ref, double posit
         const double t = glr_step(s, o.bank_in, o.n, o.mute, o.learn);
         if (o.bank) o.test = t;
     }
-    sample_back(s, v, &o);
+    sample_decide(s, v->acknowledge, &o);
+    sample_outputs(s, v, &o);
     adapt_outputs(s, v);
 }
 

@@ -129,6 +129,11 @@ EST_EXPORT int64_t est_sample_index(const ModelState *s)
  * a pass of the bank (the float one's 4 x 8) */
 #define OFF_BLOCK 1024
 #define OFF_MAX_ONSETS 32
+/* The screen's head: the first OFF_HEAD taps of every filter in float, exactly; the windows up to it are those
+ * taps (OFF_HEAD_WINDOWS windows, OFF_HEAD_FILTERS filters), the longer ones add a bounded tail (screen_tails) */
+#define OFF_HEAD 16
+#define OFF_HEAD_WINDOWS 8
+#define OFF_HEAD_FILTERS (2 * OFF_HEAD_WINDOWS - 1)
 /* the residuals a block reads: the 127 before it, its own, and zeros for the last onsets' unused taps */
 #define OFF_EXT (EST_GLR_HISTORY - 1 + OFF_BLOCK + EST_GLR_HISTORY + OFF_MAX_ONSETS)
 
@@ -139,8 +144,12 @@ typedef struct {
     double ext[OFF_EXT];
     /* each filter's sum at each sample of the block, then the statistic */
     double sums[EST_GLR_FILTERS][OFF_BLOCK];
-    /* the screen (idle_count): the residuals and sums in float, each sample's bound */
-    float ext32[OFF_EXT], sums32[EST_GLR_FILTERS][OFF_BLOCK], top32[OFF_BLOCK];
+    /* the screen (idle_count): the residuals and the head's sums in float (by sample, and the head's whole sums
+     * by onset), the residuals' prefix sums, each sample's bound */
+    float ext32[OFF_EXT], sums32[OFF_HEAD_FILTERS][OFF_BLOCK], head32[2][OFF_EXT], top32[OFF_BLOCK];
+    double prefix[3][OFF_EXT + 1], top[OFF_BLOCK];
+    /* the long windows' lines (screen_setup): per window, step and ramp, c0, c1, 1 / norm and the miss's factor */
+    double line[EST_GLR_WINDOWS - OFF_HEAD_WINDOWS][2][4];
     /* the samples whose statistic the screen left to the exact bank */
     int64_t exact;
     /* the state at the start of a block the adaptation runs as one (run_block) */
@@ -196,16 +205,17 @@ typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
 
 /* name(s, wk, m): the sums of samples [0, m) from wk->ext_field into wk->sums_field (window 1 has a step
  * and no ramp: filter_of_window) */
-#define OFF_DEFINE_BANK(name, Real, Vec, W, ext_field, sums_field) \
+#define OFF_DEFINE_BANK(name, Real, Vec, W, ext_field, sums_field, TAPS, heads) \
     DOB_INLINE void name(const ModelState *s, Work *wk, int m) \
     { \
         const Real *ext = wk->ext_field; \
         Real (*sums)[OFF_BLOCK] = wk->sums_field; \
+        Real (*head)[OFF_EXT] = heads; \
         int o0, j, w, i; \
         for (o0 = 0; o0 < EST_GLR_HISTORY - 1 + m; o0 += 4 * (W)) { \
             Real out_s[4 * (W)], out_r[4 * (W)]; \
             OFF_ACC_DECL(Real, Vec, W); \
-            for (j = 0, w = 0; j < EST_GLR_HISTORY; ++j) { \
+            for (j = 0, w = 0; j < (TAPS); ++j) { \
                 const Real qs = (Real)s->shape[0][j], qr = (Real)s->shape[1][j]; \
                 OFF_ACC_STEP(Real, Vec, W, ext + o0 + j, qs, qr); \
                 if (j + 1 == GLR_WINDOWS[w]) { \
@@ -224,11 +234,18 @@ typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
                     ++w; \
                 } \
             } \
+            /* the head's whole sums by onset (o0 + 4 W <= 127 + m + 31 < OFF_EXT) */ \
+            if (head) { \
+                memcpy(&head[0][o0], out_s, sizeof out_s); \
+                memcpy(&head[1][o0], out_r, sizeof out_r); \
+            } \
         } \
     }
 
-OFF_DEFINE_BANK(bank_sums_body, double, Lanes, 4, ext, sums)
-OFF_DEFINE_BANK(bank_pass32, float, Lanes8, 8, ext32, sums32)
+/* the exact bank (all 128 taps), and the screen's head in float (OFF_HEAD taps; OFF_HEAD is a window's length,
+ * so out_s and out_r hold the head's sums at the end of the pass) */
+OFF_DEFINE_BANK(bank_sums_body, double, Lanes, 4, ext, sums, EST_GLR_HISTORY, (double (*)[OFF_EXT])NULL)
+OFF_DEFINE_BANK(bank_pass32, float, Lanes8, 8, ext32, sums32, OFF_HEAD, wk->head32)
 
 static void bank_sums_generic(const ModelState *s, Work *wk, int m) { bank_sums_body(s, wk, m); }
 
@@ -381,21 +398,68 @@ static void select_adapt(ModelState *s, Work *wk, int m)
 /* ------------------------------------------------------------------------------------------------ */
 /* The screen of idle_count: which samples' statistic is certainly below every level counted         */
 
-/* A sample whose float estimate of the statistic is below level - OFF_SCREEN_MARGIN is below the level:
- * with |r| <= OFF_SCREEN_R_MAX over the block, the float sums' error is at most
- * gamma_130 sum_j |q_j r_j| <= 7.8e-6 |q| |r_window| (Cauchy-Schwarz; |r_window| <= 64 sqrt(128) = 724),
- * i.e. below 0.006 on the statistic, and the division's and conversions' a few float roundings more. */
+/* A sample whose bound on the statistic is below level - OFF_SCREEN_MARGIN is below the level.  The bound of a
+ * filter is |its estimate| / norm plus what the estimate may miss:
+ * - windows up to OFF_HEAD taps: the estimate is the float sum.  With |r| <= OFF_SCREEN_R_MAX over the block its
+ *   error is at most gamma_18 sum_j |q_j r_j| <= 1.1e-6 |q| |r_window| (Cauchy-Schwarz; |r_window| <= 64 sqrt(128)
+ *   = 724), i.e. below 0.001 on the statistic, and the division's and conversions' a few float roundings more;
+ * - longer windows: the head's float sum (the same error) plus the taps beyond it as their least-squares line
+ *   c0 + c1 (j - OFF_HEAD), summed from the residuals' prefix sums in double (below 1e-4 on the statistic for
+ *   these sums' lengths and magnitudes), plus |q_tail - line| |r_window| for what the line misses (Cauchy-Schwarz
+ *   again, |r_window| from the prefix sum of squares: the largest of the block's windows).  A loose bound costs
+ *   little: the samples it cannot clear take the exact bank, about one in a thousand at 5 sigma.
+ * The margin covers the roundings; the taps' distance from their line is in the bound itself. */
 #define OFF_SCREEN_MARGIN 0.01
 #define OFF_SCREEN_R_MAX 64.0
 
-/* the bank in float into wk->sums32 (32 onsets a pass), then each sample's estimate of max |sum / norm| */
+/* The least-squares line through filter f's taps beyond the head, c0 + c1 (j - OFF_HEAD) for j in
+ * [OFF_HEAD, L), and the norm of the taps' distance from it (rounded up) */
+static void screen_line(const ModelState *s, int f, double *c0, double *c1, double *miss)
+{
+    const double *q = s->shape[s->filter_ramp[f]];
+    const int n = s->filter_window[f] - OFF_HEAD;
+    double sx = 0.0, sxx = 0.0, sy = 0.0, sxy = 0.0, det, ss = 0.0;
+    int j;
+    for (j = 0; j < n; ++j) {
+        sx += j;
+        sxx += (double)j * j;
+        sy += q[OFF_HEAD + j];
+        sxy += j * q[OFF_HEAD + j];
+    }
+    det = n * sxx - sx * sx;
+    *c1 = (n * sxy - sx * sy) / det;
+    *c0 = (sy - *c1 * sx) / n;
+    for (j = 0; j < n; ++j) {
+        const double d = q[OFF_HEAD + j] - (*c0 + *c1 * j);
+        ss += d * d;
+    }
+    /* (the sum's relative rounding is below 1e-13: a millionth more is an upper bound) */
+    *miss = sqrt(ss) * (1.0 + 1e-6) + 1e-12;
+}
+
+/* The long windows' lines, once per idle_count (they depend on the taps only) */
+static void screen_setup(const ModelState *s, Work *wk)
+{
+    int w, r;
+    for (w = OFF_HEAD_WINDOWS; w < EST_GLR_WINDOWS; ++w) {
+        for (r = 0; r < 2; ++r) {
+            const int f = filter_of_window(w) + r;
+            double *line = wk->line[w - OFF_HEAD_WINDOWS][r];
+            screen_line(s, f, &line[0], &line[1], &line[3]);
+            line[2] = 1.0 / s->filter_norm[f];
+            line[3] = line[3] * line[2] * (1.0 + 1e-12);
+        }
+    }
+}
+
+/* The head in float into wk->sums32 and wk->head32 (32 onsets a pass), then each sample's bound on the head
+ * windows' max |sum / norm| into wk->top32 */
 DOB_INLINE void bank_sums32_body(const ModelState *s, Work *wk, int m)
 {
     int i, j;
     bank_pass32(s, wk, m);
-    /* each sample's estimate of max |sum / norm| */
     for (i = 0; i < m; ++i) wk->top32[i] = 0.0f;
-    for (j = 0; j < EST_GLR_FILTERS; ++j) {
+    for (j = 0; j < OFF_HEAD_FILTERS; ++j) {
         const float inv = (float)(1.0 / s->filter_norm[j]);
         i = 0;
 #ifdef OFF_VECTORS
@@ -423,12 +487,106 @@ DOB_INLINE void bank_sums32_body(const ModelState *s, Work *wk, int m)
     }
 }
 
-static void bank_sums32_generic(const ModelState *s, Work *wk, int m) { bank_sums32_body(s, wk, m); }
+/* Each sample's bound into wk->top: the head windows' (top32) and the long windows' (the head's sum by onset,
+ * the line over the tail, the miss) */
+DOB_INLINE void screen_tails_body(Work *wk, int m)
+{
+    const double *ext = wk->ext;
+    double *p0 = wk->prefix[0], *p1 = wk->prefix[1], *p2 = wk->prefix[2];
+    double e2 = 0.0, window;
+    int i, w;
+    /* prefix sums from the block's first residual (index 0: its 127 predecessors' oldest) */
+    p0[0] = p1[0] = p2[0] = 0.0;
+    for (i = 0; i < EST_GLR_HISTORY - 1 + m; ++i) {
+        p0[i + 1] = p0[i] + ext[i];
+        p1[i + 1] = p1[i] + i * ext[i];
+        p2[i + 1] = p2[i] + ext[i] * ext[i];
+    }
+    /* |r_window| over each sample's last 128 residuals, the block's largest (the sums' rounding below 1e-5) */
+    for (i = 0; i < m; ++i) {
+        const double d = p2[EST_GLR_HISTORY + i] - p2[i];
+        e2 = d > e2 ? d : e2;
+    }
+    window = sqrt(e2 + 1e-5);
+    i = 0;
+#ifdef OFF_VECTORS
+    {
+        /* the loop below, four samples side by side */
+        typedef float Floats4 __attribute__((vector_size(4 * sizeof(float))));
+        typedef int64_t Mask __attribute__((vector_size(4 * sizeof(int64_t))));
+        const Mask magnitude = {INT64_MAX, INT64_MAX, INT64_MAX, INT64_MAX};
+        const Lanes steps = {0.0, 1.0, 2.0, 3.0};
+        double misses[EST_GLR_WINDOWS - OFF_HEAD_WINDOWS][2];
+        for (w = 0; w < EST_GLR_WINDOWS - OFF_HEAD_WINDOWS; ++w) {
+            misses[w][0] = wk->line[w][0][3] * window;
+            misses[w][1] = wk->line[w][1][3] * window;
+        }
+        for (; i + 4 <= m; i += 4) {
+            /* four running maxima (step and ramp, odd and even windows): no chain through all twelve */
+            Lanes a0, a1, top, tops[4];
+            Floats4 h;
+            memcpy(&a0, &p0[EST_GLR_HISTORY + i], sizeof a0);
+            memcpy(&a1, &p1[EST_GLR_HISTORY + i], sizeof a1);
+            memcpy(&h, &wk->top32[i], sizeof h);
+            tops[0] = tops[1] = tops[2] = tops[3] = __builtin_convertvector(h, Lanes);
+            for (w = OFF_HEAD_WINDOWS; w < EST_GLR_WINDOWS; ++w) {
+                /* sample i's window starts at onset o (ext's index); its tail is ext[o + OFF_HEAD .. o + L) */
+                const int o = EST_GLR_HISTORY + i - GLR_WINDOWS[w];
+                double (*line)[4] = wk->line[w - OFF_HEAD_WINDOWS];
+                Lanes b, s0, s1, t;
+                Mask more;
+                int r;
+                memcpy(&b, &p0[o + OFF_HEAD], sizeof b);
+                s0 = a0 - b;
+                memcpy(&b, &p1[o + OFF_HEAD], sizeof b);
+                s1 = (a1 - b) - ((double)(o + OFF_HEAD) + steps) * s0;
+                for (r = 0; r < 2; ++r) {
+                    Lanes *acc = &tops[2 * (w & 1) + r];
+                    memcpy(&h, &wk->head32[r][o], sizeof h);
+                    t = __builtin_convertvector(h, Lanes) + line[r][0] * s0 + line[r][1] * s1;
+                    t = (Lanes)((Mask)t & magnitude) * line[r][2] + misses[w - OFF_HEAD_WINDOWS][r];
+                    more = t > *acc;
+                    *acc = (Lanes)(((Mask)t & more) | ((Mask)*acc & ~more));
+                }
+            }
+            for (w = 1; w < 4; ++w) {
+                const Mask more = tops[w] > tops[0];
+                tops[0] = (Lanes)(((Mask)tops[w] & more) | ((Mask)tops[0] & ~more));
+            }
+            top = tops[0];
+            memcpy(&wk->top[i], &top, sizeof top);
+        }
+    }
+#endif
+    for (; i < m; ++i) {
+        double top = (double)wk->top32[i];
+        for (w = OFF_HEAD_WINDOWS; w < EST_GLR_WINDOWS; ++w) {
+            const int o = EST_GLR_HISTORY + i - GLR_WINDOWS[w];
+            double (*line)[4] = wk->line[w - OFF_HEAD_WINDOWS];
+            const double s0 = p0[EST_GLR_HISTORY + i] - p0[o + OFF_HEAD];
+            const double s1 = (p1[EST_GLR_HISTORY + i] - p1[o + OFF_HEAD]) - (double)(o + OFF_HEAD) * s0;
+            int r;
+            for (r = 0; r < 2; ++r) {
+                const double t = fabs((double)wk->head32[r][o] + line[r][0] * s0 + line[r][1] * s1) * line[r][2]
+                                 + line[r][3] * window;
+                top = t > top ? t : top;
+            }
+        }
+        wk->top[i] = top;
+    }
+}
+
+static void bank_sums32_generic(const ModelState *s, Work *wk, int m)
+{
+    bank_sums32_body(s, wk, m);
+    screen_tails_body(wk, m);
+}
 
 #ifdef OFF_HAVE_AVX2
 __attribute__((target("avx2"))) static void bank_sums32_avx2(const ModelState *s, Work *wk, int m)
 {
     bank_sums32_body(s, wk, m);
+    screen_tails_body(wk, m);
 }
 #endif
 
@@ -452,7 +610,7 @@ static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
         bank_sums32_generic(s, wk, m);
     for (i = 0; i < m; ++i) {
         /* the last sample's exactly too: it is the state's statistic */
-        if ((double)wk->top32[i] < cut && i < m - 1) {
+        if (wk->top[i] < cut && i < m - 1) {
             wk->stat[i] = 0.0;
         } else {
             wk->stat[i] = glr_statistic(s, ext + EST_GLR_HISTORY + i);
@@ -460,6 +618,36 @@ static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
         }
     }
     return 1;
+}
+
+/* The screen's bound for samples [0, m) of residuals r (its 127 predecessors first, then the m samples'; each
+ * |r| <= OFF_SCREEN_R_MAX): what screen_statistic compares with the level, so a test can hold it against the
+ * exact statistic (|T| <= bound + OFF_SCREEN_MARGIN).  0, or -1 (m beyond a block, a residual beyond the bound,
+ * no memory), -2 for an estimator without detector 1. */
+EST_EXPORT int est_screen_bound(const ModelState *s, const double *r, int m, double *bound)
+{
+    Work *wk;
+    int i;
+    if (!s->glr) return -2;
+    if (m < 1 || m > OFF_BLOCK) return -1;
+    for (i = 0; i < EST_GLR_HISTORY - 1 + m; ++i) {
+        if (!(fabs(r[i]) <= OFF_SCREEN_R_MAX)) return -1;
+    }
+    wk = (Work *)malloc(sizeof(Work));
+    if (!wk) return -1;
+    memcpy(wk->ext, r, (size_t)(EST_GLR_HISTORY - 1 + m) * sizeof(double));
+    for (i = EST_GLR_HISTORY - 1 + m; i < OFF_EXT; ++i) wk->ext[i] = 0.0;
+    for (i = 0; i < OFF_EXT; ++i) wk->ext32[i] = (float)wk->ext[i];
+    screen_setup(s, wk);
+#ifdef OFF_HAVE_AVX2
+    if (__builtin_cpu_supports("avx2"))
+        bank_sums32_avx2(s, wk, m);
+    else
+#endif
+        bank_sums32_generic(s, wk, m);
+    memcpy(bound, wk->top, (size_t)m * sizeof(double));
+    free(wk);
+    return 0;
 }
 
 /* The acknowledge input of the next sample: ack's, or with auto_ack (an operator acknowledging each
@@ -501,7 +689,7 @@ static void serial_block(ModelState *s, ModelVars *v, Work *wk, const double *cu
  *
  * With the adaptation, a sample's model depends on the samples before it only through the state its front
  * part leaves (sample_front: the learnt terms, and whether the estimate was quiet) and through the latched
- * alarm, which sample_back sets.  So the block runs as one as long as no alarm latches: it starts from an
+ * alarm, which sample_decide sets.  So the block runs as one as long as no alarm latches: it starts from an
  * unlatched state with no acknowledge in it, and if a detection latches the alarm before the block's last
  * sample the state goes back to the block's start and the block runs sample by sample (serial_block).  The
  * same bits either way; detections are rare where speed matters (hours of idle feeding). */
@@ -581,15 +769,13 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
         }
         s->rpos = (int32_t)((s->rpos + m) % EST_GLR_HISTORY);
     }
-    /* 4. the decisions and outputs, sample by sample */
+    /* 4. the decisions and the outputs wanted, sample by sample; v's as m sample() calls leave it, at the end */
     for (i = 0; i < m; ++i) {
         SampleFront *o = &wk->front[i];
         const int64_t count = s->detection_count;
-        s->statistic = wk->stat[i];
+        const int32_t acknowledge = next_ack(s, ack, i, auto_ack);
         if (o->bank) o->test = wk->stat[i];
-        v->acknowledge = next_ack(s, ack, i, auto_ack);
-        v->cutting = cut ? cut[i] != 0 : 0;
-        sample_back(s, v, o);
+        sample_decide(s, acknowledge, o);
         if (speculate && s->latched && i < m - 1) {
             /* an alarm latched inside the block: the samples after it learn nothing; again, one by one */
             *s = wk->snap;
@@ -597,16 +783,20 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
                          detected);
             return;
         }
+        if (i == m - 1) v->acknowledge = acknowledge;
         wk->f_col[i] = o->f_col;
         wk->vel[i] = o->vel;
         if (f_dist) f_dist[i] = o->f_l;
         if (f_col) f_col[i] = o->f_col;
         if (vel) vel[i] = o->vel;
         if (stat) stat[i] = wk->stat[i];
-        if (collision) collision[i] = (uint8_t)(v->collision != 0);
-        if (exceeding) exceeding[i] = (uint8_t)(v->exceeding != 0);
+        if (collision) collision[i] = (uint8_t)(s->latched != 0);
+        if (exceeding) exceeding[i] = (uint8_t)(s->run_up > 0 || s->run_lo > 0);
         if (detected) detected[i] = (uint8_t)(s->detection_count != count);
     }
+    s->statistic = wk->stat[m - 1];
+    v->cutting = cut ? cut[m - 1] != 0 : 0;
+    sample_outputs(s, v, &wk->front[m - 1]);
 }
 
 /* n samples: inputs per sample (ack and cut may be NULL: never), outputs per sample, detected[k] = 1
@@ -644,6 +834,158 @@ typedef struct bitgen {
 } bitgen_t;
 double random_standard_normal(bitgen_t *bitgen_state);
 
+/* numpy's standard normal deviate with its common case inline.  random_standard_normal draws one 64-bit word r
+ * and, 99 % of the time, returns +-(rabs wi[idx]) at once: idx = r & 0xff, the sign bit r >> 8 & 1, the 52 bits
+ * rabs = r >> 9, when rabs < ki[idx].  The tables are numpy's own, read off random_standard_normal itself by
+ * words scripted for it (zig_tables); every other word goes to random_standard_normal, which is given the same
+ * word first (Replay), so each deviate is numpy's, bit for bit.  zig_tables checks the inline case against
+ * random_standard_normal on scripted words before it is used at all (ok = 0: every deviate from numpy). */
+typedef struct {
+    uint64_t ki[256];
+    double wi[256];
+    int ok;
+} ZigTables;
+
+/* A bit generator that gives `word` first, then the caller's (real), or scripted values where real is NULL
+ * (zig_tables: each further draw counted in `extra`; 0 and 0.5 end numpy's loops at once) */
+typedef struct {
+    bitgen_t gen;
+    bitgen_t *real;
+    uint64_t word;
+    int pending, extra;
+} Replay;
+
+static uint64_t replay_uint64(void *st)
+{
+    Replay *rp = (Replay *)st;
+    if (rp->pending) {
+        rp->pending = 0;
+        return rp->word;
+    }
+    if (rp->real) return rp->real->next_uint64(rp->real->state);
+    rp->extra += 1;
+    return 0;
+}
+
+static uint32_t replay_uint32(void *st)
+{
+    Replay *rp = (Replay *)st;
+    if (rp->real) return rp->real->next_uint32(rp->real->state);
+    rp->extra += 1;
+    return 0;
+}
+
+static double replay_double(void *st)
+{
+    Replay *rp = (Replay *)st;
+    if (rp->real) return rp->real->next_double(rp->real->state);
+    rp->extra += 1;
+    return 0.5;
+}
+
+static void replay_init(Replay *rp, bitgen_t *real)
+{
+    rp->gen.state = rp;
+    rp->gen.next_uint64 = replay_uint64;
+    rp->gen.next_uint32 = replay_uint32;
+    rp->gen.next_double = replay_double;
+    rp->gen.next_raw = replay_uint64;
+    rp->real = real;
+    rp->pending = rp->extra = 0;
+    rp->word = 0;
+}
+
+/* numpy's deviate for the word r alone (*fast: 1 where it needed no other draw) */
+static double zig_numpy(Replay *probe, uint64_t r, int *fast)
+{
+    double x;
+    probe->word = r;
+    probe->pending = 1;
+    probe->extra = 0;
+    x = random_standard_normal(&probe->gen);
+    *fast = !probe->pending && probe->extra == 0;
+    return x;
+}
+
+#define ZIG_MANTISSA 0x000fffffffffffffULL
+
+/* the inline case: 1 and *x where the word r needs nothing more */
+DOB_INLINE int zig_inline(const ZigTables *z, uint64_t r, double *x)
+{
+    const int idx = (int)(r & 0xff);
+    const uint64_t rabs = (r >> 9) & ZIG_MANTISSA;
+    double v;
+    uint64_t bits;
+    if (!(rabs < z->ki[idx])) return 0;
+    /* rabs < 2^52: exact as a signed integer too; -v is v with its sign bit flipped (no branch on a random bit) */
+    v = (double)(int64_t)rabs * z->wi[idx];
+    memcpy(&bits, &v, sizeof bits);
+    bits ^= ((r >> 8) & 1) << 63;
+    memcpy(x, &bits, sizeof bits);
+    return 1;
+}
+
+/* The tables read off numpy's function (ki: the least rabs it does not return at once, by bisection; 0 where it
+ * never does; wi: the deviate of rabs = 1), then checked on 4096 pseudo-random words and the words beside each ki */
+static void zig_tables(ZigTables *z)
+{
+    Replay probe;
+    uint64_t seed = 0x9E3779B97F4A7C15ULL;
+    int idx, i, fast;
+    replay_init(&probe, NULL);
+    z->ok = 0;
+    for (idx = 0; idx < 256; ++idx) {
+        /* fast at lo, not at hi (hi past the last rabs counts as not) */
+        uint64_t lo = 0, hi = ZIG_MANTISSA + 1;
+        zig_numpy(&probe, (uint64_t)idx, &fast);
+        if (!fast) hi = 0;
+        while (hi - lo > 1) {
+            const uint64_t mid = lo + (hi - lo) / 2;
+            zig_numpy(&probe, (mid << 9) | (uint64_t)idx, &fast);
+            if (fast) lo = mid;
+            else hi = mid;
+        }
+        z->ki[idx] = hi;
+        /* (with ki <= 1 only rabs = 0 is inline, whose deviate is +-0 for any finite wi) */
+        z->wi[idx] = hi > 1 ? zig_numpy(&probe, (1ULL << 9) | (uint64_t)idx, &fast) : 0.0;
+    }
+    for (i = 0; i < 4096 + 4 * 256; ++i) {
+        uint64_t r;
+        double mine = 0.0, theirs;
+        int inline_case;
+        if (i < 4096) {
+            /* splitmix64 */
+            uint64_t t = (seed += 0x9E3779B97F4A7C15ULL);
+            t = (t ^ (t >> 30)) * 0xBF58476D1CE4E5B9ULL;
+            t = (t ^ (t >> 27)) * 0x94D049BB133111EBULL;
+            r = t ^ (t >> 31);
+        } else {
+            /* rabs = ki - 1 and ki, each sign */
+            const int k = i - 4096, at = k / 4;
+            const uint64_t rabs = (z->ki[at] - 1 + (uint64_t)(k & 1)) & ZIG_MANTISSA;
+            r = (rabs << 9) | ((uint64_t)((k >> 1) & 1) << 8) | (uint64_t)at;
+        }
+        inline_case = zig_inline(z, r, &mine);
+        theirs = zig_numpy(&probe, r, &fast);
+        if (inline_case != fast || (fast && memcmp(&mine, &theirs, sizeof mine) != 0)) return;
+    }
+    z->ok = 1;
+}
+
+/* The next deviate of the caller's generator: numpy's random_standard_normal, its common case inline */
+DOB_INLINE double zig_normal(const ZigTables *z, Replay *rp, bitgen_t *bitgen)
+{
+    uint64_t r;
+    double x;
+    if (!z->ok) return random_standard_normal(bitgen);
+    r = bitgen->next_uint64(bitgen->state);
+    if (zig_inline(z, r, &x)) return x;
+    rp->real = bitgen;
+    rp->word = r;
+    rp->pending = 1;
+    return random_standard_normal(&rp->gen);
+}
+
 #define IDLE_MAX_SECTIONS 8
 /* fastpath.RIPPLE_BLOCK */
 #define IDLE_RIPPLE_BLOCK 256
@@ -675,34 +1017,43 @@ DOB_INLINE double sos_section(const double *c, double *z, double x)
     return y;
 }
 
-/* FastIdle.chunk for m samples: current reference [A] and encoder position [m] */
-DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
+/* FastIdle.chunk for m <= OFF_BLOCK samples: current reference [A] and encoder position [m].  Three passes,
+ * each sample's arithmetic as before: the block's normal deviates first (the same calls in the same order,
+ * so the recursions' states stay in registers: a call would spill them every sample), then the recursions,
+ * then the encoder, which depends on no state (side by side in vector lanes). */
+DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, const ZigTables *zig, int m, double *cur,
+                                 double *pos)
 {
     const double two_pi = 2.0 * EST_PI;
     double z = g->noise_a * g->noise_state, noise = g->noise_state, sin_b = 0.0, cos_b = 1.0;
     /* the sections' states and coefficients here, not behind g (the compiler keeps them close) */
     double zl[2][IDLE_MAX_SECTIONS][2], c[2][IDLE_MAX_SECTIONS][6];
+    /* the deviates, then the position before the encoder */
+    double white[OFF_BLOCK], p_true[OFF_BLOCK];
     const int n0 = g->n_sections[0], n1 = g->n_sections[1], three = n0 == 3 && n1 == 3;
+    const double noise_a = g->noise_a, noise_b = g->noise_b, amplitude = g->ripple_amplitude;
+    const double direction = g->direction, i_ss = g->i_ss, cpm = g->counts_per_meter;
     int i, sec;
+    Replay replay;
+    replay_init(&replay, bitgen);
+    for (i = 0; i < m; ++i) white[i] = zig_normal(zig, &replay, bitgen);
     memcpy(zl, g->zi, sizeof zl);
     memcpy(c, g->sos, sizeof c);
     for (i = 0; i < m; ++i) {
         /* white = N(0,1) noise_b;  lfilter([1], [1, -a]): y = z + 1 x;  z = x 0 - y (-a) */
-        const double white = random_standard_normal(bitgen) * g->noise_b;
+        const double w = white[i] * noise_b;
         const int64_t k = g->k + i;
         const int j = (int)(k % IDLE_RIPPLE_BLOCK);
-        double p_ref, ripple, u, x0, x1;
-        noise = z + 1.0 * white;
-        z = white * 0.0 - noise * (-g->noise_a);
-        /* p_ref = start + v (k h) */
-        p_ref = g->start_position + g->v_ref * ((double)k * g->h);
+        double ripple, u, x0, x1;
+        noise = z + 1.0 * w;
+        z = w * 0.0 - noise * (-noise_a);
         /* FastIdle.ripple: A (sin(theta_b) cos(phi_j) + cos(theta_b) sin(phi_j)) dir, theta_b at the block's start */
         if (j == 0 || i == 0) {
             const double theta = two_pi * (g->start_position + g->v_ref * ((double)(k - j) * g->h)) / g->ripple_period;
             sin_b = sin(theta);
             cos_b = cos(theta);
         }
-        ripple = g->ripple_amplitude * (sin_b * g->ripple_cos[j] + cos_b * g->ripple_sin[j]) * g->direction;
+        ripple = amplitude * (sin_b * g->ripple_cos[j] + cos_b * g->ripple_sin[j]) * direction;
         u = -(noise + ripple);
         /* scipy's sosfilt, both outputs from u (x_cur = 1 u) */
         x0 = 1.0 * u;
@@ -719,38 +1070,44 @@ DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, int m, double *cur
             for (sec = 0; sec < n0; ++sec) x0 = sos_section(c[0][sec], zl[0][sec], x0);
             for (sec = 0; sec < n1; ++sec) x1 = sos_section(c[1][sec], zl[1][sec], x1);
         }
-        /* the encoder: floor((p_ref + e) cpm) / cpm;  the current: i_ss + di */
-        pos[i] = floor((p_ref + x1) * g->counts_per_meter) / g->counts_per_meter;
-        cur[i] = g->i_ss + x0;
+        /* the current: i_ss + di;  the position error, for the encoder below */
+        cur[i] = i_ss + x0;
+        p_true[i] = x1;
+    }
+    for (i = 0; i < m; ++i) {
+        /* p_ref = start + v (k h);  the encoder: floor((p_ref + e) cpm) / cpm */
+        const double p_ref = g->start_position + g->v_ref * ((double)(g->k + i) * g->h);
+        pos[i] = floor((p_ref + p_true[i]) * cpm) / cpm;
     }
     memcpy(g->zi, zl, sizeof zl);
     g->noise_state = noise;
     g->k += m;
 }
 
-static void idle_block_generic(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
+static void idle_block_generic(IdleGen *g, bitgen_t *bitgen, const ZigTables *zig, int m, double *cur,
+                               double *pos)
 {
-    idle_block_body(g, bitgen, m, cur, pos);
+    idle_block_body(g, bitgen, zig, m, cur, pos);
 }
 
 #ifdef OFF_HAVE_AVX2
 /* (AVX2 machines have SSE4.1's floor instruction: exact either way) */
-__attribute__((target("avx2"))) static void idle_block_avx2(IdleGen *g, bitgen_t *bitgen, int m, double *cur,
-                                                             double *pos)
+__attribute__((target("avx2"))) static void idle_block_avx2(IdleGen *g, bitgen_t *bitgen, const ZigTables *zig,
+                                                             int m, double *cur, double *pos)
 {
-    idle_block_body(g, bitgen, m, cur, pos);
+    idle_block_body(g, bitgen, zig, m, cur, pos);
 }
 #endif
 
-static void idle_block(IdleGen *g, bitgen_t *bitgen, int m, double *cur, double *pos)
+static void idle_block(IdleGen *g, bitgen_t *bitgen, const ZigTables *zig, int m, double *cur, double *pos)
 {
 #ifdef OFF_HAVE_AVX2
     if (__builtin_cpu_supports("avx2")) {
-        idle_block_avx2(g, bitgen, m, cur, pos);
+        idle_block_avx2(g, bitgen, zig, m, cur, pos);
         return;
     }
 #endif
-    idle_block_generic(g, bitgen, m, cur, pos);
+    idle_block_generic(g, bitgen, zig, m, cur, pos);
 }
 
 #define IDLE_MAX_LEVELS 32
@@ -820,6 +1177,7 @@ static void count_block(IdleCounters *c, const Work *wk, const uint8_t *detected
 EST_EXPORT int idle_count(IdleGen *g, bitgen_t *bitgen, ModelState *s, ModelVars *v, int64_t n, IdleCounters *c)
 {
     uint8_t detected[OFF_BLOCK];
+    ZigTables zig;
     int64_t k;
     int l;
     double screen;
@@ -835,9 +1193,11 @@ EST_EXPORT int idle_count(IdleGen *g, bitgen_t *bitgen, ModelState *s, ModelVars
     wk = (Work *)malloc(sizeof(Work));
     if (!wk) return -1;
     wk->exact = 0;
+    if (s->glr) screen_setup(s, wk);
+    zig_tables(&zig);
     for (k = 0; k < n; k += OFF_BLOCK) {
         const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
-        idle_block(g, bitgen, m, wk->cur, wk->pos);
+        idle_block(g, bitgen, &zig, m, wk->cur, wk->pos);
         run_block(s, v, wk, wk->cur, wk->pos, NULL, NULL, m, c->screen ? screen : 0.0, c->acknowledge, NULL, NULL,
                   NULL, NULL, NULL, NULL, detected);
         count_block(c, wk, detected, m);
@@ -850,11 +1210,13 @@ EST_EXPORT int idle_count(IdleGen *g, bitgen_t *bitgen, ModelState *s, ModelVars
 /* FastIdle.chunk into arrays (n samples). */
 EST_EXPORT int idle_chunk(IdleGen *g, bitgen_t *bitgen, int64_t n, double *cur, double *pos)
 {
+    ZigTables zig;
     int64_t k;
     if (!sections_ok(g)) return -2;
+    zig_tables(&zig);
     for (k = 0; k < n; k += OFF_BLOCK) {
         const int m = (int)(n - k < OFF_BLOCK ? n - k : OFF_BLOCK);
-        idle_block(g, bitgen, m, cur + k, pos + k);
+        idle_block(g, bitgen, &zig, m, cur + k, pos + k);
     }
     return 0;
 }
