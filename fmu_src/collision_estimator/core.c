@@ -435,27 +435,56 @@ typedef struct {
     int learn;
 } SampleFront;
 
-/* CollisionEstimator.step, first part: the DOB, the nominal model and the cutting level */
-DOB_INLINE void sample_front(ModelState *s, int32_t cutting, double current_ref, double position, SampleFront *o)
+/* The DOB's recursions' states (ModelState's s1, sv, s2, z_prev), apart so that a caller stepping many samples
+ * keeps them in registers (offline.c: a block's samples) instead of storing and loading them every sample */
+typedef struct {
+    double s1, sv, s2, z_prev;
+} DobStates;
+
+DOB_INLINE DobStates dob_states(const ModelState *s)
+{
+    DobStates d;
+    d.s1 = s->s1;
+    d.sv = s->sv;
+    d.s2 = s->s2;
+    d.z_prev = s->z_prev;
+    return d;
+}
+
+DOB_INLINE void dob_store(ModelState *s, const DobStates *d)
+{
+    s->s1 = d->s1;
+    s->sv = d->sv;
+    s->s2 = d->s2;
+    s->z_prev = d->z_prev;
+}
+
+/* CollisionEstimator.step, first part: the DOB, the nominal model and the cutting level (the DOB's states in d,
+ * the rest in s) */
+DOB_INLINE void sample_front(ModelState *s, DobStates *d, int32_t cutting, double current_ref, double position,
+                              SampleFront *o)
 {
     const double a = s->alpha, b = s->beta, c = s->gamma, gm = s->g_mass;
     double f_in, f_f, vel, w, y, f_l, sgn, f_col, f_nom = 0.0, acc = 0.0, phi[EST_ADAPT_TERMS], scale = 1.0;
     int64_t n;
 
-    if (!s->primed) prime(s, current_ref, position);
+    if (!s->primed) {
+        prime(s, current_ref, position);
+        *d = dob_states(s);
+    }
     /* F_in = kf I */
     f_in = s->thrust_gain * current_ref;
     /* input-side LPF (TDF-II): F_f = alpha F_in + s1;  s1 = alpha F_in - beta F_f */
-    f_f = a * f_in + s->s1;
-    s->s1 = a * f_in - b * f_f;
+    f_f = a * f_in + d->s1;
+    d->s1 = a * f_in - b * f_f;
     /* pseudo-derivative: v = gamma (z - z_prev) + sv;  sv = -beta v */
-    vel = c * (position - s->z_prev) + s->sv;
-    s->sv = -b * vel;
-    s->z_prev = position;
+    vel = c * (position - d->z_prev) + d->sv;
+    d->sv = -b * vel;
+    d->z_prev = position;
     /* DOB: w = F_f + g Man v;  y = alpha w + s2;  s2 = alpha w - beta y;  F_l = y - g Man v */
     w = f_f + gm * vel;
-    y = a * w + s->s2;
-    s->s2 = a * w - b * y;
+    y = a * w + d->s2;
+    d->s2 = a * w - b * y;
     f_l = y - gm * vel;
     /* sgn(v), or a linear zone of half-width deadband; comparisons, not fmin/fmax */
     if (s->deadband > 0.0) {
@@ -617,7 +646,9 @@ DOB_INLINE void sample_outputs(const ModelState *s, ModelVars *v, const SampleFr
 static void sample(ModelState *s, ModelVars *v, double current_ref, double position)
 {
     SampleFront o;
-    sample_front(s, v->cutting != 0, current_ref, position, &o);
+    DobStates d = dob_states(s);
+    sample_front(s, &d, v->cutting != 0, current_ref, position, &o);
+    dob_store(s, &d);
     if (s->glr) {
         const double t = glr_step(s, o.bank_in, o.n, o.mute, o.learn);
         if (o.bank) o.test = t;

@@ -134,6 +134,9 @@ EST_EXPORT int64_t est_sample_index(const ModelState *s)
 #define OFF_HEAD 16
 #define OFF_HEAD_WINDOWS 8
 #define OFF_HEAD_FILTERS (2 * OFF_HEAD_WINDOWS - 1)
+#if OFF_HEAD_WINDOWS != 8 || EST_GLR_WINDOWS != 14
+#error "screen_tails_body's vector loop is written out for the windows 8 to 13"
+#endif
 /* the residuals a block reads: the 127 before it, its own, and zeros for the last onsets' unused taps */
 #define OFF_EXT (EST_GLR_HISTORY - 1 + OFF_BLOCK + EST_GLR_HISTORY + OFF_MAX_ONSETS)
 
@@ -269,27 +272,37 @@ static void bank_sums(const ModelState *s, Work *wk, int m)
     bank_sums_generic(s, wk, m);
 }
 
-/* glr_whiten()'s sums for samples [0, m): acc_k = sum_j a_j x_{k-1-j}, j in order, into acc. */
+/* glr_whiten()'s sums for samples [0, m): acc_k = sum_j a_j x_{k-1-j}, j in order, into acc (16 samples side by
+ * side in four vectors, their sums in registers over j; each lane's operations are the scalar's) */
 DOB_INLINE void whiten_sums_body(const ModelState *s, const Work *wk, double *acc, int m)
 {
-    int i, j;
-    for (i = 0; i < m; ++i) acc[i] = 0.0;
-    for (j = 0; j < EST_WHITEN_ORDER; ++j) {
-        const double a = s->whiten[j];
-        const double *xj = wk->x + EST_WHITEN_ORDER - 1 - j;
+    int i = 0, j;
 #ifdef OFF_VECTORS
-        const Lanes va = {a, a, a, a};
-        for (i = 0; i + 4 <= m; i += 4) {
-            Lanes acc4, x4;
-            memcpy(&acc4, acc + i, sizeof acc4);
-            memcpy(&x4, xj + i, sizeof x4);
-            acc4 = acc4 + va * x4;
-            memcpy(acc + i, &acc4, sizeof acc4);
+    for (; i + 16 <= m; i += 16) {
+        Lanes s0 = {0.0, 0.0, 0.0, 0.0}, s1 = s0, s2 = s0, s3 = s0;
+        for (j = 0; j < EST_WHITEN_ORDER; ++j) {
+            const double a = s->whiten[j];
+            const double *xj = wk->x + EST_WHITEN_ORDER - 1 - j + i;
+            Lanes x0, x1, x2, x3;
+            memcpy(&x0, xj, sizeof x0);
+            memcpy(&x1, xj + 4, sizeof x1);
+            memcpy(&x2, xj + 8, sizeof x2);
+            memcpy(&x3, xj + 12, sizeof x3);
+            s0 = s0 + a * x0;
+            s1 = s1 + a * x1;
+            s2 = s2 + a * x2;
+            s3 = s3 + a * x3;
         }
-#else
-        i = 0;
+        memcpy(acc + i, &s0, sizeof s0);
+        memcpy(acc + i + 4, &s1, sizeof s1);
+        memcpy(acc + i + 8, &s2, sizeof s2);
+        memcpy(acc + i + 12, &s3, sizeof s3);
+    }
 #endif
-        for (; i < m; ++i) acc[i] = acc[i] + a * xj[i];
+    for (; i < m; ++i) {
+        double sum = 0.0;
+        for (j = 0; j < EST_WHITEN_ORDER; ++j) sum = sum + s->whiten[j] * wk->x[EST_WHITEN_ORDER - 1 - j + i];
+        acc[i] = sum;
     }
 }
 
@@ -521,39 +534,48 @@ DOB_INLINE void screen_tails_body(Work *wk, int m)
             misses[w][0] = wk->line[w][0][3] * window;
             misses[w][1] = wk->line[w][1][3] * window;
         }
+/* one long window's step and ramp: t = |head + c0 s0 + c1 s1| / norm + miss, into the maxima acc_s, acc_r */
+#define OFF_TAIL(w, acc_s, acc_r) do { \
+        const int o = EST_GLR_HISTORY + i - GLR_WINDOWS[w]; \
+        double (*line)[4] = wk->line[(w) - OFF_HEAD_WINDOWS]; \
+        Lanes b, s0, s1, t; \
+        Mask more; \
+        memcpy(&b, &p0[o + OFF_HEAD], sizeof b); \
+        s0 = a0 - b; \
+        memcpy(&b, &p1[o + OFF_HEAD], sizeof b); \
+        s1 = (a1 - b) - ((double)(o + OFF_HEAD) + steps) * s0; \
+        memcpy(&h, &wk->head32[0][o], sizeof h); \
+        t = __builtin_convertvector(h, Lanes) + line[0][0] * s0 + line[0][1] * s1; \
+        t = (Lanes)((Mask)t & magnitude) * line[0][2] + misses[(w) - OFF_HEAD_WINDOWS][0]; \
+        more = t > acc_s; \
+        acc_s = (Lanes)(((Mask)t & more) | ((Mask)acc_s & ~more)); \
+        memcpy(&h, &wk->head32[1][o], sizeof h); \
+        t = __builtin_convertvector(h, Lanes) + line[1][0] * s0 + line[1][1] * s1; \
+        t = (Lanes)((Mask)t & magnitude) * line[1][2] + misses[(w) - OFF_HEAD_WINDOWS][1]; \
+        more = t > acc_r; \
+        acc_r = (Lanes)(((Mask)t & more) | ((Mask)acc_r & ~more)); \
+    } while (0)
         for (; i + 4 <= m; i += 4) {
             /* four running maxima (step and ramp, odd and even windows): no chain through all twelve */
-            Lanes a0, a1, top, tops[4];
+            Lanes a0, a1, top, t0, t1, t2, t3;
             Floats4 h;
+            Mask more;
             memcpy(&a0, &p0[EST_GLR_HISTORY + i], sizeof a0);
             memcpy(&a1, &p1[EST_GLR_HISTORY + i], sizeof a1);
             memcpy(&h, &wk->top32[i], sizeof h);
-            tops[0] = tops[1] = tops[2] = tops[3] = __builtin_convertvector(h, Lanes);
-            for (w = OFF_HEAD_WINDOWS; w < EST_GLR_WINDOWS; ++w) {
-                /* sample i's window starts at onset o (ext's index); its tail is ext[o + OFF_HEAD .. o + L) */
-                const int o = EST_GLR_HISTORY + i - GLR_WINDOWS[w];
-                double (*line)[4] = wk->line[w - OFF_HEAD_WINDOWS];
-                Lanes b, s0, s1, t;
-                Mask more;
-                int r;
-                memcpy(&b, &p0[o + OFF_HEAD], sizeof b);
-                s0 = a0 - b;
-                memcpy(&b, &p1[o + OFF_HEAD], sizeof b);
-                s1 = (a1 - b) - ((double)(o + OFF_HEAD) + steps) * s0;
-                for (r = 0; r < 2; ++r) {
-                    Lanes *acc = &tops[2 * (w & 1) + r];
-                    memcpy(&h, &wk->head32[r][o], sizeof h);
-                    t = __builtin_convertvector(h, Lanes) + line[r][0] * s0 + line[r][1] * s1;
-                    t = (Lanes)((Mask)t & magnitude) * line[r][2] + misses[w - OFF_HEAD_WINDOWS][r];
-                    more = t > *acc;
-                    *acc = (Lanes)(((Mask)t & more) | ((Mask)*acc & ~more));
-                }
-            }
-            for (w = 1; w < 4; ++w) {
-                const Mask more = tops[w] > tops[0];
-                tops[0] = (Lanes)(((Mask)tops[w] & more) | ((Mask)tops[0] & ~more));
-            }
-            top = tops[0];
+            t0 = t1 = t2 = t3 = __builtin_convertvector(h, Lanes);
+            OFF_TAIL(8, t0, t1);
+            OFF_TAIL(9, t2, t3);
+            OFF_TAIL(10, t0, t1);
+            OFF_TAIL(11, t2, t3);
+            OFF_TAIL(12, t0, t1);
+            OFF_TAIL(13, t2, t3);
+            more = t1 > t0;
+            t0 = (Lanes)(((Mask)t1 & more) | ((Mask)t0 & ~more));
+            more = t3 > t2;
+            t2 = (Lanes)(((Mask)t3 & more) | ((Mask)t2 & ~more));
+            more = t2 > t0;
+            top = (Lanes)(((Mask)t2 & more) | ((Mask)t0 & ~more));
             memcpy(&wk->top[i], &top, sizeof top);
         }
     }
@@ -684,43 +706,11 @@ static void serial_block(ModelState *s, ModelVars *v, Work *wk, const double *cu
     }
 }
 
-/* sample() for m <= OFF_BLOCK samples, detector 1 scheduled by block (see the top); outputs per sample
- * into the arrays given (NULL: not wanted), and f_col, vel and the statistic into wk.
- *
- * With the adaptation, a sample's model depends on the samples before it only through the state its front
- * part leaves (sample_front: the learnt terms, and whether the estimate was quiet) and through the latched
- * alarm, which sample_decide sets.  So the block runs as one as long as no alarm latches: it starts from an
- * unlatched state with no acknowledge in it, and if a detection latches the alarm before the block's last
- * sample the state goes back to the block's start and the block runs sample by sample (serial_block).  The
- * same bits either way; detections are rare where speed matters (hours of idle feeding). */
-static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, const double *pos,
-                      const uint8_t *ack, const uint8_t *cut, int m, double screen, int auto_ack, double *f_dist,
-                      double *f_col, double *vel, double *stat, uint8_t *collision, uint8_t *exceeding,
-                      uint8_t *detected)
+/* run_block's steps 2 and 3 for detector 1: the block's residuals from wk->x (its whitening input, after its
+ * 16 predecessors), the ring updated as m glr_push() calls leave it, the statistic into wk->stat */
+static void bank_block(ModelState *s, Work *wk, int m, double screen)
 {
-    int i, j, speculate = 0;
-    if (!s->glr) {
-        serial_block(s, v, wk, cur, pos, ack, cut, m, auto_ack, f_dist, f_col, vel, stat, collision, exceeding,
-                     detected);
-        return;
-    }
-    if (s->adapt) {
-        int acks = 0;
-        for (i = 0; ack && i < m; ++i) acks += ack[i] != 0;
-        if (s->latched || acks) {
-            serial_block(s, v, wk, cur, pos, ack, cut, m, auto_ack, f_dist, f_col, vel, stat, collision, exceeding,
-                         detected);
-            return;
-        }
-        wk->snap = *s;
-        speculate = 1;
-    }
-    /* 1. the DOB and the cutting state, sample by sample; x = value - mean (glr_whiten) */
-    for (i = 0; i < m; ++i) {
-        SampleFront *o = &wk->front[i];
-        sample_front(s, cut ? cut[i] != 0 : 0, cur[i], pos[i], o);
-        wk->x[EST_WHITEN_ORDER + i] = o->bank_in - s->glr_mean;
-    }
+    int i, j;
     /* 2. whitening, x's history oldest first (filled with the first x at the first sample) */
     for (j = 0; j < EST_WHITEN_ORDER; ++j)
         wk->x[EST_WHITEN_ORDER - 1 - j] = wk->front[0].n == 0 ? wk->x[EST_WHITEN_ORDER] : s->hx[j];
@@ -730,7 +720,18 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
         whiten_sums(s, wk, ext, m);
         if (!s->adapt) {
             /* r = (x - acc) / sigma, 0 where muted */
-            for (i = 0; i < m; ++i) ext[i] = (wk->x[EST_WHITEN_ORDER + i] - ext[i]) / s->glr_sigma;
+            const double sigma = s->glr_sigma;
+            i = 0;
+#ifdef OFF_VECTORS
+            for (; i + 4 <= m; i += 4) {
+                Lanes x4, acc4;
+                memcpy(&x4, wk->x + EST_WHITEN_ORDER + i, sizeof x4);
+                memcpy(&acc4, ext + i, sizeof acc4);
+                acc4 = (x4 - acc4) / sigma;
+                memcpy(ext + i, &acc4, sizeof acc4);
+            }
+#endif
+            for (; i < m; ++i) ext[i] = (wk->x[EST_WHITEN_ORDER + i] - ext[i]) / sigma;
             for (i = 0; i < m; ++i) {
                 if (wk->front[i].mute) ext[i] = 0.0;
             }
@@ -769,30 +770,104 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
         }
         s->rpos = (int32_t)((s->rpos + m) % EST_GLR_HISTORY);
     }
-    /* 4. the decisions and the outputs wanted, sample by sample; v's as m sample() calls leave it, at the end */
+}
+
+/* 1 where no sample of the block tests beyond a threshold it may cross (the tested value: the statistic where
+ * the bank decides, run_block's step 3) */
+static int quiet_block(const Work *wk, int m)
+{
+    int i, beyond = 0;
     for (i = 0; i < m; ++i) {
-        SampleFront *o = &wk->front[i];
-        const int64_t count = s->detection_count;
-        const int32_t acknowledge = next_ack(s, ack, i, auto_ack);
-        if (o->bank) o->test = wk->stat[i];
-        sample_decide(s, acknowledge, o);
-        if (speculate && s->latched && i < m - 1) {
-            /* an alarm latched inside the block: the samples after it learn nothing; again, one by one */
-            *s = wk->snap;
+        const SampleFront *o = &wk->front[i];
+        const double t = o->bank ? wk->stat[i] : o->test;
+        /* (no branch on the comparisons: they are all false in the common case, and many) */
+        beyond |= (o->up_ok & (t > o->thr)) | (o->lo_ok & (t < o->thr_lo));
+    }
+    return !beyond;
+}
+
+/* sample() for m <= OFF_BLOCK samples by block: the fronts, detector 1's bank (see the top), the decisions; outputs per sample
+ * into the arrays given (NULL: not wanted), and f_col, vel and the statistic into wk.
+ *
+ * With the adaptation, a sample's model depends on the samples before it only through the state its front
+ * part leaves (sample_front: the learnt terms, and whether the estimate was quiet) and through the latched
+ * alarm, which sample_decide sets.  So the block runs as one as long as no alarm latches: it starts from an
+ * unlatched state with no acknowledge in it, and if a detection latches the alarm before the block's last
+ * sample the state goes back to the block's start and the block runs sample by sample (serial_block).  The
+ * same bits either way; detections are rare where speed matters (hours of idle feeding). */
+static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, const double *pos,
+                      const uint8_t *ack, const uint8_t *cut, int m, double screen, int auto_ack, double *f_dist,
+                      double *f_col, double *vel, double *stat, uint8_t *collision, uint8_t *exceeding,
+                      uint8_t *detected)
+{
+    int i, speculate = 0;
+    if (s->adapt) {
+        int acks = 0;
+        for (i = 0; ack && i < m; ++i) acks += ack[i] != 0;
+        if (s->latched || acks) {
             serial_block(s, v, wk, cur, pos, ack, cut, m, auto_ack, f_dist, f_col, vel, stat, collision, exceeding,
                          detected);
             return;
         }
-        if (i == m - 1) v->acknowledge = acknowledge;
-        wk->f_col[i] = o->f_col;
-        wk->vel[i] = o->vel;
-        if (f_dist) f_dist[i] = o->f_l;
-        if (f_col) f_col[i] = o->f_col;
-        if (vel) vel[i] = o->vel;
-        if (stat) stat[i] = wk->stat[i];
-        if (collision) collision[i] = (uint8_t)(s->latched != 0);
-        if (exceeding) exceeding[i] = (uint8_t)(s->run_up > 0 || s->run_lo > 0);
-        if (detected) detected[i] = (uint8_t)(s->detection_count != count);
+        wk->snap = *s;
+        speculate = 1;
+    }
+    /* 1. the DOB and the cutting state, sample by sample; x = value - mean (glr_whiten) */
+    {
+        DobStates d = dob_states(s);
+        for (i = 0; i < m; ++i) {
+            SampleFront *o = &wk->front[i];
+            sample_front(s, &d, cut ? cut[i] != 0 : 0, cur[i], pos[i], o);
+            wk->x[EST_WHITEN_ORDER + i] = o->bank_in - s->glr_mean;
+            wk->f_col[i] = o->f_col;
+            wk->vel[i] = o->vel;
+        }
+        dob_store(s, &d);
+    }
+    /* 2. and 3. detector 1's whitening and bank (detector 0: the statistic stays as it is) */
+    if (s->glr) {
+        bank_block(s, wk, m, screen);
+    } else {
+        for (i = 0; i < m; ++i) wk->stat[i] = s->statistic;
+    }
+    /* 4. the decisions and the outputs wanted, sample by sample; v's as m sample() calls leave it, at the end */
+    if (!ack && !(auto_ack && s->latched) && quiet_block(wk, m)) {
+        /* hours of idle feeding: no acknowledge and no sample beyond a threshold, so each sample's decision clears
+         * the run counters (sample_decide's settle, pause or below-threshold case) and nothing is detected */
+        s->run_up = s->run_lo = 0;
+        v->acknowledge = 0;
+        if (detected) memset(detected, 0, (size_t)m);
+        for (i = 0; (f_dist || f_col || vel || stat || collision || exceeding) && i < m; ++i) {
+            if (f_dist) f_dist[i] = wk->front[i].f_l;
+            if (f_col) f_col[i] = wk->f_col[i];
+            if (vel) vel[i] = wk->vel[i];
+            if (stat) stat[i] = wk->stat[i];
+            if (collision) collision[i] = (uint8_t)(s->latched != 0);
+            if (exceeding) exceeding[i] = 0;
+        }
+    } else {
+        for (i = 0; i < m; ++i) {
+            SampleFront *o = &wk->front[i];
+            const int64_t count = s->detection_count;
+            const int32_t acknowledge = next_ack(s, ack, i, auto_ack);
+            if (o->bank) o->test = wk->stat[i];
+            sample_decide(s, acknowledge, o);
+            if (speculate && s->latched && i < m - 1) {
+                /* an alarm latched inside the block: the samples after it learn nothing; again, one by one */
+                *s = wk->snap;
+                serial_block(s, v, wk, cur, pos, ack, cut, m, auto_ack, f_dist, f_col, vel, stat, collision,
+                             exceeding, detected);
+                return;
+            }
+            if (i == m - 1) v->acknowledge = acknowledge;
+            if (f_dist) f_dist[i] = o->f_l;
+            if (f_col) f_col[i] = o->f_col;
+            if (vel) vel[i] = o->vel;
+            if (stat) stat[i] = wk->stat[i];
+            if (collision) collision[i] = (uint8_t)(s->latched != 0);
+            if (exceeding) exceeding[i] = (uint8_t)(s->run_up > 0 || s->run_lo > 0);
+            if (detected) detected[i] = (uint8_t)(s->detection_count != count);
+        }
     }
     s->statistic = wk->stat[m - 1];
     v->cutting = cut ? cut[m - 1] != 0 : 0;
@@ -1017,6 +1092,20 @@ DOB_INLINE double sos_section(const double *c, double *z, double x)
     return y;
 }
 
+#ifdef OFF_VECTORS
+/* sos_section on both outputs at once, output 0 in lane 0 and output 1 in lane 1 (each lane's operations are
+ * the scalar's, in its order) */
+typedef double Pair __attribute__((vector_size(2 * sizeof(double))));
+
+DOB_INLINE Pair sos_pair(const Pair *c, Pair *z0, Pair *z1, Pair x)
+{
+    const Pair y = c[0] * x + *z0;
+    *z0 = c[1] * x - c[4] * y + *z1;
+    *z1 = c[2] * x - c[5] * y;
+    return y;
+}
+#endif
+
 /* FastIdle.chunk for m <= OFF_BLOCK samples: current reference [A] and encoder position [m].  Three passes,
  * each sample's arithmetic as before: the block's normal deviates first (the same calls in the same order,
  * so the recursions' states stay in registers: a call would spill them every sample), then the recursions,
@@ -1039,21 +1128,73 @@ DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, const ZigTables *z
     for (i = 0; i < m; ++i) white[i] = zig_normal(zig, &replay, bitgen);
     memcpy(zl, g->zi, sizeof zl);
     memcpy(c, g->sos, sizeof c);
-    for (i = 0; i < m; ++i) {
+    i = 0;
+#ifdef OFF_VECTORS
+    if (three) {
+        /* the loop below with the two outputs' sections side by side (the states in registers) */
+        Pair cp[3][6], za0, zb0, za1, zb1, za2, zb2;
+        int j;
+        for (sec = 0; sec < 3; ++sec) {
+            for (j = 0; j < 6; ++j) cp[sec][j] = (Pair){c[0][sec][j], c[1][sec][j]};
+        }
+        za0 = (Pair){zl[0][0][0], zl[1][0][0]};
+        zb0 = (Pair){zl[0][0][1], zl[1][0][1]};
+        za1 = (Pair){zl[0][1][0], zl[1][1][0]};
+        zb1 = (Pair){zl[0][1][1], zl[1][1][1]};
+        za2 = (Pair){zl[0][2][0], zl[1][2][0]};
+        zb2 = (Pair){zl[0][2][1], zl[1][2][1]};
+        for (; i < m; ++i) {
+            const double w = white[i] * noise_b;
+            const int64_t k = g->k + i;
+            const int jr = (int)(k % IDLE_RIPPLE_BLOCK);
+            double ripple, u;
+            Pair x;
+            noise = z + 1.0 * w;
+            z = w * 0.0 - noise * (-noise_a);
+            if (jr == 0 || i == 0) {
+                const double theta = two_pi * (g->start_position + g->v_ref * ((double)(k - jr) * g->h))
+                                     / g->ripple_period;
+                sin_b = sin(theta);
+                cos_b = cos(theta);
+            }
+            ripple = amplitude * (sin_b * g->ripple_cos[jr] + cos_b * g->ripple_sin[jr]) * direction;
+            u = -(noise + ripple);
+            x = (Pair){1.0 * u, 1.0 * u};
+            x = sos_pair(cp[0], &za0, &zb0, x);
+            x = sos_pair(cp[1], &za1, &zb1, x);
+            x = sos_pair(cp[2], &za2, &zb2, x);
+            cur[i] = i_ss + x[0];
+            p_true[i] = x[1];
+        }
+        zl[0][0][0] = za0[0];
+        zl[1][0][0] = za0[1];
+        zl[0][0][1] = zb0[0];
+        zl[1][0][1] = zb0[1];
+        zl[0][1][0] = za1[0];
+        zl[1][1][0] = za1[1];
+        zl[0][1][1] = zb1[0];
+        zl[1][1][1] = zb1[1];
+        zl[0][2][0] = za2[0];
+        zl[1][2][0] = za2[1];
+        zl[0][2][1] = zb2[0];
+        zl[1][2][1] = zb2[1];
+    }
+#endif
+    for (; i < m; ++i) {
         /* white = N(0,1) noise_b;  lfilter([1], [1, -a]): y = z + 1 x;  z = x 0 - y (-a) */
         const double w = white[i] * noise_b;
         const int64_t k = g->k + i;
-        const int j = (int)(k % IDLE_RIPPLE_BLOCK);
+        const int jr = (int)(k % IDLE_RIPPLE_BLOCK);
         double ripple, u, x0, x1;
         noise = z + 1.0 * w;
         z = w * 0.0 - noise * (-noise_a);
         /* FastIdle.ripple: A (sin(theta_b) cos(phi_j) + cos(theta_b) sin(phi_j)) dir, theta_b at the block's start */
-        if (j == 0 || i == 0) {
-            const double theta = two_pi * (g->start_position + g->v_ref * ((double)(k - j) * g->h)) / g->ripple_period;
+        if (jr == 0 || i == 0) {
+            const double theta = two_pi * (g->start_position + g->v_ref * ((double)(k - jr) * g->h)) / g->ripple_period;
             sin_b = sin(theta);
             cos_b = cos(theta);
         }
-        ripple = amplitude * (sin_b * g->ripple_cos[j] + cos_b * g->ripple_sin[j]) * direction;
+        ripple = amplitude * (sin_b * g->ripple_cos[jr] + cos_b * g->ripple_sin[jr]) * direction;
         u = -(noise + ripple);
         /* scipy's sosfilt, both outputs from u (x_cur = 1 u) */
         x0 = 1.0 * u;
@@ -1135,22 +1276,44 @@ typedef struct {
     int64_t exact;
 } IdleCounters;
 
+/* budget.directional: T moving in +, -T moving in -, |T| near rest */
+DOB_INLINE double directional(const IdleCounters *c, const Work *wk, int i)
+{
+    return wk->vel[i] > c->deadband ? wk->stat[i] : (wk->vel[i] < -c->deadband ? -wk->stat[i] : fabs(wk->stat[i]));
+}
+
 static void count_block(IdleCounters *c, const Work *wk, const uint8_t *detected, int m)
 {
-    int i, l, above = 0;
-    double lowest = INFINITY;
+    int i, i0 = 0, l, above = 0, quiet;
+    double lowest = INFINITY, a_max = -INFINITY, f_max = -INFINITY, f_min = INFINITY;
+    int64_t detections = 0;
+    for (; i0 < m && c->skip > 0; ++i0) --c->skip;
+    if (i0 == m) return;
     for (l = 0; l < c->n_levels; ++l) {
         above += c->above[l];
         if (c->levels[l] < lowest) lowest = c->levels[l];
     }
-    for (i = 0; i < m; ++i) {
-        double a;
-        if (c->skip > 0) {
-            --c->skip;
-            continue;
-        }
-        /* budget.directional: T moving in +, -T moving in -, |T| near rest */
-        a = wk->vel[i] > c->deadband ? wk->stat[i] : (wk->vel[i] < -c->deadband ? -wk->stat[i] : fabs(wk->stat[i]));
+    /* the common case first: nothing above a level and no run of the rules starts, so nothing changes but the rules'
+     * runs, which end (an F_col within every rule's thresholds) */
+    for (i = i0; i < m; ++i) {
+        const double a = directional(c, wk, i), f = wk->f_col[i];
+        a_max = a > a_max ? a : a_max;
+        f_max = f > f_max ? f : f_max;
+        f_min = f < f_min ? f : f_min;
+        detections += detected[i];
+    }
+    quiet = !above && !(a_max > lowest);
+    for (l = 0; quiet && l < c->n_rules; ++l) {
+        quiet = !(f_max > c->upper[l]) && !(f_min < c->lower[l]) && c->consecutive[l] >= 1;
+    }
+    if (quiet) {
+        for (l = 0; l < c->n_rules; ++l) c->run_up[l] = c->run_lo[l] = 0;
+        c->detections += detections;
+        c->samples += m - i0;
+        return;
+    }
+    for (i = i0; i < m; ++i) {
+        const double a = directional(c, wk, i);
         /* (below every level with none above: nothing changes, the common case) */
         if (above || a > lowest) {
             above = 0;
