@@ -253,14 +253,20 @@ BUDGET_WHITENING = {f"whiten_{i + 1}": a for i, a in enumerate(
 def screen_residuals(taps, kind, m=1024, seed=3):
     """127 + m residuals for the screen's bound: white, or built to defeat it (each long filter's taps
     beyond the screen's head line up with the window of a sample, scaled to the largest residual the
-    screen takes, and the same taps minus their straight line, what the bound's miss term is for)."""
+    screen takes, and the same taps minus their straight line, what the bound's miss term is for; the
+    head windows of 12 and 16 taps their own taps, just over a level of 5)."""
     rng = np.random.default_rng(seed)
     r = rng.standard_normal(127 + m)
     if kind == "white":
         return r
     r *= 0.5
     at = 127 + 40
-    for window, q, _ in taps:
+    for window, q, norm in taps:
+        if window in (12, 16) and kind == "aligned":
+            # a head window's own taps at |T| = 5.005 (its energy then is 5.005^2, barely over a level of 5)
+            r[at - window + 1:at + 1] = np.asarray(q) * (5.005 / norm) * rng.choice((-1.0, 1.0))
+            r[at + 1:at + 17] = 0.0
+            at += 40
         if window < 24:
             continue
         q = np.asarray(q)
@@ -280,31 +286,35 @@ def screen_residuals(taps, kind, m=1024, seed=3):
 @pytest.mark.parametrize("kind", ["white", "aligned", "large"])
 @pytest.mark.parametrize("whitening", [GLR, BUDGET_WHITENING], ids=("short", "budget"))
 def test_the_screens_bound_holds_against_the_exact_statistic(lib, monkeypatch, whitening, kind):
-    """The screen's bound on detector 1's |T| (the head's taps in float, the long windows' tails as a
-    line plus what the line misses) against the exact statistic of every sample, each filter's
-    sum in float64 here (numpy, independent of the C code's order): |T| <= bound + 0.01 always,
-    on white residuals, on residuals shaped like the filters' taps and their distance from the line
-    (where Cauchy-Schwarz is tight), and at the largest residuals it takes; and on white residuals
-    the bound is close enough to be useful (within 0.25 of |T| at the median)."""
+    """The screen's bound on detector 1's |T| (the head windows' sums in float, or the energy of the
+    last residuals where it proves them below the level; the long windows' tails as a line plus
+    what the line misses) against the exact statistic of every sample, each filter's sum in float64
+    here (numpy, independent of the C code's order): with no level, |T| <= bound + 0.01 always; at a
+    level, every sample the screen clears (bound < level - 0.01) has |T| < level.  On white
+    residuals, on residuals shaped like the filters' taps and their distance from the line (where
+    Cauchy-Schwarz is tight), and at the largest residuals it takes; on white residuals at 5 sigma
+    it clears nearly all samples, and with no level its bound is within 0.25 of |T| at the median."""
     monkeypatch.setattr(corelib, "build_library", lambda dest_dir=None: lib)
     params = {**GLR, **whitening}
     core = CollisionEstimator(**params)
     est = corelib.NativeEstimator(**params)
     r = screen_residuals(core.bank, kind)
     m = r.size - 127
-    bound = np.empty(m)
-    assert lib_call(est, r, m, bound) == 0
     # T_k = max over filters of |sum_j q_j r[k - L + 1 + j]| / norm
     exact = np.zeros(m)
     for window, taps, norm in core.bank:
         sums = np.correlate(r, np.asarray(taps), mode="valid")[128 - window:128 - window + m]
         exact = np.maximum(exact, np.abs(sums) / norm)
-    assert np.all(exact <= bound + 0.01), float(np.max(exact - bound))
-    if kind == "white":
-        assert np.median(bound - exact) < 0.25
-    else:
+    if kind != "white":
         assert np.max(exact) > 5.0  # shaped to reach a counted level
-
-
-def lib_call(est, r, m, bound):
-    return est._lib.est_screen_bound(est._state, np.ascontiguousarray(r), m, bound)
+    for level in (0.0, 2.0, 3.0, 4.0, 5.0):
+        bound = np.empty(m)
+        assert est._lib.est_screen_bound(est._state, np.ascontiguousarray(r), m, level, bound) == 0
+        if level == 0.0:
+            assert np.all(exact <= bound + 0.01), float(np.max(exact - bound))
+            if kind == "white":
+                assert np.median(bound - exact) < 0.25
+        cleared = bound < level - 0.01
+        assert np.all(exact[cleared] < level), (level, float(np.max(exact[cleared], initial=0.0)))
+        if kind == "white" and level == 5.0:
+            assert cleared.mean() > 0.99

@@ -147,7 +147,7 @@ def load_library(dest_dir: Path | None = None) -> ctypes.CDLL:
         lib.est_init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_double, ctypes.c_char_p, ctypes.c_size_t]
         lib.est_sample_index.argtypes = [ctypes.c_void_p]
         lib.est_sample_index.restype = ctypes.c_int64
-        lib.est_screen_bound.argtypes = [ctypes.c_void_p, _F64, ctypes.c_int, _F64]
+        lib.est_screen_bound.argtypes = [ctypes.c_void_p, _F64, ctypes.c_int, ctypes.c_double, _F64]
         lib.est_run.argtypes = [ctypes.c_void_p, ctypes.c_void_p, _F64, _F64, ctypes.c_void_p, ctypes.c_void_p,
                                 ctypes.c_int64, ctypes.c_int, _F64, _F64, _F64, _F64, _U8, _U8, _U8]
         lib.est_run.restype = ctypes.c_int64

@@ -149,10 +149,13 @@ typedef struct {
     double sums[EST_GLR_FILTERS][OFF_BLOCK];
     /* the screen (idle_count): the residuals and the head's sums in float (by sample, and the head's whole sums
      * by onset), the residuals' prefix sums, each sample's bound */
-    float ext32[OFF_EXT], sums32[OFF_HEAD_FILTERS][OFF_BLOCK], head32[2][OFF_EXT], top32[OFF_BLOCK];
+    float ext32[OFF_EXT], head32[2][OFF_EXT], top32[OFF_BLOCK];
     double prefix[3][OFF_EXT + 1], top[OFF_BLOCK];
-    /* the long windows' lines (screen_setup): per window, step and ramp, c0, c1, 1 / norm and the miss's factor */
-    double line[EST_GLR_WINDOWS - OFF_HEAD_WINDOWS][2][4];
+    /* the screen's lines (screen_setup): step and ramp's c0, c1; per long window and shape 1 / norm and the miss's
+     * factor; per onset the head's sum with the prefix sums' part of the line (screen_tails_body) */
+    double line[2][2], window_line[EST_GLR_WINDOWS - OFF_HEAD_WINDOWS][2][2], gsum[2][OFF_EXT];
+    /* the head windows' taps in float, each filter's aligned to its window's end (zeros before it), and 1 / norm */
+    float head_taps[OFF_HEAD_FILTERS][OFF_HEAD], head_inv[OFF_HEAD_FILTERS];
     /* the samples whose statistic the screen left to the exact bank */
     int64_t exact;
     /* the state at the start of a block the adaptation runs as one (run_block) */
@@ -208,11 +211,11 @@ typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
 
 /* name(s, wk, m): the sums of samples [0, m) from wk->ext_field into wk->sums_field (window 1 has a step
  * and no ramp: filter_of_window) */
-#define OFF_DEFINE_BANK(name, Real, Vec, W, ext_field, sums_field, TAPS, heads) \
+#define OFF_DEFINE_BANK(name, Real, Vec, W, ext_field, sums_out, TAPS, EVENTS, heads) \
     DOB_INLINE void name(const ModelState *s, Work *wk, int m) \
     { \
         const Real *ext = wk->ext_field; \
-        Real (*sums)[OFF_BLOCK] = wk->sums_field; \
+        Real (*sums)[OFF_BLOCK] = sums_out; \
         Real (*head)[OFF_EXT] = heads; \
         int o0, j, w, i; \
         for (o0 = 0; o0 < EST_GLR_HISTORY - 1 + m; o0 += 4 * (W)) { \
@@ -221,7 +224,7 @@ typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
             for (j = 0, w = 0; j < (TAPS); ++j) { \
                 const Real qs = (Real)s->shape[0][j], qr = (Real)s->shape[1][j]; \
                 OFF_ACC_STEP(Real, Vec, W, ext + o0 + j, qs, qr); \
-                if (j + 1 == GLR_WINDOWS[w]) { \
+                if ((EVENTS) && j + 1 == GLR_WINDOWS[w]) { \
                     const int f = filter_of_window(w), k0 = o0 + j + 1 - EST_GLR_HISTORY; \
                     OFF_ACC_OUT(W, out_s, out_r); \
                     if (k0 >= 0 && k0 + 4 * (W) <= m) { \
@@ -239,16 +242,17 @@ typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
             } \
             /* the head's whole sums by onset (o0 + 4 W <= 127 + m + 31 < OFF_EXT) */ \
             if (head) { \
+                OFF_ACC_OUT(W, out_s, out_r); \
                 memcpy(&head[0][o0], out_s, sizeof out_s); \
                 memcpy(&head[1][o0], out_r, sizeof out_r); \
             } \
         } \
     }
 
-/* the exact bank (all 128 taps), and the screen's head in float (OFF_HEAD taps; OFF_HEAD is a window's length,
- * so out_s and out_r hold the head's sums at the end of the pass) */
-OFF_DEFINE_BANK(bank_sums_body, double, Lanes, 4, ext, sums, EST_GLR_HISTORY, (double (*)[OFF_EXT])NULL)
-OFF_DEFINE_BANK(bank_pass32, float, Lanes8, 8, ext32, sums32, OFF_HEAD, wk->head32)
+/* the exact bank (all 128 taps, every window's sums), and the screen's head in float (the sums of OFF_HEAD taps
+ * by onset only) */
+OFF_DEFINE_BANK(bank_sums_body, double, Lanes, 4, ext, wk->sums, EST_GLR_HISTORY, 1, (double (*)[OFF_EXT])NULL)
+OFF_DEFINE_BANK(bank_pass32, float, Lanes8, 8, ext32, (float (*)[OFF_BLOCK])NULL, OFF_HEAD, 0, wk->head32)
 
 static void bank_sums_generic(const ModelState *s, Work *wk, int m) { bank_sums_body(s, wk, m); }
 
@@ -416,22 +420,22 @@ static void select_adapt(ModelState *s, Work *wk, int m)
  * - windows up to OFF_HEAD taps: the estimate is the float sum.  With |r| <= OFF_SCREEN_R_MAX over the block its
  *   error is at most gamma_18 sum_j |q_j r_j| <= 1.1e-6 |q| |r_window| (Cauchy-Schwarz; |r_window| <= 64 sqrt(128)
  *   = 724), i.e. below 0.001 on the statistic, and the division's and conversions' a few float roundings more;
- * - longer windows: the head's float sum (the same error) plus the taps beyond it as their least-squares line
- *   c0 + c1 (j - OFF_HEAD), summed from the residuals' prefix sums in double (below 1e-4 on the statistic for
- *   these sums' lengths and magnitudes), plus |q_tail - line| |r_window| for what the line misses (Cauchy-Schwarz
- *   again, |r_window| from the prefix sum of squares: the largest of the block's windows).  A loose bound costs
- *   little: the samples it cannot clear take the exact bank, about one in a thousand at 5 sigma.
+ * - longer windows: the head's float sum (the same error) plus the taps beyond it as a line c0 + c1 (j - OFF_HEAD)
+ *   (the least-squares one of the longest window's, for all of them), summed from the residuals' prefix sums in
+ *   double (terms below 1e6, so their roundings are below 1e-9 on the statistic), plus |q_tail - line| |r_window|
+ *   for what the line misses (Cauchy-Schwarz again, |r_window| from the prefix sum of squares: the largest of the
+ *   block's windows).  A loose bound costs little: the samples it cannot clear take the exact bank, about one in
+ *   a thousand at 5 sigma.
  * The margin covers the roundings; the taps' distance from their line is in the bound itself. */
 #define OFF_SCREEN_MARGIN 0.01
 #define OFF_SCREEN_R_MAX 64.0
 
-/* The least-squares line through filter f's taps beyond the head, c0 + c1 (j - OFF_HEAD) for j in
- * [OFF_HEAD, L), and the norm of the taps' distance from it (rounded up) */
-static void screen_line(const ModelState *s, int f, double *c0, double *c1, double *miss)
+/* The least-squares line through the taps q_j beyond the head of the longest window, c0 + c1 (j - OFF_HEAD) for j in
+ * [OFF_HEAD, 128): the same line for every long window (its prefix sums' part is then one per onset) */
+static void screen_line(const double *q, double *c0, double *c1)
 {
-    const double *q = s->shape[s->filter_ramp[f]];
-    const int n = s->filter_window[f] - OFF_HEAD;
-    double sx = 0.0, sxx = 0.0, sy = 0.0, sxy = 0.0, det, ss = 0.0;
+    const int n = EST_GLR_HISTORY - OFF_HEAD;
+    double sx = 0.0, sxx = 0.0, sy = 0.0, sxy = 0.0, det;
     int j;
     for (j = 0; j < n; ++j) {
         sx += j;
@@ -442,126 +446,185 @@ static void screen_line(const ModelState *s, int f, double *c0, double *c1, doub
     det = n * sxx - sx * sx;
     *c1 = (n * sxy - sx * sy) / det;
     *c0 = (sy - *c1 * sx) / n;
-    for (j = 0; j < n; ++j) {
-        const double d = q[OFF_HEAD + j] - (*c0 + *c1 * j);
+}
+
+/* The norm of the taps' distance from the line over a window of L taps (j in [OFF_HEAD, L)), rounded up */
+static double screen_miss(const double *q, int L, double c0, double c1)
+{
+    double ss = 0.0;
+    int j;
+    for (j = OFF_HEAD; j < L; ++j) {
+        const double d = q[j] - (c0 + c1 * (j - OFF_HEAD));
         ss += d * d;
     }
     /* (the sum's relative rounding is below 1e-13: a millionth more is an upper bound) */
-    *miss = sqrt(ss) * (1.0 + 1e-6) + 1e-12;
+    return sqrt(ss) * (1.0 + 1e-6) + 1e-12;
 }
 
-/* The long windows' lines, once per idle_count (they depend on the taps only) */
+/* The lines and the long windows' factors, once per idle_count (they depend on the taps only) */
 static void screen_setup(const ModelState *s, Work *wk)
 {
-    int w, r;
+    int w, r, f, j;
+    for (r = 0; r < 2; ++r) screen_line(s->shape[r], &wk->line[r][0], &wk->line[r][1]);
+    for (f = 0; f < OFF_HEAD_FILTERS; ++f) {
+        const int L = s->filter_window[f];
+        const double *q = s->shape[s->filter_ramp[f]];
+        for (j = 0; j < OFF_HEAD; ++j) wk->head_taps[f][j] = j < OFF_HEAD - L ? 0.0f : (float)q[j - (OFF_HEAD - L)];
+        wk->head_inv[f] = (float)(1.0 / s->filter_norm[f]);
+    }
     for (w = OFF_HEAD_WINDOWS; w < EST_GLR_WINDOWS; ++w) {
         for (r = 0; r < 2; ++r) {
             const int f = filter_of_window(w) + r;
-            double *line = wk->line[w - OFF_HEAD_WINDOWS][r];
-            screen_line(s, f, &line[0], &line[1], &line[3]);
-            line[2] = 1.0 / s->filter_norm[f];
-            line[3] = line[3] * line[2] * (1.0 + 1e-12);
+            double *wl = wk->window_line[w - OFF_HEAD_WINDOWS][r];
+            wl[0] = 1.0 / s->filter_norm[f];
+            wl[1] = screen_miss(s->shape[r], GLR_WINDOWS[w], wk->line[r][0], wk->line[r][1]) * wl[0] * (1.0 + 1e-12);
         }
     }
 }
 
-/* The head in float into wk->sums32 and wk->head32 (32 onsets a pass), then each sample's bound on the head
- * windows' max |sum / norm| into wk->top32 */
-DOB_INLINE void bank_sums32_body(const ModelState *s, Work *wk, int m)
+/* The head in float into wk->head32 (its sums by onset, 32 onsets a pass), then each sample's bound on the head
+ * windows into wk->top32: 0 where the energy of its last 16 residuals proves every head window below the cut
+ * (|T| <= |r_L| <= |r_16| for L <= 16, Cauchy-Schwarz; the prefix sums' rounding below 2e-6), else the largest
+ * |sum / norm| of the head windows, summed here in float (their taps aligned to the window's end) */
+/* filters [f0, f1) of the head: the largest |sum / norm| of sample i's, over its last 16 residuals rw, and top */
+DOB_INLINE float head_filters(const Work *wk, const float *rw, int f0, int f1, float top)
 {
-    int i, j;
-    bank_pass32(s, wk, m);
-    for (i = 0; i < m; ++i) wk->top32[i] = 0.0f;
-    for (j = 0; j < OFF_HEAD_FILTERS; ++j) {
-        const float inv = (float)(1.0 / s->filter_norm[j]);
-        i = 0;
+    int f;
 #ifdef OFF_VECTORS
-        {
-            typedef int32_t Mask8 __attribute__((vector_size(8 * sizeof(int32_t))));
-            const Lanes8 vinv = {inv, inv, inv, inv, inv, inv, inv, inv};
-            const Mask8 magnitude = {INT32_MAX, INT32_MAX, INT32_MAX, INT32_MAX,
-                                     INT32_MAX, INT32_MAX, INT32_MAX, INT32_MAX};
-            for (; i + 8 <= m; i += 8) {
-                Lanes8 t, top;
-                Mask8 more;
-                memcpy(&t, &wk->sums32[j][i], sizeof t);
-                memcpy(&top, &wk->top32[i], sizeof top);
-                t = (Lanes8)((Mask8)t & magnitude) * vinv;
-                more = t > top;
-                top = (Lanes8)(((Mask8)t & more) | ((Mask8)top & ~more));
-                memcpy(&wk->top32[i], &top, sizeof top);
+    /* the 16 products of a filter in two vectors, then their sum (in any order: the error bound holds) */
+    Lanes8 r0, r1;
+    memcpy(&r0, rw, sizeof r0);
+    memcpy(&r1, rw + 8, sizeof r1);
+    for (f = f0; f < f1; ++f) {
+        Lanes8 q0, q1, p;
+        float t;
+        memcpy(&q0, wk->head_taps[f], sizeof q0);
+        memcpy(&q1, wk->head_taps[f] + 8, sizeof q1);
+        p = q0 * r0 + q1 * r1;
+        t = fabsf(((p[0] + p[4]) + (p[1] + p[5])) + ((p[2] + p[6]) + (p[3] + p[7]))) * wk->head_inv[f];
+        top = t > top ? t : top;
+    }
+#else
+    int j;
+    for (f = f0; f < f1; ++f) {
+        float acc = 0.0f, t;
+        for (j = 0; j < OFF_HEAD; ++j) acc += wk->head_taps[f][j] * rw[j];
+        t = fabsf(acc) * wk->head_inv[f];
+        top = t > top ? t : top;
+    }
+#endif
+    return top;
+}
+
+DOB_INLINE void bank_sums32_body(const ModelState *s, Work *wk, int m, double cut)
+{
+    const double *p2 = wk->prefix[2];
+    const double cut2 = cut > 0.0 ? cut * cut - 2e-6 : -1.0;
+    /* the filters of the windows of 16, of 12 and of up to 8 taps (filter_of_window: 13 and 14, 11 and 12, 0 to 10) */
+    const int f16 = filter_of_window(OFF_HEAD_WINDOWS - 1), f12 = filter_of_window(OFF_HEAD_WINDOWS - 2);
+    int i;
+    bank_pass32(s, wk, m);
+    for (i = 0; i < m; ++i) {
+        /* the energy of sample i's last L residuals ext[128 + i - L .. 128 + i): |T| <= sqrt of it for windows <= L */
+        const double *at = p2 + EST_GLR_HISTORY + i;
+        const float *rw = wk->ext32 + EST_GLR_HISTORY - OFF_HEAD + i;
+        float top = 0.0f;
+        if (!(at[0] - at[-16] < cut2)) {
+            top = head_filters(wk, rw, f16, OFF_HEAD_FILTERS, top);
+            if (!(at[0] - at[-12] < cut2)) {
+                top = head_filters(wk, rw, f12, f16, top);
+                if (!(at[0] - at[-8] < cut2)) top = head_filters(wk, rw, 0, f12, top);
             }
         }
-#endif
-        for (; i < m; ++i) {
-            const float t = fabsf(wk->sums32[j][i]) * inv;
-            wk->top32[i] = t > wk->top32[i] ? t : wk->top32[i];
-        }
+        wk->top32[i] = top;
     }
 }
 
-/* Each sample's bound into wk->top: the head windows' (top32) and the long windows' (the head's sum by onset,
- * the line over the tail, the miss) */
+/* Each sample's bound into wk->top: the head windows' (top32) and the long windows'.  Sample i's window of L taps
+ * starts at onset o = 128 + i - L (ext's index); its estimate is the head's sum from o plus the line over the tail
+ * ext[o + OFF_HEAD .. o + L): c0 s0 + c1 s1 with s0 = A0 - B0, s1 = (A1 - B1) - (o + OFF_HEAD) s0, where A and B are
+ * the prefix sums of r and t r at 128 + i and o + OFF_HEAD.  Gathered by what each depends on:
+ *   estimate = G(o) + U(i) - (o + OFF_HEAD) V(i),  G(o) = head(o) - c0 B0 - c1 (B1 - (o + OFF_HEAD) B0),
+ *   U(i) = c0 A0 + c1 A1,  V(i) = c1 A0 */
 DOB_INLINE void screen_tails_body(Work *wk, int m)
 {
-    const double *ext = wk->ext;
-    double *p0 = wk->prefix[0], *p1 = wk->prefix[1], *p2 = wk->prefix[2];
-    double e2 = 0.0, window;
-    int i, w;
-    /* prefix sums from the block's first residual (index 0: its 127 predecessors' oldest) */
-    p0[0] = p1[0] = p2[0] = 0.0;
-    for (i = 0; i < EST_GLR_HISTORY - 1 + m; ++i) {
-        p0[i + 1] = p0[i] + ext[i];
-        p1[i + 1] = p1[i] + i * ext[i];
-        p2[i + 1] = p2[i] + ext[i] * ext[i];
-    }
+    const double *p0 = wk->prefix[0], *p1 = wk->prefix[1], *p2 = wk->prefix[2];
+    double e2 = 0.0, window, misses[EST_GLR_WINDOWS - OFF_HEAD_WINDOWS][2];
+    const int onsets = EST_GLR_HISTORY - GLR_WINDOWS[OFF_HEAD_WINDOWS] + m;
+    int i, w, r;
     /* |r_window| over each sample's last 128 residuals, the block's largest (the sums' rounding below 1e-5) */
     for (i = 0; i < m; ++i) {
         const double d = p2[EST_GLR_HISTORY + i] - p2[i];
         e2 = d > e2 ? d : e2;
     }
     window = sqrt(e2 + 1e-5);
+    for (w = 0; w < EST_GLR_WINDOWS - OFF_HEAD_WINDOWS; ++w) {
+        for (r = 0; r < 2; ++r) misses[w][r] = wk->window_line[w][r][1] * window;
+    }
+    for (r = 0; r < 2; ++r) {
+        const double c0 = wk->line[r][0], c1 = wk->line[r][1];
+        double *g = wk->gsum[r];
+        i = 0;
+#ifdef OFF_VECTORS
+        {
+            typedef float Floats4 __attribute__((vector_size(4 * sizeof(float))));
+            const Lanes steps = {0.0, 1.0, 2.0, 3.0};
+            for (; i + 4 <= onsets; i += 4) {
+                Lanes b0, b1, gv;
+                Floats4 h;
+                memcpy(&b0, &p0[i + OFF_HEAD], sizeof b0);
+                memcpy(&b1, &p1[i + OFF_HEAD], sizeof b1);
+                memcpy(&h, &wk->head32[r][i], sizeof h);
+                gv = __builtin_convertvector(h, Lanes) - c0 * b0 - c1 * (b1 - ((double)(i + OFF_HEAD) + steps) * b0);
+                memcpy(&g[i], &gv, sizeof gv);
+            }
+        }
+#endif
+        for (; i < onsets; ++i) {
+            const double b0 = p0[i + OFF_HEAD], b1 = p1[i + OFF_HEAD];
+            g[i] = (double)wk->head32[r][i] - c0 * b0 - c1 * (b1 - (double)(i + OFF_HEAD) * b0);
+        }
+    }
     i = 0;
 #ifdef OFF_VECTORS
     {
-        /* the loop below, four samples side by side */
+        /* the loop below, four samples side by side, the maxima in four vectors (no chain through all twelve) */
         typedef float Floats4 __attribute__((vector_size(4 * sizeof(float))));
         typedef int64_t Mask __attribute__((vector_size(4 * sizeof(int64_t))));
         const Mask magnitude = {INT64_MAX, INT64_MAX, INT64_MAX, INT64_MAX};
         const Lanes steps = {0.0, 1.0, 2.0, 3.0};
-        double misses[EST_GLR_WINDOWS - OFF_HEAD_WINDOWS][2];
-        for (w = 0; w < EST_GLR_WINDOWS - OFF_HEAD_WINDOWS; ++w) {
-            misses[w][0] = wk->line[w][0][3] * window;
-            misses[w][1] = wk->line[w][1][3] * window;
-        }
-/* one long window's step and ramp: t = |head + c0 s0 + c1 s1| / norm + miss, into the maxima acc_s, acc_r */
+        const double c0s = wk->line[0][0], c1s = wk->line[0][1], c0r = wk->line[1][0], c1r = wk->line[1][1];
+/* one long window's step and ramp: t = |G(o) + U - (o + OFF_HEAD) V| / norm + miss, into the maxima acc_s, acc_r */
 #define OFF_TAIL(w, acc_s, acc_r) do { \
         const int o = EST_GLR_HISTORY + i - GLR_WINDOWS[w]; \
-        double (*line)[4] = wk->line[(w) - OFF_HEAD_WINDOWS]; \
-        Lanes b, s0, s1, t; \
+        const Lanes at = base - (double)GLR_WINDOWS[w]; \
+        Lanes t; \
         Mask more; \
-        memcpy(&b, &p0[o + OFF_HEAD], sizeof b); \
-        s0 = a0 - b; \
-        memcpy(&b, &p1[o + OFF_HEAD], sizeof b); \
-        s1 = (a1 - b) - ((double)(o + OFF_HEAD) + steps) * s0; \
-        memcpy(&h, &wk->head32[0][o], sizeof h); \
-        t = __builtin_convertvector(h, Lanes) + line[0][0] * s0 + line[0][1] * s1; \
-        t = (Lanes)((Mask)t & magnitude) * line[0][2] + misses[(w) - OFF_HEAD_WINDOWS][0]; \
+        memcpy(&t, &wk->gsum[0][o], sizeof t); \
+        t = (t + u_s) - at * v_s; \
+        t = (Lanes)((Mask)t & magnitude) * wk->window_line[(w) - OFF_HEAD_WINDOWS][0][0] \
+            + misses[(w) - OFF_HEAD_WINDOWS][0]; \
         more = t > acc_s; \
         acc_s = (Lanes)(((Mask)t & more) | ((Mask)acc_s & ~more)); \
-        memcpy(&h, &wk->head32[1][o], sizeof h); \
-        t = __builtin_convertvector(h, Lanes) + line[1][0] * s0 + line[1][1] * s1; \
-        t = (Lanes)((Mask)t & magnitude) * line[1][2] + misses[(w) - OFF_HEAD_WINDOWS][1]; \
+        memcpy(&t, &wk->gsum[1][o], sizeof t); \
+        t = (t + u_r) - at * v_r; \
+        t = (Lanes)((Mask)t & magnitude) * wk->window_line[(w) - OFF_HEAD_WINDOWS][1][0] \
+            + misses[(w) - OFF_HEAD_WINDOWS][1]; \
         more = t > acc_r; \
         acc_r = (Lanes)(((Mask)t & more) | ((Mask)acc_r & ~more)); \
     } while (0)
         for (; i + 4 <= m; i += 4) {
-            /* four running maxima (step and ramp, odd and even windows): no chain through all twelve */
-            Lanes a0, a1, top, t0, t1, t2, t3;
+            Lanes a0, a1, u_s, v_s, u_r, v_r, base, top, t0, t1, t2, t3;
             Floats4 h;
             Mask more;
             memcpy(&a0, &p0[EST_GLR_HISTORY + i], sizeof a0);
             memcpy(&a1, &p1[EST_GLR_HISTORY + i], sizeof a1);
+            u_s = c0s * a0 + c1s * a1;
+            v_s = c1s * a0;
+            u_r = c0r * a0 + c1r * a1;
+            v_r = c1r * a0;
+            /* o + OFF_HEAD = base - L */
+            base = (double)(EST_GLR_HISTORY + OFF_HEAD + i) + steps;
             memcpy(&h, &wk->top32[i], sizeof h);
             t0 = t1 = t2 = t3 = __builtin_convertvector(h, Lanes);
             OFF_TAIL(8, t0, t1);
@@ -578,19 +641,18 @@ DOB_INLINE void screen_tails_body(Work *wk, int m)
             top = (Lanes)(((Mask)t2 & more) | ((Mask)t0 & ~more));
             memcpy(&wk->top[i], &top, sizeof top);
         }
+#undef OFF_TAIL
     }
 #endif
     for (; i < m; ++i) {
+        const double a0 = p0[EST_GLR_HISTORY + i], a1 = p1[EST_GLR_HISTORY + i];
         double top = (double)wk->top32[i];
         for (w = OFF_HEAD_WINDOWS; w < EST_GLR_WINDOWS; ++w) {
             const int o = EST_GLR_HISTORY + i - GLR_WINDOWS[w];
-            double (*line)[4] = wk->line[w - OFF_HEAD_WINDOWS];
-            const double s0 = p0[EST_GLR_HISTORY + i] - p0[o + OFF_HEAD];
-            const double s1 = (p1[EST_GLR_HISTORY + i] - p1[o + OFF_HEAD]) - (double)(o + OFF_HEAD) * s0;
-            int r;
             for (r = 0; r < 2; ++r) {
-                const double t = fabs((double)wk->head32[r][o] + line[r][0] * s0 + line[r][1] * s1) * line[r][2]
-                                 + line[r][3] * window;
+                const double c0 = wk->line[r][0], c1 = wk->line[r][1];
+                const double t = fabs((wk->gsum[r][o] + (c0 * a0 + c1 * a1)) - (double)(o + OFF_HEAD) * (c1 * a0))
+                                 * wk->window_line[w - OFF_HEAD_WINDOWS][r][0] + misses[w - OFF_HEAD_WINDOWS][r];
                 top = t > top ? t : top;
             }
         }
@@ -598,19 +660,46 @@ DOB_INLINE void screen_tails_body(Work *wk, int m)
     }
 }
 
-static void bank_sums32_generic(const ModelState *s, Work *wk, int m)
+static void bank_sums32_generic(const ModelState *s, Work *wk, int m, double cut)
 {
-    bank_sums32_body(s, wk, m);
+    bank_sums32_body(s, wk, m, cut);
     screen_tails_body(wk, m);
 }
 
 #ifdef OFF_HAVE_AVX2
-__attribute__((target("avx2"))) static void bank_sums32_avx2(const ModelState *s, Work *wk, int m)
+__attribute__((target("avx2"))) static void bank_sums32_avx2(const ModelState *s, Work *wk, int m, double cut)
 {
-    bank_sums32_body(s, wk, m);
+    bank_sums32_body(s, wk, m, cut);
     screen_tails_body(wk, m);
 }
 #endif
+
+/* The screen's inputs from the block's residuals wk->ext: 0 where one is beyond OFF_SCREEN_R_MAX (the block cannot
+ * be screened), else 1 with the residuals in float (wk->ext32) and their prefix sums from the first (its 127
+ * predecessors' oldest: prefix[.][i] sums ext[0 .. i)) of r, t r and r^2 in double */
+static int screen_prepare(Work *wk, int m)
+{
+    const double *ext = wk->ext;
+    double *p0 = wk->prefix[0], *p1 = wk->prefix[1], *p2 = wk->prefix[2];
+    /* (the running sums in locals: through the arrays, each would wait for its own store) */
+    double a0 = 0.0, a1 = 0.0, a2 = 0.0;
+    int i, beyond = 0;
+    p0[0] = p1[0] = p2[0] = 0.0;
+    for (i = 0; i < EST_GLR_HISTORY - 1 + m; ++i) {
+        const double r = ext[i];
+        beyond |= !(fabs(r) <= OFF_SCREEN_R_MAX);
+        wk->ext32[i] = (float)r;
+        a0 = a0 + r;
+        a1 = a1 + i * r;
+        a2 = a2 + r * r;
+        p0[i + 1] = a0;
+        p1[i + 1] = a1;
+        p2[i + 1] = a2;
+    }
+    /* (the zeros after the block, which the last onsets' unused taps read) */
+    for (; i < OFF_EXT; ++i) wk->ext32[i] = 0.0f;
+    return !beyond;
+}
 
 /* The statistic of samples [0, m) where it may reach `level`, exactly (glr_statistic() on the block's
  * residuals); 0 where it is certainly below (|T| < level).  0 when the block cannot be screened (a
@@ -620,16 +709,13 @@ static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
     const double *ext = wk->ext;
     const double cut = level - OFF_SCREEN_MARGIN;
     int i;
-    for (i = 0; i < EST_GLR_HISTORY - 1 + m; ++i) {
-        if (!(fabs(ext[i]) <= OFF_SCREEN_R_MAX)) return 0;
-    }
-    for (i = 0; i < OFF_EXT; ++i) wk->ext32[i] = (float)ext[i];
+    if (!screen_prepare(wk, m)) return 0;
 #ifdef OFF_HAVE_AVX2
     if (__builtin_cpu_supports("avx2"))
-        bank_sums32_avx2(s, wk, m);
+        bank_sums32_avx2(s, wk, m, cut);
     else
 #endif
-        bank_sums32_generic(s, wk, m);
+        bank_sums32_generic(s, wk, m, cut);
     for (i = 0; i < m; ++i) {
         /* the last sample's exactly too: it is the state's statistic */
         if (wk->top[i] < cut && i < m - 1) {
@@ -643,30 +729,32 @@ static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
 }
 
 /* The screen's bound for samples [0, m) of residuals r (its 127 predecessors first, then the m samples'; each
- * |r| <= OFF_SCREEN_R_MAX): what screen_statistic compares with the level, so a test can hold it against the
- * exact statistic (|T| <= bound + OFF_SCREEN_MARGIN).  0, or -1 (m beyond a block, a residual beyond the bound,
- * no memory), -2 for an estimator without detector 1. */
-EST_EXPORT int est_screen_bound(const ModelState *s, const double *r, int m, double *bound)
+ * |r| <= OFF_SCREEN_R_MAX) at `level`: what screen_statistic compares with level - OFF_SCREEN_MARGIN, so a test
+ * can hold it against the exact statistic (where it is below, |T| < level; with level <= 0, |T| <= bound +
+ * OFF_SCREEN_MARGIN everywhere).  0, or -1 (m beyond a block, a residual beyond the bound, no memory), -2 for an
+ * estimator without detector 1. */
+EST_EXPORT int est_screen_bound(const ModelState *s, const double *r, int m, double level, double *bound)
 {
+    const double cut = level - OFF_SCREEN_MARGIN;
     Work *wk;
     int i;
     if (!s->glr) return -2;
     if (m < 1 || m > OFF_BLOCK) return -1;
-    for (i = 0; i < EST_GLR_HISTORY - 1 + m; ++i) {
-        if (!(fabs(r[i]) <= OFF_SCREEN_R_MAX)) return -1;
-    }
     wk = (Work *)malloc(sizeof(Work));
     if (!wk) return -1;
     memcpy(wk->ext, r, (size_t)(EST_GLR_HISTORY - 1 + m) * sizeof(double));
     for (i = EST_GLR_HISTORY - 1 + m; i < OFF_EXT; ++i) wk->ext[i] = 0.0;
-    for (i = 0; i < OFF_EXT; ++i) wk->ext32[i] = (float)wk->ext[i];
+    if (!screen_prepare(wk, m)) {
+        free(wk);
+        return -1;
+    }
     screen_setup(s, wk);
 #ifdef OFF_HAVE_AVX2
     if (__builtin_cpu_supports("avx2"))
-        bank_sums32_avx2(s, wk, m);
+        bank_sums32_avx2(s, wk, m, cut);
     else
 #endif
-        bank_sums32_generic(s, wk, m);
+        bank_sums32_generic(s, wk, m, cut);
     memcpy(bound, wk->top, (size_t)m * sizeof(double));
     free(wk);
     return 0;
