@@ -158,6 +158,8 @@ typedef struct {
     float head_taps[OFF_HEAD_FILTERS][OFF_HEAD], head_inv[OFF_HEAD_FILTERS];
     /* the samples whose statistic the screen left to the exact bank */
     int64_t exact;
+    /* a sample of the block is muted (run_block's step 1) */
+    int muted;
     /* the state at the start of a block the adaptation runs as one (run_block) */
     ModelState snap;
     double stat[OFF_BLOCK];
@@ -709,6 +711,9 @@ static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
     const double *ext = wk->ext;
     const double cut = level - OFF_SCREEN_MARGIN;
     int i;
+#ifdef OFF_VECTORS
+    int j;
+#endif
     if (!screen_prepare(wk, m)) return 0;
 #ifdef OFF_HAVE_AVX2
     if (__builtin_cpu_supports("avx2"))
@@ -716,7 +721,32 @@ static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
     else
 #endif
         bank_sums32_generic(s, wk, m, cut);
-    for (i = 0; i < m; ++i) {
+    i = 0;
+#ifdef OFF_VECTORS
+    {
+        /* four samples at a time: all four cleared is the common case */
+        typedef int64_t Mask __attribute__((vector_size(4 * sizeof(int64_t))));
+        for (; i + 4 < m; i += 4) {
+            Lanes top;
+            Mask below;
+            memcpy(&top, &wk->top[i], sizeof top);
+            below = top < cut;
+            if (below[0] & below[1] & below[2] & below[3]) {
+                wk->stat[i] = wk->stat[i + 1] = wk->stat[i + 2] = wk->stat[i + 3] = 0.0;
+                continue;
+            }
+            for (j = i; j < i + 4; ++j) {
+                if (wk->top[j] < cut) {
+                    wk->stat[j] = 0.0;
+                } else {
+                    wk->stat[j] = glr_statistic(s, ext + EST_GLR_HISTORY + j);
+                    wk->exact += 1;
+                }
+            }
+        }
+    }
+#endif
+    for (; i < m; ++i) {
         /* the last sample's exactly too: it is the state's statistic */
         if (wk->top[i] < cut && i < m - 1) {
             wk->stat[i] = 0.0;
@@ -820,7 +850,7 @@ static void bank_block(ModelState *s, Work *wk, int m, double screen)
             }
 #endif
             for (; i < m; ++i) ext[i] = (wk->x[EST_WHITEN_ORDER + i] - ext[i]) / sigma;
-            for (i = 0; i < m; ++i) {
+            for (i = 0; wk->muted && i < m; ++i) {
                 if (wk->front[i].mute) ext[i] = 0.0;
             }
         } else {
@@ -903,14 +933,17 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
     /* 1. the DOB and the cutting state, sample by sample; x = value - mean (glr_whiten) */
     {
         DobStates d = dob_states(s);
+        int muted = 0;
         for (i = 0; i < m; ++i) {
             SampleFront *o = &wk->front[i];
             sample_front(s, &d, cut ? cut[i] != 0 : 0, cur[i], pos[i], o);
+            muted |= o->mute;
             wk->x[EST_WHITEN_ORDER + i] = o->bank_in - s->glr_mean;
             wk->f_col[i] = o->f_col;
             wk->vel[i] = o->vel;
         }
         dob_store(s, &d);
+        wk->muted = muted;
     }
     /* 2. and 3. detector 1's whitening and bank (detector 0: the statistic stays as it is) */
     if (s->glr) {
