@@ -1336,11 +1336,33 @@ DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, const ZigTables *z
         cur[i] = i_ss + x0;
         p_true[i] = x1;
     }
-    for (i = 0; i < m; ++i) {
-        /* p_ref = start + v (k h);  the encoder: floor((p_ref + e) cpm) / cpm */
-        const double p_ref = g->start_position + g->v_ref * ((double)(g->k + i) * g->h);
-        pos[i] = floor((p_ref + p_true[i]) * cpm) / cpm;
+    /* p_ref = start + v (k h);  the encoder: floor((p_ref + e) cpm) / cpm */
+    for (i = 0; i < m; ++i) p_true[i] = (g->start_position + g->v_ref * ((double)(g->k + i) * g->h) + p_true[i]) * cpm;
+    i = 0;
+#ifdef OFF_VECTORS
+    {
+        /* four at a time: floor by the round-to-nearest of adding and taking off 1.5 2^52, exact for |x| < 2^51,
+         * less one where that rounded up (a vector with a larger |x|, an infinity or a NaN takes the loop below) */
+        typedef int64_t Mask __attribute__((vector_size(4 * sizeof(int64_t))));
+        const Mask magnitude = {INT64_MAX, INT64_MAX, INT64_MAX, INT64_MAX};
+        const double shift = 6755399441055744.0, small = 2251799813685248.0;
+        for (; i + 4 <= m; i += 4) {
+            Lanes x, t;
+            Mask up, big;
+            memcpy(&x, &p_true[i], sizeof x);
+            big = ~((Lanes)((Mask)x & magnitude) < small);
+            if (big[0] | big[1] | big[2] | big[3]) break;
+            t = (x + shift) - shift;
+            up = t > x;
+            t = t - (Lanes)((Mask)(Lanes){1.0, 1.0, 1.0, 1.0} & up);
+            /* floor(-0) is -0: a zero takes x's sign */
+            t = (Lanes)((Mask)t | ((Mask)x & ~magnitude & (t == 0.0)));
+            t = t / cpm;
+            memcpy(&pos[i], &t, sizeof t);
+        }
     }
+#endif
+    for (; i < m; ++i) pos[i] = floor(p_true[i]) / cpm;
     memcpy(g->zi, zl, sizeof zl);
     g->noise_state = noise;
     g->k += m;
