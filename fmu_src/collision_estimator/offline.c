@@ -158,8 +158,9 @@ typedef struct {
     float head_taps[OFF_HEAD_FILTERS][OFF_HEAD], head_inv[OFF_HEAD_FILTERS];
     /* the samples whose statistic the screen left to the exact bank */
     int64_t exact;
-    /* a sample of the block is muted (run_block's step 1) */
-    int muted;
+    /* run_block's step 1: a sample of the block is muted; one that does not test the statistic is beyond a threshold
+     * it may cross; one tests the statistic (its thresholds are then the estimator's: quiet_block) */
+    int muted, beyond, banked;
     /* the state at the start of a block the adaptation runs as one (run_block) */
     ModelState snap;
     double stat[OFF_BLOCK];
@@ -555,9 +556,23 @@ DOB_INLINE void screen_tails_body(Work *wk, int m)
     const int onsets = EST_GLR_HISTORY - GLR_WINDOWS[OFF_HEAD_WINDOWS] + m;
     int i, w, r;
     /* |r_window| over each sample's last 128 residuals, the block's largest (the sums' rounding below 1e-5) */
-    for (i = 0; i < m; ++i) {
-        const double d = p2[EST_GLR_HISTORY + i] - p2[i];
-        e2 = d > e2 ? d : e2;
+    {
+        /* four running maxima (no chain through all m) */
+        double e[4] = {0.0, 0.0, 0.0, 0.0};
+        for (i = 0; i + 4 <= m; i += 4) {
+            int k;
+            for (k = 0; k < 4; ++k) {
+                const double d = p2[EST_GLR_HISTORY + i + k] - p2[i + k];
+                e[k] = d > e[k] ? d : e[k];
+            }
+        }
+        for (; i < m; ++i) {
+            const double d = p2[EST_GLR_HISTORY + i] - p2[i];
+            e[0] = d > e[0] ? d : e[0];
+        }
+        e2 = e[0] > e[1] ? e[0] : e[1];
+        e2 = e2 > e[2] ? e2 : e[2];
+        e2 = e2 > e[3] ? e2 : e[3];
     }
     window = sqrt(e2 + 1e-5);
     for (w = 0; w < EST_GLR_WINDOWS - OFF_HEAD_WINDOWS; ++w) {
@@ -890,18 +905,31 @@ static void bank_block(ModelState *s, Work *wk, int m, double screen)
     }
 }
 
-/* 1 where no sample of the block tests beyond a threshold it may cross (the tested value: the statistic where
- * the bank decides, run_block's step 3) */
-static int quiet_block(const Work *wk, int m)
+/* 1 where no sample of the block tests beyond a threshold it may cross: those that test the statistic have the
+ * estimator's thresholds (sample_front sets others only while cutting, when the bank is muted), so the block's
+ * largest and smallest statistic decide for them all; step 1 found the others' */
+static int quiet_block(const ModelState *s, const Work *wk, int m)
 {
-    int i, beyond = 0;
-    for (i = 0; i < m; ++i) {
-        const SampleFront *o = &wk->front[i];
-        const double t = o->bank ? wk->stat[i] : o->test;
-        /* (no branch on the comparisons: they are all false in the common case, and many) */
-        beyond |= (o->up_ok & (t > o->thr)) | (o->lo_ok & (t < o->thr_lo));
+    double top[4] = {-INFINITY, -INFINITY, -INFINITY, -INFINITY}, bottom[4] = {INFINITY, INFINITY, INFINITY, INFINITY};
+    int i, k;
+    if (wk->beyond) return 0;
+    if (!wk->banked) return 1;
+    for (i = 0; i + 4 <= m; i += 4) {
+        for (k = 0; k < 4; ++k) {
+            const double t = wk->stat[i + k];
+            top[k] = t > top[k] ? t : top[k];
+            bottom[k] = t < bottom[k] ? t : bottom[k];
+        }
     }
-    return !beyond;
+    for (; i < m; ++i) {
+        top[0] = wk->stat[i] > top[0] ? wk->stat[i] : top[0];
+        bottom[0] = wk->stat[i] < bottom[0] ? wk->stat[i] : bottom[0];
+    }
+    for (k = 1; k < 4; ++k) {
+        top[0] = top[k] > top[0] ? top[k] : top[0];
+        bottom[0] = bottom[k] < bottom[0] ? bottom[k] : bottom[0];
+    }
+    return !(top[0] > s->threshold) && !(bottom[0] < s->threshold_lower);
 }
 
 /* sample() for m <= OFF_BLOCK samples by block: the fronts, detector 1's bank (see the top), the decisions; outputs per sample
@@ -933,17 +961,22 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
     /* 1. the DOB and the cutting state, sample by sample; x = value - mean (glr_whiten) */
     {
         DobStates d = dob_states(s);
-        int muted = 0;
+        int muted = 0, beyond = 0, banked = 0;
         for (i = 0; i < m; ++i) {
             SampleFront *o = &wk->front[i];
             sample_front(s, &d, cut ? cut[i] != 0 : 0, cur[i], pos[i], o);
             muted |= o->mute;
+            banked |= o->bank;
+            /* (no branch on the comparisons: they are all false in the common case, and many) */
+            beyond |= (o->bank == 0) & ((o->up_ok & (o->test > o->thr)) | (o->lo_ok & (o->test < o->thr_lo)));
             wk->x[EST_WHITEN_ORDER + i] = o->bank_in - s->glr_mean;
             wk->f_col[i] = o->f_col;
             wk->vel[i] = o->vel;
         }
         dob_store(s, &d);
         wk->muted = muted;
+        wk->beyond = beyond;
+        wk->banked = banked;
     }
     /* 2. and 3. detector 1's whitening and bank (detector 0: the statistic stays as it is) */
     if (s->glr) {
@@ -952,7 +985,7 @@ static void run_block(ModelState *s, ModelVars *v, Work *wk, const double *cur, 
         for (i = 0; i < m; ++i) wk->stat[i] = s->statistic;
     }
     /* 4. the decisions and the outputs wanted, sample by sample; v's as m sample() calls leave it, at the end */
-    if (!ack && !(auto_ack && s->latched) && quiet_block(wk, m)) {
+    if (!ack && !(auto_ack && s->latched) && quiet_block(s, wk, m)) {
         /* hours of idle feeding: no acknowledge and no sample beyond a threshold, so each sample's decision clears
          * the run counters (sample_decide's settle, pause or below-threshold case) and nothing is detected */
         s->run_up = s->run_lo = 0;
