@@ -10,11 +10,12 @@ Both detectors with the settings of a budget calibration of x (``--calibration b
 ``dobguard verify-budget``: upcrossings of detector 1's directional statistic at 5, 5.25, ... sigma
 and its threshold, the paper rule at the budget.
 
-Usage: ``python benchmarks/bench_offline.py [--minutes M] [--commands] [--calibration FILE]`` (idle
-minutes per path and detector, default 10). CPU time of this process (``time.process_time``), BLAS
-limited to one thread: the figure is per core.  The counts of the paths are printed too: they are
-equal (the same bits).  ``--commands`` also times ``dobguard calibrate --budget`` (x) and ``dobguard
-replicate`` in child processes of this one: wall, CPU (user + system of the child) and peak RSS.
+Usage: ``python benchmarks/bench_offline.py [--minutes M] [--commands] [--calibration FILE] [--paths c]``
+(idle minutes per path and detector, default 10; ``--paths``: the paths to run, default all three).
+CPU time of this process (``time.process_time``), BLAS limited to one thread: the figure is per core.
+The counts of the paths are printed too: they are equal (the same bits).  ``--commands`` also times
+``dobguard calibrate --budget`` (x) and ``dobguard replicate`` in child processes of this one: wall,
+CPU (user + system of the child) and peak RSS.
 """
 
 from __future__ import annotations
@@ -87,7 +88,12 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--commands", action="store_true", help="also time calibrate --budget and replicate")
     parser.add_argument("--calibration", type=Path, help="budget_x.json of calibrate --budget (default: made here)")
+    parser.add_argument("--paths", default="python,c-estimator,c",
+                        help="the paths to run, comma-separated (default: python,c-estimator,c)")
     args = parser.parse_args()
+    paths = [p for p in args.paths.split(",") if p]
+    if not paths or set(paths) - {"python", "c-estimator", "c"}:
+        parser.error(f"--paths: python, c-estimator and c, got {args.paths!r}")
     if args.calibration is not None:
         cal = BudgetCalibration.load(args.calibration)
     else:
@@ -107,11 +113,13 @@ def main() -> None:
         for label, est in (("detector 0 (paper rule at the budget)", cal.paper_parameters()),
                            ("detector 1 (GLR bank at the budget)", cal.glr_parameters())):
             rates = {path: rate(args.minutes, est, path, levels, rules, cal.velocity_deadband)
-                     for path in ("python", "c-estimator", "c")}
+                     for path in paths}
             same = len({tuple(c) for _, c in rates.values()}) == 1
+            ratio = (f"; C/Python {rates['c'][0] / rates['python'][0]:.1f}x" if {"c", "python"} <= rates.keys()
+                     else "")
             print(f"{label}: " + ", ".join(f"{p} {r:.1f}" for p, (r, _) in rates.items())
-                  + f" idle h per CPU-minute; C/Python {rates['c'][0] / rates['python'][0]:.1f}x; "
-                  + f"counts {'equal' if same else 'DIFFER'}: {rates['c'][1]}")
+                  + f" idle h per CPU-minute{ratio}; "
+                  + f"counts {'equal' if same else 'DIFFER'}: {next(iter(rates.values()))[1]}")
 
 
 if __name__ == "__main__":
