@@ -262,7 +262,7 @@ def screen_residuals(taps, kind, m=1024, seed=3):
     r *= 0.5
     at = 127 + 40
     for window, q, norm in taps:
-        if window in (12, 16) and kind == "aligned":
+        if window in (12, 16) and kind == "aligned" and at + 17 <= r.size:
             # a head window's own taps at |T| = 5.005 (its energy then is 5.005^2, barely over a level of 5)
             r[at - window + 1:at + 1] = np.asarray(q) * (5.005 / norm) * rng.choice((-1.0, 1.0))
             r[at + 1:at + 17] = 0.0
@@ -318,3 +318,59 @@ def test_the_screens_bound_holds_against_the_exact_statistic(lib, monkeypatch, w
         assert np.all(exact[cleared] < level), (level, float(np.max(exact[cleared], initial=0.0)))
         if kind == "white" and level == 5.0:
             assert cleared.mean() > 0.99
+
+
+CORELIB_ASAN_SCRIPT = r"""
+import sys
+import numpy as np
+from dobguard.fmi import corelib
+from dobguard.detection.fastpath import FastIdle
+sys.path.insert(0, sys.argv[2])
+from test_corelib import GLR, BUDGET_WHITENING, case, screen_residuals
+from collision_estimator import CollisionEstimator
+corelib.build_library = lambda dest_dir=None, defines=(): sys.argv[1]
+glr = {**GLR, **BUDGET_WHITENING, "glr_sigma": 40.0, "glr_threshold": 5.2}
+for est in ({}, glr, {**glr, "adapt": 1}, {"adapt": 1, "force_collision_sigma": 80.0}):
+    fast = FastIdle(axis="x", seed=3, estimator=est, native=True)
+    for n in (1, 1023, 70001):
+        c = fast._native.count(n, (5.0, 5.5), [(150.0, -160.0, 3)], 400, 0.02, acknowledge=bool(n % 2))
+    fast._native.chunk(3001)
+    e = corelib.NativeEstimator(**est)
+    cur, pos, ack, cut = case()
+    e.run(cur, pos, ack, cut)
+core = CollisionEstimator(**glr)
+e = corelib.NativeEstimator(**glr)
+for kind in ("white", "aligned", "large"):
+    for m in (1, 5, 1024):
+        r = screen_residuals(core.bank, kind, m=m)
+        bound = np.empty(m)
+        assert e._lib.est_screen_bound(e._state, r, m, 5.0, bound) == 0
+print("asan run done")
+"""
+
+
+def test_the_offline_library_under_address_sanitizer(tmp_path):
+    """offline.c instrumented (AddressSanitizer, UndefinedBehaviorSanitizer) in a Python host: the
+    idle generator and counters with both detectors, the adaptation, the screen (blocks of 1, 1023
+    and 70001 samples, acknowledges), est_run with acknowledges and a cut, the screen's bound on
+    residuals built to defeat it, at every block length edge."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from conftest import native_or_skip
+
+    from dobguard.fmi.nativebuild import SANITIZE
+
+    libasan = subprocess.run(["gcc", "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
+    if not os.path.isfile(libasan):
+        pytest.skip("libasan is not installed")
+    path = native_or_skip(lambda: corelib.build_library(tmp_path, defines=SANITIZE))
+    assert "__asan" in subprocess.run(["nm", "-D", str(path)], capture_output=True, text=True).stdout
+    env = {**os.environ, "LD_PRELOAD": libasan, "ASAN_OPTIONS": "detect_leaks=0:abort_on_error=1",
+           "UBSAN_OPTIONS": "halt_on_error=1"}
+    run = subprocess.run([sys.executable, "-c", CORELIB_ASAN_SCRIPT, str(path), str(Path(__file__).parent)],
+                         capture_output=True, text=True, env=env, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    assert "asan run done" in run.stdout and "runtime error" not in run.stderr

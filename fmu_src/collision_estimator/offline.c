@@ -14,9 +14,11 @@
  *
  * The idle generator (dobguard.detection.fastpath.FastIdle.chunk) is here too, for hours of idle cruise
  * without arrays in Python: numpy's own standard normal generator (libnpyrandom, numpy's C API for
- * extensions, on the caller's numpy Generator), scipy's sosfilt and lfilter recursions written out in
- * their order, the ripple and the encoder's quantization; then the estimator and the counters of
- * dobguard.detection.budget (upcrossings of the directional statistic, the paper rule's detections).
+ * extensions, on the caller's numpy Generator; its common case inline, zig_normal), scipy's sosfilt and
+ * lfilter recursions written out in their order, the ripple and the encoder's quantization; then the
+ * estimator and the counters of dobguard.detection.budget (upcrossings of the directional statistic, the
+ * paper rule's detections), with a screen that leaves most samples out of the exact bank where only high
+ * levels are counted (screen_statistic).
  */
 #include "core.c"
 
@@ -129,8 +131,8 @@ EST_EXPORT int64_t est_sample_index(const ModelState *s)
  * a pass of the bank (the float one's 4 x 8) */
 #define OFF_BLOCK 1024
 #define OFF_MAX_ONSETS 32
-/* The screen's head: the first OFF_HEAD taps of every filter in float, exactly; the windows up to it are those
- * taps (OFF_HEAD_WINDOWS windows, OFF_HEAD_FILTERS filters), the longer ones add a bounded tail (screen_tails) */
+/* The screen's head: the first OFF_HEAD taps of every filter; the windows up to it are those taps (OFF_HEAD_WINDOWS
+ * windows, OFF_HEAD_FILTERS filters), the longer ones add a bounded tail (screen_tails_body) */
 #define OFF_HEAD 16
 #define OFF_HEAD_WINDOWS 8
 #define OFF_HEAD_FILTERS (2 * OFF_HEAD_WINDOWS - 1)
@@ -147,8 +149,8 @@ typedef struct {
     double ext[OFF_EXT];
     /* each filter's sum at each sample of the block, then the statistic */
     double sums[EST_GLR_FILTERS][OFF_BLOCK];
-    /* the screen (idle_count): the residuals and the head's sums in float (by sample, and the head's whole sums
-     * by onset), the residuals' prefix sums, each sample's bound */
+    /* the screen (idle_count): the residuals and the head's sums by onset in float, each sample's bound on the head
+     * windows; the residuals' prefix sums (of r, t r and r^2), each sample's bound */
     float ext32[OFF_EXT], head32[2][OFF_EXT], top32[OFF_BLOCK];
     double prefix[3][OFF_EXT + 1], top[OFF_BLOCK];
     /* the screen's lines (screen_setup): step and ramp's c0, c1; per long window and shape 1 / norm and the miss's
