@@ -422,9 +422,11 @@ static void select_adapt(ModelState *s, Work *wk, int m)
 
 /* A sample whose bound on the statistic is below level - OFF_SCREEN_MARGIN is below the level.  The bound of a
  * filter is |its estimate| / norm plus what the estimate may miss:
- * - windows up to OFF_HEAD taps: the estimate is the float sum.  With |r| <= OFF_SCREEN_R_MAX over the block its
- *   error is at most gamma_18 sum_j |q_j r_j| <= 1.1e-6 |q| |r_window| (Cauchy-Schwarz; |r_window| <= 64 sqrt(128)
- *   = 724), i.e. below 0.001 on the statistic, and the division's and conversions' a few float roundings more;
+ * - windows up to OFF_HEAD taps: cleared at once where the energy of their last L residuals is below the cut
+ *   (|T| <= |r_L|, Cauchy-Schwarz), else the estimate is the float sum.  With |r| <= OFF_SCREEN_R_MAX over the
+ *   block its error is at most gamma_18 sum_j |q_j r_j| <= 1.1e-6 |q| |r_window| (Cauchy-Schwarz; |r_window| <=
+ *   64 sqrt(128) = 724), i.e. below 0.001 on the statistic, and the division's and conversions' a few float
+ *   roundings more;
  * - longer windows: the head's float sum (the same error) plus the taps beyond it as a line c0 + c1 (j - OFF_HEAD)
  *   (the least-squares one of the longest window's, for all of them), summed from the residuals' prefix sums in
  *   double (terms below 1e6, so their roundings are below 1e-9 on the statistic), plus |q_tail - line| |r_window|
@@ -487,10 +489,6 @@ static void screen_setup(const ModelState *s, Work *wk)
     }
 }
 
-/* The head in float into wk->head32 (its sums by onset, 32 onsets a pass), then each sample's bound on the head
- * windows into wk->top32: 0 where the energy of its last 16 residuals proves every head window below the cut
- * (|T| <= |r_L| <= |r_16| for L <= 16, Cauchy-Schwarz; the prefix sums' rounding below 2e-6), else the largest
- * |sum / norm| of the head windows, summed here in float (their taps aligned to the window's end) */
 /* filters [f0, f1) of the head: the largest |sum / norm| of sample i's, over its last 16 residuals rw, and top */
 DOB_INLINE float head_filters(const Work *wk, const float *rw, int f0, int f1, float top)
 {
@@ -521,6 +519,10 @@ DOB_INLINE float head_filters(const Work *wk, const float *rw, int f0, int f1, f
     return top;
 }
 
+/* The head in float into wk->head32 (its sums by onset, 32 onsets a pass), then each sample's bound on the head
+ * windows into wk->top32: 0 where the energy of its last L residuals proves the windows of up to L taps below the cut
+ * (|T| <= |r_L| for L = 16, 12, 8 in turn, Cauchy-Schwarz; the prefix sums' rounding below 2e-6), else the
+ * largest |sum / norm| of the rest, summed in float (head_filters) */
 DOB_INLINE void bank_sums32_body(const ModelState *s, Work *wk, int m, double cut)
 {
     const double *p2 = wk->prefix[2];
@@ -934,8 +936,8 @@ static int quiet_block(const ModelState *s, const Work *wk, int m)
     return !(top[0] > s->threshold) && !(bottom[0] < s->threshold_lower);
 }
 
-/* sample() for m <= OFF_BLOCK samples by block: the fronts, detector 1's bank (see the top), the decisions; outputs per sample
- * into the arrays given (NULL: not wanted), and f_col, vel and the statistic into wk.
+/* sample() for m <= OFF_BLOCK samples by block: the fronts, detector 1's bank (see the top), the decisions;
+ * outputs per sample into the arrays given (NULL: not wanted), and f_col, vel and the statistic into wk.
  *
  * With the adaptation, a sample's model depends on the samples before it only through the state its front
  * part leaves (sample_front: the learnt terms, and whether the estimate was quiet) and through the latched
