@@ -136,8 +136,8 @@ EST_EXPORT int64_t est_sample_index(const ModelState *s)
 #define OFF_HEAD 16
 #define OFF_HEAD_WINDOWS 8
 #define OFF_HEAD_FILTERS (2 * OFF_HEAD_WINDOWS - 1)
-#if OFF_HEAD_WINDOWS != 8 || EST_GLR_WINDOWS != 14
-#error "screen_tails_body's vector loop is written out for the windows 8 to 13"
+#if (EST_GLR_WINDOWS - OFF_HEAD_WINDOWS) % 2 != 0
+#error "screen_tails_body's vector loop takes the long windows two by two"
 #endif
 /* the residuals a block reads: the 127 before it, its own, and zeros for the last onsets' unused taps */
 #define OFF_EXT (EST_GLR_HISTORY - 1 + OFF_BLOCK + EST_GLR_HISTORY + OFF_MAX_ONSETS)
@@ -184,6 +184,14 @@ static int filter_of_window(int w) { return w == 0 ? 0 : 2 * w - 1; }
 /* four lanes an operation (SSE2 does them two by two) */
 typedef double Lanes __attribute__((vector_size(4 * sizeof(double))));
 typedef float Lanes8 __attribute__((vector_size(8 * sizeof(float))));
+typedef int64_t LaneMask __attribute__((vector_size(4 * sizeof(int64_t))));
+
+/* acc = t where t > acc, lane by lane (comparisons only, as the scalar t > top ? t : top; a macro: a function
+ * returning a 256-bit vector would change the ABI where AVX is off) */
+#define OFF_LANES_MAX(acc, t) do { \
+        const LaneMask more_ = (t) > (acc); \
+        acc = (Lanes)(((LaneMask)(t) & more_) | ((LaneMask)(acc) & ~more_)); \
+    } while (0)
 #define OFF_ACC_DECL(Real, Vec, W) Vec s0 = {0}, s1 = {0}, s2 = {0}, s3 = {0}, r0 = {0}, r1 = {0}, r2 = {0}, r3 = {0}
 /* acc += q_j r: the product rounded, then the sum (no fused multiply-add); a scalar times a vector is
  * the scalar in every lane */
@@ -615,29 +623,19 @@ DOB_INLINE void screen_tails_body(Work *wk, int m)
         const Mask magnitude = {INT64_MAX, INT64_MAX, INT64_MAX, INT64_MAX};
         const Lanes steps = {0.0, 1.0, 2.0, 3.0};
         const double c0s = wk->line[0][0], c1s = wk->line[0][1], c0r = wk->line[1][0], c1r = wk->line[1][1];
-/* one long window's step and ramp: t = |G(o) + U - (o + OFF_HEAD) V| / norm + miss, into the maxima acc_s, acc_r */
-#define OFF_TAIL(w, acc_s, acc_r) do { \
+/* long window w's template r: t = |G(o) + U - (o + OFF_HEAD) V| / norm + miss, into the maximum acc */
+#define OFF_TAIL(w, r, u, v, acc) do { \
         const int o = EST_GLR_HISTORY + i - GLR_WINDOWS[w]; \
-        const Lanes at = base - (double)GLR_WINDOWS[w]; \
         Lanes t; \
-        Mask more; \
-        memcpy(&t, &wk->gsum[0][o], sizeof t); \
-        t = (t + u_s) - at * v_s; \
-        t = (Lanes)((Mask)t & magnitude) * wk->window_line[(w) - OFF_HEAD_WINDOWS][0][0] \
-            + misses[(w) - OFF_HEAD_WINDOWS][0]; \
-        more = t > acc_s; \
-        acc_s = (Lanes)(((Mask)t & more) | ((Mask)acc_s & ~more)); \
-        memcpy(&t, &wk->gsum[1][o], sizeof t); \
-        t = (t + u_r) - at * v_r; \
-        t = (Lanes)((Mask)t & magnitude) * wk->window_line[(w) - OFF_HEAD_WINDOWS][1][0] \
-            + misses[(w) - OFF_HEAD_WINDOWS][1]; \
-        more = t > acc_r; \
-        acc_r = (Lanes)(((Mask)t & more) | ((Mask)acc_r & ~more)); \
+        memcpy(&t, &wk->gsum[r][o], sizeof t); \
+        t = (t + (u)) - (base - (double)GLR_WINDOWS[w]) * (v); \
+        t = (Lanes)((Mask)t & magnitude) * wk->window_line[(w) - OFF_HEAD_WINDOWS][r][0] \
+            + misses[(w) - OFF_HEAD_WINDOWS][r]; \
+        OFF_LANES_MAX(acc, t); \
     } while (0)
         for (; i + 4 <= m; i += 4) {
             Lanes a0, a1, u_s, v_s, u_r, v_r, base, top, t0, t1, t2, t3;
             Floats4 h;
-            Mask more;
             memcpy(&a0, &p0[EST_GLR_HISTORY + i], sizeof a0);
             memcpy(&a1, &p1[EST_GLR_HISTORY + i], sizeof a1);
             u_s = c0s * a0 + c1s * a1;
@@ -648,18 +646,19 @@ DOB_INLINE void screen_tails_body(Work *wk, int m)
             base = (double)(EST_GLR_HISTORY + OFF_HEAD + i) + steps;
             memcpy(&h, &wk->top32[i], sizeof h);
             t0 = t1 = t2 = t3 = __builtin_convertvector(h, Lanes);
-            OFF_TAIL(8, t0, t1);
-            OFF_TAIL(9, t2, t3);
-            OFF_TAIL(10, t0, t1);
-            OFF_TAIL(11, t2, t3);
-            OFF_TAIL(12, t0, t1);
-            OFF_TAIL(13, t2, t3);
-            more = t1 > t0;
-            t0 = (Lanes)(((Mask)t1 & more) | ((Mask)t0 & ~more));
-            more = t3 > t2;
-            t2 = (Lanes)(((Mask)t3 & more) | ((Mask)t2 & ~more));
-            more = t2 > t0;
-            top = (Lanes)(((Mask)t2 & more) | ((Mask)t0 & ~more));
+            /* (written out: the windows' lengths as constants) */
+#pragma GCC unroll 8
+            for (w = OFF_HEAD_WINDOWS; w < EST_GLR_WINDOWS; w += 2) {
+                /* (the even windows into t0 and t1, the odd ones into t2 and t3) */
+                OFF_TAIL(w, 0, u_s, v_s, t0);
+                OFF_TAIL(w, 1, u_r, v_r, t1);
+                OFF_TAIL(w + 1, 0, u_s, v_s, t2);
+                OFF_TAIL(w + 1, 1, u_r, v_r, t3);
+            }
+            OFF_LANES_MAX(t0, t1);
+            OFF_LANES_MAX(t2, t3);
+            OFF_LANES_MAX(t0, t2);
+            top = t0;
             memcpy(&wk->top[i], &top, sizeof top);
         }
 #undef OFF_TAIL
@@ -694,6 +693,18 @@ __attribute__((target("avx2"))) static void bank_sums32_avx2(const ModelState *s
     screen_tails_body(wk, m);
 }
 #endif
+
+/* Each sample's bound into wk->top (the AVX2 variant where the CPU has it) */
+static void screen_bounds(const ModelState *s, Work *wk, int m, double cut)
+{
+#ifdef OFF_HAVE_AVX2
+    if (__builtin_cpu_supports("avx2")) {
+        bank_sums32_avx2(s, wk, m, cut);
+        return;
+    }
+#endif
+    bank_sums32_generic(s, wk, m, cut);
+}
 
 /* The screen's inputs from the block's residuals wk->ext: 0 where one is beyond OFF_SCREEN_R_MAX (the block cannot
  * be screened), else 1 with the residuals in float (wk->ext32) and their prefix sums from the first (its 127
@@ -734,12 +745,7 @@ static int screen_statistic(const ModelState *s, Work *wk, int m, double level)
     int j;
 #endif
     if (!screen_prepare(wk, m)) return 0;
-#ifdef OFF_HAVE_AVX2
-    if (__builtin_cpu_supports("avx2"))
-        bank_sums32_avx2(s, wk, m, cut);
-    else
-#endif
-        bank_sums32_generic(s, wk, m, cut);
+    screen_bounds(s, wk, m, cut);
     i = 0;
 #ifdef OFF_VECTORS
     {
@@ -798,12 +804,7 @@ EST_EXPORT int est_screen_bound(const ModelState *s, const double *r, int m, dou
         return -1;
     }
     screen_setup(s, wk);
-#ifdef OFF_HAVE_AVX2
-    if (__builtin_cpu_supports("avx2"))
-        bank_sums32_avx2(s, wk, m, cut);
-    else
-#endif
-        bank_sums32_generic(s, wk, m, cut);
+    screen_bounds(s, wk, m, cut);
     memcpy(bound, wk->top, (size_t)m * sizeof(double));
     free(wk);
     return 0;
@@ -1264,6 +1265,26 @@ DOB_INLINE Pair sos_pair(const Pair *c, Pair *z0, Pair *z1, Pair x)
 }
 #endif
 
+/* The closed loop's input at sample k, -(noise + ripple), first: the block's first sample.  The random force's
+ * filter state in *z and *noise, the ripple's angle at the start of its block of 256 in *sin_b, *cos_b */
+DOB_INLINE double idle_drive(const IdleGen *g, double white, int64_t k, int first, double *z, double *noise,
+                             double *sin_b, double *cos_b)
+{
+    /* white = N(0,1) noise_b;  lfilter([1], [1, -a]): y = z + 1 x;  z = x 0 - y (-a) */
+    const double w = white * g->noise_b;
+    const int jr = (int)(k % IDLE_RIPPLE_BLOCK);
+    *noise = *z + 1.0 * w;
+    *z = w * 0.0 - *noise * (-g->noise_a);
+    /* FastIdle.ripple: A (sin(theta_b) cos(phi_j) + cos(theta_b) sin(phi_j)) dir, theta_b at the block's start */
+    if (jr == 0 || first) {
+        const double theta = 2.0 * EST_PI * (g->start_position + g->v_ref * ((double)(k - jr) * g->h))
+                             / g->ripple_period;
+        *sin_b = sin(theta);
+        *cos_b = cos(theta);
+    }
+    return -(*noise + g->ripple_amplitude * (*sin_b * g->ripple_cos[jr] + *cos_b * g->ripple_sin[jr]) * g->direction);
+}
+
 /* FastIdle.chunk for m <= OFF_BLOCK samples: current reference [A] and encoder position [m].  Three passes,
  * each sample's arithmetic as before: the block's normal deviates first (the same calls in the same order,
  * so the recursions' states stay in registers: a call would spill them every sample), then the recursions,
@@ -1271,15 +1292,13 @@ DOB_INLINE Pair sos_pair(const Pair *c, Pair *z0, Pair *z1, Pair x)
 DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, const ZigTables *zig, int m, double *cur,
                                  double *pos)
 {
-    const double two_pi = 2.0 * EST_PI;
     double z = g->noise_a * g->noise_state, noise = g->noise_state, sin_b = 0.0, cos_b = 1.0;
     /* the sections' states and coefficients here, not behind g (the compiler keeps them close) */
     double zl[2][IDLE_MAX_SECTIONS][2], c[2][IDLE_MAX_SECTIONS][6];
     /* the deviates, then the position before the encoder */
     double white[OFF_BLOCK], p_true[OFF_BLOCK];
     const int n0 = g->n_sections[0], n1 = g->n_sections[1], three = n0 == 3 && n1 == 3;
-    const double noise_a = g->noise_a, noise_b = g->noise_b, amplitude = g->ripple_amplitude;
-    const double direction = g->direction, i_ss = g->i_ss, cpm = g->counts_per_meter;
+    const double i_ss = g->i_ss, cpm = g->counts_per_meter;
     int i, sec;
     Replay replay;
     replay_init(&replay, bitgen);
@@ -1302,22 +1321,8 @@ DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, const ZigTables *z
         za2 = (Pair){zl[0][2][0], zl[1][2][0]};
         zb2 = (Pair){zl[0][2][1], zl[1][2][1]};
         for (; i < m; ++i) {
-            const double w = white[i] * noise_b;
-            const int64_t k = g->k + i;
-            const int jr = (int)(k % IDLE_RIPPLE_BLOCK);
-            double ripple, u;
-            Pair x;
-            noise = z + 1.0 * w;
-            z = w * 0.0 - noise * (-noise_a);
-            if (jr == 0 || i == 0) {
-                const double theta = two_pi * (g->start_position + g->v_ref * ((double)(k - jr) * g->h))
-                                     / g->ripple_period;
-                sin_b = sin(theta);
-                cos_b = cos(theta);
-            }
-            ripple = amplitude * (sin_b * g->ripple_cos[jr] + cos_b * g->ripple_sin[jr]) * direction;
-            u = -(noise + ripple);
-            x = (Pair){1.0 * u, 1.0 * u};
+            const double u = idle_drive(g, white[i], g->k + i, i == 0, &z, &noise, &sin_b, &cos_b);
+            Pair x = {1.0 * u, 1.0 * u};
             x = sos_pair(cp[0], &za0, &zb0, x);
             x = sos_pair(cp[1], &za1, &zb1, x);
             x = sos_pair(cp[2], &za2, &zb2, x);
@@ -1339,21 +1344,8 @@ DOB_INLINE void idle_block_body(IdleGen *g, bitgen_t *bitgen, const ZigTables *z
     }
 #endif
     for (; i < m; ++i) {
-        /* white = N(0,1) noise_b;  lfilter([1], [1, -a]): y = z + 1 x;  z = x 0 - y (-a) */
-        const double w = white[i] * noise_b;
-        const int64_t k = g->k + i;
-        const int jr = (int)(k % IDLE_RIPPLE_BLOCK);
-        double ripple, u, x0, x1;
-        noise = z + 1.0 * w;
-        z = w * 0.0 - noise * (-noise_a);
-        /* FastIdle.ripple: A (sin(theta_b) cos(phi_j) + cos(theta_b) sin(phi_j)) dir, theta_b at the block's start */
-        if (jr == 0 || i == 0) {
-            const double theta = two_pi * (g->start_position + g->v_ref * ((double)(k - jr) * g->h)) / g->ripple_period;
-            sin_b = sin(theta);
-            cos_b = cos(theta);
-        }
-        ripple = amplitude * (sin_b * g->ripple_cos[jr] + cos_b * g->ripple_sin[jr]) * direction;
-        u = -(noise + ripple);
+        const double u = idle_drive(g, white[i], g->k + i, i == 0, &z, &noise, &sin_b, &cos_b);
+        double x0, x1;
         /* scipy's sosfilt, both outputs from u (x_cur = 1 u) */
         x0 = 1.0 * u;
         x1 = 1.0 * u;
