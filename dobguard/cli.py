@@ -531,8 +531,8 @@ def _cmd_report(args) -> int:
 
 def _cmd_machine_study(args) -> int:
     from .fmi.builds import DIST
-    from .studies.machine import MachineStudy, machine_report, read_machine_results, run_machine_study
-    from .studies.runner import finished_ids
+    from .studies.machine import MachineStudy, _columns, machine_report, read_machine_results, run_machine_study
+    from .studies.runner import check_results_file
 
     study = MachineStudy.from_toml(args.spec)
     if args.build:
@@ -540,9 +540,10 @@ def _cmd_machine_study(args) -> int:
         study = replace(study, build=args.build)
     out = Path(args.out) if args.out else DIST / "studies" / f"{study.name}.csv"
     points = study.points()
-    done = len(finished_ids(out) & {p["id"] for p in points})
+    done = check_results_file(out, study.tag, _columns())  # another study's file: refused before any run
     print(f"machine study {study.name}: {len(points)} points -> {out}" + (f" ({done} already there)" if done else ""))
-    run_machine_study(study, out, scheduler=args.scheduler, workers=args.workers, serial=args.serial)
+    run_machine_study(study, out, scheduler=args.scheduler, workers=args.workers,
+                      serial=True if args.serial else None)
     rows = read_machine_results(out)
     failed = [r for r in rows if r.get("error")]
     files = machine_report(out)
@@ -554,16 +555,16 @@ def _cmd_machine_study(args) -> int:
 
 def _cmd_study(args) -> int:
     from .studies.machine import is_machine_study
-    from .studies.runner import StudySpec, read_results, run_study
+    from .studies.runner import StudySpec, _columns, check_results_file, choose_serial, read_results, run_study
 
     if is_machine_study(args.spec):
         return _cmd_machine_study(args)
     spec = StudySpec.from_toml(args.spec)
     from .fmi.builds import DIST
-    from .studies.runner import finished_ids
-    out = args.out or DIST / "studies" / f"{spec.name}.csv"
-    total = len(spec.points())
-    done = len(finished_ids(Path(out)) & {p["id"] for p in spec.points()})
+    out = Path(args.out or DIST / "studies" / f"{spec.name}.csv")
+    points = spec.points()
+    total = len(points)
+    done = check_results_file(out, spec.tag, _columns(spec))  # another study's file: refused before any run
     if done == total:
         print(f"study {spec.name}: already complete, all {total} points in {out} (nothing to run)")
     elif done:
@@ -573,7 +574,16 @@ def _cmd_study(args) -> int:
     if args.build:
         from dataclasses import replace
         spec = replace(spec, build=args.build)
-    run_study(spec, out, scheduler=args.scheduler, workers=args.workers, serial=args.serial)
+    serial = True if args.serial else None
+    if serial is None and args.scheduler is None and args.workers is None and done < total:
+        from .studies.runner import finished_ids
+
+        ids = finished_ids(out)
+        serial, seconds = choose_serial([p for p in points if p["id"] not in ids], spec.duration)
+        print(f"  about {seconds:.0f} s of work: " + ("in this process (Dask's start would cost more than it saves; "
+                                                      "--workers N runs it on Dask)" if serial else
+                                                      "on Dask's local cluster (--serial: in this process)"))
+    run_study(spec, out, scheduler=args.scheduler, workers=args.workers, serial=serial)
     rows = read_results(out)
     failed = [r for r in rows if r.get("error")]
     print(f"{len(rows)} points in {out}; {len(failed)} failed" + (f" (first: {failed[0]['error']})" if failed else ""))
@@ -602,6 +612,17 @@ def _check_writable(path: Path, folder_out: bool = False) -> None:
         raise ValueError(f"{path}: cannot be written ({folder} is a file, not a folder)")
     if not os.access(folder, os.W_OK | os.X_OK):
         raise ValueError(f"{path}: cannot be written (no write permission in {folder})")
+
+
+def _positive_int(text: str) -> int:
+    """A whole number >= 1 (a count of workers)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{value} is not >= 1")
+    return value
 
 
 def _seed(text: str) -> int:
@@ -827,13 +848,16 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--mass-stage", type=float, help="[kg] to turn the constant force into gravity")
             p.add_argument("--min-speed", type=float, default=0.005, help="[m/s] slower samples are left out")
             p.set_defaults(func=_cmd_identify)
-    p = sub.add_parser("study", help="run (or resume) a what-if study from a TOML file, on Dask by default")
+    p = sub.add_parser("study", help="run (or resume) a what-if study from a TOML file: on Dask where it is large "
+                                     "enough to gain from it, else in this process")
     _add_build(p)
     p.add_argument("spec", type=Path, help="study TOML ([study] and [axes]; examples in dobguard/data/studies/)")
     p.add_argument("--out", type=Path, help="results CSV (default ./dist/studies/NAME.csv); existing points are skipped")
-    p.add_argument("--scheduler", help="address of an existing Dask scheduler (default: a LocalCluster)")
-    p.add_argument("--workers", type=int, help="worker processes of the local cluster (default: the cores)")
-    p.add_argument("--serial", action="store_true", help="run in this process, no Dask")
+    p.add_argument("--scheduler", help="address of an existing Dask scheduler (runs there; default: a LocalCluster "
+                                       "where the study is large enough)")
+    p.add_argument("--workers", type=_positive_int, help="worker processes of the local cluster (default: the cores); "
+                                                        "giving it runs the study on Dask")
+    p.add_argument("--serial", action="store_true", help="run in this process, no Dask (the same rows)")
     p.set_defaults(func=_cmd_study)
     p = sub.add_parser("report", help="plot a replication folder, or a study's results CSV with its report")
     p.add_argument("dir", nargs="?", type=Path, default=None,

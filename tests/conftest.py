@@ -38,6 +38,22 @@ def lib(tmp_path_factory):
     return native_or_skip(lambda: corelib.build_library(dest))
 
 
+def refuse_points(monkeypatch, axis, value, log):
+    """Study points whose ``axis`` is ``value`` fail at run time, as an FMU's refusal of a step would
+    (every value is checked before a study runs, so a run-time failure has to be planted)."""
+    from dobguard.fmi.fmurun import FmuError
+    from dobguard.studies import runner
+
+    real = runner._evaluate
+
+    def failing(point, *args):
+        if point[axis] == value:
+            raise FmuError("fmi2DoStep (plant)", 3, [log], 0.1)
+        return real(point, *args)
+
+    monkeypatch.setattr(runner, "_evaluate", failing)
+
+
 def native_or_skip(build):
     """``build()``, where a native build failing is a test failure on a machine with a C compiler
     (a compile error in a C twin must fail the suite, not skip its tests) and one skip reason,

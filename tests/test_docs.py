@@ -98,3 +98,13 @@ def test_the_small_studys_tables_in_the_docs_are_its_reports():
               if line.startswith("| ") and not line.startswith("|---")]
     assert len(quoted) >= 10
     assert [line for line in quoted if line not in report] == []
+
+
+def test_the_study_pages_carry_the_axis_tables_the_code_declares():
+    """docs/bench.md and docs/machine.md carry the axes of a bench and of a machine study as their tables
+    declare them (what a study file's check accepts), so neither can move alone."""
+    from dobguard.studies import machine, runner
+    from dobguard.studies.design import table_markdown
+
+    assert table_markdown(runner.AXIS_TABLE) in (ROOT / "docs" / "bench.md").read_text()
+    assert table_markdown(machine.AXIS_TABLE) in (ROOT / "docs" / "machine.md").read_text()

@@ -173,9 +173,7 @@ def test_the_study_false_alarm_column_follows_k(tmp_path, estimator_fmu, plant_f
     rows = sorted(read_results(run_study(spec, tmp_path / "k.csv", serial=True, progress=False)),
                   key=lambda r: r["k"])
     point = spec.points()[0]
-    plant, est = studies.configuration(point)
-    studies._CALIBRATION_CACHE.clear()
-    _, _, rho, _ = studies._calibration(point, plant, est)
+    rho = studies.prepare([point])["rho"]  # the configuration's calibration, made again
     rates = [r["false_alarms_per_hour"] for r in rows]
     assert rates[0] > rates[1] > rates[2] > 0
     for r in rows:

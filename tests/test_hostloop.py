@@ -101,7 +101,8 @@ def test_without_a_compiler_the_python_loop_runs(native_plant, native_estimator,
     sc = CASES["7 mm drill, the stop"]
     with Bench(native_plant[2], native_estimator[2]) as b:
         ref = b.run(sc)
-        monkeypatch.setattr(nativebuild, "compiler", no_compiler)
+    monkeypatch.setattr(nativebuild, "compiler", no_compiler)  # a machine without one: a bench made there
+    with Bench(native_plant[2], native_estimator[2]) as b:
         assert not usable([b.plant, b.estimator])
         b._loop_python = _counted(b._loop_python, calls := [])
         _equal(b.run(sc), ref)

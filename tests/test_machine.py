@@ -199,7 +199,7 @@ def test_a_machine_study_runs_resumes_and_reports(dist, tmp_path):
     run_machine_study(study, out, serial=True, progress=False)  # nothing left: no new rows
     assert len(read_machine_results(out)) == 2
     files = machine_report(out, tmp_path / "report")
-    assert "| crash_z_minus, offset +0 mm | on | z 1 |" in files["summary"].read_text()
+    assert "| crash_z_minus | on | 1 | z 1 |" in files["summary"].read_text()
     for text, words in (('[study]\nkind = "machine"\n[axes]\noffset = [0.0]\n', "unknown axis 'offset'"),
                         ('[study]\nkind = "machine"\nspeed = 1\n', "unknown [study] key(s) speed"),
                         ('[study]\nkind = "machine"\n[axes]\nstop = [1]\n', "axis 'stop': 1 is not true/false")):

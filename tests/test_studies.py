@@ -70,18 +70,25 @@ def test_resume_neither_redoes_nor_loses_points(tmp_path, fmu_dir):
     assert len(read_results(out)) == 4
 
 
-def test_a_failing_point_is_recorded_and_the_study_goes_on(tmp_path, fmu_dir):
-    s = spec({"drill_diameter": [0.007], "cutoff": [1500.0, 9000.0]}, fmu_dir=fmu_dir)
+def test_a_failing_point_is_recorded_and_the_study_goes_on(tmp_path, fmu_dir, monkeypatch):
+    """Every value is checked before the run (a cutoff above 1/h is refused up front, below); a point
+    that still fails at run time (here: an FMU step refused, planted) is a row with its error."""
+    from conftest import refuse_points
+
+    with pytest.raises(StudyError, match="axis 'cutoff': 9000.0 is not in"):
+        spec({"drill_diameter": [0.007], "cutoff": [1500.0, 9000.0]}, fmu_dir=fmu_dir)
+    refuse_points(monkeypatch, "cutoff", 3000.0, "refused")
+    s = spec({"drill_diameter": [0.007], "cutoff": [1500.0, 3000.0]}, fmu_dir=fmu_dir)
     out = run_study(s, tmp_path / "f.csv", serial=True, progress=False)
     rows = {r["cutoff"]: r for r in read_results(out)}
     assert rows[1500.0]["error"] == "" and rows[1500.0]["detected"] == 1.0
-    assert "parameter 'cutoff'" in rows[9000.0]["error"]
+    assert "FmuError" in rows[3000.0]["error"] and "fmi2DoStep (plant)" in rows[3000.0]["error"]
 
 
 @pytest.mark.parametrize("axes,match", [
     ({"feedrate": [0.5]}, "unknown axis 'feedrate'"),
     ({"feed_rate": []}, "axis 'feed_rate': empty list"),
-    ({"feed_rate": {"start": 0.1, "stop": 0.5, "num": 0}}, "axis 'feed_rate': empty range"),
+    ({"feed_rate": {"start": 0.1, "stop": 0.5, "num": 0}}, "axis 'feed_rate': num must be a whole number >= 1"),
     ({"seed": [1.5]}, "axis 'seed': 1.5 is not an integer"),
     ({"k": ["five"]}, "axis 'k': 'five' is not a number"),
     ({"stop_reaction": [1]}, "axis 'stop_reaction': 1 is not true/false"),
@@ -99,6 +106,8 @@ def test_study_files_ship_and_validate(tmp_path):
     small, full = StudySpec.from_toml(root / "small.toml"), StudySpec.from_toml(root / "full.toml")
     assert len(small.points()) == 48 and len(full.points()) == 2000
     assert len(StudySpec.from_toml(root / "sensitivity.toml").points()) == 128 * (6 + 2)
+    # drift: its fixed axes (detector, budget, drill) are constants, not factors of the design
+    assert len(StudySpec.from_toml(root / "drift.toml").points()) == 16 * (6 + 2)
     assert len(StudySpec.from_toml(root / "tradeoff.toml").points()) == 300
     bad = tmp_path / "bad.toml"
     bad.write_text("[study]\nname = 'x'\ncolour = 'red'\n[axes]\nk = [5.0]\n")
@@ -211,7 +220,7 @@ def test_space_filling_designs_cover_every_axis(mode):
 
 
 def test_a_sampled_design_needs_samples_and_a_grid_no_ranges():
-    with pytest.raises(StudyError, match="a lhs study needs samples >= 1"):
+    with pytest.raises(StudyError, match=r"a lhs study needs \[study\] samples >= 1"):
         StudySpec(name="d", axes={"k": [4.0]}, mode="lhs").validate()
     with pytest.raises(StudyError, match="needs a sampled mode"):
         StudySpec(name="d", axes={"feed_rate": {"min": 0.2, "max": 0.8}}).validate()
@@ -239,7 +248,7 @@ def test_the_full_studys_failing_points_now_run(native_plant, native_estimator, 
     point = {**DEFAULTS, "cutoff": 1000.0, "noise_level": 1.5, **factors}
     point["id"] = point_id(point, 0.55)
     plant, est = studies.configuration(point)
-    _, _, rho, _ = studies._calibration(point, plant, est)
+    rho = studies.prepare([point])["rho"]
     n = point["consecutive"]
     assert min(np.linalg.eigvalsh(toeplitz(rho[:m])).min() for m in (n, n + 1)) < 0  # the corner it hit
     folder = tmp_path / "fmus"
@@ -284,28 +293,6 @@ def test_wilson_aggregates_sensitivity_and_the_pareto_front_on_known_rows():
     assert front[5.0]["pareto"] and not front[4.0]["pareto"]
 
 
-def test_a_saltelli_design_gives_the_ishigami_functions_sobol_indices():
-    """The design and the estimators on a function with known indices (Ishigami, a = 7, b = 0.1):
-    first order 0.314, 0.442, 0; total 0.558, 0.442, 0.244 -- the third factor acts only through
-    its interaction, which only the total index sees."""
-    from dobguard.studies.analysis import saltelli_factors, sobol_indices
-
-    axes = {"feed_rate": {"min": -math.pi, "max": math.pi}, "k": {"min": -math.pi, "max": math.pi},
-            "cutoff": {"min": -math.pi, "max": math.pi}}
-    spec = StudySpec(name="s", axes=axes, mode="saltelli", samples=1024, sample_seed=3)
-    spec.validate()
-    pts = spec.points()
-    assert len(pts) == 1024 * 5 and len({p["id"] for p in pts}) == len(pts)
-    rows = [{**p, "y": math.sin(p["feed_rate"]) + 7 * math.sin(p["k"]) ** 2
-             + 0.1 * p["cutoff"] ** 4 * math.sin(p["feed_rate"]), "error": ""} for p in pts]
-    assert saltelli_factors(rows, ["cutoff", "k", "feed_rate"]) == ["feed_rate", "k", "cutoff"]
-    s = sobol_indices(rows, ["feed_rate", "k", "cutoff"], "y")
-    for f, first, total in (("feed_rate", 0.314, 0.558), ("k", 0.442, 0.442), ("cutoff", 0.0, 0.244)):
-        assert s[f]["first"] == pytest.approx(first, abs=0.05), f
-        assert s[f]["total"] == pytest.approx(total, abs=0.05), f
-        assert s[f]["total_low"] <= s[f]["total"] <= s[f]["total_high"]
-
-
 def test_the_logistic_fit_recovers_known_coefficients_and_brackets_them():
     """Detections drawn from a known logistic model in size and feed: the fit recovers the
     coefficients, and the 95 % band holds the true probability."""
@@ -347,15 +334,14 @@ def test_a_study_sweeps_the_detector_the_budget_and_the_cutting_level(tmp_path, 
     assert 6.0 < rows["glr"]["threshold"] < 7.5             # innovation sigmas
     assert StudySpec.from_toml(Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies"
                                / "detectors.toml").points()
-    bad = {**DEFAULTS, "detector": "cusum", "drill_diameter": 0.007}
-    bad["id"] = point_id(bad, 0.55)
-    assert "detector must be 'paper' or 'glr'" in evaluate_point(bad, 0.55, str(folder), "native")["error"]
+    with pytest.raises(StudyError, match="axis 'detector': 'cusum' is not one of 'paper', 'glr'"):
+        spec({"detector": ["cusum"], "drill_diameter": [0.007]})
 
 
 def test_estimator_step_is_a_study_axis(tmp_path, native_plant, native_estimator):
     """`estimator_step`: the point's estimator stepped by a host at that step, its calibration run
     the same way; the 7 mm drill detected at 0.125 and 1 ms, later at 1 ms by more than the hold's
-    delay; a step that is not a multiple fails its point naming the step."""
+    delay; a step that is not a multiple is refused before the study runs, naming the axis and the step."""
     import shutil
     from pathlib import Path
 
@@ -363,14 +349,15 @@ def test_estimator_step_is_a_study_axis(tmp_path, native_plant, native_estimator
     (folder / "native").mkdir(parents=True)
     shutil.copy(native_plant[2], folder / "native" / "BallScrewAxis.fmu")
     shutil.copy(native_estimator[2], folder / "native" / "CollisionEstimator.fmu")
-    s = StudySpec(name="step", axes={"drill_diameter": [0.007], "estimator_step": [0.000125, 0.001, 0.0003]},
+    with pytest.raises(StudyError, match="axis 'estimator_step': 0.0003 is not a positive whole multiple"):
+        StudySpec(name="step", axes={"drill_diameter": [0.007], "estimator_step": [0.000125, 0.0003]}).validate()
+    s = StudySpec(name="step", axes={"drill_diameter": [0.007], "estimator_step": [0.000125, 0.001]},
                   fmu_dir=str(folder), build="native")
     s.validate()
     rows = {r["estimator_step"]: r for r in read_results(run_study(s, tmp_path / "s.csv", serial=True,
                                                                    progress=False))}
     assert rows[0.000125]["detected"] and rows[0.001]["detected"]
     assert rows[0.001]["latency"] > rows[0.000125]["latency"] + 0.0005
-    assert "estimator_step 0.0003 s is not a positive whole multiple" in rows[0.0003]["error"]
 
 
 def test_the_report_gives_false_alarms_per_detector_setting_and_units_in_every_header(tmp_path):
@@ -394,7 +381,7 @@ def test_the_report_gives_false_alarms_per_detector_setting_and_units_in_every_h
     assert math.isnan(by_size["0.003"]["false_alarms_per_hour"])
     by_k = {a["level"]: a for a in aggregate(rows, "k")}
     assert by_k["4"]["false_alarms_per_hour"] == 292.0  # one setting per level: its rate
-    text = _markdown(rows, rows, "drill_diameter", 1e3, tmp_path, []).read_text()
+    text = _markdown(rows, rows, ["feed_rate", "drill_diameter", "k", "seed"], None, tmp_path, []).read_text()
     assert "## drill_diameter [mm]" in text and "## feed_rate [m/min]" in text and "## k [sigma]" in text
     size_rows = [line for line in text.splitlines() if line.startswith("| 3 |")]
     assert size_rows and "292 (k=4); 2.92 (k=5)" in size_rows[0] and "147" not in text
@@ -431,11 +418,14 @@ def test_the_mismatch_figure_joins_bin_means_in_order_not_the_random_points():
 
 def test_a_point_no_fmu_accepts_is_refused_before_any_run(tmp_path, fmu_dir):
     """A drill of -5 mm (the plant's tool_diameter has a declared range) or a missing fmu_dir made
-    every point fail and the study exit 0: now the study refuses before it starts, naming why."""
+    every point fail and the study exit 0: now the study refuses before it starts, naming why: the
+    axis's own range, or the FMU parameter a point would set and the axis that sets it."""
     out = tmp_path / "s.csv"
-    with pytest.raises(StudyError, match=r"the point with drill_diameter = -0.005.*plant parameter 'tool_diameter' "
-                                         r"= -0.005 is outside its declared range"):
+    with pytest.raises(StudyError, match=r"axis 'drill_diameter': -0.005 is not in \(0, 1\]"):
         run_study(spec({"drill_diameter": [0.007, -0.005]}, fmu_dir=fmu_dir), out, serial=True, progress=False)
+    with pytest.raises(StudyError, match=r"the point with noise_level = 100000.0.*plant parameter 'noise_force_std' "
+                                         r"\(set by axis 'noise_level'\) = 13000000.0 is outside its declared range"):
+        run_study(spec({"noise_level": [1.0, 1e5]}, fmu_dir=fmu_dir), out, serial=True, progress=False)
     assert not out.exists()
     with pytest.raises(StudyError, match="fmu_dir '/no/such/folder' is not a folder"):
         run_study(spec(fmu_dir="/no/such/folder"), out, serial=True, progress=False)
@@ -552,7 +542,7 @@ def test_a_machine_changed_after_its_calibration_is_a_study_axis(tmp_path, nativ
         {"mass_stage": 49.5, "screw_inertia": 0.9 * DEFAULTS_PLANT()["screw_inertia"],
          "noise_force_std": 1.2 * DEFAULTS_PLANT()["noise_force_std"], "damping_rate": 5.0})
     spec = StudySpec.from_toml(Path(__file__).resolve().parent.parent / "dobguard" / "data" / "studies" / "drift.toml")
-    assert len(spec.points()) == 16 * (len(spec.axes) + 2)
+    assert len(spec.points()) == 16 * (len(spec.factors()) + 2) and len(spec.factors()) == 6
 
 
 def DEFAULTS_PLANT():

@@ -274,12 +274,18 @@ def _native_study(tmp_path, native_plant, native_estimator, axes: str):
     return spec
 
 
-def test_a_study_with_a_failed_point_fails_the_command(tmp_path, dist, capsys, native_plant, native_estimator):
+def test_a_study_with_a_failed_point_fails_the_command(tmp_path, dist, capsys, native_plant, native_estimator,
+                                                       monkeypatch):
+    """A point that fails at run time (every value is checked before: here an FMU's refusal, planted)
+    is its row's error, and the command exits 1 naming the first."""
+    from conftest import refuse_points
+
+    refuse_points(monkeypatch, "estimator_step", 0.001, "refused for the test")
     spec = _native_study(tmp_path, native_plant, native_estimator,
-                         "drill_diameter = [0.007]\nestimator_step = [0.000125, 0.0003]\n")
+                         "drill_diameter = [0.007]\nestimator_step = [0.000125, 0.001]\n")
     assert cli(["study", str(spec), "--serial", "--out", str(tmp_path / "s.csv")]) == 1
     out = capsys.readouterr().out
-    assert "2 points in" in out and "1 failed" in out and "estimator_step 0.0003 s" in out
+    assert "2 points in" in out and "1 failed" in out and "refused for the test" in out
 
 
 def test_the_tail_fits_shortfall_names_the_option_that_helps():

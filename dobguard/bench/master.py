@@ -233,30 +233,44 @@ class Bench:
               every: int = 1) -> None:
         from ..fmi.hostloop import usable
 
-        if usable([self.plant, self.estimator]):
+        if self._c_usable is None:  # asked once: both instances stay these FMUs for the bench's life
+            self._c_usable = usable([self.plant, self.estimator])
+        if self._c_usable:
             return self._loop_c(n, h, t0, stop_reaction, progress, sink, every)
         return self._loop_python(n, h, t0, stop_reaction, progress, sink, every)
+
+    _c_usable: bool | None = None
+
+    def _host_loop(self, stop_reaction: bool, every: int):
+        """The C loop of this wiring, made once per (stop reaction, estimator step) and instance pair
+        (each run resets the same instances, so their handles and value references stay)."""
+        from ..fmi.hostloop import HostLoop
+
+        key = (stop_reaction, every, self.plant.c, self.estimator.c)
+        loops = self.__dict__.setdefault("_loops", {})
+        if key not in loops:
+            est_out = {"Real": EST_REAL, **({"Boolean": EST_BOOL} if stop_reaction else {})}
+            conns = [(0, a, 1, b) for a, b in PLANT_TO_ESTIMATOR_REAL + PLANT_TO_ESTIMATOR_BOOL]
+            if stop_reaction:
+                conns += [(1, a, 0, b) for a, b in ESTIMATOR_TO_PLANT]
+            loops[key] = HostLoop([self.plant, self.estimator], [{"Real": PLANT_REAL, "Boolean": PLANT_BOOL},
+                                                                 est_out], conns, [1, every])
+        return loops[key]
 
     def _loop_c(self, n: int, h: float, t0: float, stop_reaction: bool, progress: bool, sink: "_Sink",
                 every: int) -> None:
         """The same steps as :meth:`_loop_python` in :mod:`dobguard.fmi.hostloop`'s C loop (native FMUs):
         the same calls, so the same bits (tested); the estimator's ``collision`` read only where the
         stop reaction passes it on."""
-        from ..fmi.hostloop import HostLoop
-
-        est_out = {"Real": EST_REAL, **({"Boolean": EST_BOOL} if stop_reaction else {})}
-        conns = [(0, a, 1, b) for a, b in PLANT_TO_ESTIMATOR_REAL + PLANT_TO_ESTIMATOR_BOOL]
-        if stop_reaction:
-            conns += [(1, a, 0, b) for a, b in ESTIMATOR_TO_PLANT]
-        loop = HostLoop([self.plant, self.estimator], [{"Real": PLANT_REAL, "Boolean": PLANT_BOOL}, est_out],
-                        conns, [1, every])
+        loop = self._host_loop(stop_reaction, every)
         bar = None
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=n, unit="step", unit_scale=True, leave=False)
+        keep = None if sink.writer is not None else sink.keep  # a file gets every column
         try:
             for raw in loop.chunks(n, t0, h, CHUNK_ROWS):
-                sink.put_array(_rows_of(raw))
+                sink.put_array(_rows_of(raw, keep))
                 if bar is not None:
                     bar.update(len(raw))
         except FmuError as err:
@@ -332,16 +346,23 @@ class Bench:
         sink.put(rows)
 
 
-def _rows_of(raw: np.ndarray) -> np.ndarray:
+#: Where each column of the C loop's rows is (time, plant Reals, plant Booleans, estimator Reals).
+_RAW_INDEX = {name: i for i, name in enumerate(("time",) + tuple(f"plant.{n}" for n in PLANT_REAL + PLANT_BOOL)
+                                              + tuple(f"estimator.{n}" for n in EST_REAL))}
+
+
+def _rows_of(raw: np.ndarray, keep: Sequence[str] | None = None) -> np.ndarray:
     """The C loop's float rows (time, plant Reals, plant Booleans, estimator Reals[, collision]) as
-    :data:`DTYPE` rows; ``collision`` is ``detection_time >= 0``, as the Python loop reads it."""
-    rows = np.empty(len(raw), dtype=DTYPE)
-    c = 0
-    for name in ("time",) + tuple(f"plant.{n}" for n in PLANT_REAL + PLANT_BOOL) \
-            + tuple(f"estimator.{n}" for n in EST_REAL):
-        rows[name] = raw[:, c] if rows.dtype[name] != bool else raw[:, c] != 0.0
-        c += 1
-    rows["estimator.collision"] = rows["estimator.detection_time"] >= 0.0
+    :data:`DTYPE` rows, or as the ``keep`` columns alone (``time`` first, as :func:`_kept_columns` gives
+    them); ``collision`` is ``detection_time >= 0``, as the Python loop reads it."""
+    names = DTYPE.names if keep is None or keep == DTYPE.names else keep
+    rows = np.empty(len(raw), dtype=[(k, DTYPE[k]) for k in names] if names is not DTYPE.names else DTYPE)
+    for name in names:
+        if name == "estimator.collision":
+            rows[name] = raw[:, _RAW_INDEX["estimator.detection_time"]] >= 0.0
+        else:
+            c = _RAW_INDEX[name]
+            rows[name] = raw[:, c] if DTYPE[name] != bool else raw[:, c] != 0.0
     return rows
 
 
@@ -421,14 +442,14 @@ class _Sink:
             self.put_array(np.array(rows, dtype=DTYPE))
 
     def put_array(self, full: np.ndarray) -> None:
-        """Full rows (:data:`DTYPE`) to the file or the kept columns."""
+        """Full rows (:data:`DTYPE`), or rows of the kept columns already, to the file or the kept columns."""
         if not full.size:
             return
         if self.writer is not None:
             self.writer.write(full)
             self.track.update(full)
         else:
-            self.parts.append(full if self.keep == DTYPE.names else _select(full, self.keep))
+            self.parts.append(full if full.dtype.names == self.keep else _select(full, self.keep))
 
     def close(self, complete: bool = True) -> None:
         if self.writer is not None:
@@ -436,6 +457,8 @@ class _Sink:
 
     def result(self) -> np.ndarray:
         dtype = DTYPE if self.keep == DTYPE.names else _select(np.zeros(0, DTYPE), self.keep).dtype
+        if len(self.parts) == 1:
+            return self.parts[0]
         return np.concatenate(self.parts) if self.parts else np.zeros(0, dtype)
 
     def summary(self, scenario: str) -> RunSummary:

@@ -38,22 +38,54 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
-from .runner import StudyError, _cell, finished_ids, map_on_dask, point_id
+from .design import Axis, StudyError, above, axis_values, check_name, described, digest, point_id
+from .runner import _cell, check_results_file, finished_ids, write_spec_record
 
-AXES: dict[str, type] = {"program": str, "offset_error": float, "feed_override": float, "stop": bool,
-                         "stop_category": int, "threshold_factor": float, "consecutive": int, "seed": int,
-                         "rapid_line": int}
-DEFAULTS: dict[str, Any] = {"program": "pocket_drill", "offset_error": 0.0, "feed_override": 1.0, "stop": False,
-                            "stop_category": 2, "threshold_factor": 1.0, "consecutive": 3, "seed": 1, "rapid_line": 0}
+
+def _program_check(name: str) -> str | None:
+    try:
+        program_path(name)
+    except StudyError as exc:
+        return str(exc).split(": ", 1)[-1]
+    return None
+
+
+#: Every axis a machine study may sweep (the docs' table is read off it).
+AXIS_TABLE: tuple[Axis, ...] = (
+    Axis("program", str, "pocket_drill", "", "a shipped program (`dobguard/data/machine/NAME.nc`: `pocket_drill`, "
+         "`crash_x_plus`, ...) or a path to one", check=described(lambda v: _program_check(v), "(a shipped program's name, or a path)")),
+    Axis("offset_error", float, 0.0, "m", "tool length offset 1 entered this far off (negative: too short)",
+         check=described(lambda v: None if -0.1 <= v <= 0.1 else "is not within +-0.1 m (the tool is 0.1 m long)",
+                         "-0.1 to 0.1"),
+         report_unit="mm", report_scale=1e3, decimals=12),
+    Axis("feed_override", float, 1.0, "", "factor on every programmed feed", check=above(0.0)),
+    Axis("stop", bool, False, "", "the estimators' alarm stops the machine (through the NC)", report_unit="0/1"),
+    Axis("stop_category", int, 2, "", "the drives' stop: 1 torque off after braking, 2 hold position",
+         check=described(lambda v: None if v in (1, 2) else "is not 1 or 2", "1 or 2")),
+    Axis("threshold_factor", float, 1.0, "", "factor on each estimator's thresholds (the paper rule's, per axis "
+         "preset)", check=above(0.0)),
+    Axis("consecutive", int, 3, "samples", "successive samples beyond a threshold that declare a collision",
+         check=above(1, inclusive=True)),
+    Axis("seed", int, 1, "", "noise seed of axis x (y, z: +1000, +2000)",
+         check=described(lambda v: None if 0 <= v <= 2**31 - 2001 else "is not in [0, 2147481647]",
+                         "0 to 2147481647")),
+    Axis("rapid_line", int, 0, "", "the program line whose `G1` runs as a rapid `G0` (a wrong program line; 0: "
+         "none); the crash is then scored from that line on", check=above(0, inclusive=True)),
+)
+TABLE: dict[str, Axis] = {a.name: a for a in AXIS_TABLE}
+AXES: dict[str, type] = {a.name: a.type for a in AXIS_TABLE}
+DEFAULTS: dict[str, Any] = {a.name: a.default for a in AXIS_TABLE}
 OUTPUTS = ("crash", "first_detector", "latency", "false_alarm", "peak_force", "tool_broken", "holder_contact",
            "travel_after_crash", "wall_time")
+#: Seconds of work per simulated second of a machine run (eight FMUs, the C loop; measured).
+COST_PER_SECOND = 0.05
 
 
 def is_machine_study(path: str | Path) -> bool:
     """The study file says ``kind = "machine"`` in its ``[study]``."""
     try:
         return tomllib.loads(Path(path).read_text()).get("study", {}).get("kind") == "machine"
-    except (OSError, tomllib.TOMLDecodeError):
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
         return False
 
 
@@ -65,14 +97,15 @@ class MachineStudy:
     axes: dict[str, list]
     duration: float = 0.0
     build: str | None = None
+    source: str | None = None
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "MachineStudy":
-        """Read and check a machine study file; :class:`StudyError` names the file and the key."""
+        """Read and check a machine study file; :class:`StudyError` names the file, the key or axis and the value."""
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text())
-        except (OSError, tomllib.TOMLDecodeError) as exc:
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
             raise StudyError(f"{path}: {exc}") from None
         unknown = set(data) - {"study", "axes"}
         if unknown:
@@ -85,48 +118,62 @@ class MachineStudy:
         duration = study.get("duration", 0.0)
         if isinstance(duration, bool) or not isinstance(duration, (int, float)) or not duration >= 0:
             raise StudyError(f"{path}: [study] duration must be a number >= 0, got {duration!r}")
-        axes = {}
-        for name, spec in dict(data.get("axes", {})).items():
-            if name not in AXES:
-                raise StudyError(f"{path}: unknown axis '{name}'; known: {', '.join(AXES)}")
-            values = spec if isinstance(spec, list) else [spec]
-            if isinstance(spec, dict):
-                if set(spec) != {"start", "stop", "num"}:
-                    raise StudyError(f"{path}: axis '{name}': a range is {{start, stop, num}}, got {sorted(spec)}")
-                num = int(spec["num"])
-                values = [spec["start"] + (spec["stop"] - spec["start"]) * i / (num - 1) if num > 1 else spec["start"]
-                          for i in range(num)]
-            axes[name] = [_coerce(path, name, v) for v in values]
-        return cls(name=str(study.get("name", path.stem)), axes=axes, duration=float(duration), build=study.get("build"))
+        study_obj = cls(name=study.get("name", path.stem), axes=dict(data.get("axes", {})), duration=float(duration),
+                        build=study.get("build"), source=str(path))
+        study_obj.validate()
+        study_obj.axes = study_obj._checked()  # each axis as its list of values
+        return study_obj
+
+    def validate(self) -> None:
+        """Check the name, the duration and every axis value; :class:`StudyError` naming the file."""
+        try:
+            self._checked()
+        except StudyError as exc:
+            raise StudyError(f"{self.source}: {exc}" if self.source else str(exc)) from None
+
+    def _checked(self) -> dict[str, list]:
+        from ..bench.scenarios import ScenarioError, samples_per_step
+
+        check_name(self.name)
+        if self.duration:
+            try:
+                samples_per_step(self.duration, name="[study] duration")
+            except ScenarioError as exc:
+                raise StudyError(f"{exc}: a run is a whole number of samples") from None
+        checked = {}
+        for name, spec in self.axes.items():
+            if name not in TABLE:
+                raise StudyError(f"unknown axis '{name}'; known: {', '.join(TABLE)}")
+            if isinstance(spec, dict) and set(spec) == {"min", "max"}:
+                raise StudyError(f"axis '{name}': a machine study is a grid: give a list or {{start, stop, num}}")
+            values = spec if isinstance(spec, (list, dict)) else [spec]
+            checked[name] = axis_values(name, values, TABLE[name], "grid")
+        return checked
+
+    def data(self) -> dict[str, Any]:
+        """What the study's results depend on (its digest's content)."""
+        return {"kind": "machine", "name": self.name, "mode": "grid", "duration": float(self.duration),
+                "axes": [[n, v] for n, v in self._checked().items()], "outputs": list(OUTPUTS)}
+
+    @property
+    def tag(self) -> str:
+        """``NAME:DIGEST``, the ``study`` column of every row."""
+        return f"{self.name}:{digest(self.data())}"
 
     def points(self) -> list[dict[str, Any]]:
         """The grid's points: every axis value (swept or default), with their ids."""
-        names = list(self.axes)
+        checked = self._checked()
+        names = list(checked)
         out = []
-        for combo in itertools.product(*(self.axes[n] for n in names)):
+        for combo in itertools.product(*(checked[n] for n in names)):
             point = {**DEFAULTS, **dict(zip(names, combo))}
             point["id"] = point_id(point, self.duration)
             out.append(point)
         return out
 
 
-def _coerce(path, name: str, value: Any) -> Any:
-    typ = AXES[name]
-    if typ is bool:
-        if not isinstance(value, bool):
-            raise StudyError(f"{path}: axis '{name}': {value!r} is not true/false")
-        return value
-    if typ is str:
-        if not isinstance(value, str):
-            raise StudyError(f"{path}: axis '{name}': {value!r} is not a string")
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-        raise StudyError(f"{path}: axis '{name}': {value!r} is not a finite number")
-    if typ is int:
-        if float(value) != int(value):
-            raise StudyError(f"{path}: axis '{name}': {value!r} is not an integer")
-        return int(value)
-    return round(float(value), 12)
+def _columns() -> list[str]:
+    return ["id", "study"] + list(DEFAULTS) + list(OUTPUTS) + ["error"]
 
 
 def program_path(name: str) -> Path:
@@ -189,36 +236,59 @@ def evaluate_machine_point(point: Mapping[str, Any], duration: float, build: str
 
 
 def run_machine_study(study: MachineStudy, results: str | Path, scheduler: str | None = None,
-                      workers: int | None = None, serial: bool = False, progress: bool = True) -> Path:
-    """Run (or resume) a machine study; rows are appended to ``results`` as points finish."""
+                      workers: int | None = None, serial: bool | None = None, progress: bool = True) -> Path:
+    """Run (or resume) a machine study; rows are appended to ``results`` as points finish.
+
+    ``serial`` None (default): in this process where the runs' work is small (Dask's start would cost more
+    than it saves), else on Dask; True / False: in this process / on Dask.  A results file of another study
+    is refused (:func:`dobguard.studies.runner.check_results_file`); ``NAME.study.json`` beside it records
+    the study.
+
+    Raises
+    ------
+    StudyError
+        A bad study, another study's results file.
+    """
     from tqdm import tqdm
 
-    for name in study.axes.get("program", [DEFAULTS["program"]]):
-        program_path(name)  # a missing program is the study's error, before any run
+    from .execution import map_on_dask
+    from .runner import DASK_ABOVE_SECONDS, _results_lock
+
+    study.validate()
     results = Path(results)
+    columns = _columns()
+    tag = study.tag
+    check_results_file(results, tag, columns)
     results.parent.mkdir(parents=True, exist_ok=True)
-    done = finished_ids(results)
-    todo = [p for p in study.points() if p["id"] not in done]
-    columns = ["id"] + list(DEFAULTS) + list(OUTPUTS) + ["error"]
-    new = not results.exists()
-    bar = tqdm(total=len(todo), unit="point", disable=not progress, leave=False)
-    with open(results, "a", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=columns)
-        if new:
-            writer.writeheader()
+    with _results_lock(results):
+        check_results_file(results, tag, columns)
+        done = finished_ids(results)
+        todo = [p for p in study.points() if p["id"] not in done]
+        write_spec_record(results, study.data(), tag)
+        if serial is None:
+            seconds = sum(COST_PER_SECOND * (study.duration or 12.0) for _ in todo)
+            serial = scheduler is None and workers is None and seconds <= DASK_ABOVE_SECONDS
+        new = not results.exists() or results.stat().st_size == 0
+        bar = tqdm(total=len(todo), unit="point", disable=not progress, leave=False)
+        with open(results, "w" if new else "a", newline="") as fh:
+            writer = csv.DictWriter(fh, fieldnames=columns, extrasaction="ignore")
+            if new:
+                writer.writeheader()
 
-        def write(row):
-            writer.writerow({k: _cell(row.get(k)) for k in columns})
-            fh.flush()
-            bar.update(1)
+            def write(row):
+                writer.writerow({k: _cell(tag if k == "study" else row.get(k)) for k in columns})
+                fh.flush()
+                bar.update(1)
 
-        if serial or len(todo) <= 1:
-            for p in todo:
-                write(evaluate_machine_point(p, study.duration, study.build))
-        else:
-            map_on_dask(evaluate_machine_point, [(p, study.duration, study.build) for p in todo], write, scheduler,
-                        workers)
-    bar.close()
+            try:
+                if serial or len(todo) <= 1:
+                    for p in todo:
+                        write(evaluate_machine_point(p, study.duration, study.build))
+                else:
+                    map_on_dask(evaluate_machine_point, [(p, study.duration, study.build) for p in todo], write,
+                                scheduler, workers)
+            finally:
+                bar.close()
     return results
 
 
@@ -229,7 +299,7 @@ def read_machine_results(path: str | Path) -> list[dict[str, Any]]:
         for row in csv.DictReader(fh):
             parsed = {}
             for k, v in row.items():
-                if k in ("id", "error", "program", "first_detector"):
+                if k in ("id", "error", "program", "first_detector", "study"):
                     parsed[k] = v
                 elif v == "":
                     parsed[k] = None
@@ -239,22 +309,125 @@ def read_machine_results(path: str | Path) -> list[dict[str, Any]]:
     return rows
 
 
+def machine_factors(rows: list[dict], record: Mapping[str, Any] | None) -> list[str]:
+    """The machine axes a study varies (from its record, else its rows), in the table's order."""
+    from .design import is_factor
+
+    if record is not None:
+        named = {n for n, v in record.get("axes", []) if is_factor(v)}
+    else:
+        named = {a.name for a in AXIS_TABLE if rows and a.name in rows[0] and len({str(r[a.name]) for r in rows}) > 1}
+    return [a.name for a in AXIS_TABLE if a.name in named]
+
+
+def summary_table(ok: list[dict], factors: list[str]) -> str:
+    """Per combination of the varied axes but the seed (and the program, always): runs, the first detector,
+    latency, peak force, tool broken, holder contact and travel after the crash (medians [min, max] over
+    the seeds), the false alarms."""
+    import numpy as np
+
+    keys = ["program"] + [f for f in factors if f not in ("program", "seed")]
+    groups: dict[tuple, list[dict]] = {}
+    for r in ok:
+        groups.setdefault(tuple(r[k] for k in keys), []).append(r)
+
+    def stat(xs, scale=1.0, fmt="{:.3g}"):
+        xs = [x * scale for x in xs if x is not None and not (isinstance(x, float) and math.isnan(x))]
+        if not xs:
+            return "-"
+        return f"{fmt.format(float(np.median(xs)))} [{fmt.format(min(xs))}, {fmt.format(max(xs))}]"
+
+    def level(k, v):
+        a = TABLE[k]
+        if a.type is bool:
+            return "on" if v else "off"
+        if a.type is str:
+            return str(v)
+        return f"{float(v) * a.report_scale:g}"
+
+    head = [TABLE[k].heading if k != "program" else "program" for k in keys]
+    lines = ["| " + " | ".join(head) + " | runs | first detector (runs) | latency ms | peak force N | tool broken | "
+             "holder contact | alarm before the crash | travel after crash mm |",
+             "|" + "---|" * (len(keys) + 8)]
+    for key in sorted(groups, key=lambda k: [str(v) if isinstance(v, str) else float(v) for v in k]):
+        rs = groups[key]
+        firsts: dict[str, int] = {}
+        for r in rs:
+            firsts[r["first_detector"] or "none"] = firsts.get(r["first_detector"] or "none", 0) + 1
+        first = ", ".join(f"{k} {v}" for k, v in sorted(firsts.items()))
+        lines.append("| " + " | ".join(level(k, v) for k, v in zip(keys, key)) + f" | {len(rs)} | {first} | "
+                     f"{stat([r['latency'] for r in rs], 1e3)} | {stat([r['peak_force'] for r in rs], 1.0, '{:.0f}')} | "
+                     f"{sum(bool(r['tool_broken']) for r in rs)}/{len(rs)} | "
+                     f"{sum(bool(r['holder_contact']) for r in rs)}/{len(rs)} | "
+                     f"{sum(bool(r['false_alarm']) for r in rs)}/{len(rs)} | "
+                     f"{stat([r['travel_after_crash'] for r in rs if r['crash'] is not None], 1e3)} |")
+    return "\n".join(lines)
+
+
+def offset_figure(ok: list[dict], path: Path) -> Path:
+    """Peak contact force against the offset error, with and without the stop: the median over the seeds
+    joined in the offset's order, the range of the seeds as a band, every run a dot, a broken tool marked."""
+    import numpy as np
+
+    from ..plotting import pyplot
+
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.0, 4.2))
+    programs = sorted({r["program"] for r in ok})
+    for stop, color, marker in ((False, "tab:blue", "o"), (True, "tab:orange", "s")):
+        sub = [r for r in ok if bool(r["stop"]) == stop]
+        if not sub:
+            continue
+        xs = sorted({r["offset_error"] for r in sub})
+        forces = [[r["peak_force"] / 1000 for r in sub if r["offset_error"] == x] for x in xs]
+        med = [float(np.median(f)) for f in forces]
+        x_mm = [x * 1000 for x in xs]
+        ax.fill_between(x_mm, [min(f) for f in forces], [max(f) for f in forces], color=color, alpha=0.15, lw=0)
+        ax.plot(x_mm, med, "-", color=color, lw=1.5, label=f"stop {'on' if stop else 'off'}: median over the seeds")
+        ax.plot([r["offset_error"] * 1000 for r in sub], [r["peak_force"] / 1000 for r in sub], marker, color=color,
+                ms=4, alpha=0.7, mfc="none")
+        broken = [r for r in sub if r["tool_broken"]]
+        if broken:
+            labelled = any(line.get_label() == "tool broken" for line in ax.get_lines())
+            ax.plot([r["offset_error"] * 1000 for r in broken], [r["peak_force"] / 1000 for r in broken], "x",
+                    color="k", ms=6, mew=1.0, zorder=5, label=None if labelled else "tool broken")
+    ax.set_xlabel("tool length offset error [mm] (negative: entered too short)")
+    ax.set_ylabel("peak contact force [kN]")
+    ax.set_title(f"{', '.join(programs)}: peak contact force versus the offset error (band: the seeds' range)",
+                 fontsize=9)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def machine_report(results: str | Path, out_dir: str | Path | None = None) -> dict[str, Path]:
-    """The study's summary (Markdown, per point without its seed) and, where the offset error varies, the
-    figure of peak contact force against it with and without the stop."""
-    from ..machine import crashes
+    """The study's summary (``summary.md``: a row per combination of the varied axes but the seed, every
+    varied axis named) and, where the offset error varies, the figure of peak contact force against it
+    with and without the stop."""
+    from .runner import read_spec_record
 
     rows = read_machine_results(results)
+    if not rows:
+        raise StudyError(f"{results}: no rows (the study wrote no point yet)")
+    record = read_spec_record(results)
     out = Path(out_dir) if out_dir is not None else Path(results).with_suffix("")
     out.mkdir(parents=True, exist_ok=True)
-    ok = [dict(r, scenario=r["program"], stop=bool(r["stop"]), first_detector=r["first_detector"] or None,
-               offset_error=r["offset_error"], tool_broken=bool(r["tool_broken"]), false_alarm=bool(r["false_alarm"]),
-               holder_contact=bool(r["holder_contact"])) for r in rows if not r["error"]]
+    ok = [r for r in rows if not r["error"]]
+    factors = machine_factors(ok or rows, record)
+    name = (record or {}).get("name")
+    text = [f"# Machine study report{f': {name}' if name else ''}: {len(rows)} points, {len(rows) - len(ok)} failed",
+            "", "Axes varied: " + (", ".join(f"`{f}`" for f in factors) or "none") + " (the seeds' medians [min, "
+            "max] per row).", "", summary_table(ok, factors), ""]
+    if len(ok) < len(rows):
+        text.append(f"{len(rows) - len(ok)} point(s) failed: see the error column")
     summary = out / "summary.md"
-    summary.write_text(crashes.markdown(crashes.summarize(ok)) + "\n"
-                       + (f"\n{len(rows) - len(ok)} point(s) failed: see the error column\n" if len(ok) < len(rows)
-                          else ""))
     files = {"summary": summary}
     if len({r["offset_error"] for r in ok}) > 1:
-        files["figure"] = crashes.figure(ok, out / "peak_force_vs_offset_error.png")
+        files["figure"] = offset_figure(ok, out / "peak_force_vs_offset_error.png")
+        text.append(f"![peak force versus offset error]({files['figure'].name})")
+    summary.write_text("\n".join(text) + "\n")
     return files
