@@ -22,10 +22,10 @@ def _cmd_docs(args) -> int:
 
 def _cmd_plan(args) -> int:
     from .machine.planner import MachineLimits
-    from .machine.programs import Setup, plan_program
+    from .machine.programs import offset_setup, plan_program
 
     program = shipped(args.program)
-    setup = Setup().with_offset_error(args.tool_offset_error, args.tool) if args.tool_offset_error else Setup()
+    setup = offset_setup(program, args.tool_offset_error, args.tool)
     table = plan_program(program, setup, MachineLimits(feed_override=args.feed_override))
     out = args.out if args.out is not None else Path(program).with_suffix(".path").name
     Path(out).parent.mkdir(parents=True, exist_ok=True)
@@ -42,10 +42,10 @@ def _cmd_machine(args) -> int:
 
     from .machine.bench import MachineBench, write_rows
     from .machine.planner import MachineLimits
-    from .machine.programs import Setup, crash_line, plan_program
+    from .machine.programs import crash_line, offset_setup, plan_program
 
     program = shipped(args.program)
-    setup = Setup().with_offset_error(args.tool_offset_error, args.tool) if args.tool_offset_error else Setup()
+    setup = offset_setup(program, args.tool_offset_error, args.tool)
     wrong = (args.rapid_line,) if args.rapid_line else ()
     table = plan_program(program, setup, MachineLimits(feed_override=args.feed_override), rapid_lines=wrong)
     duration = args.duration if args.duration is not None else round((table.end_time + 0.2) / 0.000125) * 0.000125
@@ -54,10 +54,12 @@ def _cmd_machine(args) -> int:
         table.write(path)
         with MachineBench(build=args.build) as bench:
             run = bench.run(path, duration, seed=args.seed, stop=args.stop,
-                            crash_line=args.rapid_line or crash_line(program), progress=args.progress)
+                            crash_line=args.rapid_line or crash_line(program), progress=args.progress,
+                            tools=setup.tools)
     _print_machine_run(f"{program} ({len(table.blocks)} blocks, {duration:g} s, seed {args.seed}, stop "
                        f"{'on' if args.stop else 'off'}"
-                       f"{f', tool offset {args.tool_offset_error:+g} m' if args.tool_offset_error else ''})", run)
+                       f"{f', tool offset {args.tool_offset_error * 1000:+g} mm' if args.tool_offset_error else ''})",
+                       run)
     if args.out is not None:
         print(f"rows: {write_rows(run.rows, args.out)}")
     return 0
@@ -614,6 +616,16 @@ def _check_writable(path: Path, folder_out: bool = False) -> None:
         raise ValueError(f"{path}: cannot be written (no write permission in {folder})")
 
 
+def _length(text: str) -> float:
+    """A length: metres, or with a unit (-5mm, -0.2in)."""
+    from .machine.setup import parse_length
+
+    try:
+        return parse_length(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _positive_int(text: str) -> int:
     """A whole number >= 1 (a count of workers)."""
     try:
@@ -867,18 +879,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="a part program (G-code) planned into the NC's path table (NcProgram.fmu)")
     p.add_argument("program", type=Path, help="the part program, e.g. dobguard/data/machine/pocket_drill.nc")
     p.add_argument("--out", type=Path, default=None, help="the path table (default: PROGRAM.path here)")
-    p.add_argument("--tool-offset-error", type=float, default=0.0,
-                   help="the tool length offset entered this far off [m] (negative: too short, the tool goes deeper)")
-    p.add_argument("--tool", type=int, default=1, help="the offset number H the error is in (default 1)")
+    p.add_argument("--tool-offset-error", type=_length, default=0.0,
+                   help="the tool length offset entered this far off: metres, or with a unit (-0.005, =-5mm, =-0.2in; "
+                        "negative: too short, the tool goes deeper)")
+    p.add_argument("--tool", type=int, default=0,
+                   help="the offset number H the error is in (default 0: the tool that cuts first)")
     p.add_argument("--feed-override", type=float, default=1.0, help="factor on every programmed feed (default 1)")
     p.add_argument("--show", action="store_true", help="print the table readable")
     p.set_defaults(func=_cmd_plan)
     p = sub.add_parser("machine", help="a part program on the three-axis machine: NC, three axes with an estimator "
                                        "each, the workspace, one stop")
     p.add_argument("program", type=Path, help="the part program, e.g. dobguard/data/machine/crash_z_minus.nc")
-    p.add_argument("--tool-offset-error", type=float, default=0.0,
-                   help="the tool length offset entered this far off [m] (negative: too short, the tool goes deeper)")
-    p.add_argument("--tool", type=int, default=1, help="the offset number H the error is in (default 1)")
+    p.add_argument("--tool-offset-error", type=_length, default=0.0,
+                   help="the tool length offset entered this far off: metres, or with a unit (-0.005, =-5mm, =-0.2in; "
+                        "negative: too short, the tool goes deeper)")
+    p.add_argument("--tool", type=int, default=0,
+                   help="the offset number H the error is in (default 0: the tool that cuts first)")
     p.add_argument("--feed-override", type=float, default=1.0, help="factor on every programmed feed (default 1)")
     p.add_argument("--rapid-line", type=int, default=0,
                    help="a program line whose G1 runs as a rapid G0 (a wrong program line; the crash is scored from it)")

@@ -16,6 +16,14 @@ from nc_program import NcProgram, PathTable
 from nc_program.core import PROGRAMS_DIR
 
 H = 0.000125
+#: The frame these tests' numbers are written in: G54 at the machine's origin, a travel they stay inside
+#: (the machine's own set-up and soft limits: tests/test_part_programs.py)
+FRAME = Setup(work_offsets={54: (0.0, 0.0, 0.0)}, travel=((-1.0, 1.0), (-1.0, 1.0), (-1.0, 1.0)), start=(0.0, 0.0, 0.0))
+
+
+def read(text, **kw):
+    """:func:`read_program` in :data:`FRAME` (its arguments over it)."""
+    return read_program(text, setup=kw.pop("setup", FRAME), **kw)
 
 
 def run(table, extra=0.05):
@@ -25,7 +33,7 @@ def run(table, extra=0.05):
 
 # ------------------------------------------------------------------ reading
 def test_modal_state_units_and_distance_modes():
-    prog = read_program("G21 G90\nG0 X10 Y20\nZ5\nG91 X1 Y-2\nG20 G90 G1 X1 F10\nG91 Y0.5\n", start=(0.0, 0.0, 0.0))
+    prog = read("G21 G90\nG0 X10 Y20\nZ5\nG91 X1 Y-2\nG20 G90 G1 X1 F10\nG91 Y0.5 F10\n", start=(0.0, 0.0, 0.0))
     ends = [b.end for b in prog.blocks]
     assert ends[0] == pytest.approx((0.010, 0.020, 0.0), abs=1e-15)
     assert ends[1] == pytest.approx((0.010, 0.020, 0.005), abs=1e-15)  # G0 stays in effect
@@ -33,53 +41,55 @@ def test_modal_state_units_and_distance_modes():
     assert ends[3] == pytest.approx((0.0254, 0.018, 0.005), abs=1e-15)  # one inch
     assert ends[4] == pytest.approx((0.0254, 0.018 + 0.0127, 0.005), abs=1e-15)
     assert [b.kind for b in prog.blocks] == ["rapid", "rapid", "rapid", "feed", "feed"]
-    assert prog.blocks[3].feed == pytest.approx(10 * 0.0254 / 60)  # F in inches per minute
+    # F on the line of a G20 is in the units before it (RS274/NGC sets the feed first: LinuxCNC's 10 mm/min)
+    assert prog.blocks[3].feed == pytest.approx(10 * 0.001 / 60)
+    assert prog.blocks[4].feed == pytest.approx(10 * 0.0254 / 60)  # F in inches per minute
     assert prog.final == ends[-1]
 
 
 def test_work_and_tool_length_offsets_place_the_spindle():
     """The programmed point is the tool tip in G54's coordinates: the machine z is that point plus the
     work offset plus the tool's length; axes a block does not name keep their machine position."""
-    prog = read_program("G54 G0 X10 Y20\nG43 H2 Z5\nG49 Z5\n", tool_offsets={2: 0.120},
+    prog = read("G54 G0 X10 Y20\nG43 H2 Z5\nG49 Z5\n", tool_offsets={2: 0.120},
                         work_offset=(0.1, 0.2, 0.05), start=(0.0, 0.0, 0.4))
     a, b, c = (blk.end for blk in prog.blocks)
     assert a == pytest.approx((0.11, 0.22, 0.4), abs=1e-15)
     assert b == pytest.approx((0.11, 0.22, 0.05 + 0.120 + 0.005), abs=1e-15)
     assert c == pytest.approx((0.11, 0.22, 0.055), abs=1e-15)
-    short = read_program("G54 G43 H2 G0 Z5\n", tool_offsets={2: 0.115}, work_offset=(0.1, 0.2, 0.05),
+    short = read("G54 G43 H2 G0 Z5\n", tool_offsets={2: 0.115}, work_offset=(0.1, 0.2, 0.05),
                          start=(0.0, 0.0, 0.4))
     assert short.blocks[0].end[2] - b[2] == pytest.approx(-0.005, abs=1e-15)  # 5 mm short: 5 mm lower
 
 
 def test_arcs_by_centre_and_by_radius_both_ways():
     # a quarter circle of 10 mm counter-clockwise from (10, 0) about the origin
-    ij = read_program("G1 X10 Y0 F100\nG3 X0 Y10 I-10 J0\n").blocks[1]
-    r = read_program("G1 X10 Y0 F100\nG3 X0 Y10 R10\n").blocks[1]
-    r_long = read_program("G1 X10 Y0 F100\nG3 X0 Y10 R-10\n").blocks[1]
-    cw = read_program("G1 X10 Y0 F100\nG2 X0 Y10 R10\n").blocks[1]
+    ij = read("G1 X10 Y0 F100\nG3 X0 Y10 I-10 J0\n").blocks[1]
+    r = read("G1 X10 Y0 F100\nG3 X0 Y10 R10\n").blocks[1]
+    r_long = read("G1 X10 Y0 F100\nG3 X0 Y10 R-10\n").blocks[1]
+    cw = read("G1 X10 Y0 F100\nG2 X0 Y10 R10\n").blocks[1]
     assert ij.center == pytest.approx((0.0, 0.0), abs=1e-15) and r.center == pytest.approx((0.0, 0.0), abs=1e-15)
     assert ij.sweep == pytest.approx(math.pi / 2) and r_long.sweep == pytest.approx(3 * math.pi / 2)
     assert r_long.center == pytest.approx((0.01, 0.01), abs=1e-15)
     assert cw.center == pytest.approx((0.01, 0.01), abs=1e-15) and cw.sweep == pytest.approx(-math.pi / 2)
     assert ij.length == pytest.approx(0.010 * math.pi / 2)
-    full = read_program("G1 X10 Y0 F100\nG2 I-10 J0\n").blocks[1]  # no end given: a full circle
+    full = read("G1 X10 Y0 F100\nG2 I-10 J0\n").blocks[1]  # no end given: a full circle
     assert full.sweep == pytest.approx(-2 * math.pi) and full.end == full.start
-    helix = read_program("G1 X10 Y0 Z0 F100\nG3 X0 Y10 Z-3 I-10 J0\n").blocks[1]
+    helix = read("G1 X10 Y0 Z0 F100\nG3 X0 Y10 Z-3 I-10 J0\n").blocks[1]
     assert helix.length == pytest.approx(math.hypot(0.010 * math.pi / 2, 0.003))
 
 
 def test_comments_line_numbers_and_program_end():
-    prog = read_program("%\n(setup) N10 G0 X1 ; to x\nN20 G0 (inline) Y2\nN30 M30\nG0 X99 (not read)\n%\n")
+    prog = read("%\n(setup) N10 G0 X1 ; to x\nN20 G0 (inline) Y2\nN30 M30\nG0 X99 (not read)\n%\n")
     assert [b.number for b in prog.blocks] == [10, 20] and [b.line for b in prog.blocks] == [2, 3]
     assert prog.end_line == 4 and prog.final[0] == pytest.approx(0.001)
-    spindle = read_program("S8000 M3\nG1 X5 F100\nM5\nG1 X6\n").blocks
+    spindle = read("S8000 M3\nG1 X5 F100\nM5\nG1 X6\n").blocks
     assert [b.cutting for b in spindle] == [True, False]
     assert spindle[0].spindle_speed == 8000.0
 
 
 @pytest.mark.parametrize("text, words", [
-    ("G0 X1\nT1 M6\n", "program:2: word 'T1' is not supported"),
-    ("G18 G0 X1\n", "program:1: G18 is not supported"),
+    ("G0 X1\nG41 D1\n", "program:2: cutter compensation (G41) is not supported"),
+    ("G18 G0 X1\n", "program:1: the XZ plane (G18) is not supported"),
     ("G0 G1 X1\n", "program:1: two codes of the motion group (G0, G1)"),
     ("G1 X1\n", "program:1: a feed move with no feed rate F set"),
     ("X1\n", "program:1: a move with no motion mode"),
@@ -88,20 +98,21 @@ def test_comments_line_numbers_and_program_end():
     ("G1 X10 Y0 F100\nG3 X0 Y10 R10 I-10\n", "program:2: an arc with both R and I/J"),
     ("G1 X10 Y0 F100\nG3 X0 Y10\n", "program:2: an arc needs its centre"),
     ("G1 X10 F100 (open comment\n", "program:1: a comment '(' is not closed"),
-    ("G43 Z5\n", "program:1: G43 needs an H word"),
+    ("G43 Z5\n", "program:1: a move with no motion mode"),
     ("G43 H3 Z5\n", "program:1: H3 is not in the tool offset table"),
     ("G4 X1 P1\n", "program:1: G4 with a motion on the same line"),
     ("G4\n", "program:1: G4 needs P"),
     ("G1 X1 F0\n", "program:1: the feed rate F must be > 0"),
     ("G0 X1 X2\n", "program:1: X given twice"),
     ("G0 X1 $\n", "program:1: cannot read '$'"),
-    ("M4\n", "program:1: M4 is not supported"),
+    ("M0\n", "program:1: M0 (program stop) needs an operator"),
+    ("M4.5\n", "program:1: M4.5 is not supported"),
     ("G1 X1 F100 I2\n", "program:1: I without an arc"),
     ("G54.1 X1\n", "program:1: G54.1 is not supported"),
 ])
 def test_what_the_subset_refuses_names_the_line(text, words):
     with pytest.raises(ProgramError) as exc:
-        read_program(text, tool_offsets={1: 0.1})
+        read(text, tool_offsets={1: 0.1})
     assert words in str(exc.value)
     line = int(words.split(":")[1])
     assert repr(text.splitlines()[line - 1].strip()) in str(exc.value)  # the line as written
@@ -110,7 +121,7 @@ def test_what_the_subset_refuses_names_the_line(text, words):
 # ------------------------------------------------------------------ planning
 def test_a_line_takes_the_s_curve_time_and_ends_where_programmed():
     limits = MachineLimits()
-    prog = read_program("G1 X30 Y40 F1500\n")  # 50 mm at 25 mm/s
+    prog = read("G1 X30 Y40 F1500\n")  # 50 mm at 25 mm/s
     table = plan(prog, limits)
     segments = s_curve(0.05, 0.025, limits.acceleration, limits.jerk)
     assert table.end_time == pytest.approx(sum(d for d, _ in segments), rel=1e-15)
@@ -141,7 +152,7 @@ def test_each_axis_within_the_machines_limits_and_the_references_consistent():
 
 def test_an_arc_keeps_its_radius_and_its_speed_limit():
     limits = MachineLimits(acceleration=0.5)
-    prog = read_program("G1 X10 Y0 F100\nG3 X-10 Y0 Z-4 I-10 J0 F6000\n")  # 100 mm/s asked on R 10 mm
+    prog = read("G1 X10 Y0 F100\nG3 X-10 Y0 Z-4 I-10 J0 F6000\n")  # 100 mm/s asked on R 10 mm
     table = plan(prog, limits)
     r = run(table)
     on_arc = r["line"] == 2
@@ -156,7 +167,7 @@ def test_an_arc_keeps_its_radius_and_its_speed_limit():
 
 
 def test_exact_stop_between_blocks_and_dwell():
-    table = plan(read_program("G1 X10 F600\nG4 P0.25\nG1 Y10\n"))
+    table = plan(read("G1 X10 F600\nG4 P0.25\nG1 Y10\n"))
     r = run(table)
     t = np.arange(r["line"].size) * H + H  # each row is the point for the next sample
     dwell = r["line"] == 2
@@ -166,7 +177,7 @@ def test_exact_stop_between_blocks_and_dwell():
 
 
 def test_feed_override_scales_the_feeds_and_leaves_the_rapids():
-    prog = read_program("G0 X100\nG1 X200 F3000\n")
+    prog = read("G0 X100\nG1 X200 F3000\n")
     slow = plan(prog, MachineLimits(feed_override=0.5))
     fast = plan(prog)
     rapid_end = [p[0] for p in fast.phases if p[1] == 1][0]
@@ -208,18 +219,18 @@ def test_the_plan_command_writes_the_table_and_names_a_bad_line(tmp_path, capsys
     assert out.read_text() == want.text()
     assert "20 blocks" in capsys.readouterr().out
     bad = tmp_path / "bad.nc"
-    bad.write_text("G21 G90\nG0 X10\nT1 M6\n")
+    bad.write_text("G21 G90\nG0 X10\nG41 D1\n")
     assert main(["plan", str(bad), "--out", str(tmp_path / "bad.path")]) == 2
-    assert "bad.nc:3: word 'T1' is not supported" in capsys.readouterr().err
+    assert "bad.nc:3: cutter compensation (G41) is not supported" in capsys.readouterr().err
     assert not (tmp_path / "bad.path").exists()
 
 
 def test_a_wrong_program_line_runs_its_g1_as_a_rapid():
     text = "G21 G90\nG0 X10\nG1 X20 F600\nG1 X30\n"
-    right, wrong = read_program(text), read_program(text, rapid_lines=[3])
+    right, wrong = read(text), read(text, rapid_lines=[3])
     assert [b.kind for b in right.blocks] == ["rapid", "feed", "feed"]
     assert [b.kind for b in wrong.blocks] == ["rapid", "rapid", "feed"] and wrong.blocks[1].feed == 0.0
     assert [b.end for b in wrong.blocks] == [b.end for b in right.blocks]
     assert wrong.blocks[2].feed == right.blocks[2].feed  # the modal feed stays the program's
     with pytest.raises(ProgramError, match="program:2: rapid_lines: the line has no G1 move"):
-        read_program(text, rapid_lines=[2])
+        read(text, rapid_lines=[2])

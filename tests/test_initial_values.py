@@ -102,9 +102,10 @@ def test_a_refused_parameter_is_logged_at_the_get_by_the_python_build(nc_fmu):
     with FmuInstance(nc_fmu, "nc") as f:
         f.enter_initialization({"program": len(PROGRAMS) + 1})
         f.get(["position_x"])
-        assert any("NcProgram has no initial values: parameter 'program' must be <= 7, got 8" in m
+        n = len(PROGRAMS)
+        assert any(f"NcProgram has no initial values: parameter 'program' must be <= {n}, got {n + 1}" in m
                    for m in f.messages), f.messages
-        with pytest.raises(FmuError, match="NcProgram not initialized: parameter 'program' must be <= 7, got 8"):
+        with pytest.raises(FmuError, match=f"NcProgram not initialized: parameter 'program' must be <= {n}, got {n + 1}"):
             f.exit_initialization()
 
 

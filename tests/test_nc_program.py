@@ -159,7 +159,11 @@ def _bad_tables(table):
 
     nan = _hex(math.nan)
     return {
-        "header": ("dobguard-nc-path 2\n" + "\n".join(good[1:]), ":1: not a path table"),
+        "header": ("dobguard-nc-path 3\n" + "\n".join(good[1:]), ":1: not a path table"),
+        "tool": (change(b_row, " ".join(good[b_row].split()[:4] + ["9"] + good[b_row].split()[5:])),
+                 f":{b_row + 1}: tool 9 is not 0 to 8"),
+        "a version 1 row": (change(b_row, " ".join(good[b_row].split()[:4] + good[b_row].split()[5:-1])),
+                            f":{b_row + 1}: not a row of the table here"),
         "malformed number": (change(1, "S 00 " + " ".join(good[1].split()[2:])), ":2: a malformed number"),
         "double space": (change(1, good[1].replace(" ", "  ", 1)), ":2: not a row of the table here"),
         "upper-case hex": (change(1, good[1].upper()), ":2: a malformed number"),

@@ -13,7 +13,7 @@ from dobguard.fmi.fmurun import FmuError, FmuInstance
 from machine_workspace import ParameterError, StateError, Workspace
 
 H = 0.000125
-INPUTS = Workspace.INPUTS
+INPUTS = tuple(n for n in Workspace.INPUTS if n != "tool")  # the Reals; a path's eighth column is the tool
 OUTPUTS = ("force_x", "force_y", "force_z", "force_peak", "tool_tip_z", "contact", "cutting", "holder_contact",
            "tool_broken", "body")
 D, LO, E, SIGMA = 0.007, 0.045, 210e9, 3.0e9
@@ -22,11 +22,14 @@ I_AREA = math.pi * DE ** 4 / 64
 
 
 def drive(ws, path):
-    """The core along ``path`` (rows of the seven inputs, each held over one step): the outputs after each."""
+    """The core along ``path`` (rows of the seven Real inputs and, where it has it, the tool; each row held
+    over one step): the outputs after each."""
     rows = []
     for values in path:
         for name, x in zip(INPUTS, values):
             setattr(ws, name, float(x))
+        if len(values) > len(INPUTS):
+            ws.tool = int(values[len(INPUTS)])
         ws.step()
         rows.append([float(getattr(ws, k)) for k in OUTPUTS])
     return np.array(rows)
@@ -180,10 +183,14 @@ def test_bad_parameters_and_states_are_refused_naming_them():
 
 
 # ------------------------------------------------------------------ the FMUs
+#: The magazine of the every-branch path: tool 3 shorter and thicker than tool 0
+MAGAZINE = {"tool_3_length": 0.080, "tool_3_diameter": 0.010}
+
+
 def every_branch():
     """A path through every branch: free air, cutting (down, across, dwell, up), the tool touching the
     fixture side-on until it breaks, the broken tool's holder on the fixture and the table, the spindle
-    switching."""
+    switching; then tool 3 (of :data:`MAGAZINE`) in the spindle cutting, and the broken tool 0 back."""
     parts = [straight((0.15, 0.10, 0.16), (0.0, 0.0, -0.01), 1300, 8000.0),
              straight((0.15, 0.10, 0.1475), (0.02, 0.005, 0.0), 800, 8000.0),
              straight((0.166, 0.104, 0.1475), (0.0, 0.0, 0.0), 50, 8000.0),
@@ -192,24 +199,35 @@ def every_branch():
              straight((0.2595, 0.10, 0.160), (0.02, 0.0, 0.0), 3000, 8000.0),  # the fixture is never cut
              straight((0.28, 0.10, 0.0655), (0.0, 0.0, -0.05), 100, 0.0),  # the holder on the fixture
              straight((0.5, 0.5, 0.0002), (0.0, 0.0, -0.05), 60, 0.0)]  # and on the table
-    return np.vstack(parts)
+    tools = [np.zeros(len(p)) for p in parts]
+    # tool 3: cutting down into the workpiece beside the first cut (its tip 80 mm below the gauge point)
+    parts.append(straight((0.20, 0.12, 0.1305), (0.0, 0.0, -0.01), 600, 8000.0))
+    tools.append(np.full(600, 3.0))
+    parts.append(straight((0.20, 0.12, 0.1505), (0.0, 0.0, -0.01), 100, 8000.0))  # tool 0 again: broken
+    tools.append(np.zeros(100))
+    return np.column_stack([np.vstack(parts), np.concatenate(tools)])
 
 
-def fmu_run(path, inputs):
+def fmu_run(path, inputs, parameters=None):
     rows = []
     with FmuInstance(path, "ws") as inst:
-        inst.initialize({})
+        inst.initialize(dict(parameters or {}))
         vr_in = inst.vr_array(list(INPUTS))
+        vr_tool = inst.vr_array(["tool"])
         import ctypes
 
         buf_in = (ctypes.c_double * len(INPUTS))()
+        buf_tool = (ctypes.c_int32 * 1)()
         bools = ["contact", "cutting", "holder_contact", "tool_broken"]
         reals = [k for k in OUTPUTS if k not in bools + ["body"]]
         vr_r, vr_b, vr_i = inst.vr_array(reals), inst.vr_array(bools), inst.vr_array(["body"])
         buf_r, buf_b, buf_i = (ctypes.c_double * len(reals))(), inst.bool_array(4), (ctypes.c_int32 * 1)()
         for k, values in enumerate(inputs):
-            buf_in[:] = [float(x) for x in values]
+            buf_in[:] = [float(x) for x in values[:len(INPUTS)]]
             assert inst.raw_set_real(inst.c, vr_in, len(INPUTS), buf_in) == 0
+            if len(values) > len(INPUTS):
+                buf_tool[0] = int(values[len(INPUTS)])
+                assert inst.raw_set_integer(inst.c, vr_tool, 1, buf_tool) == 0
             assert inst.raw_do_step(inst.c, k * H, H, 1) == 0
             inst.raw_get_real(inst.c, vr_r, len(reals), buf_r)
             inst.raw_get_boolean(inst.c, vr_b, 4, buf_b)
@@ -234,9 +252,14 @@ def workspace_fmus(tmp_path_factory):
 def test_the_fmus_are_the_core_bit_for_bit_along_every_branch(workspace_fmus, build):
     assert validate_fmu(str(workspace_fmus[build])) == []
     path = every_branch()
-    ref = drive(Workspace(), path)
-    got = fmu_run(workspace_fmus[build], path)
+    ref = drive(Workspace(**MAGAZINE), path)
+    got = fmu_run(workspace_fmus[build], path, MAGAZINE)
     assert got.tobytes() == ref.tobytes(), np.argwhere(got != ref)[:3]
+    # tool 3 came intact and cut with its own length and diameter; tool 0 came back broken
+    three = path[:, len(INPUTS)] == 3.0
+    assert not ref[three, OUTPUTS.index("tool_broken")].any() and ref[three, OUTPUTS.index("cutting")].any()
+    assert np.array_equal(ref[three, OUTPUTS.index("tool_tip_z")], path[three, 2] - 0.080)
+    assert ref[-100:, OUTPUTS.index("tool_broken")].all() and not ref[-100:, OUTPUTS.index("contact")].any()
     # the path did go through every branch
     assert ref[:, OUTPUTS.index("tool_broken")].any() and ref[:, OUTPUTS.index("holder_contact")].any()
     assert ref[:, OUTPUTS.index("cutting")].any() and (ref[:, OUTPUTS.index("contact")] > ref[:, OUTPUTS.index("cutting")]).any()

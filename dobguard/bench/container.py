@@ -5,7 +5,7 @@ scenario from the shell.  The container exposes every non-String parameter of
 both FMUs as ``plant.<name>`` / ``estimator.<name>`` (start values: the 7 mm
 drill scenario), and the bench's result columns as outputs.  Three fixes that
 fmpy 0.3.32 needs (see the FMI notes): connector variables typed "Float64"
-(the loader rejects "Real"), an independent ``time`` variable with value
+(the loader rejects "Real"; "Int32" for an Integer), an independent ``time`` variable with value
 reference 0, and outputs/initial unknowns set so the container validates.
 ``parallelDoStep`` stays off (it aborts the process).
 """
@@ -141,9 +141,10 @@ def pack_container(path: str | Path, name: str, fmus: dict, starts: dict, output
 
     def connector(comp: str, vname: str) -> ModelVariable:
         v = components[comp][1][vname]
-        # fmpy 0.3.32's loader knows "Float64", not "Real", for connection variables.
+        # fmpy 0.3.32's loader knows the FMI 3 names for connection variables: "Float64", "Int32" (not "Real",
+        # "Integer")
         return ModelVariable(name=v.name, valueReference=v.valueReference,
-                             type="Float64" if v.type == "Real" else v.type)
+                             type={"Real": "Float64", "Integer": "Int32"}.get(v.type, v.type))
 
     conns = [Connection(startElement=components[a][0], startConnectors=[connector(a, ac)],
                         endElement=components[b][0], endConnectors=[connector(b, bc)])

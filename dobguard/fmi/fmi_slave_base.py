@@ -77,8 +77,9 @@ class TableSlave(Fmi2Slave):
             elif var.causality == "output":
                 self._outputs.add(sv.value_reference)
         self._parameters = tuple(v.name for v in self.VARIABLES if v.causality == "parameter")
-        self._real_inputs = tuple((v.name, _bound(v, "min", -math.inf), _bound(v, "max", math.inf), v.unit)
-                                  for v in self.VARIABLES if v.causality == "input" and v.type == "Real")
+        self._checked_inputs = tuple((v.name, v.type, _bound(v, "min", -math.inf), _bound(v, "max", math.inf),
+                                      v.unit or "") for v in self.VARIABLES
+                                     if v.causality == "input" and v.type in ("Real", "Integer"))
         self._core = None
         self._error = None
         self._start_time = 0.0
@@ -127,6 +128,12 @@ class TableSlave(Fmi2Slave):
         an impossible parameter (or any other failure) is logged with status
         fmi2Error and every doStep is refused with the same message.
         """
+        why = self.input_error("at initialization")
+        if why:
+            self._core = None
+            self._error = f"{self.modelName} {self._not_initialized}: {why}"
+            self.log(self._error, Fmi2Status.error)
+            return False
         try:
             self._core = self.make_core({name: getattr(self, name) for name in self._parameters})
         except Exception as exc:  # noqa: BLE001 - an exception here would be fmi2Fatal
@@ -166,13 +173,10 @@ class TableSlave(Fmi2Slave):
             self.log(f"communication step {step_size!r} s would run more than {MAX_SAMPLES_PER_STEP} "
                      f"samples of sample_time {h!r} s", Fmi2Status.error)
             return None
-        d = self.__dict__
-        for name, lo, hi, unit in self._real_inputs:
-            value = d[name]
-            if not lo <= value <= hi:  # also refuses NaN
-                beyond = "" if value - value != 0.0 else f" {unit}, beyond its range [{lo!r}, {hi!r}] {unit},"
-                self.log(f"input '{name}' is {value!r}{beyond} at t={current_time:.9g} s", Fmi2Status.error)
-                return None
+        why = self.input_error(f"at t={current_time:.9g} s")
+        if why:
+            self.log(why, Fmi2Status.error)
+            return None
         # Sample n of the grid is at t0 + n*h (the cores' own time_of arithmetic).
         t0, n = grid
         end = current_time + step_size - REMAINDER * h
@@ -187,6 +191,21 @@ class TableSlave(Fmi2Slave):
                      f"outputs at t+H are the last sample's before it); step at a multiple of sample_time "
                      f"(said once per instance)", Fmi2Status.warning)
         return count
+
+    def input_error(self, when: str) -> str | None:
+        """The first Real or Integer input that is not finite or beyond its declared range, as a
+        message (the native layer's words), or None."""
+        d = self.__dict__
+        for name, kind, lo, hi, unit in self._checked_inputs:
+            value = d[name]
+            if not lo <= value <= hi:  # also refuses NaN
+                if value - value != 0.0:
+                    return f"input '{name}' is {value!r} {when}"
+                text = (lambda x: repr(float(x))) if kind == "Real" else (lambda x: f"{x:.0f}")
+                sp = " " if unit else ""
+                return (f"input '{name}' is {text(value)}{sp}{unit}, beyond its range [{text(lo)}, {text(hi)}]"
+                        f"{sp}{unit}, {when}")
+        return None
 
     # ------------------------------------------------------------ fast accessors
     def _get(self, kind, vrs):

@@ -151,6 +151,7 @@ class FmuInstance:
         self.raw_set_boolean = f["fmi2SetBoolean"]
         self.raw_get_boolean = f["fmi2GetBoolean"]
         self.raw_get_integer = f["fmi2GetInteger"]
+        self.raw_set_integer = f["fmi2SetInteger"]
 
     def _instantiate3(self, md, instance_name):
         from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
@@ -173,6 +174,7 @@ class FmuInstance:
         self.bool_type = ctypes.c_bool
         do_step, set_real, get_real = f["fmi3DoStep"], f["fmi3SetFloat64"], f["fmi3GetFloat64"]
         set_bool, get_bool, get_int = f["fmi3SetBoolean"], f["fmi3GetBoolean"], f["fmi3GetInt32"]
+        set_int = f["fmi3SetInt32"]
         flags = (ctypes.c_bool(), ctypes.c_bool(), ctypes.c_bool(), ctypes.c_double())
         refs = tuple(ctypes.byref(x) for x in flags)
         # The FMI 2 raw signatures, so one loop drives either version.
@@ -182,6 +184,7 @@ class FmuInstance:
         self.raw_set_boolean = lambda c, vr, n, v: set_bool(c, vr, n, v, n)
         self.raw_get_boolean = lambda c, vr, n, v: get_bool(c, vr, n, v, n)
         self.raw_get_integer = lambda c, vr, n, v: get_int(c, vr, n, v, n)
+        self.raw_set_integer = lambda c, vr, n, v: set_int(c, vr, n, v, n)
 
     def bool_array(self, n: int) -> ctypes.Array:
         """A Boolean value buffer of ``n`` elements for the raw calls."""

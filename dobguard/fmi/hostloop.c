@@ -25,12 +25,14 @@ typedef int (*Fmi2GetReal)(void *, const unsigned *, size_t, double *);
 typedef int (*Fmi2GetInteger)(void *, const unsigned *, size_t, int32_t *);
 typedef int (*Fmi2GetBoolean)(void *, const unsigned *, size_t, int *);
 typedef int (*Fmi2SetReal)(void *, const unsigned *, size_t, const double *);
+typedef int (*Fmi2SetInteger)(void *, const unsigned *, size_t, const int32_t *);
 typedef int (*Fmi2SetBoolean)(void *, const unsigned *, size_t, const int *);
 typedef int (*Fmi2DoStep)(void *, double, double, int);
 typedef int (*Fmi3GetFloat64)(void *, const unsigned *, size_t, double *, size_t);
 typedef int (*Fmi3GetInt32)(void *, const unsigned *, size_t, int32_t *, size_t);
 typedef int (*Fmi3GetBoolean)(void *, const unsigned *, size_t, bool *, size_t);
 typedef int (*Fmi3SetFloat64)(void *, const unsigned *, size_t, const double *, size_t);
+typedef int (*Fmi3SetInt32)(void *, const unsigned *, size_t, const int32_t *, size_t);
 typedef int (*Fmi3SetBoolean)(void *, const unsigned *, size_t, const bool *, size_t);
 typedef int (*Fmi3DoStep)(void *, double, double, bool, bool *, bool *, bool *, double *);
 
@@ -44,15 +46,16 @@ typedef struct {
     void *instance;
     int32_t fmi_version;   /* 2 or 3 */
     int32_t every;         /* its communication step is every * h; its points are k % every == 0 */
-    HlFunc get_real, get_integer, get_boolean, set_real, set_boolean, do_step;
+    HlFunc get_real, get_integer, get_boolean, set_real, set_integer, set_boolean, do_step;
     /* outputs read at its points, by type (value references) */
     int32_t n_real, n_integer, n_boolean;
     const unsigned *vr_real, *vr_integer, *vr_boolean;
     /* inputs set at its points, by type: value references and where each value comes from,
      * (source FMU, index among the source's outputs of that type) */
-    int32_t n_in_real, n_in_boolean;
-    const unsigned *vr_in_real, *vr_in_boolean;
-    const int32_t *src_real_fmu, *src_real_index, *src_boolean_fmu, *src_boolean_index;
+    int32_t n_in_real, n_in_integer, n_in_boolean;
+    const unsigned *vr_in_real, *vr_in_integer, *vr_in_boolean;
+    const int32_t *src_real_fmu, *src_real_index, *src_integer_fmu, *src_integer_index, *src_boolean_fmu,
+        *src_boolean_index;
     /* the buffers: the outputs as last read (Booleans as 0/1) */
     double *real;
     int32_t *integer;
@@ -93,12 +96,14 @@ static int hl_read(HlFmu *f)
     return 0;
 }
 
-/* Set the inputs of one FMU from its sources' buffers. */
+/* Set the inputs of one FMU from its sources' buffers: Booleans, Integers, Reals. */
 static int hl_write(HlFmu *f, HlFmu *all)
 {
     double r[HL_MAX_VARS];
+    int32_t z[HL_MAX_VARS];
     int i, st;
     for (i = 0; i < f->n_in_real; ++i) r[i] = all[f->src_real_fmu[i]].real[f->src_real_index[i]];
+    for (i = 0; i < f->n_in_integer; ++i) z[i] = all[f->src_integer_fmu[i]].integer[f->src_integer_index[i]];
     if (f->n_in_boolean > 0) {
         if (f->fmi_version == 3) {
             bool b[HL_MAX_VARS];
@@ -112,6 +117,13 @@ static int hl_write(HlFmu *f, HlFmu *all)
             if ((st = ((Fmi2SetBoolean)f->set_boolean)(f->instance, f->vr_in_boolean, (size_t)f->n_in_boolean, b)) > 1)
                 return st;
         }
+    }
+    if (f->n_in_integer > 0) {
+        st = f->fmi_version == 3 ? ((Fmi3SetInt32)f->set_integer)(f->instance, f->vr_in_integer,
+                                                                  (size_t)f->n_in_integer, z, (size_t)f->n_in_integer)
+                                 : ((Fmi2SetInteger)f->set_integer)(f->instance, f->vr_in_integer,
+                                                                   (size_t)f->n_in_integer, z);
+        if (st > 1) return st;
     }
     if (f->n_in_real > 0) {
         st = f->fmi_version == 3
@@ -140,7 +152,8 @@ HL_EXPORT int hl_check(const HlFmu *fmus, int32_t n_fmus)
         const HlFmu *f = &fmus[i];
         if (f->n_real < 0 || f->n_real > HL_MAX_VARS || f->n_integer < 0 || f->n_integer > HL_MAX_VARS
             || f->n_boolean < 0 || f->n_boolean > HL_MAX_VARS || f->n_in_real < 0 || f->n_in_real > HL_MAX_VARS
-            || f->n_in_boolean < 0 || f->n_in_boolean > HL_MAX_VARS || f->every < 1
+            || f->n_in_boolean < 0 || f->n_in_boolean > HL_MAX_VARS || f->n_in_integer < 0
+            || f->n_in_integer > HL_MAX_VARS || f->every < 1
             || (f->fmi_version != 2 && f->fmi_version != 3))
             return 1;
         for (j = 0; j < f->n_in_real; ++j)
@@ -150,6 +163,10 @@ HL_EXPORT int hl_check(const HlFmu *fmus, int32_t n_fmus)
         for (j = 0; j < f->n_in_boolean; ++j)
             if (f->src_boolean_fmu[j] < 0 || f->src_boolean_fmu[j] >= n_fmus || f->src_boolean_index[j] < 0
                 || f->src_boolean_index[j] >= fmus[f->src_boolean_fmu[j]].n_boolean)
+                return 1;
+        for (j = 0; j < f->n_in_integer; ++j)
+            if (f->src_integer_fmu[j] < 0 || f->src_integer_fmu[j] >= n_fmus || f->src_integer_index[j] < 0
+                || f->src_integer_index[j] >= fmus[f->src_integer_fmu[j]].n_integer)
                 return 1;
     }
     return 0;

@@ -38,12 +38,14 @@ _UINTP, _I32P = ctypes.POINTER(ctypes.c_uint), ctypes.POINTER(ctypes.c_int32)
 class _HlFmu(ctypes.Structure):
     _fields_ = [("instance", ctypes.c_void_p), ("fmi_version", ctypes.c_int32), ("every", ctypes.c_int32),
                 ("get_real", ctypes.c_void_p), ("get_integer", ctypes.c_void_p), ("get_boolean", ctypes.c_void_p),
-                ("set_real", ctypes.c_void_p), ("set_boolean", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+                ("set_real", ctypes.c_void_p), ("set_integer", ctypes.c_void_p), ("set_boolean", ctypes.c_void_p),
+                ("do_step", ctypes.c_void_p),
                 ("n_real", ctypes.c_int32), ("n_integer", ctypes.c_int32), ("n_boolean", ctypes.c_int32),
                 ("vr_real", _UINTP), ("vr_integer", _UINTP), ("vr_boolean", _UINTP),
-                ("n_in_real", ctypes.c_int32), ("n_in_boolean", ctypes.c_int32),
-                ("vr_in_real", _UINTP), ("vr_in_boolean", _UINTP),
+                ("n_in_real", ctypes.c_int32), ("n_in_integer", ctypes.c_int32), ("n_in_boolean", ctypes.c_int32),
+                ("vr_in_real", _UINTP), ("vr_in_integer", _UINTP), ("vr_in_boolean", _UINTP),
                 ("src_real_fmu", _I32P), ("src_real_index", _I32P),
+                ("src_integer_fmu", _I32P), ("src_integer_index", _I32P),
                 ("src_boolean_fmu", _I32P), ("src_boolean_index", _I32P),
                 ("real", ctypes.POINTER(ctypes.c_double)), ("integer", _I32P), ("boolean", _I32P)]
 
@@ -123,8 +125,10 @@ def usable(instances: Sequence[FmuInstance]) -> bool:
     return all(inst.native for inst in instances) and load_library() is not None
 
 
-_NAMES = {2: ("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2SetReal", "fmi2SetBoolean", "fmi2DoStep"),
-          3: ("fmi3GetFloat64", "fmi3GetInt32", "fmi3GetBoolean", "fmi3SetFloat64", "fmi3SetBoolean", "fmi3DoStep")}
+_NAMES = {2: ("fmi2GetReal", "fmi2GetInteger", "fmi2GetBoolean", "fmi2SetReal", "fmi2SetInteger", "fmi2SetBoolean",
+              "fmi2DoStep"),
+          3: ("fmi3GetFloat64", "fmi3GetInt32", "fmi3GetBoolean", "fmi3SetFloat64", "fmi3SetInt32", "fmi3SetBoolean",
+              "fmi3DoStep")}
 
 
 class HostLoop:
@@ -137,7 +141,7 @@ class HostLoop:
     outputs : sequence of dict
         Per instance, type (``Real``, ``Integer``, ``Boolean``) -> the outputs read at its points.
     connections : sequence of tuple
-        (source index, source output, target index, target input), Real or Boolean; the source output
+        (source index, source output, target index, target input), Real, Integer or Boolean; the source output
         must be among the source's ``outputs``.
     every : sequence of int, optional
         Per instance, its communication step in samples (default 1 each).
@@ -166,8 +170,8 @@ class HostLoop:
             f.fmi_version = inst.fmi_version
             f.every = int(every[i])
             funcs = inst.fmu._functions
-            for field, name in zip(("get_real", "get_integer", "get_boolean", "set_real", "set_boolean", "do_step"),
-                                   _NAMES[inst.fmi_version]):
+            for field, name in zip(("get_real", "get_integer", "get_boolean", "set_real", "set_integer", "set_boolean",
+                                    "do_step"), _NAMES[inst.fmi_version]):
                 setattr(f, field, ctypes.cast(funcs[name], ctypes.c_void_p).value)
             for t, n_field, vr_field, buf_field, ctype in (("Real", "n_real", "vr_real", "real", ctypes.c_double),
                                                            ("Integer", "n_integer", "vr_integer", "integer", ctypes.c_int32),
@@ -180,11 +184,11 @@ class HostLoop:
                 buf = self._array(ctype, [0] * max(1, len(names[t])))
                 setattr(f, buf_field, ctypes.cast(buf, ctypes.POINTER(ctype)))
         self.columns = tuple((i, name) for i, outs in enumerate(outputs) for t in TYPES for name in outs.get(t, ()))
-        inputs = [{"Real": [], "Boolean": []} for _ in self.instances]
+        inputs = [{"Real": [], "Integer": [], "Boolean": []} for _ in self.instances]
         for src, out, dst, inp in connections:
             typ = _KIND.get(self.instances[src].variables[out].type)
-            if typ not in ("Real", "Boolean") or _KIND.get(self.instances[dst].variables[inp].type) != typ:
-                raise ValueError(f"connection {out} -> {inp}: only Real and Boolean connections of one type")
+            if typ not in TYPES or _KIND.get(self.instances[dst].variables[inp].type) != typ:
+                raise ValueError(f"connection {out} -> {inp}: only connections of one type (Real, Integer, Boolean)")
             if (typ, out) not in index[src]:
                 raise ValueError(f"connection {out} -> {inp}: {out} is not among instance {src}'s outputs read")
             inputs[dst][typ].append((self.instances[dst].variables[inp].vr, src, index[src][(typ, out)]))
@@ -192,6 +196,7 @@ class HostLoop:
             f = self.fmus[i]
             for t, n_field, vr_field, fmu_field, idx_field in (
                     ("Real", "n_in_real", "vr_in_real", "src_real_fmu", "src_real_index"),
+                    ("Integer", "n_in_integer", "vr_in_integer", "src_integer_fmu", "src_integer_index"),
                     ("Boolean", "n_in_boolean", "vr_in_boolean", "src_boolean_fmu", "src_boolean_index")):
                 conns = ins[t]
                 if len(conns) > MAX_VARS:

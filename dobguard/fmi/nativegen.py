@@ -152,9 +152,11 @@ def variables_header(model: NativeModel) -> str:
         lines.append(f'    {{"{var.name}", "{var.unit or ""}", {_VT[var.type]}, {_CA[var.causality]}, '
                      f"offsetof(ModelVars, {var.name}), {int(lo is not None)}, {int(hi is not None)}, "
                      f"{_c_double(lo or 0.0)}, {_c_double(hi or 0.0)}}},")
-    real_inputs = [str(vr) for vr, var in enumerate(model.variables) if var.causality == "input" and var.type == "Real"]
-    lines += ["};", "", "/* the Real inputs, which every step checks (finite, in range); END_OF_LIST ends it */",
-              f"static DOB_UNUSED const unsigned REAL_INPUTS[] = {{{', '.join(real_inputs + ['END_OF_LIST'])}}};", "",
+    inputs = [str(vr) for vr, var in enumerate(model.variables)
+              if var.causality == "input" and var.type in ("Real", "Integer")]
+    lines += ["};", "", "/* the Real and Integer inputs, which initialization and every step check (finite, in range);",
+              "   END_OF_LIST ends it */",
+              f"static DOB_UNUSED const unsigned CHECKED_INPUTS[] = {{{', '.join(inputs + ['END_OF_LIST'])}}};", "",
               "static DOB_UNUSED void model_vars_defaults(ModelVars *v)", "{"]
     for var in model.variables:
         if var.type == "String":

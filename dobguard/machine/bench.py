@@ -50,7 +50,9 @@ WS_BOOL = ("contact", "cutting", "holder_contact", "tool_broken")
 COLUMNS = (("time",) + tuple(f"nc.{n}" for n in NC_REAL + NC_BOOL)
            + tuple(f"{a}.{n}" for a in AXES for n in PLANT_REAL + PLANT_BOOL)
            + tuple(f"{a}.estimator.{n}" for a in AXES for n in EST_REAL)
-           + tuple(f"workspace.{n}" for n in WS_REAL + WS_BOOL) + ("nc.line",))
+           + tuple(f"workspace.{n}" for n in WS_REAL + WS_BOOL) + ("nc.line", "nc.tool"))
+#: The NC's Integer outputs a run reads (the program line, the tool in the spindle)
+NC_INT = ("line", "tool")
 
 
 @dataclass(frozen=True)
@@ -133,14 +135,17 @@ def machine_fmus(build: str | None = None, dest_dir: Path | None = None) -> dict
 def start_values(path_table: str, seed: int = 1, stop: bool = False, tool_length: float = 0.100,
                  estimators: Mapping[str, Mapping[str, Any]] | None = None,
                  workspace: Mapping[str, Any] | None = None, start: tuple | None = None,
-                 stop_category: int = 2) -> dict[str, dict[str, Any]]:
+                 stop_category: int = 2, tools: Mapping[int, Any] | None = None) -> dict[str, dict[str, Any]]:
     """Component -> the start values a machine run sets (over each FMU's defaults); the arguments are
     :meth:`MachineBench.run`'s.  The bench and the machine's SSP (:mod:`dobguard.machine.ssp`) both set these.
 
     ``path_table`` is what the NC is given: a path, or a file name among the NC's shipped programs.  Without
     the stop, the drives ignore the NC's stop (``stop_enabled`` false) and the NC plays on (``feed_hold``
-    false): the wiring stays the same, so the NC's ``stop`` still shows the alarms' OR.
+    false): the wiring stays the same, so the NC's ``stop`` still shows the alarms' OR.  ``tools``: the
+    magazine (tool number -> :class:`dobguard.machine.setup.Tool`; default the set-up's), the workspace's
+    tool table; ``tool_length`` is the workspace's tool 0 (a run whose NC holds no tool).
     """
+    from .setup import Setup
     from ballscrew_axis.presets import preset_parameters
     from collision_estimator.variables import PRESETS
     from nc_program.core import PathTable
@@ -155,7 +160,8 @@ def start_values(path_table: str, seed: int = 1, stop: bool = False, tool_length
                                 "seed": int(seed) + SEED_OFFSET[a], "stop_enabled": bool(stop),
                                 "stop_category": int(stop_category)}
         values[f"estimator_{a}"] = {**PRESETS[AXIS_PRESET[a]], **dict((estimators or {}).get(a, {}))}
-    values["workspace"] = {**dict(workspace or {}), "tool_length": float(tool_length)}
+    magazine = Setup(tools=dict(tools)) if tools is not None else Setup()
+    values["workspace"] = {**magazine.workspace_tools(), **dict(workspace or {}), "tool_length": float(tool_length)}
     return values
 
 
@@ -196,7 +202,8 @@ class MachineBench:
     def run(self, path_table: str | Path, duration: float, seed: int = 1, stop: bool = False,
             tool_length: float = 0.100, estimators: Mapping[str, Mapping[str, Any]] | None = None,
             workspace: Mapping[str, Any] | None = None, start: tuple | None = None,
-            crash_line: int | None = None, stop_category: int = 2, progress: bool = False) -> MachineRun:
+            crash_line: int | None = None, stop_category: int = 2, progress: bool = False,
+            tools: Mapping[int, Any] | None = None) -> MachineRun:
         """Run the program of ``path_table`` for ``duration`` seconds.
 
         Parameters
@@ -214,7 +221,11 @@ class MachineBench:
         stop_category : int
             The drives' stop reaction after braking: 1 torque off, 2 hold position.
         tool_length : float
-            The true tool length [m] (the workspace's; the NC's offset table says what it believes).
+            The true length [m] of the workspace's tool 0 (the tool of a program whose NC holds none).
+        tools : mapping, optional
+            The magazine, tool number -> :class:`dobguard.machine.setup.Tool` (default: the set-up's): the
+            true length and diameter of each tool the NC's ``T M6`` may put into the spindle (its offset
+            table says what it believes).
         estimators : mapping, optional
             Axis -> estimator start values over the axis's preset (a calibration, detector settings).
         workspace : mapping, optional
@@ -241,7 +252,8 @@ class MachineBench:
             raise ValueError(f"duration {duration!r} s is not a positive whole number of samples of {h} s")
         # a file here by its absolute path (the NC resolves its own way), else a shipped program's name
         table = Path(path_table).resolve() if Path(path_table).exists() else path_table
-        values = start_values(str(table), seed, stop, tool_length, estimators, workspace, start, stop_category)
+        values = start_values(str(table), seed, stop, tool_length, estimators, workspace, start, stop_category,
+                              tools)
         t0, t_end = 0.0, n * h
         f = self.fmu
         f["nc"].initialize(values["nc"], t0, t_end)
@@ -251,7 +263,9 @@ class MachineBench:
         # the workspace's inputs at initialization: the drives' initial positions (what a master passing the
         # connections in Initialization Mode gives it; the drives' commands are not read before the first step)
         pos0 = {a: f[f"plant_{a}"].get(["position_true"])["position_true"] for a in AXES}
-        f["workspace"].initialize({**values["workspace"], **{f"position_{a}": pos0[a] for a in AXES}}, t0, t_end)
+        tool0 = int(f["nc"].get(["tool"])["tool"])
+        f["workspace"].initialize({**values["workspace"], **{f"position_{a}": pos0[a] for a in AXES},
+                                   "tool": tool0}, t0, t_end)
         rows = self._loop(n, h, t0, progress)
         return _score(rows, h, crash_line)
 
@@ -269,7 +283,7 @@ class MachineBench:
         from .wiring import CONNECTIONS
 
         names = list(self.fmu)
-        outputs = {"nc": {"Real": NC_REAL, "Boolean": NC_BOOL, "Integer": ("line",)},
+        outputs = {"nc": {"Real": NC_REAL, "Boolean": NC_BOOL, "Integer": NC_INT},
                    "workspace": {"Real": WS_REAL, "Boolean": WS_BOOL},
                    **{f"plant_{a}": {"Real": PLANT_REAL, "Boolean": PLANT_BOOL} for a in AXES},
                    **{f"estimator_{a}": {"Real": EST_REAL, "Boolean": ("collision",)} for a in AXES}}
@@ -299,8 +313,9 @@ class MachineBench:
         nc, ws = f["nc"], f["workspace"]
         plants, ests = [f[f"plant_{a}"] for a in AXES], [f[f"estimator_{a}"] for a in AXES]
         dbl = ctypes.c_double
-        nc_r, nc_b, nc_i = (dbl * len(NC_REAL))(), nc.bool_array(len(NC_BOOL)), (ctypes.c_int32 * 1)()
-        vr_nc_r, vr_nc_b, vr_nc_i = nc.vr_array(NC_REAL), nc.vr_array(NC_BOOL), nc.vr_array(["line"])
+        nc_r, nc_b, nc_i = (dbl * len(NC_REAL))(), nc.bool_array(len(NC_BOOL)), (ctypes.c_int32 * len(NC_INT))()
+        vr_nc_r, vr_nc_b, vr_nc_i = nc.vr_array(NC_REAL), nc.vr_array(NC_BOOL), nc.vr_array(NC_INT)
+        vr_w_tool, w_tool = ws.vr_array(["tool"]), (ctypes.c_int32 * 1)()
         p_r = [(dbl * len(PLANT_REAL))() for _ in AXES]
         p_b = [p.bool_array(len(PLANT_BOOL)) for p in plants]
         vr_p_r, vr_p_b = [p.vr_array(PLANT_REAL) for p in plants], [p.vr_array(PLANT_BOOL) for p in plants]
@@ -340,7 +355,7 @@ class MachineBench:
                 t = t0 + k * h
                 nc.raw_get_real(nc.c, vr_nc_r, len(NC_REAL), nc_r)
                 nc.raw_get_boolean(nc.c, vr_nc_b, len(NC_BOOL), nc_b)
-                nc.raw_get_integer(nc.c, vr_nc_i, 1, nc_i)
+                nc.raw_get_integer(nc.c, vr_nc_i, len(NC_INT), nc_i)
                 ws.raw_get_real(ws.c, vr_w_r, len(WS_REAL), w_r)
                 ws.raw_get_boolean(ws.c, vr_w_b, len(WS_BOOL), w_b)
                 alarms = [False, False, False]
@@ -353,7 +368,7 @@ class MachineBench:
                     e.raw_get_real(e.c, vr_e_r[i], len(EST_REAL), e_r[i])
                     alarms[i] = e_r[i][i_det] >= 0.0  # collision: detection_time >= 0 while latched
                     row += [*e_r[i]]
-                row += [*w_r, *[bool(b) for b in w_b], int(nc_i[0])]
+                row += [*w_r, *[bool(b) for b in w_b], int(nc_i[0]), int(nc_i[1])]
                 rows.append(tuple(row))
                 if k == n:
                     break
@@ -379,6 +394,9 @@ class MachineBench:
                 stop_state = nc_stop
                 cut_state = cutting
                 w_in[6] = nc_r[9]
+                if nc_i[1] != w_tool[0]:  # the tool in the spindle, set when the NC changes it (and first)
+                    w_tool[0] = nc_i[1]
+                    ws.raw_set_integer(ws.c, vr_w_tool, 1, w_tool)
                 ws.raw_set_real(ws.c, vr_w_in, 7, w_in)
                 for c, do_step, inst in steps:
                     status = do_step(c, t, h, 1)
@@ -421,7 +439,7 @@ def _dtype() -> np.dtype:
     kinds = []
     for name in COLUMNS:
         short = name.rsplit(".", 1)[-1]
-        kind = bool if short in NC_BOOL + PLANT_BOOL + WS_BOOL else np.int32 if short == "line" else float
+        kind = bool if short in NC_BOOL + PLANT_BOOL + WS_BOOL else np.int32 if short in NC_INT else float
         kinds.append((name, kind))
     return np.dtype(kinds)
 
@@ -460,7 +478,7 @@ def _score(rows: np.ndarray, h: float, crash_line: int | None = None) -> Machine
                       first_detector=first_detector,
                       latency=latency, false_alarm=false_alarm, peak_force=float(rows["workspace.force_peak"][-1]),
                       holder_contact=bool(rows["workspace.holder_contact"].any()),
-                      tool_broken=bool(rows["workspace.tool_broken"][-1]), travel_after_crash=travel)
+                      tool_broken=bool(rows["workspace.tool_broken"].any()), travel_after_crash=travel)
 
 
 def write_rows(rows: np.ndarray, out: str | Path) -> Path:

@@ -4,7 +4,7 @@ Every block starts and ends at rest (exact stop, as ``G61``): along its path the
 plant's own jerk-limited S-curve (:func:`ballscrew_axis.core.s_curve`: seven phases of constant
 jerk) up to the block's feed rate, or the machine's rapid rate for ``G0``, within the machine's
 path acceleration and jerk; on an arc the speed is also held to ``sqrt(a R)``, so that the
-centripetal acceleration stays within the limit.  Each axis's share of the path is at most the
+centripetal acceleration stays within the limit (on a spiral, at its smaller radius).  Each axis's share of the path is at most the
 path's, so each axis stays within the limits too.  Blending of blocks (``G64``) is not modelled:
 exact stop is what a cautious program runs near a workpiece, and it bounds the time of a crash
 scenario from above.
@@ -51,7 +51,7 @@ def block_speed(block, limits: MachineLimits) -> float:
         return limits.rapid
     v = min(block.feed * limits.feed_override, limits.feed_max)
     if block.center is not None:
-        v = min(v, math.sqrt(limits.acceleration * block.radius))
+        v = min(v, math.sqrt(limits.acceleration * min(block.radius, block.end_radius)))
     return v
 
 
@@ -76,7 +76,8 @@ def plan(program: Program, limits: MachineLimits = MachineLimits()) -> PathTable
         cutting = b.spindle and b.kind != "rapid"
         speed = b.spindle_speed if b.spindle else 0.0
         if b.kind == "dwell":
-            table.blocks.append(TableBlock(KINDS["dwell"], b.line, cutting, tuple(b.start), spindle_speed=speed))
+            table.blocks.append(TableBlock(KINDS["dwell"], b.line, cutting, tuple(b.start), spindle_speed=speed,
+                                           tool=b.tool))
             table.phases.append((t, index, 0.0, 0.0, 0.0, 0.0))
             t += b.dwell
             continue
@@ -88,13 +89,16 @@ def plan(program: Program, limits: MachineLimits = MachineLimits()) -> PathTable
                                f"{limits.jerk!r} m/s3: {b.source!r}") from None
         if b.center is None:
             u = tuple((e - s) / length for s, e in zip(b.start, b.end))
-            table.blocks.append(TableBlock(KINDS[b.kind], b.line, cutting, tuple(b.start), u, spindle_speed=speed))
+            table.blocks.append(TableBlock(KINDS[b.kind], b.line, cutting, tuple(b.start), u, spindle_speed=speed,
+                                           tool=b.tool))
         else:
             cx, cy = b.center
             theta0 = math.atan2(b.start[1] - cy, b.start[0] - cx)
             uz = (b.end[2] - b.start[2]) / length
+            # a spiral to the programmed end (RS274/NGC's): the radius changes with the angle swept
+            q = (b.end_radius - b.radius) / length if b.end_radius != b.radius else 0.0
             table.blocks.append(TableBlock(KINDS[b.kind], b.line, cutting, tuple(b.start), (0.0, 0.0, uz),
-                                           (cx, cy), b.radius, theta0, b.sweep / length, speed))
+                                           (cx, cy), b.radius, theta0, b.sweep / length, speed, q, b.tool))
         s = v = a = 0.0
         for duration, jerk in segments:
             if duration <= 0.0:

@@ -3,43 +3,16 @@ examples, planned into the NC's path tables."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from nc_program.core import PROGRAMS_DIR, PathTable
 
 from .gcode import read_program
 from .planner import MachineLimits, plan
+from .setup import Setup, Tool  # noqa: F401 - the set-up is the programs' (re-exported here)
 
 #: The shipped part programs (G-code)
 EXAMPLES_DIR = Path(__file__).resolve().parent.parent / "data" / "machine"
-
-
-@dataclass(frozen=True)
-class Setup:
-    """What the NC knows of the machine's set-up when a program runs.
-
-    Attributes
-    ----------
-    tool_offsets : dict of int to float
-        Tool length offset table, ``H`` number -> length [m] (what the operator entered).
-    work_offset : tuple of float
-        ``G54``: machine position of the work coordinate system's origin [m].
-    start : tuple of float
-        Machine position of x, y, z when the program starts [m] (the spindle above the table).
-    """
-
-    tool_offsets: dict = field(default_factory=lambda: {1: 0.100})
-    work_offset: tuple = (0.100, 0.050, 0.050)
-    start: tuple = (0.0, 0.0, 0.300)
-
-    def with_offset_error(self, error: float, number: int = 1) -> "Setup":
-        """The same set-up with tool offset ``number`` entered ``error`` [m] off (negative: too short)."""
-        offsets = dict(self.tool_offsets)
-        if number not in offsets:
-            raise ValueError(f"tool offset H{number} is not in the offset table ({sorted(offsets)})")
-        offsets[number] = offsets[number] + error
-        return replace(self, tool_offsets=offsets)
 
 
 #: The mark of a crash scenario's crash line in its program (a comment)
@@ -54,6 +27,29 @@ def crash_line(path: str | Path) -> int | None:
     return None
 
 
+def first_tool(source, setup: Setup = Setup()) -> int:
+    """The tool that cuts first in a program (its first feed move with the spindle on), or the one in the
+    spindle when it starts if none cuts."""
+    for block in read_program(source, setup=setup).blocks:
+        if block.cutting:
+            return block.tool
+    return setup.spindle_tool
+
+
+def offset_setup(source, error: float, tool: int = 0, setup: Setup = Setup()) -> Setup:
+    """``setup`` with the length offset of ``tool`` (0: :func:`first_tool` of the program) entered ``error``
+    [m] off (negative: too short); ``setup`` itself where ``error`` is 0.
+
+    Raises
+    ------
+    ValueError
+        As :meth:`dobguard.machine.setup.Setup.with_offset_error`.
+    """
+    if not error:
+        return setup
+    return setup.with_offset_error(error, tool or first_tool(source, setup))
+
+
 def crash_scenarios() -> dict[str, Path]:
     """The shipped crash scenarios: name -> program (``crash_x_plus``, ... ``crash_diagonal``)."""
     return {p.stem: p for p in sorted(EXAMPLES_DIR.glob("crash_*.nc"))}
@@ -63,8 +59,7 @@ def plan_program(source, setup: Setup = Setup(), limits: MachineLimits = Machine
                  name: str | None = None, rapid_lines=()) -> PathTable:
     """A part program (text or a ``.nc`` path) read with ``setup`` (and the ``G1`` of ``rapid_lines`` run as
     ``G0``: :func:`dobguard.machine.gcode.read_program`) and planned with ``limits``."""
-    program = read_program(source, tool_offsets=setup.tool_offsets, work_offset=setup.work_offset,
-                           start=setup.start, name=name, rapid_lines=rapid_lines)
+    program = read_program(source, name=name, rapid_lines=rapid_lines, setup=setup)
     return plan(program, limits)
 
 

@@ -272,7 +272,7 @@ class _Ports:
                     "Integer": (ctypes.c_int32 * len(self.names["Integer"]))(),
                     "Boolean": inst.bool_array(len(self.names["Boolean"]))}
         self.index = {(t, name): i for t, ns in self.names.items() for i, name in enumerate(ns)}
-        self.inputs: dict[str, list] = {"Real": [], "Boolean": []}
+        self.inputs: dict[str, list] = {"Real": [], "Integer": [], "Boolean": []}
 
     def read(self) -> None:
         i = self.inst
@@ -285,11 +285,13 @@ class _Ports:
         """Buffers for the inputs, once every connection is known."""
         self.in_vr = {t: self.inst.vr_array([name for name, _, _ in conns]) for t, conns in self.inputs.items()}
         self.in_buf = {"Real": (ctypes.c_double * len(self.inputs["Real"]))(),
+                       "Integer": (ctypes.c_int32 * len(self.inputs["Integer"]))(),
                        "Boolean": self.inst.bool_array(len(self.inputs["Boolean"]))}
 
     def write(self) -> None:
         i = self.inst
-        for t, put in (("Real", i.raw_set_real), ("Boolean", i.raw_set_boolean)):
+        # the host loop's order: Booleans, Integers, Reals
+        for t, put in (("Boolean", i.raw_set_boolean), ("Integer", i.raw_set_integer), ("Real", i.raw_set_real)):
             conns = self.inputs[t]
             if conns:
                 buf = self.in_buf[t]
@@ -306,8 +308,9 @@ def _master(instances, parameters, connections, n: int, h: float, progress: bool
     for a, ac, b, bc in connections:
         src, dst = ports[a], ports[b]
         typ = instances[a].variables[ac].type
-        if typ not in ("Real", "Boolean") or instances[b].variables[bc].type != typ:
-            raise ValueError(f"connection {a}.{ac} -> {b}.{bc}: only Real and Boolean connections of one type")
+        if typ not in ("Real", "Integer", "Boolean") or instances[b].variables[bc].type != typ:
+            raise ValueError(f"connection {a}.{ac} -> {b}.{bc}: only connections of one type (Real, Integer, "
+                             "Boolean)")
         dst.inputs[typ].append((bc, src.buf[typ], src.index[(typ, ac)]))
     for p in ports.values():
         p.wire()

@@ -24,7 +24,7 @@ SIGNALS = tuple(
                                ("nc", "cutting", f"estimator_{a}", "cutting"),
                                (f"plant_{a}", "position_true", "workspace", f"position_{a}"),
                                (f"plant_{a}", "velocity_true", "workspace", f"velocity_{a}"))]
-    + [("nc", "spindle_speed", "workspace", "spindle_speed")])
+    + [("nc", "spindle_speed", "workspace", "spindle_speed"), ("nc", "tool", "workspace", "tool")])
 #: The stop: each estimator's alarm to the NC, the NC's stop (their OR) to every drive
 STOP = tuple([(f"estimator_{a}", "collision", "nc", f"alarm_{a}") for a in AXES]
              + [("nc", "stop", f"plant_{a}", "stop") for a in AXES])

@@ -11,7 +11,8 @@ Axes (``[axes]``; a list of values, or ``{start, stop, num}`` for a linear range
 ======================  ===================================================================
 ``program``             a shipped program (``dobguard/data/machine/NAME.nc``: ``pocket_drill``,
                         ``crash_x_plus``, ...) or a path to one
-``offset_error``        [m] tool length offset 1 entered this far off (negative: too short)
+``offset_error``        [m] a tool length offset entered this far off (negative: too short)
+``offset_tool``         the tool (``H`` number) whose offset is off; 0: the tool that cuts first
 ``feed_override``       factor on every programmed feed
 ``stop``                the estimators' alarm stops the machine (through the NC)
 ``stop_category``       the drives' stop: 1 torque off after braking, 2 hold position
@@ -38,6 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..machine.setup import Setup
 from .design import Axis, StudyError, above, axis_values, check_name, described, digest, point_id
 from .runner import _cell, check_results_file, finished_ids, write_spec_record
 
@@ -51,13 +53,20 @@ def _program_check(name: str) -> str | None:
 
 
 #: Every axis a machine study may sweep (the docs' table is read off it).
+#: The tools of the default set-up (an offset_tool names one of them)
+_SETUP_TOOLS = tuple(sorted(Setup().tool_offsets))
 AXIS_TABLE: tuple[Axis, ...] = (
     Axis("program", str, "pocket_drill", "", "a shipped program (`dobguard/data/machine/NAME.nc`: `pocket_drill`, "
          "`crash_x_plus`, ...) or a path to one", check=described(lambda v: _program_check(v), "(a shipped program's name, or a path)")),
-    Axis("offset_error", float, 0.0, "m", "tool length offset 1 entered this far off (negative: too short)",
-         check=described(lambda v: None if -0.1 <= v <= 0.1 else "is not within +-0.1 m (the tool is 0.1 m long)",
+    Axis("offset_error", float, 0.0, "m", "a tool length offset (`offset_tool`'s) entered this far off (negative: "
+         "too short)",
+         check=described(lambda v: None if -0.1 <= v <= 0.1 else "is not within +-0.1 m (the tools are 75-100 mm long)",
                          "-0.1 to 0.1"),
          report_unit="mm", report_scale=1e3, decimals=12),
+    Axis("offset_tool", int, 0, "", "the tool (its `H` number) whose length offset is off; 0: the tool that cuts "
+         "first in the program", check=described(lambda v: None if v == 0 or v in _SETUP_TOOLS else
+                                                 f"is not 0 or a tool of the set-up ({', '.join(map(str, _SETUP_TOOLS))})",
+                                                 "0, or a tool of the set-up")),
     Axis("feed_override", float, 1.0, "", "factor on every programmed feed", check=above(0.0)),
     Axis("stop", bool, False, "", "the estimators' alarm stops the machine (through the NC)", report_unit="0/1"),
     Axis("stop_category", int, 2, "", "the drives' stop: 1 torque off after braking, 2 hold position",
@@ -199,7 +208,7 @@ def evaluate_machine_point(point: Mapping[str, Any], duration: float, build: str
 
     from ..machine.bench import AXIS_PRESET, MachineBench
     from ..machine.planner import MachineLimits
-    from ..machine.programs import Setup, crash_line, plan_program
+    from ..machine.programs import crash_line, offset_setup, plan_program
 
     t0 = time.perf_counter()
     row: dict[str, Any] = dict(point)
@@ -209,7 +218,7 @@ def evaluate_machine_point(point: Mapping[str, Any], duration: float, build: str
             _WORKER[key] = MachineBench(build=build)
         bench = _WORKER[key]
         program = program_path(point["program"])
-        setup = Setup().with_offset_error(point["offset_error"]) if point["offset_error"] else Setup()
+        setup = offset_setup(program, point["offset_error"], point["offset_tool"])
         wrong = (point["rapid_line"],) if point["rapid_line"] else ()
         table = plan_program(program, setup, MachineLimits(feed_override=point["feed_override"]), rapid_lines=wrong)
         run_time = duration or round((table.end_time + 0.3) / 0.000125) * 0.000125

@@ -18,32 +18,62 @@
 static const int32_t WS_BODY_NUMBER[WS_BODIES] = {1, 2, 3};
 static const int32_t WS_BODY_CUT[WS_BODIES] = {1, 0, 0};
 
+/* core.tool_constants: tool k's constants from its length and diameter, the shared overhang, modulus and
+ * strength */
+static void ws_tool_constants(ModelState *s, const ModelVars *p, int k, double length, double diameter)
+{
+    const double de = 0.8 * diameter;
+    const double inertia = WS_PI * pow(de, 4.0) / 64.0;
+    const double lo = p->tool_overhang;
+    s->tool_length[k] = length;
+    s->tool_diameter[k] = diameter;
+    /* side-on: k = 3 E I / L^3, F = sigma pi de^3 / (32 L);  end-on: k = E A / L, F = pi^2 E I / (0.7 L)^2 */
+    s->k_side[k] = 3.0 * p->tool_modulus * inertia / pow(lo, 3.0);
+    s->f_side[k] = p->tool_strength * WS_PI * pow(de, 3.0) / (32.0 * lo);
+    s->k_end[k] = p->tool_modulus * (WS_PI * pow(de, 2.0) / 4.0) / lo;
+    s->f_end[k] = pow(WS_PI, 2.0) * p->tool_modulus * inertia / pow(0.7 * lo, 2.0);
+    /* torsion: T = F d / 2 up to (sigma / sqrt 3) pi de^3 / 16 */
+    s->f_torque[k] = p->tool_strength / sqrt(3.0) * WS_PI * pow(de, 3.0) / 16.0 / (diameter / 2.0);
+}
+
 /* Workspace.__init__'s constants (the parameters were checked) */
 static void ws_derive(ModelState *s, const ModelVars *p)
 {
-    const double de = 0.8 * p->tool_diameter;
-    const double inertia = WS_PI * pow(de, 4.0) / 64.0;
-    const double lo = p->tool_overhang;
+    /* tool 0: the tool parameters; 1..8: the magazine's */
+    const double length[WS_TOOLS] = {p->tool_length, p->tool_1_length, p->tool_2_length, p->tool_3_length,
+                                     p->tool_4_length, p->tool_5_length, p->tool_6_length, p->tool_7_length,
+                                     p->tool_8_length};
+    const double diameter[WS_TOOLS] = {p->tool_diameter, p->tool_1_diameter, p->tool_2_diameter, p->tool_3_diameter,
+                                       p->tool_4_diameter, p->tool_5_diameter, p->tool_6_diameter,
+                                       p->tool_7_diameter, p->tool_8_diameter};
+    int k;
     const double box[WS_BODIES][6] = {
         {p->workpiece_x_min, p->workpiece_x_max, p->workpiece_y_min, p->workpiece_y_max, p->workpiece_z_min,
          p->workpiece_z_max},
         {p->fixture_x_min, p->fixture_x_max, p->fixture_y_min, p->fixture_y_max, p->fixture_z_min, p->fixture_z_max},
         {p->table_x_min, p->table_x_max, p->table_y_min, p->table_y_max, p->table_z_min, p->table_z_max}};
     s->h = p->sample_time;
-    /* side-on: k = 3 E I / L^3, F = sigma pi de^3 / (32 L);  end-on: k = E A / L, F = pi^2 E I / (0.7 L)^2 */
-    s->k_side = 3.0 * p->tool_modulus * inertia / pow(lo, 3.0);
-    s->f_side = p->tool_strength * WS_PI * pow(de, 3.0) / (32.0 * lo);
-    s->k_end = p->tool_modulus * (WS_PI * pow(de, 2.0) / 4.0) / lo;
-    s->f_end = pow(WS_PI, 2.0) * p->tool_modulus * inertia / pow(0.7 * lo, 2.0);
-    /* torsion: T = F d / 2 up to (sigma / sqrt 3) pi de^3 / 16 */
-    s->f_torque = p->tool_strength / sqrt(3.0) * WS_PI * pow(de, 3.0) / 16.0 / (p->tool_diameter / 2.0);
+    for (k = 0; k < WS_TOOLS; ++k) ws_tool_constants(s, p, k, length[k], diameter[k]);
     memcpy(s->boxes, box, sizeof box);
+}
+
+/* Workspace._change: the tool leaving keeps its state in the magazine; the new one comes as it was left
+ * (intact, or broken), and a touch starts anew */
+static void ws_change(ModelState *s, int32_t tool)
+{
+    if (s->phase == 2) s->broken |= (int32_t)1 << s->active;
+    s->active = tool;
+    s->phase = (s->broken >> tool & 1) ? 2 : 0;
+    s->pen_ref = 0.0;
+    s->entry_face = -1;
+    s->entry_body = 0;
 }
 
 /* Workspace._tool: the touching tool's force magnitude at penetration pen; advances its break state */
 static double ws_tool(ModelState *s, const ModelVars *p, double pen, int end_on)
 {
-    const double k = end_on ? s->k_end : s->k_side, f_break = end_on ? s->f_end : s->f_side;
+    const int32_t t = s->active;
+    const double k = end_on ? s->k_end[t] : s->k_side[t], f_break = end_on ? s->f_end[t] : s->f_side[t];
     if (s->phase == 0) {
         const double f = k * pen;
         if (f < f_break) return f;
@@ -73,10 +103,13 @@ static void ws_contact(ModelState *s, ModelVars *p)
 {
     const double gx = p->position_x, gy = p->position_y, gz = p->position_z;
     const double vx = p->velocity_x, vy = p->velocity_y, vz = p->velocity_z;
-    const double tz = gz - p->tool_length;
-    double fx = 0.0, fy = 0.0, fz = 0.0, magnitude;
-    int32_t body = 0, holder = 0, cutting = 0, touching = 0;
+    double tz, fx = 0.0, fy = 0.0, fz = 0.0, magnitude;
+    int32_t body = 0, holder = 0, cutting = 0, touching = 0, t;
     int i;
+    /* a tool change (the input tool, within its declared range: the layer's check) */
+    if (p->tool != s->active) ws_change(s, p->tool);
+    t = s->active;
+    tz = gz - s->tool_length[t];
     if (s->phase != 2) {
         for (i = 0; i < WS_BODIES; ++i) {
             const double *b = s->boxes[i];
@@ -95,14 +128,14 @@ static void ws_contact(ModelState *s, ModelVars *p)
                 if (tz < s->cut_floor) s->cut_floor = tz;
                 fx = -c_side * vx;
                 fy = -c_side * vy;
-                fz = vz < 0.0 ? p->cutting_coefficient * (p->tool_diameter / 2.0) * per_rev * -vz : 0.0;
+                fz = vz < 0.0 ? p->cutting_coefficient * (s->tool_diameter[t] / 2.0) * per_rev * -vz : 0.0;
                 side = sqrt(fx * fx + fy * fy);
                 total = sqrt(side * side + fz * fz);
                 /* beyond what the tool carries: it breaks, carrying the first limit reached this sample */
-                if (side >= s->f_side) scale = s->f_side / side;
-                if (fz >= s->f_end && s->f_end / fz < scale) scale = s->f_end / fz;
-                if (total >= s->f_torque && s->f_torque / total < scale) scale = s->f_torque / total;
-                if (side >= s->f_side || fz >= s->f_end || total >= s->f_torque) {
+                if (side >= s->f_side[t]) scale = s->f_side[t] / side;
+                if (fz >= s->f_end[t] && s->f_end[t] / fz < scale) scale = s->f_end[t] / fz;
+                if (total >= s->f_torque[t] && s->f_torque[t] / total < scale) scale = s->f_torque[t] / total;
+                if (side >= s->f_side[t] || fz >= s->f_end[t] || total >= s->f_torque[t]) {
                     fx = fx * scale;
                     fy = fy * scale;
                     fz = fz * scale;
@@ -217,6 +250,8 @@ static int model_init(ModelState *s, ModelVars *v, double start_time, const char
     s->cut_floor = s->boxes[0][5]; /* nothing cut: the floor is the workpiece's top */
     s->entry_face = -1;
     s->entry_body = 0;
+    s->active = 0;
+    s->broken = 0;
     ws_contact(s, v);
     return 0;
 }
@@ -237,7 +272,8 @@ static void model_timing(const ModelState *s, double *h, double *t0, int64_t *n)
 
 /* A derived constant of the state, for model_check_state (model.h DobConstant). */
 static const DobConstant WS_CONSTANTS[] = {
-    DOB_REAL(ModelState, h), DOB_REAL(ModelState, k_side), DOB_REAL(ModelState, f_side), DOB_REAL(ModelState, k_end),
+    DOB_REAL(ModelState, h), DOB_REAL(ModelState, tool_length), DOB_REAL(ModelState, tool_diameter),
+    DOB_REAL(ModelState, k_side), DOB_REAL(ModelState, f_side), DOB_REAL(ModelState, k_end),
     DOB_REAL(ModelState, f_end), DOB_REAL(ModelState, f_torque), DOB_REAL(ModelState, boxes),
 };
 
@@ -254,8 +290,15 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *p,
         || dob_check_within(msg, n, "entry_face", s->entry_face, -1, 5)
         || dob_check_within(msg, n, "entry_body", s->entry_body, 0, 3)
         || dob_check_finite(msg, n, "start_time", s->start_time) || dob_check_finite(msg, n, "pen_ref", s->pen_ref)
-        || dob_check_finite(msg, n, "force_peak", s->force_peak) || dob_check_finite(msg, n, "cut_floor", s->cut_floor))
+        || dob_check_finite(msg, n, "force_peak", s->force_peak) || dob_check_finite(msg, n, "cut_floor", s->cut_floor)
+        || dob_check_within(msg, n, "active", s->active, 0, WS_MAX_TOOLS)
+        || dob_check_within(msg, n, "broken", s->broken, 0, ((int64_t)1 << WS_TOOLS) - 1))
         return 1;
+    if ((s->broken >> s->active & 1) && s->phase != 2) {
+        snprintf(msg, n, "%s: tool %d in the spindle broke before (broken) but its phase %d is not 2",
+                 MODEL_STATE_LABEL, (int)s->active, (int)s->phase);
+        return 1;
+    }
     if (s->force_peak < 0.0) {
         char a[32];
         snprintf(msg, n, "%s: force_peak = %s is negative", MODEL_STATE_LABEL, dob_repr(s->force_peak, a));

@@ -32,6 +32,11 @@ The holder against every body: the boxes' overlap on each axis; where all three 
 force acts along the axis of the least overlap, away from the body, ``k_h p + c_h p'`` (not
 below 0; ``p'`` the closing speed).  A broken tool leaves the holder.
 
+The tool in the spindle is the input ``tool``: 0 the one of ``tool_length`` and ``tool_diameter``, 1 to
+8 the magazine's ``tool_N_length`` and ``tool_N_diameter`` (the NC's tool output, which its ``T M6``
+changes).  A change takes effect at the step that holds it: the new tool is intact unless it broke
+while in the spindle before (the magazine remembers which did), and a touch starts anew.
+
 The forces on the axes are the force on the spindle, with the sign of ``BallScrewAxis``'s
 ``force_external``: positive against +position motion.  Timing: a step computes the force from
 the inputs held over it; the outputs are the step's end's, which the drives apply over the next
@@ -43,7 +48,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from .variables import BODIES, DEFAULTS, PARAMETERS
+from .variables import BODIES, DEFAULTS, MAX_TOOLS, PARAMETERS
 
 
 class ParameterError(ValueError):
@@ -81,6 +86,22 @@ def validate(values: dict[str, Any]) -> dict[str, Any]:
     return p
 
 
+def tool_constants(p: dict[str, Any], length: float, diameter: float) -> tuple[float, ...]:
+    """A tool's (length, diameter, k_side, f_side, k_end, f_end, f_torque) with the shared overhang,
+    modulus and strength."""
+    de = 0.8 * diameter
+    inertia = math.pi * de ** 4 / 64.0
+    lo = p["tool_overhang"]
+    # side-on: k = 3 E I / L^3, F = sigma pi de^3 / (32 L);  end-on: k = E A / L, F = pi^2 E I / (0.7 L)^2
+    k_side = 3.0 * p["tool_modulus"] * inertia / lo ** 3
+    f_side = p["tool_strength"] * math.pi * de ** 3 / (32.0 * lo)
+    k_end = p["tool_modulus"] * (math.pi * de ** 2 / 4.0) / lo
+    f_end = math.pi ** 2 * p["tool_modulus"] * inertia / (0.7 * lo) ** 2
+    # torsion: T = F d / 2 up to (sigma / sqrt 3) pi de^3 / 16
+    f_torque = p["tool_strength"] / math.sqrt(3.0) * math.pi * de ** 3 / 16.0 / (diameter / 2.0)
+    return length, diameter, k_side, f_side, k_end, f_end, f_torque
+
+
 class Workspace:
     """The tool and the holder against the machine's bodies (the module docstring has the model).
 
@@ -96,37 +117,49 @@ class Workspace:
 
     OUTPUTS = ("force_x", "force_y", "force_z", "force_peak", "tool_tip_z", "contact", "cutting", "holder_contact",
                "tool_broken", "body")
-    INPUTS = ("position_x", "position_y", "position_z", "velocity_x", "velocity_y", "velocity_z", "spindle_speed")
+    INPUTS = ("position_x", "position_y", "position_z", "velocity_x", "velocity_y", "velocity_z", "spindle_speed",
+              "tool")
 
     def __init__(self, **parameters: Any) -> None:
         self.p = p = validate(parameters)
         self.h = p["sample_time"]
-        de = 0.8 * p["tool_diameter"]
-        inertia = math.pi * de ** 4 / 64.0
-        lo = p["tool_overhang"]
-        # side-on: k = 3 E I / L^3, F = sigma pi de^3 / (32 L);  end-on: k = E A / L, F = pi^2 E I / (0.7 L)^2
-        self.k_side = 3.0 * p["tool_modulus"] * inertia / lo ** 3
-        self.f_side = p["tool_strength"] * math.pi * de ** 3 / (32.0 * lo)
-        self.k_end = p["tool_modulus"] * (math.pi * de ** 2 / 4.0) / lo
-        self.f_end = math.pi ** 2 * p["tool_modulus"] * inertia / (0.7 * lo) ** 2
-        # torsion: T = F d / 2 up to (sigma / sqrt 3) pi de^3 / 16
-        self.f_torque = p["tool_strength"] / math.sqrt(3.0) * math.pi * de ** 3 / 16.0 / (p["tool_diameter"] / 2.0)
+        # each tool's length, diameter and constants: 0 the tool parameters, 1.. the magazine's
+        self.tools = [tool_constants(p, p["tool_length"], p["tool_diameter"])] + [
+            tool_constants(p, p[f"tool_{k}_length"], p[f"tool_{k}_diameter"]) for k in range(1, MAX_TOOLS + 1)]
         self.boxes = [tuple(p[f"{body}_{axis}_{end}"] for axis in "xyz" for end in ("min", "max"))
                       for body, _, _ in BODIES]
         for name in self.INPUTS:
-            setattr(self, name, 0.3 if name == "position_z" else 0.0)
+            setattr(self, name, 0 if name == "tool" else 0.3 if name == "position_z" else 0.0)
         self.reset()
 
+    def _use(self, tool: int) -> None:
+        """The constants of ``tool`` in force (length, diameter, the touch's and the break's)."""
+        (self.tool_length, self.tool_diameter, self.k_side, self.f_side, self.k_end, self.f_end,
+         self.f_torque) = self.tools[tool]
+        self.active = tool
+
     def reset(self, start_time: float = 0.0) -> None:
-        """An intact tool, no contact seen; the outputs are those of the inputs as they are."""
+        """Intact tools, no contact seen; the outputs are those of the inputs as they are."""
         self.start_time = float(start_time)
         self.n = 0
         self.phase = 0
         self.pen_ref = 0.0
         self.force_peak = 0.0
+        self.broken = 0  # the tools that broke in the spindle, a bit each (tool k: 1 << k)
         self.cut_floor = self.boxes[0][5]  # nothing cut: the floor is the workpiece's top
         self.entry_face, self.entry_body = -1, 0  # the face a touch came in by, and its body (none)
+        self._use(0)
         self._contact()
+
+    def _change(self, tool: int) -> None:
+        """A tool change: the tool leaving keeps its state in the magazine; the new one comes as it was
+        left (intact, or broken), and a touch starts anew."""
+        if self.phase == 2:
+            self.broken |= 1 << self.active
+        self._use(tool)
+        self.phase = 2 if self.broken >> tool & 1 else 0
+        self.pen_ref = 0.0
+        self.entry_face, self.entry_body = -1, 0
 
     # ------------------------------------------------------------- the model
     def _tool(self, pen: float, end_on: bool) -> float:
@@ -152,9 +185,11 @@ class Workspace:
     def _contact(self) -> None:
         """The force of the inputs as they are into the outputs."""
         p = self.p
+        if self.tool != self.active:
+            self._change(int(self.tool))
         gx, gy, gz = self.position_x, self.position_y, self.position_z
         vx, vy, vz = self.velocity_x, self.velocity_y, self.velocity_z
-        tz = gz - p["tool_length"]
+        tz = gz - self.tool_length
         fx = fy = fz = 0.0
         body = 0
         holder = cutting = False
@@ -176,7 +211,7 @@ class Workspace:
                     c_side = p["cutting_coefficient"] * (z1 - tz) * per_rev
                     fx = -c_side * vx
                     fy = -c_side * vy
-                    fz = p["cutting_coefficient"] * (p["tool_diameter"] / 2.0) * per_rev * -vz if vz < 0.0 else 0.0
+                    fz = p["cutting_coefficient"] * (self.tool_diameter / 2.0) * per_rev * -vz if vz < 0.0 else 0.0
                     side = math.sqrt(fx * fx + fy * fy)
                     total = math.sqrt(side * side + fz * fz)
                     # beyond what the tool carries: it breaks, carrying the first limit reached this sample
@@ -271,7 +306,8 @@ class Workspace:
         state = {k: getattr(self, k) for k in self._STATE_FLOATS}
         state.update(n=self.n, phase=self.phase, body=self.body, entry_face=self.entry_face,
                      entry_body=self.entry_body, contact=int(self.contact),
-                     cutting=int(self.cutting), holder_contact=int(self.holder_contact))
+                     cutting=int(self.cutting), holder_contact=int(self.holder_contact), active=self.active,
+                     broken=self.broken)
         return state
 
     def set_state(self, state: dict[str, Any]) -> None:
@@ -287,7 +323,11 @@ class Workspace:
         ints = {"n": within("n", 0, 1 << 53), "phase": within("phase", 0, 2), "body": within("body", 0, 3),
                 "entry_face": within("entry_face", -1, 5), "entry_body": within("entry_body", 0, 3),
                 "contact": within("contact", 0, 1), "cutting": within("cutting", 0, 1),
-                "holder_contact": within("holder_contact", 0, 1)}
+                "holder_contact": within("holder_contact", 0, 1), "active": within("active", 0, MAX_TOOLS),
+                "broken": within("broken", 0, (1 << (MAX_TOOLS + 1)) - 1)}
+        if ints["broken"] >> ints["active"] & 1 and ints["phase"] != 2:
+            raise StateError(f"{label}: tool {ints['active']} in the spindle broke before (broken) but its phase "
+                             f"{ints['phase']} is not 2")
         floats = {}
         for key in self._STATE_FLOATS:
             x = state.get(key)
@@ -300,6 +340,8 @@ class Workspace:
             raise StateError(f"{label}: cut_floor = {floats['cut_floor']!r} is above the workpiece's top")
         for key, x in floats.items():
             setattr(self, key, x)
+        self._use(ints["active"])
+        self.broken = ints["broken"]
         self.n, self.phase, self.body = ints["n"], ints["phase"], ints["body"]
         self.entry_face, self.entry_body = ints["entry_face"], ints["entry_body"]
         self.contact, self.holder_contact = bool(ints["contact"]), bool(ints["holder_contact"])

@@ -19,7 +19,7 @@ from machine_workspace.core import Workspace as _Core
 from machine_workspace.variables import VARIABLES
 
 _OUTPUTS = tuple(v.name for v in VARIABLES if v.causality == "output")
-_INPUTS = tuple(v.name for v in VARIABLES if v.causality == "input")
+_INPUTS = tuple((v.name, int if v.type == "Integer" else float) for v in VARIABLES if v.causality == "input")
 
 
 class Workspace(TableSlave):
@@ -43,8 +43,8 @@ class Workspace(TableSlave):
 
     def _pass_inputs(self):
         core = self._core
-        for name in _INPUTS:
-            setattr(core, name, float(getattr(self, name)))
+        for name, kind in _INPUTS:
+            setattr(core, name, kind(getattr(self, name)))
 
     def exit_initialization_mode(self):
         if self.init_core():

@@ -55,6 +55,15 @@ _BOX_VARIABLES = tuple(
        min=-1000.0, max=1000.0)
     for body, _, _ in BODIES for i, axis in enumerate("xyz") for j, end in enumerate(("min", "max")))
 
+#: The magazine's tools 1 to this (the input ``tool`` selects; 0 is ``tool_length``, ``tool_diameter``)
+MAX_TOOLS = 8
+
+_TOOL_VARIABLES = tuple(
+    v for k in range(1, MAX_TOOLS + 1) for v in (
+        _p(f"tool_{k}_length", 0.100, "m", f"True length of tool {k} of the magazine, gauge point to tip", min=1e-4,
+           max=10.0),
+        _p(f"tool_{k}_diameter", 0.007, "m", f"Diameter of tool {k} of the magazine", min=1e-5, max=1.0)))
+
 VARIABLES: tuple[Variable, ...] = (
     # --- inputs: the spindle's gauge point (the three axes' true positions) and its motion ----------
     Variable("position_x", "Real", "input", 0.0, "m", "Gauge point x: axis x's true position (position_true)",
@@ -69,24 +78,29 @@ VARIABLES: tuple[Variable, ...] = (
     Variable("velocity_z", "Real", "input", 0.0, "m/s", "Axis z's true velocity (velocity_true)", min=-100.0, max=100.0),
     Variable("spindle_speed", "Real", "input", 0.0, "1/min", "Spindle speed (0: stopped; the NC's spindle_speed)",
              min=0.0, max=1e6),
+    Variable("tool", "Integer", "input", 0, None, "The tool in the spindle (the NC's tool): 0 the one of "
+             f"tool_length and tool_diameter, 1 to {MAX_TOOLS} the magazine's tool_N_length and tool_N_diameter",
+             min=0, max=MAX_TOOLS),
     # --- outputs ----------------------------------------------------------------------------------
     Variable("force_x", "Real", "output", 0.0, "N",
              "Contact force on axis x, positive against +position motion (BallScrewAxis force_external)"),
     Variable("force_y", "Real", "output", 0.0, "N", "Contact force on axis y, as force_x"),
     Variable("force_z", "Real", "output", 0.0, "N", "Contact force on axis z, as force_x"),
     Variable("force_peak", "Real", "output", 0.0, "N", "Largest magnitude of the contact force so far"),
-    Variable("tool_tip_z", "Real", "output", 0.0, "m", "Tool tip z: position_z - tool_length"),
+    Variable("tool_tip_z", "Real", "output", 0.0, "m", "Tool tip z: position_z - the length of the tool in the spindle"),
     Variable("contact", "Boolean", "output", False, None, "The tool or the holder touches a body"),
     Variable("cutting", "Boolean", "output", False, None,
              "The turning tool is in the workpiece, cutting it (a contact the program means; every other is not)"),
     Variable("holder_contact", "Boolean", "output", False, None, "The holder (spindle nose) touches a body"),
-    Variable("tool_broken", "Boolean", "output", False, None, "The tool has broken"),
+    Variable("tool_broken", "Boolean", "output", False, None, "The tool in the spindle has broken"),
     Variable("body", "Integer", "output", 0, None, "The body touched: 0 none, 1 workpiece, 2 fixture, 3 table "
              "(the holder's where both touch)"),
     # --- the spindle side -----------------------------------------------------------------------------
-    _p("tool_length", 0.100, "m", "True tool length, gauge point to tip (the offset table says what the NC "
+    _p("tool_length", 0.100, "m", "True length of tool 0, gauge point to tip (the offset table says what the NC "
        "believes)", min=1e-4, max=10.0),
-    _p("tool_diameter", 0.007, "m", "Tool diameter d; effective diameter 0.8 d as the plant's drill", min=1e-5, max=1.0),
+    _p("tool_diameter", 0.007, "m", "Diameter d of tool 0; effective diameter 0.8 d as the plant's drill", min=1e-5,
+       max=1.0),
+    *_TOOL_VARIABLES,
     _p("tool_overhang", 0.045, "m", "Free length of the tool out of its holder (bending and buckling)",
        min=1e-4, max=10.0),
     _p("tool_modulus", 210e9, "Pa", "Young's modulus of the tool", min=1e6, max=1e13),

@@ -12,9 +12,11 @@
 #include <stdio.h>
 #include <string.h>
 
-#define NC_HEADER "dobguard-nc-path 1"
-/* fields of the widest row (B: 4 words and 12 numbers) */
-#define NC_MAX_FIELDS 16
+#define NC_HEADER "dobguard-nc-path 2"
+/* core.HEADER_V1: its block rows have no tool and no spiral rate q (both read as 0) */
+#define NC_HEADER_V1 "dobguard-nc-path 1"
+/* fields of the widest row (B of version 2: 5 words and 13 numbers) */
+#define NC_MAX_FIELDS 18
 
 /* A message into msg (n bytes), cut to fit. */
 static void nc_say(char *msg, size_t n, const char *fmt, ...)
@@ -77,25 +79,32 @@ static int nc_split(char *line, char **field, int max)
 
 /* One row (its fields) into the table; 0, 1 for a row that does not belong here, 2 for a malformed
  * number, 3 with the message written (a range), as core.PathTable.parse decides it. */
-static int nc_row(ModelState *s, char **f, int count, int *have_start, int *ended, const char *at, char *msg,
+static int nc_row(ModelState *s, char **f, int count, int v1, int *have_start, int *ended, const char *at, char *msg,
                   size_t n)
 {
-    double x[12];
-    int64_t k, kind, line, cut;
+    double x[13];
+    int64_t k, kind, line, cut, tool = 0;
     int i;
+    const int first = v1 ? 4 : 5, numbers = v1 ? 12 : 13;
     if (strcmp(f[0], "S") == 0 && count == 4 && !*have_start) {
         for (i = 0; i < 3; ++i)
             if (!nc_unhex(f[1 + i], &s->start[i])) return 2;
         *have_start = 1;
         return 0;
     }
-    if (strcmp(f[0], "B") == 0 && count == 16 && *have_start && s->n_phases == 0) {
+    if (strcmp(f[0], "B") == 0 && count == first + numbers && *have_start && s->n_phases == 0) {
         NcBlock *b;
         if (!nc_int(f[1], &kind) || !nc_int(f[2], &line) || !nc_int(f[3], &cut)) return 2;
-        for (i = 0; i < 12; ++i)
-            if (!nc_unhex(f[4 + i], &x[i])) return 2;
+        if (!v1 && !nc_int(f[4], &tool)) return 2;
+        x[12] = 0.0;
+        for (i = 0; i < numbers; ++i)
+            if (!nc_unhex(f[first + i], &x[i])) return 2;
         if (kind < 0 || kind > 4 || (cut != 0 && cut != 1) || line < 0 || line > 2147483647) {
             nc_say(msg, n, "%s: kind, line or cutting out of range", at);
+            return 3;
+        }
+        if (tool < 0 || tool > NC_MAX_TOOLS) {
+            nc_say(msg, n, "%s: tool %lld is not 0 to %d", at, (long long)tool, NC_MAX_TOOLS);
             return 3;
         }
         if (!(x[11] >= 0.0)) {
@@ -107,10 +116,10 @@ static int nc_row(ModelState *s, char **f, int count, int *have_start, int *ende
             return 3;
         }
         b = &s->blocks[s->n_blocks++];
-        b->kind = (int32_t)kind, b->line = (int32_t)line, b->cutting = (int32_t)cut;
+        b->kind = (int32_t)kind, b->line = (int32_t)line, b->cutting = (int32_t)cut, b->tool = (int32_t)tool;
         for (i = 0; i < 3; ++i) b->p0[i] = x[i], b->u[i] = x[3 + i];
         b->center[0] = x[6], b->center[1] = x[7], b->radius = x[8], b->theta0 = x[9], b->w = x[10];
-        b->spindle_speed = x[11];
+        b->spindle_speed = x[11], b->q = x[12];
         return 0;
     }
     if (strcmp(f[0], "P") == 0 && count == 7 && *have_start) {
@@ -158,9 +167,9 @@ static int nc_table_finite(const ModelState *s)
     if (!(s->end_time - s->end_time == 0.0)) return 0;
     for (k = 0; k < s->n_blocks; ++k) {
         const NcBlock *b = &s->blocks[k];
-        const double v[12] = {b->p0[0], b->p0[1], b->p0[2], b->u[0], b->u[1], b->u[2], b->center[0], b->center[1],
-                              b->radius, b->theta0, b->w, b->spindle_speed};
-        for (i = 0; i < 12; ++i)
+        const double v[13] = {b->p0[0], b->p0[1], b->p0[2], b->u[0], b->u[1], b->u[2], b->center[0], b->center[1],
+                              b->radius, b->theta0, b->w, b->spindle_speed, b->q};
+        for (i = 0; i < 13; ++i)
             if (!(v[i] - v[i] == 0.0)) return 0;
     }
     for (k = 0; k < s->n_phases; ++k) {
@@ -176,7 +185,7 @@ static int nc_read_table(ModelState *s, FILE *f, const char *where, char *msg, s
 {
     char line[NC_MAX_LINE + 3], at[1100];
     char *field[NC_MAX_FIELDS];
-    int lineno = 0, have_start = 0, ended = 0;
+    int lineno = 0, have_start = 0, ended = 0, v1 = 0;
     for (;;) {
         size_t len;
         int count, r;
@@ -188,10 +197,11 @@ static int nc_read_table(ModelState *s, FILE *f, const char *where, char *msg, s
         else if (!feof(f)) len = NC_MAX_LINE + 1; /* cut off by the buffer: longer than a row may be */
         if (lineno == 1) {
             while (len > 0 && len <= NC_MAX_LINE && line[len - 1] == '\r') line[--len] = '\0';
-            if (len > NC_MAX_LINE || strcmp(line, NC_HEADER) != 0) {
+            if (len > NC_MAX_LINE || (strcmp(line, NC_HEADER) != 0 && strcmp(line, NC_HEADER_V1) != 0)) {
                 nc_say(msg, n, "%s:1: not a path table (the first line must be '%s')", where, NC_HEADER);
                 return 1;
             }
+            v1 = strcmp(line, NC_HEADER_V1) == 0;
             continue;
         }
         if (len > NC_MAX_LINE) {
@@ -204,7 +214,7 @@ static int nc_read_table(ModelState *s, FILE *f, const char *where, char *msg, s
             return 1;
         }
         count = nc_split(line, field, NC_MAX_FIELDS);
-        r = count < 0 ? 1 : nc_row(s, field, count, &have_start, &ended, at, msg, n);
+        r = count < 0 ? 1 : nc_row(s, field, count, v1, &have_start, &ended, at, msg, n);
         if (r == 1) nc_say(msg, n, "%s: not a row of the table here", at);
         if (r == 2) nc_say(msg, n, "%s: a malformed number", at);
         if (r) return 1;
@@ -285,19 +295,23 @@ static int nc_load_table(ModelState *s, const char *spec, const char *resource_d
 
 /* NcProgram.point(tau): the axes' position, velocity and acceleration, cutting, line, done at program time tau */
 static void nc_point(const ModelState *s, double tau, double out[9], double *speed, int32_t *cutting, int32_t *line,
-                     int32_t *done)
+                     int32_t *done, int32_t *tool)
 {
     int32_t lo = 0, hi = s->n_phases, k, i;
     const NcBlock *b;
     double d, sp, sd, sdd;
     *speed = 0.0, *cutting = 0, *line = 0, *done = 0;
     if (s->n_phases == 0 || tau < s->phase_t[0]) {
+        /* before the program: its first block's tool */
         for (i = 0; i < 3; ++i) out[i] = s->start[i], out[3 + i] = 0.0, out[6 + i] = 0.0;
+        *tool = s->n_blocks ? s->blocks[0].tool : 0;
         return;
     }
     if (tau >= s->end_time) {
+        /* after it: its last block's */
         for (i = 0; i < 3; ++i) out[i] = s->end[i], out[3 + i] = 0.0, out[6 + i] = 0.0;
         *done = 1;
+        *tool = s->n_blocks ? s->blocks[s->n_blocks - 1].tool : 0;
         return;
     }
     /* bisect_right(times, tau) - 1: the last phase starting at or before tau */
@@ -321,6 +335,24 @@ static void nc_point(const ModelState *s, double tau, double out[9], double *spe
         for (i = 0; i < 3; ++i) out[i] = b->p0[i] + b->u[i] * sp;
         for (i = 0; i < 3; ++i) out[3 + i] = b->u[i] * sd;
         for (i = 0; i < 3; ++i) out[6 + i] = b->u[i] * sdd;
+    } else if (b->q != 0.0) {
+        /* a spiral: r = R + q s, theta = theta0 + w s;  dx/ds = q cos - r w sin, d2x/ds2 = -2 q w sin - r w^2 cos,
+         * dy/ds = q sin + r w cos, d2y/ds2 = 2 q w cos - r w^2 sin;  x' = dx/ds s', x'' = d2x/ds2 s'^2 + dx/ds s'' */
+        const double q = b->q, w = b->w;
+        const double r = b->radius + q * sp;
+        const double theta = b->theta0 + w * sp;
+        const double c = cos(theta), sn = sin(theta);
+        const double dx = q * c - r * w * sn, dy = q * sn + r * w * c;
+        const double ddx = -2.0 * q * w * sn - r * w * w * c, ddy = 2.0 * q * w * c - r * w * w * sn;
+        out[0] = b->center[0] + r * c;
+        out[1] = b->center[1] + r * sn;
+        out[2] = b->p0[2] + b->u[2] * sp;
+        out[3] = dx * sd;
+        out[4] = dy * sd;
+        out[5] = b->u[2] * sd;
+        out[6] = ddx * sd * sd + dx * sdd;
+        out[7] = ddy * sd * sd + dy * sdd;
+        out[8] = b->u[2] * sdd;
     } else {
         /* an arc: theta = theta0 + w s;  x = cx + R cos theta, y = cy + R sin theta, z = z0 + u_z s */
         const double r = b->radius, w = b->w;
@@ -338,22 +370,22 @@ static void nc_point(const ModelState *s, double tau, double out[9], double *spe
         out[7] = -r * sn * ws * ws + r * c * w * sdd;
         out[8] = b->u[2] * sdd;
     }
-    *speed = b->spindle_speed, *cutting = b->cutting, *line = b->line;
+    *speed = b->spindle_speed, *cutting = b->cutting, *line = b->line, *tool = b->tool;
 }
 
 /* NcProgram._outputs: the point for the next sample, at program time (played + 1) h - start_delay (held: at rest) */
 static void nc_outputs(const ModelState *s, ModelVars *v)
 {
     double out[9], speed;
-    int32_t cutting, line, done, i;
-    nc_point(s, (double)(s->played + 1) * s->h - s->start_delay, out, &speed, &cutting, &line, &done);
+    int32_t cutting, line, done, tool, i;
+    nc_point(s, (double)(s->played + 1) * s->h - s->start_delay, out, &speed, &cutting, &line, &done, &tool);
     if (s->held)
         for (i = 3; i < 9; ++i) out[i] = 0.0;
     v->spindle_speed = speed;
     v->position_x = out[0], v->position_y = out[1], v->position_z = out[2];
     v->velocity_x = out[3], v->velocity_y = out[4], v->velocity_z = out[5];
     v->acceleration_x = out[6], v->acceleration_y = out[7], v->acceleration_z = out[8];
-    v->cutting = cutting, v->line = line, v->program_done = done;
+    v->cutting = cutting, v->line = line, v->tool = tool, v->program_done = done;
     v->stop = s->stop, v->held = s->held;
 }
 
@@ -428,7 +460,8 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *v,
             || dob_check_finite_array(msg, n, "blocks.center", b->center, 2)
             || dob_check_finite(msg, n, "blocks.radius", b->radius)
             || dob_check_finite(msg, n, "blocks.theta0", b->theta0) || dob_check_finite(msg, n, "blocks.w", b->w)
-            || dob_check_finite(msg, n, "blocks.spindle_speed", b->spindle_speed))
+            || dob_check_finite(msg, n, "blocks.spindle_speed", b->spindle_speed)
+            || dob_check_finite(msg, n, "blocks.q", b->q))
             return 1;
         if (b->spindle_speed < 0.0) {
             nc_say(msg, n, "%s: blocks.spindle_speed is negative", MODEL_STATE_LABEL);
@@ -436,7 +469,8 @@ static DOB_UNUSED int model_check_state(const ModelState *s, const ModelVars *v,
         }
         if (dob_check_within(msg, n, "blocks.kind", b->kind, 0, 4)
             || dob_check_within(msg, n, "blocks.cutting", b->cutting, 0, 1)
-            || dob_check_within(msg, n, "blocks.line", b->line, 0, 2147483647))
+            || dob_check_within(msg, n, "blocks.line", b->line, 0, 2147483647)
+            || dob_check_within(msg, n, "blocks.tool", b->tool, 0, NC_MAX_TOOLS))
             return 1;
     }
     for (k = 0; k < s->n_phases; ++k) {

@@ -15,10 +15,13 @@
 #define NC_MAX_PHASES (8 * NC_MAX_BLOCKS)
 #define NC_MAX_LINE 500
 
+/* core.MAX_TOOLS: a block's tool is 0 to this */
+#define NC_MAX_TOOLS 8
+
 /* core.TableBlock */
 typedef struct {
-    int32_t kind, line, cutting;
-    double p0[3], u[3], center[2], radius, theta0, w, spindle_speed;
+    int32_t kind, line, cutting, tool;
+    double p0[3], u[3], center[2], radius, theta0, w, spindle_speed, q;
 } NcBlock;
 
 typedef struct {

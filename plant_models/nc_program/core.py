@@ -16,17 +16,28 @@ speed ``s'`` and acceleration ``s''``, ``tau = t_program - t``).  The axes follo
   theta``, ``z = z0 + u_z s``; ``x' = -R sin(theta) w s'``, ``y' = R cos(theta) w s'``,
   ``x'' = -R cos(theta) (w s')^2 - R sin(theta) w s''``, ``y'' = -R sin(theta) (w s')^2 + R
   cos(theta) w s''`` (``w`` = swept angle / path length);
+- spiral (an arc whose end radius differs from its start's, within RS274/NGC's tolerance: its radius
+  changes in proportion to the angle, ``r = R + q s``, ``q`` = radius change / path length):
+  ``x = cx + r cos theta``, ``dx/ds = q cos theta - r w sin theta``, ``d2x/ds2 = -2 q w sin theta -
+  r w^2 cos theta``, ``dy/ds = q sin theta + r w cos theta``, ``d2y/ds2 = 2 q w cos theta - r w^2 sin
+  theta``; ``x' = dx/ds s'``, ``x'' = d2x/ds2 s'^2 + dx/ds s''`` (and y alike);
 - dwell: the block's start, at rest.
+
+Each block also holds the tool in the spindle while it plays (``tool``, the NC's output).
 
 Before the first phase and after the last the axes rest at the table's start and end points.  The
 file is text, one row a line, every number a double written as its 64 bits in hex (exact and free of
 the locale; ``PathTable.show`` prints it readable)::
 
-    dobguard-nc-path 1
+    dobguard-nc-path 2
     S x y z                                   the start point
-    B kind line cutting x0 y0 z0 ux uy uz cx cy R theta0 w S   (S: the spindle speed, 0 stopped)
+    B kind line cutting tool x0 y0 z0 ux uy uz cx cy R theta0 w S q
+                                              (S: the spindle speed, 0 stopped; q: a spiral's radius rate)
     P t block s0 v0 a0 j
     E t x y z                                 the program's end: time and point
+
+A table of version 1 (``dobguard-nc-path 1``: its block rows without ``tool`` and ``q``) is read with
+both 0.
 
 Timing: the outputs at sample n (time ``t0 + n h``) are the interpolator's point for the next
 sample, ``t0 + (n + 1) h``: the NC one sample ahead of its drives, as ``BallScrewAxis`` with
@@ -54,8 +65,12 @@ from .variables import DEFAULTS, PARAMETERS, PROGRAMS
 KINDS = {"rapid": 0, "feed": 1, "arc_cw": 2, "arc_ccw": 3, "dwell": 4}
 #: The most blocks and phases a table holds (the native build keeps the table in its FMU state)
 MAX_BLOCKS = 1024
+#: The highest tool number a block may hold (the machine's magazine: 1 to this; 0 none)
+MAX_TOOLS = 8
 MAX_PHASES = 8 * MAX_BLOCKS
-HEADER = "dobguard-nc-path 1"
+HEADER = "dobguard-nc-path 2"
+#: The first version's header (its block rows have no tool and no spiral rate)
+HEADER_V1 = "dobguard-nc-path 1"
 #: The longest line of a table file (a block's row is 200 characters)
 MAX_LINE = 500
 PROGRAMS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "programs")
@@ -105,6 +120,8 @@ class TableBlock:
     theta0: float = 0.0
     w: float = 0.0
     spindle_speed: float = 0.0
+    q: float = 0.0
+    tool: int = 0
 
 
 @dataclass
@@ -121,9 +138,9 @@ class PathTable:
         """The table's file text."""
         rows = [HEADER, "S " + " ".join(_hex(x) for x in self.start)]
         for b in self.blocks:
-            rows.append(" ".join(["B", str(b.kind), str(b.line), str(int(b.cutting))]
+            rows.append(" ".join(["B", str(b.kind), str(b.line), str(int(b.cutting)), str(b.tool)]
                                  + [_hex(x) for x in (*b.p0, *b.u, *b.center, b.radius, b.theta0, b.w,
-                                                      b.spindle_speed)]))
+                                                      b.spindle_speed, b.q)]))
         for t, k, s0, v0, a0, j in self.phases:
             rows.append(" ".join(["P", _hex(t), str(k), _hex(s0), _hex(v0), _hex(a0), _hex(j)]))
         rows.append("E " + " ".join(_hex(x) for x in (self.end_time, *self.end)))
@@ -134,8 +151,9 @@ class PathTable:
         out = [f"start {self.start}"]
         names = {v: k for k, v in KINDS.items()}
         for i, b in enumerate(self.blocks):
-            out.append(f"block {i}: {names[b.kind]} line {b.line} cutting {b.cutting} p0 {b.p0} u {b.u} "
-                       f"center {b.center} R {b.radius!r} theta0 {b.theta0!r} w {b.w!r} S {b.spindle_speed!r}")
+            out.append(f"block {i}: {names[b.kind]} line {b.line} cutting {b.cutting} tool {b.tool} p0 {b.p0} u {b.u} "
+                       f"center {b.center} R {b.radius!r} theta0 {b.theta0!r} w {b.w!r} S {b.spindle_speed!r}"
+                       f" q {b.q!r}")
         for p in self.phases:
             out.append("phase t %r block %d s0 %r v0 %r a0 %r j %r" % p)
         out.append(f"end t {self.end_time!r} at {self.end}")
@@ -152,8 +170,10 @@ class PathTable:
         lines = text.split("\n")
         if lines and lines[-1] == "":
             lines.pop()
-        if not lines or lines[0].rstrip("\r") != HEADER:
+        if not lines or lines[0].rstrip("\r") not in (HEADER, HEADER_V1):
             raise TableError(f"{where}:1: not a path table (the first line must be {HEADER!r})")
+        v1 = lines[0].rstrip("\r") == HEADER_V1
+        block_fields = 16 if v1 else 18
         table = None
         ended = False
         for no, raw in enumerate(lines[1:], start=2):
@@ -166,17 +186,20 @@ class PathTable:
             try:
                 if f[0] == "S" and len(f) == 4 and table is None:
                     table = cls(start=tuple(_unhex(x) for x in f[1:]))
-                elif f[0] == "B" and len(f) == 16 and table is not None and not table.phases:
+                elif f[0] == "B" and len(f) == block_fields and table is not None and not table.phases:
                     kind, line, cut = _int(f[1]), _int(f[2]), _int(f[3])
-                    x = [_unhex(v) for v in f[4:]]
+                    tool = 0 if v1 else _int(f[4])
+                    x = [_unhex(v) for v in f[(4 if v1 else 5):]] + ([0.0] if v1 else [])
                     if kind not in KINDS.values() or cut not in (0, 1) or not 0 <= line <= 2 ** 31 - 1:
                         raise TableError(f"{at}: kind, line or cutting out of range")
+                    if not 0 <= tool <= MAX_TOOLS:
+                        raise TableError(f"{at}: tool {tool} is not 0 to {MAX_TOOLS}")
                     if len(table.blocks) == MAX_BLOCKS:
                         raise TableError(f"{at}: more than {MAX_BLOCKS} blocks")
                     if not x[11] >= 0.0:
                         raise TableError(f"{at}: a negative spindle speed")
                     table.blocks.append(TableBlock(kind, line, bool(cut), tuple(x[0:3]), tuple(x[3:6]),
-                                                   tuple(x[6:8]), x[8], x[9], x[10], x[11]))
+                                                   tuple(x[6:8]), x[8], x[9], x[10], x[11], x[12], tool))
                 elif f[0] == "P" and len(f) == 7 and table is not None:
                     t, k = _unhex(f[1]), _int(f[2])
                     s0, v0, a0, j = (_unhex(v) for v in f[3:])
@@ -203,7 +226,7 @@ class PathTable:
             raise TableError(f"{where}: the table has no {'start row S' if table is None else 'end row E'}")
         values = [*table.start, table.end_time, *table.end]
         for b in table.blocks:
-            values += [*b.p0, *b.u, *b.center, b.radius, b.theta0, b.w, b.spindle_speed]
+            values += [*b.p0, *b.u, *b.center, b.radius, b.theta0, b.w, b.spindle_speed, b.q]
         for p in table.phases:
             values += [p[0], *p[2:]]
         if not all(math.isfinite(v) for v in values):
@@ -289,7 +312,7 @@ class NcProgram:
     """
 
     OUTPUTS = ("position_x", "position_y", "position_z", "velocity_x", "velocity_y", "velocity_z",
-               "acceleration_x", "acceleration_y", "acceleration_z", "spindle_speed", "cutting", "line",
+               "acceleration_x", "acceleration_y", "acceleration_z", "spindle_speed", "cutting", "line", "tool",
                "program_done", "stop", "held")
 
     def __init__(self, table: PathTable | None = None, resource_dir: str | None = None, **parameters: Any) -> None:
@@ -309,14 +332,16 @@ class NcProgram:
         self.held = self.stop = False
         self._outputs()
 
-    def point(self, tau: float) -> tuple[tuple[float, ...], float, bool, int, bool]:
-        """(position, velocity, acceleration of x, y, z; spindle speed; cutting; line; done) at program
-        time ``tau`` [s]."""
+    def point(self, tau: float) -> tuple[tuple[float, ...], float, bool, int, bool, int]:
+        """(position, velocity, acceleration of x, y, z; spindle speed; cutting; line; done; tool) at
+        program time ``tau`` [s]."""
         tb = self.table
         if not tb.phases or tau < tb.phases[0][0]:
-            return (*tb.start, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, False, 0, False
+            tool = tb.blocks[0].tool if tb.blocks else 0
+            return (*tb.start, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, False, 0, False, tool
         if tau >= tb.end_time:
-            return (*tb.end, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, False, 0, True
+            tool = tb.blocks[-1].tool if tb.blocks else 0
+            return (*tb.end, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0), 0.0, False, 0, True, tool
         k = bisect.bisect_right(self._times, tau) - 1
         t, i, s0, v0, a0, j = tb.phases[k]
         b = tb.blocks[i]
@@ -331,7 +356,7 @@ class NcProgram:
             out = (x0, y0, z0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         elif b.kind <= 1:
             out = (x0 + ux * s, y0 + uy * s, z0 + uz * s, ux * sd, uy * sd, uz * sd, ux * sdd, uy * sdd, uz * sdd)
-        else:
+        elif b.q == 0.0:
             r, w = b.radius, b.w
             theta = b.theta0 + w * s
             c, sn = math.cos(theta), math.sin(theta)
@@ -339,12 +364,23 @@ class NcProgram:
             out = (b.center[0] + r * c, b.center[1] + r * sn, z0 + uz * s,
                    -r * sn * ws, r * c * ws, uz * sd,
                    -r * c * ws * ws - r * sn * w * sdd, -r * sn * ws * ws + r * c * w * sdd, uz * sdd)
-        return out, b.spindle_speed, b.cutting, b.line, False
+        else:
+            # a spiral: r = R + q s;  dx/ds = q cos - r w sin,  d2x/ds2 = -2 q w sin - r w^2 cos (y alike)
+            q, w = b.q, b.w
+            r = b.radius + q * s
+            theta = b.theta0 + w * s
+            c, sn = math.cos(theta), math.sin(theta)
+            dx, dy = q * c - r * w * sn, q * sn + r * w * c
+            ddx, ddy = -2.0 * q * w * sn - r * w * w * c, 2.0 * q * w * c - r * w * w * sn
+            out = (b.center[0] + r * c, b.center[1] + r * sn, z0 + uz * s,
+                   dx * sd, dy * sd, uz * sd,
+                   ddx * sd * sd + dx * sdd, ddy * sd * sd + dy * sdd, uz * sdd)
+        return out, b.spindle_speed, b.cutting, b.line, False, b.tool
 
     def _outputs(self) -> None:
         # the point for the next sample: t0 + (n + 1) h, the program's time from start_delay on (held: where it stood)
         tau = (self.played + 1) * self.h - self.start_delay
-        values, self.spindle_speed, self.cutting, self.line, self.program_done = self.point(tau)
+        values, self.spindle_speed, self.cutting, self.line, self.program_done, self.tool = self.point(tau)
         if self.held:
             values = values[:3] + (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         (self.position_x, self.position_y, self.position_z, self.velocity_x, self.velocity_y, self.velocity_z,

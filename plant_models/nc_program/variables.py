@@ -52,7 +52,11 @@ _AXES = tuple(
 #: The shipped programs (files of ``programs/``, in the FMU's resources) by number, from 1: the ``program``
 #: parameter's values.  A new program is appended, so that a number keeps its program.
 PROGRAMS = ("crash_diagonal.path", "crash_x_minus.path", "crash_x_plus.path", "crash_y_minus.path",
-            "crash_y_plus.path", "crash_z_minus.path", "pocket_drill.path")
+            "crash_y_plus.path", "crash_z_minus.path", "pocket_drill.path",
+            # the CAM posts' programs (issue 41)
+            "cam_block_delete.path", "cam_circle_pocket.path", "cam_fusion_drill.path", "cam_fusion_pocket.path",
+            "cam_g53_toolchange.path", "cam_helix_slot.path", "cam_inch_drill.path", "cam_linuxcnc_face.path",
+            "cam_mastercam_contour.path", "cam_mastercam_drill.path", "cam_peck_g73.path", "cam_rounded_arcs.path")
 
 VARIABLES: tuple[Variable, ...] = (
     # --- inputs: the axes' collision monitors -------------------------------------------
@@ -65,6 +69,8 @@ VARIABLES: tuple[Variable, ...] = (
          "Boolean"),
     _out("line", None, "The program line of the block being played (0 before the program and after its end)",
          "Integer"),
+    _out("tool", None, "The tool in the spindle: its number in the set-up's magazine (T of the last M6), the "
+         "block's (before the program its first block's, after it its last's; 0 with no block)", "Integer"),
     _out("program_done", None, "The program has ended (M30 or its last line): the axes rest at its end point",
          "Boolean"),
     _out("stop", None, "Stop to every drive: an alarm of any axis's monitor in the step before (the OR)", "Boolean"),

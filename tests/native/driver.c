@@ -467,9 +467,11 @@ static int fail_at(uint64_t seed, int seq, int call, const char *what, int expec
         st_ = got_; \
     } while (0)
 
+/* A bad parameter, or a bad input (NaN, Inf, beyond its range): initialization refuses either, naming it. */
 static int any_bad(const Model *m)
 {
     int i;
+    if (m->bad_input) return 1;
     for (i = 0; i < N_PARAMS; ++i) {
 #if PLANT
         if (i == K_TABLE && m->impact_type != 5) continue;
@@ -480,7 +482,7 @@ static int any_bad(const Model *m)
 }
 
 /* A get's status where the phase allows it: in Initialization Mode the FMU computes the initial values
- * the parameters set so far give, which a bad one refuses (as exitInitializationMode does). */
+ * the parameters and inputs set so far give, which a bad one refuses (as exitInitializationMode does). */
 static int get_status(const Model *m, int allowed)
 {
     if (!allowed) return 3;

@@ -277,11 +277,44 @@ static int fc_check_parameters(const ModelVars *vars, char *msg, size_t n)
     return 0;
 }
 
-/* The declared ranges, then the model's own checks and derivations: 0, or why not in msg. */
+/* The Real and Integer inputs as the model will read them: finite and within their declared ranges.
+ * 0, or the first that is not named in msg, `when` saying where ("at t=... s", "at initialization"). */
+static int fc_check_inputs(const ModelVars *vars, const char *when, char *msg, size_t n)
+{
+    char a[32], lo[32], hi[32];
+    size_t i;
+    for (i = 0; CHECKED_INPUTS[i] != END_OF_LIST; ++i) {
+        const VarInfo *var = &VAR_INFO[CHECKED_INPUTS[i]];
+        double value;
+        if (var->type == VT_REAL) {
+            memcpy(&value, (const char *)vars + var->offset, sizeof value);
+        } else {
+            int32_t iv;
+            memcpy(&iv, (const char *)vars + var->offset, sizeof iv);
+            value = iv;
+        }
+        if (!(value - value == 0.0)) {
+            snprintf(msg, n, "input '%s' is %s %s", var->name, dob_repr(value, a), when);
+            return 1;
+        }
+        if ((var->has_min && value < var->min) || (var->has_max && value > var->max)) {
+            /* "5.0 m, beyond its range [-1000.0, 1000.0] m" (a unitless one without the unit) */
+            const char *sp = var->unit[0] ? " " : "";
+            snprintf(msg, n, "input '%s' is %s%s%s, beyond its range [%s, %s]%s%s, %s", var->name,
+                     fc_value_text(var->type, value, a), sp, var->unit, fc_value_text(var->type, var->min, lo),
+                     fc_value_text(var->type, var->max, hi), sp, var->unit, when);
+            return 1;
+        }
+    }
+    return 0;
+}
+
+/* The declared ranges (parameters and inputs), then the model's own checks and derivations: 0, or why
+ * not in msg. */
 static int fc_model_init(Instance *I, char *msg, size_t n)
 {
     msg[0] = '\0';
-    if (!fc_check_parameters(&I->cur.vars, msg, n)
+    if (!fc_check_parameters(&I->cur.vars, msg, n) && !fc_check_inputs(&I->cur.vars, "at initialization", msg, n)
         && model_init(&I->cur.ms, &I->cur.vars, I->cur.start_time, I->resource_dir, msg, n) && msg[0] == '\0')
         snprintf(msg, n, "the model refused its parameters");
     return msg[0] != '\0';
@@ -511,7 +544,6 @@ static Status fc_do_step(Instance *I, const char *func, double t, double H)
     double h, t0, end, tol, multiple;
     int64_t n, count = 0;
     int model_warns;
-    size_t i;
     Snapshot *c = &I->cur;
     if (!fc_allowed(I, func, PHASES(PH_STEP))) return ST_ERROR;
     model_timing(&c->ms, &h, &t0, &n);
@@ -526,18 +558,10 @@ static Status fc_do_step(Instance *I, const char *func, double t, double H)
     if (H > MAX_SAMPLES_PER_STEP * h)
         return fc_fail(I, func, "communication step %s s would run more than %.0f samples of sample_time %s s",
                        dob_repr(H, a), MAX_SAMPLES_PER_STEP, dob_repr(h, b));
-    for (i = 0; REAL_INPUTS[i] != END_OF_LIST; ++i) {
-        const VarInfo *var = &VAR_INFO[REAL_INPUTS[i]];
-        double value;
-        memcpy(&value, (const char *)&c->vars + var->offset, sizeof value);
-        if (!(value - value == 0.0))
-            return fc_fail(I, func, "input '%s' is %s at t=%.9g s", var->name, dob_repr(value, a), t);
-        if ((var->has_min && value < var->min) || (var->has_max && value > var->max)) {
-            char lo[32], hi[32];
-            return fc_fail(I, func, "input '%s' is %s %s, beyond its range [%s, %s] %s, at t=%.9g s", var->name,
-                           dob_repr(value, a), var->unit, dob_repr(var->min, lo), dob_repr(var->max, hi), var->unit,
-                           t);
-        }
+    {
+        char when[64], why[MESSAGE_LENGTH];
+        snprintf(when, sizeof when, "at t=%.9g s", t);
+        if (fc_check_inputs(&c->vars, when, why, sizeof why)) return fc_fail(I, func, "%s", why);
     }
     end = t + H - REMAINDER * h;
     while (t0 + (double)(n + count) * h < end) ++count;

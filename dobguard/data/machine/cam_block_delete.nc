@@ -1,0 +1,21 @@
+%
+O1006 (OPERATOR OPTIONS)
+(block delete lines, optional stops, mist and flood coolant, exact stop mode)
+N10 G90 G94 G17 G21 G61
+N20 T1 M6
+N30 S8000 M3
+N40 G54
+/N50 M8
+N60 G0 X20. Y20.
+N70 G43 Z10. H1
+N80 G1 Z-1. F400.
+N90 G1 X60. F1500.
+N100 M1
+N110 G1 Y40.
+/N120 G1 X80.
+N130 G1 X20.
+N140 M9
+N150 G0 Z10.
+N160 M5
+N170 M2
+%

@@ -1,0 +1,41 @@
+%
+(AXIS,stop)
+(Fusion 360 LinuxCNC post: facing with a 10 mm end mill, 0.5 mm a pass)
+(T2  D=10 CR=0 - ZMIN=-1 - flat end mill)
+G90 G94 G91.1 G40 G49 G17
+G21
+G28 G91 Z0.
+G90
+G64 P0.01
+
+(Face1)
+T2 M6
+S9000 M3
+G54
+M7
+G0 X-10. Y5.
+G43 Z15. H2
+G0 Z5.
+G1 Z-0.5 F400.
+G1 X140. F1800.
+G1 Y13.
+G1 X-10.
+G1 Y21.
+G1 X140.
+G1 Y29.
+G1 X-10.
+G1 Z-1. F400.
+G1 X140. F1800.
+G1 Y21.
+G1 X-10.
+G1 Y13.
+G1 X140.
+G1 Y5.
+G1 X-10.
+G0 Z15.
+M9
+M5
+G28 G91 Z0.
+G90
+M30
+%

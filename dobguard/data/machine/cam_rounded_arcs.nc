@@ -1,0 +1,19 @@
+%
+O1009 (ROUNDED ARC CENTRES)
+(a post writing three decimals: arc ends off their circle by microns, run as spirals to the end)
+N10 G90 G94 G17 G21
+N20 T1 M6
+N30 S8000 M3
+N40 G54
+N50 G0 X40. Y40.
+N60 G43 Z10. H1
+N70 G1 Z-1. F300.
+N80 G1 X50. F1200.
+N90 G3 X58.66 Y55. I0. J10.
+N100 G3 X41.34 Y55. I-8.66 J-5.
+N110 G3 X50. Y40. I8.66 J-5.
+N120 G1 X40. Y40.
+N130 G0 Z10.
+N140 M5
+N150 M30
+%
