@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parent.parent
 for folder in (ROOT, ROOT / "fmu_src", ROOT / "plant_models"):
     sys.path.insert(0, str(folder))
 
+from dobguard.detection.monitor import Monitor  # noqa: E402
 from dobguard.machine.bench import MachineBench, machine_fmus  # noqa: E402
 from nc_program.core import PROGRAMS_DIR  # noqa: E402
 
@@ -27,21 +28,25 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=0.9)
     args = parser.parse_args()
     path = Path(PROGRAMS_DIR) / "crash_z_minus.path"
+    watch = {d: Monitor(d).estimators() for d in ("glr", "preset")}  # calibrations read before the clock
     with tempfile.TemporaryDirectory() as tmp:
         rates = {}
-        for label, build, python_loop in (("native, C loop", "native", False), ("native, Python loop", "native", True),
-                                          ("pythonfmu", "python", True)):
+        for label, build, python_loop, det in (("native, C loop", "native", False, "glr"),
+                                               ("native, C loop, preset (5 sigma)", "native", False, "preset"),
+                                               ("native, Python loop", "native", True, "glr"),
+                                               ("pythonfmu", "python", True, "glr")):
             with MachineBench(fmus=machine_fmus(build, Path(tmp))) as bench:
                 if python_loop:
                     bench._loop_c = bench._loop_python
                 t0 = time.process_time()
-                run = bench.run(path, args.seconds, seed=1, stop=True)
+                run = bench.run(path, args.seconds, seed=1, stop=True, estimators=watch[det])
                 cpu = time.process_time() - t0
             steps = len(run.rows) - 1
             rates[label] = steps / cpu
             print(f"{label}: {steps} machine steps (8 FMUs each) in {cpu:.3f} s CPU: {steps / cpu:,.0f} steps/s, "
                   f"{args.seconds / cpu:.2f}x real time")
-        print(f"C loop / Python loop (native): {rates['native, C loop'] / rates['native, Python loop']:.1f}x; "
+        print(f"detector 1 / preset (C loop): {rates['native, C loop'] / rates['native, C loop, preset (5 sigma)']:.2f}x; "
+              f"C loop / Python loop (native): {rates['native, C loop'] / rates['native, Python loop']:.1f}x; "
               f"native / pythonfmu: {rates['native, C loop'] / rates['pythonfmu']:.1f}x")
 
 

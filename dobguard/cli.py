@@ -49,20 +49,38 @@ def _cmd_machine(args) -> int:
     wrong = (args.rapid_line,) if args.rapid_line else ()
     table = plan_program(program, setup, MachineLimits(feed_override=args.feed_override), rapid_lines=wrong)
     duration = args.duration if args.duration is not None else round((table.end_time + 0.2) / 0.000125) * 0.000125
+    monitor = _monitor(args)
+    estimators = monitor.estimators(progress=True)  # a calibration not cached yet says so before the run
     with tempfile.TemporaryDirectory(prefix="dobguard_machine_") as tmp:
         path = Path(tmp) / "program.path"
         table.write(path)
         with MachineBench(build=args.build) as bench:
             run = bench.run(path, duration, seed=args.seed, stop=args.stop,
                             crash_line=args.rapid_line or crash_line(program), progress=args.progress,
-                            tools=setup.tools)
+                            tools=setup.tools, estimators=estimators)
     _print_machine_run(f"{program} ({len(table.blocks)} blocks, {duration:g} s, seed {args.seed}, stop "
-                       f"{'on' if args.stop else 'off'}"
+                       f"{'on' if args.stop else 'off'}, {monitor.describe()}"
                        f"{f', tool offset {args.tool_offset_error * 1000:+g} mm' if args.tool_offset_error else ''})",
                        run)
     if args.out is not None:
         print(f"rows: {write_rows(run.rows, args.out)}")
     return 0
+
+
+def _monitor_options(p) -> None:
+    """The options that choose what watches each axis of the machine (:class:`dobguard.detection.monitor.Monitor`)."""
+    p.add_argument("--detector", choices=["glr", "paper", "preset"], default="glr",
+                   help="each axis's detector: glr = detector 1 at the budget (default), paper = the paper's rule at "
+                        "the budget, preset = the paper's rule at 5 sigma (no calibration)")
+    p.add_argument("--budget", type=float, default=1e-3,
+                   help="false alarms per hour of idle feeding the calibration sets (default 0.001: one per 1000 h)")
+    p.add_argument("--adapt", action="store_true", help="the estimators adapt their nominal model (adapt = 1)")
+
+
+def _monitor(args):
+    from .detection.monitor import Monitor
+
+    return Monitor(detector=args.detector, budget=args.budget, adapt=args.adapt)
 
 
 def _print_machine_run(title: str, run) -> None:
@@ -114,8 +132,11 @@ def _cmd_crashes(args) -> int:
     from .machine import crashes
 
     out = args.out if args.out is not None else Path("dist") / "machine"
-    rows = crashes.crash_table(seeds=range(1, args.seeds + 1), build=args.build)
-    sweep = crashes.offset_sweep(seeds=range(1, args.sweep_seeds + 1), build=args.build)
+    monitor = _monitor(args)
+    estimators = monitor.estimators(progress=True)
+    print(f"each axis: {monitor.describe()}")
+    rows = crashes.crash_table(seeds=range(1, args.seeds + 1), build=args.build, estimators=estimators)
+    sweep = crashes.offset_sweep(seeds=range(1, args.sweep_seeds + 1), build=args.build, estimators=estimators)
     files = crashes.write(rows, sweep, out)
     print(files["summary"].read_text(), end="")
     print(f"runs: {files['runs']}; figure: {files['figure']}")
@@ -905,6 +926,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="which FMUs (default native where a C compiler is)")
     p.add_argument("--out", type=Path, default=None, help="the rows to a .csv or .parquet file")
     p.add_argument("--progress", action="store_true", help="a progress bar")
+    _monitor_options(p)
     p.set_defaults(func=_cmd_machine)
     p = sub.add_parser("machine-ssp", help="the machine's SSP (dist/Machine.ssp, for OMSimulator and FMPy): write it, "
                                            "run a parameter set, compare another tool's result with it")
@@ -930,6 +952,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--build", choices=["native", "fmi3", "python"], default=None,
                    help="which FMUs (default native where a C compiler is)")
     p.add_argument("--out", type=Path, default=None, help="folder (default dist/machine)")
+    _monitor_options(p)
     p.set_defaults(func=_cmd_crashes)
     p = sub.add_parser("docs", help="print a component's variable table (Markdown)")
     p.add_argument("component", nargs="?", choices=["estimator", "plant", "nc", "workspace"], default="estimator",

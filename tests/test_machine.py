@@ -15,6 +15,7 @@ import pytest
 from collision_estimator import CollisionEstimator
 from collision_estimator.variables import PRESETS
 from dobguard.machine.bench import AXES, AXIS_PRESET, MachineBench, machine_fmus
+from dobguard.detection.monitor import Monitor
 from dobguard.machine.programs import crash_line, crash_scenarios
 from nc_program.core import PROGRAMS_DIR
 
@@ -36,8 +37,14 @@ def bench(fmus):
 
 
 @pytest.fixture(scope="module")
-def pocket(bench):
-    return bench.run(Path(PROGRAMS_DIR) / "pocket_drill.path", 12.0, seed=4)
+def watch():
+    """The machine's monitor: detector 1 at one false alarm per 1000 h, each axis calibrated for itself."""
+    return Monitor().estimators()
+
+
+@pytest.fixture(scope="module")
+def pocket(bench, watch):
+    return bench.run(Path(PROGRAMS_DIR) / "pocket_drill.path", 12.0, seed=4, estimators=watch)
 
 
 def test_the_shipped_program_cuts_without_a_crash_or_an_alarm(pocket):
@@ -57,12 +64,12 @@ def test_each_drive_follows_the_ncs_point_for_its_next_sample(pocket):
         assert np.array_equal(rows[f"{a}.position_reference"][1:], rows[f"nc.position_{a}"][:-1])
 
 
-def test_each_estimator_is_its_core_on_its_drives_signals(pocket):
+def test_each_estimator_is_its_core_on_its_drives_signals(pocket, watch):
     """Row k + 1 of an estimator holds its estimate of sample k, from the drive's current_ref and position
     of row k and the NC's cutting signal: the Python core replayed on the recorded columns, bit for bit."""
     rows = pocket.rows
     for a in AXES:
-        core = CollisionEstimator(**PRESETS[AXIS_PRESET[a]])
+        core = CollisionEstimator(**{**PRESETS[AXIS_PRESET[a]], **watch[a]})
         n = 30000  # 3.75 s: the approach, the plunge and the pocket's first cuts
         got = [core.step(float(c), float(p), cutting=bool(k))[1] for c, p, k in
                zip(rows[f"{a}.current_ref"][:n], rows[f"{a}.position"][:n], rows["nc.cutting"][:n])]
@@ -135,21 +142,27 @@ def dist(fmus, monkeypatch):
     return folder
 
 
-def test_the_crash_table_and_the_offset_sweep(dist, tmp_path):
+def test_the_crash_table_and_the_offset_sweep(dist, tmp_path, watch):
     """Two seeds of the fixture crash, and the shipped program with its offset right and entered 9 mm short:
-    short, the deeper cut overloads the tool; the x estimator sees the force rise and the stop ends the cut
-    before the tool breaks (without the stop it breaks at its bending strength)."""
+    short, the deeper cut overloads the tool.  At the budget (the default) the cut's rule is the paper's at
+    6.4 sigma, and the tool breaks at its bending strength before any estimator sees the rise, stop or not;
+    at the preset's 5 sigma x sees it 0.6 ms before and the stop ends the cut before the tool breaks (what the
+    budget costs)."""
     from dobguard.machine import crashes
 
-    rows = crashes.crash_table(seeds=(1, 2), names=["crash_x_minus"], build="native")
+    rows = crashes.crash_table(seeds=(1, 2), names=["crash_x_minus"], build="native", estimators=watch)
     summary = crashes.summarize(rows)
     assert [(s["stop"], s["runs"], s["first_detector"]) for s in summary] == [(False, 2, {"x": 2}), (True, 2, {"x": 2})]
     assert summary[1]["travel_after_crash"][2] < summary[0]["travel_after_crash"][1] / 10
-    sweep = crashes.offset_sweep(errors=(0.0, -0.009), duration=3.2, build="native")
+    sweep = crashes.offset_sweep(errors=(0.0, -0.009), duration=3.2, build="native", estimators=watch)
     got = {(r["offset_error"], r["stop"]): r for r in sweep}
     assert got[0.0, False]["crash"] is None and not got[0.0, False]["false_alarm"] and got[0.0, True]["peak_force"] < 700
     assert got[-0.009, False]["tool_broken"] and got[-0.009, False]["peak_force"] == pytest.approx(1149.404, rel=1e-5)
-    assert not got[-0.009, True]["tool_broken"] and got[-0.009, True]["first_detector"] == "x"
+    assert got[-0.009, True]["tool_broken"] and got[-0.009, True]["first_detector"] is None
+    preset = {r["stop"]: r for r in crashes.offset_sweep(errors=(-0.009,), duration=3.2, build="native",
+                                                         estimators=Monitor("preset").estimators())}
+    assert preset[False]["tool_broken"] and -0.001 < preset[False]["latency"] < 0.0
+    assert not preset[True]["tool_broken"] and preset[True]["first_detector"] == "x"
     files = crashes.write(rows, sweep, tmp_path / "out")
     assert "| crash_x_minus | on | x 2 |" in files["summary"].read_text()
     assert files["figure"].stat().st_size > 10000
@@ -231,3 +244,40 @@ def test_a_wrong_program_line_crashes_where_it_is_and_z_sees_it(bench, tmp_path)
     run = bench.run(path, 1.2, seed=8, stop=True, crash_line=8)
     assert run.first_detector == "z" and 0.0 < run.latency < 0.001 and not run.tool_broken
     assert run.travel_after_crash < 0.001
+
+
+def test_a_machine_study_chooses_the_detector_and_the_budget(dist, tmp_path):
+    """The study's monitor axes reach the estimators: on the clamp crash the preset's 5 sigma sees x before
+    detector 1 at 1 per 1000 h, which sees it before the paper's rule at the same budget; the report
+    tabulates the detector."""
+    from dobguard.studies.machine import MachineStudy, machine_report, read_machine_results, run_machine_study
+
+    spec = tmp_path / "d.toml"
+    spec.write_text('[study]\nkind = "machine"\nname = "d"\n\n[axes]\nprogram = ["crash_x_minus"]\n'
+                    'detector = ["glr", "paper", "preset"]\nseed = [3]\n')
+    out = tmp_path / "d.csv"
+    run_machine_study(MachineStudy.from_toml(spec), out, serial=True, progress=False)
+    rows = {r["detector"]: r for r in read_machine_results(out)}
+    assert {d: rows[d]["first_detector"] for d in rows} == {"glr": "x", "paper": "x", "preset": "x"}
+    assert rows["preset"]["latency"] < rows["glr"]["latency"] < rows["paper"]["latency"]
+    assert "detector" in machine_report(out, tmp_path / "report")["summary"].read_text()
+    spec.write_text('[study]\nkind = "machine"\n[axes]\ndetector = ["cusum"]\n')
+    from dobguard.studies.runner import StudyError
+    with pytest.raises(StudyError, match="axis 'detector'"):
+        MachineStudy.from_toml(spec)
+
+
+def test_the_machine_command_runs_at_the_budget_and_takes_the_preset(dist, capsys):
+    from dobguard.cli import main
+
+    args = ["machine", "dobguard/data/machine/crash_x_minus.nc", "--duration", "1.4", "--seed", "3"]
+    assert main(args) == 0
+    glr = capsys.readouterr().out
+    assert "detector 1 at 0.001 false alarms per hour" in glr and "first detector x" in glr
+    assert main(args + ["--detector", "preset"]) == 0
+    preset = capsys.readouterr().out
+    assert "the paper's rule at 5 sigma (preset)" in preset
+    latency = [float(re.search(r"latency ([0-9.]+) ms", t).group(1)) for t in (glr, preset)]
+    assert latency[1] < latency[0]
+    assert main(args + ["--budget", "0"]) == 2  # a usage error, before any work
+    assert "budget 0.0 is not a number of false alarms per hour" in capsys.readouterr().err

@@ -227,7 +227,10 @@ class MachineBench:
             true length and diameter of each tool the NC's ``T M6`` may put into the spindle (its offset
             table says what it believes).
         estimators : mapping, optional
-            Axis -> estimator start values over the axis's preset (a calibration, detector settings).
+            Axis -> estimator start values over the axis's preset (default: the preset, the paper's rule at 5
+            sigma).  The machine's own choice, each axis calibrated for itself at the budget, is
+            :meth:`dobguard.detection.monitor.Monitor.estimators`: what the commands, the crash table and
+            the machine studies give.
         workspace : mapping, optional
             Workspace start values (geometry, tool, holder).
         start : tuple, optional

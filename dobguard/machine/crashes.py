@@ -12,7 +12,7 @@ import json
 import math
 import tempfile
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Iterable, Mapping, Sequence
 
 from .bench import MachineBench
 from .programs import EXAMPLES_DIR, Setup, crash_line, crash_scenarios, plan_program
@@ -22,19 +22,21 @@ AFTER = 0.3
 
 
 def _rows_of(bench: MachineBench, name: str, table_path: Path, duration: float, seeds, stops, extra: dict,
-             line: int | None) -> list[dict]:
+             line: int | None, estimators: Mapping[str, Mapping] | None) -> list[dict]:
     rows = []
     for stop in stops:
         for seed in seeds:
-            run = bench.run(table_path, duration, seed=seed, stop=stop, crash_line=line)
+            run = bench.run(table_path, duration, seed=seed, stop=stop, crash_line=line, estimators=estimators)
             rows.append({"scenario": name, **extra, "seed": seed, "stop": stop, **run.summary()})
     return rows
 
 
 def crash_table(seeds: Iterable[int] = range(1, 11), stops: Sequence[bool] = (False, True),
-                build: str | None = None, names: Sequence[str] | None = None) -> list[dict]:
+                build: str | None = None, names: Sequence[str] | None = None,
+                estimators: Mapping[str, Mapping] | None = None) -> list[dict]:
     """Every crash scenario (or ``names``) for each seed, without and with the stop: one row a run
-    (:meth:`dobguard.machine.bench.MachineRun.summary` plus scenario, seed, stop)."""
+    (:meth:`dobguard.machine.bench.MachineRun.summary` plus scenario, seed, stop); ``estimators`` each
+    axis's estimator start values (:meth:`MachineBench.run`'s; the commands give the monitor's)."""
     seeds = list(seeds)
     scenarios = crash_scenarios()
     rows: list[dict] = []
@@ -45,7 +47,7 @@ def crash_table(seeds: Iterable[int] = range(1, 11), stops: Sequence[bool] = (Fa
             path = Path(tmp) / f"{name}.path"
             table.write(path)
             duration = round((table.end_time + AFTER) / 0.000125) * 0.000125
-            rows += _rows_of(bench, name, path, duration, seeds, stops, {}, crash_line(program))
+            rows += _rows_of(bench, name, path, duration, seeds, stops, {}, crash_line(program), estimators)
     return rows
 
 
@@ -56,7 +58,7 @@ OFFSET_ERRORS = tuple(round(-0.003 * k, 6) for k in range(0, 14))
 
 def offset_sweep(errors: Iterable[float] = OFFSET_ERRORS, seeds: Iterable[int] = (1,),
                  stops: Sequence[bool] = (False, True), duration: float = 4.0, build: str | None = None,
-                 program: str | Path | None = None) -> list[dict]:
+                 program: str | Path | None = None, estimators: Mapping[str, Mapping] | None = None) -> list[dict]:
     """The part program (default: the shipped pocket and drilling program) with tool offset 1 entered
     ``error`` off [m] (negative: too short, so the tool goes that much deeper), its first ``duration``
     seconds (the approach, the plunge and the first cuts)."""
@@ -69,7 +71,7 @@ def offset_sweep(errors: Iterable[float] = OFFSET_ERRORS, seeds: Iterable[int] =
             path = Path(tmp) / "program.path"
             table.write(path)
             rows += _rows_of(bench, program.stem, path, duration, seeds, stops,
-                             {"offset_error": float(error)}, None)
+                             {"offset_error": float(error)}, None, estimators)
     return rows
 
 

@@ -16,8 +16,12 @@ Axes (``[axes]``; a list of values, or ``{start, stop, num}`` for a linear range
 ``feed_override``       factor on every programmed feed
 ``stop``                the estimators' alarm stops the machine (through the NC)
 ``stop_category``       the drives' stop: 1 torque off after braking, 2 hold position
-``threshold_factor``    factor on each estimator's thresholds (the paper rule's, per axis preset)
-``consecutive``         successive samples beyond a threshold that declare a collision
+``detector``            what watches each axis: ``glr`` detector 1 at the budget (default), ``paper``
+                        the paper's rule at the budget, ``preset`` the paper's rule at 5 sigma
+``budget``              [1/h] false alarms per hour of idle feeding the calibration sets
+``adapt``               the estimators adapt their nominal model
+``threshold_factor``    factor on each estimator's thresholds (the detector's)
+``consecutive``         successive samples beyond the paper rule's thresholds that declare a collision
 ``rapid_line``          the program line whose ``G1`` runs as a rapid ``G0`` (a wrong program line;
                         0: none); the crash is then scored from that line on
 ``seed``                noise seed of axis x (y, z: +1000, +2000)
@@ -39,6 +43,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
+from ..detection.monitor import DETECTORS, Monitor
 from ..machine.setup import Setup
 from .design import Axis, StudyError, above, axis_values, check_name, described, digest, point_id
 from .runner import _cell, check_results_file, finished_ids, write_spec_record
@@ -71,10 +76,16 @@ AXIS_TABLE: tuple[Axis, ...] = (
     Axis("stop", bool, False, "", "the estimators' alarm stops the machine (through the NC)", report_unit="0/1"),
     Axis("stop_category", int, 2, "", "the drives' stop: 1 torque off after braking, 2 hold position",
          check=described(lambda v: None if v in (1, 2) else "is not 1 or 2", "1 or 2")),
-    Axis("threshold_factor", float, 1.0, "", "factor on each estimator's thresholds (the paper rule's, per axis "
-         "preset)", check=above(0.0)),
-    Axis("consecutive", int, 3, "samples", "successive samples beyond a threshold that declare a collision",
-         check=above(1, inclusive=True)),
+    Axis("detector", str, "glr", "", "what watches each axis: `glr` detector 1 at the budget, `paper` the paper's "
+         "rule at the budget, `preset` the paper's rule at 5 sigma (each axis calibrated for itself, cached)",
+         choices=DETECTORS),
+    Axis("budget", float, 1e-3, "1/h", "false alarms per hour of idle feeding the calibration sets (`glr`, `paper`)",
+         check=described(lambda v: None if 0.0 < v <= 1e3 else "is not in (0, 1000]", "(0, 1000]")),
+    Axis("adapt", bool, False, "", "the estimators adapt their nominal model (`adapt = 1`)", report_unit="0/1"),
+    Axis("threshold_factor", float, 1.0, "", "factor on each estimator's thresholds (the detector's: detector 1's "
+         "and the paper rule's)", check=above(0.0)),
+    Axis("consecutive", int, 3, "samples", "successive samples beyond the paper rule's thresholds that declare a "
+         "collision (its budget's k was set for 3)", check=above(1, inclusive=True)),
     Axis("seed", int, 1, "", "noise seed of axis x (y, z: +1000, +2000)",
          check=described(lambda v: None if 0 <= v <= 2**31 - 2001 else "is not in [0, 2147481647]",
                          "0 to 2147481647")),
@@ -200,6 +211,10 @@ def program_path(name: str) -> Path:
 _WORKER: dict[str, Any] = {}
 
 
+def _monitor(point: Mapping[str, Any]) -> Monitor:
+    return Monitor(detector=point["detector"], budget=point["budget"], adapt=bool(point["adapt"]))
+
+
 def evaluate_machine_point(point: Mapping[str, Any], duration: float, build: str | None = None) -> dict[str, Any]:
     """One machine run of a point (in a worker process: its bench loaded once); the row, or its error."""
     import tempfile
@@ -222,12 +237,16 @@ def evaluate_machine_point(point: Mapping[str, Any], duration: float, build: str
         wrong = (point["rapid_line"],) if point["rapid_line"] else ()
         table = plan_program(program, setup, MachineLimits(feed_override=point["feed_override"]), rapid_lines=wrong)
         run_time = duration or round((table.end_time + 0.3) / 0.000125) * 0.000125
+        monitor = _monitor(point)
+        watch = monitor.estimators()
+        factor = point["threshold_factor"]
         estimators = {}
         for a, preset in AXIS_PRESET.items():
-            base = PRESETS[preset]
-            estimators[a] = {"threshold": base["threshold"] * point["threshold_factor"],
-                             "threshold_lower": base["threshold_lower"] * point["threshold_factor"],
-                             "consecutive": point["consecutive"]}
+            base = {**PRESETS[preset], **watch[a]}
+            estimators[a] = {**watch[a], "threshold": base["threshold"] * factor,
+                             "threshold_lower": base["threshold_lower"] * factor, "consecutive": point["consecutive"]}
+            if monitor.detector == "glr":
+                estimators[a]["glr_threshold"] = base["glr_threshold"] * factor
         with tempfile.TemporaryDirectory(prefix="dobguard_mstudy_") as tmp:
             path = Path(tmp) / "program.path"
             table.write(path)
@@ -274,6 +293,9 @@ def run_machine_study(study: MachineStudy, results: str | Path, scheduler: str |
         done = finished_ids(results)
         todo = [p for p in study.points() if p["id"] not in done]
         write_spec_record(results, study.data(), tag)
+        for key in sorted({(p["detector"], p["budget"], p["adapt"]) for p in todo}):
+            # each monitor's calibrations here, once, before any worker would race to write them
+            Monitor(key[0], key[1], bool(key[2])).estimators(progress=progress)
         if serial is None:
             seconds = sum(COST_PER_SECOND * (study.duration or 12.0) for _ in todo)
             serial = scheduler is None and workers is None and seconds <= DASK_ABOVE_SECONDS
@@ -308,7 +330,7 @@ def read_machine_results(path: str | Path) -> list[dict[str, Any]]:
         for row in csv.DictReader(fh):
             parsed = {}
             for k, v in row.items():
-                if k in ("id", "error", "program", "first_detector", "study"):
+                if k in ("id", "error", "first_detector", "study") or (k in TABLE and TABLE[k].type is str):
                     parsed[k] = v
                 elif v == "":
                     parsed[k] = None
