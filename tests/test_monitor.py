@@ -72,7 +72,7 @@ def test_an_impossible_monitor_is_refused_naming_it(kwargs, words):
 def test_the_shipped_calibrations_are_current_and_what_a_calibration_gives():
     """Every shipped file carries the present sources' stamp (a change of the estimator, the plant or the
     calibration code needs ``python -m dobguard.detection.monitor``), and calibrating z afresh gives its
-    thresholds (to the last bits BLAS leaves open)."""
+    thresholds (at 1e-3: the AR fit's last bits are BLAS's, and a count at a level may move by one)."""
     digest = mon.sources_digest()
     names = sorted(p.name for p in SHIPPED.glob("*.json"))
     assert names == sorted(mon._name(a, b, ad) for a in "xyz" for b in mon.SHIPPED_BUDGETS for ad in (False, True))
@@ -80,8 +80,8 @@ def test_the_shipped_calibrations_are_current_and_what_a_calibration_gives():
         assert (SHIPPED / name).with_suffix(".sources").read_text().strip() == digest, name
     shipped = BudgetCalibration.load(SHIPPED / mon._name("z", 1e-3, False))
     fresh = mon.calibrate_axis("z", 1e-3, False)
-    assert fresh.glr_threshold == pytest.approx(shipped.glr_threshold, rel=1e-9)
-    assert fresh.paper_rule["threshold"] == pytest.approx(shipped.paper_rule["threshold"], rel=1e-9)
+    assert fresh.glr_threshold == pytest.approx(shipped.glr_threshold, rel=1e-3)
+    assert fresh.paper_rule["threshold"] == pytest.approx(shipped.paper_rule["threshold"], rel=1e-3)
     assert fresh.whitening == pytest.approx(shipped.whitening, rel=1e-6, abs=1e-9)
 
 
