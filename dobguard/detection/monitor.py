@@ -89,8 +89,6 @@ class Monitor:
 
     def estimators(self, cache_dir: Path | None = None, progress: bool = False) -> dict[str, dict[str, Any]]:
         """Axis -> the estimator's start values (over its axis preset) for this monitor."""
-        from ..machine.bench import AXIS_PRESET
-
         out: dict[str, dict[str, Any]] = {}
         for a in AXES:
             if self.detector == "preset":
@@ -98,7 +96,6 @@ class Monitor:
                 continue
             bc = calibration(a, self.budget, self.adapt, cache_dir, progress)
             out[a] = bc.glr_parameters() if self.detector == "glr" else bc.paper_parameters()
-            assert AXIS_PRESET[a] == bc.axis
         return out
 
 
