@@ -109,3 +109,22 @@ def test_a_stale_calibration_is_made_anew_and_a_current_one_is_read(tmp_path, mo
     assert other.glr_threshold < shipped.glr_threshold
     data = json.loads((tmp_path / mon._name("x", 0.01, False)).read_text())
     assert data["parameters"]["glr_threshold"] == other.glr_threshold
+
+
+def test_a_calibration_is_written_beside_and_renamed_into_place(tmp_path, monkeypatch):
+    """Two processes calibrating at once (two `dobguard machine` in a fresh folder) each write whole files:
+    the calibration is saved under a name of its own and renamed, so the cached name never holds half."""
+    shipped = BudgetCalibration.load(SHIPPED / mon._name("z", 1e-3, False))
+    final = tmp_path / mon._name("z", 0.5, False)
+    saved = []
+
+    class Fresh:
+        def save(self, path):
+            assert Path(path) != final and not final.exists()  # not yet where a reader looks
+            saved.append(Path(path))
+            return shipped.save(path)
+
+    monkeypatch.setattr(mon, "calibrate_axis", lambda *a, **k: Fresh())
+    got = mon.calibration("z", budget=0.5, cache_dir=tmp_path)
+    assert saved and got.glr_threshold == shipped.glr_threshold
+    assert sorted(p.name for p in tmp_path.iterdir()) == [final.name, final.with_suffix(".sources").name]

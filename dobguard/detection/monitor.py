@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import hashlib
 import math
+import os
 import shutil
 from dataclasses import dataclass
 from functools import lru_cache
@@ -161,14 +162,19 @@ def calibration(axis: str, budget: float = 1e-3, adapt: bool = False, cache_dir:
     path, digest = cache / name, sources_digest()
     if not _current(path, digest):
         cache.mkdir(parents=True, exist_ok=True)
+        # written beside and renamed into place (the file, then its stamp): two processes that calibrate at
+        # once each write whole files, and a reader never meets half of one
+        part = cache / f"{name}.{os.getpid()}.part"
         if _current(SHIPPED / name, digest):
-            shutil.copyfile(SHIPPED / name, path)
+            shutil.copyfile(SHIPPED / name, part)
         else:
             if progress:
                 print(f"calibrating the {axis} axis's estimator at {budget:g} false alarms per hour"
                       f"{' (adaptive)' if adapt else ''} ...", flush=True)
-            calibrate_axis(axis, budget, adapt).save(path)
-        path.with_suffix(".sources").write_text(digest + "\n")
+            calibrate_axis(axis, budget, adapt).save(part)
+        os.replace(part, path)
+        part.write_text(digest + "\n")
+        os.replace(part, path.with_suffix(".sources"))
     return BudgetCalibration.load(path)
 
 
