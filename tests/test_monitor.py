@@ -128,3 +128,20 @@ def test_a_calibration_is_written_beside_and_renamed_into_place(tmp_path, monkey
     got = mon.calibration("z", budget=0.5, cache_dir=tmp_path)
     assert saved and got.glr_threshold == shipped.glr_threshold
     assert sorted(p.name for p in tmp_path.iterdir()) == [final.name, final.with_suffix(".sources").name]
+
+
+def test_the_adaptive_calibration_is_of_the_adaptive_estimator(monkeypatch):
+    """``--adapt`` calibrates the estimator that adapts (its model carries ``adapt = 1``): the shipped
+    files and a fresh calibration alike; its threshold is not the fixed estimator's."""
+    for a in "xyz":
+        adaptive = BudgetCalibration.load(SHIPPED / mon._name(a, 1e-3, True))
+        fixed = BudgetCalibration.load(SHIPPED / mon._name(a, 1e-3, False))
+        assert adaptive.model == {"adapt": 1} and fixed.model == {}
+        assert adaptive.glr_threshold != fixed.glr_threshold
+    seen = []
+    import dobguard.detection.budget as budget
+
+    monkeypatch.setattr(budget, "calibrate_budget", lambda axis, b, **kw: seen.append((axis, b, kw["estimator"])))
+    mon.calibrate_axis("z", 0.5, True)
+    mon.calibrate_axis("y", 0.5, False)
+    assert seen == [("z", 0.5, {"adapt": 1}), ("x", 0.5, {})]  # y is built as x: its preset

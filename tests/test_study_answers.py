@@ -378,3 +378,22 @@ def test_a_dask_study_ends_without_a_traceback(tmp_path, dist):
     assert proc.returncode == 0, proc.stderr[-3000:]
     text = proc.stdout + proc.stderr
     assert "4 points in" in text and "Traceback" not in text and "CommClosedError" not in text
+
+
+def test_a_plan_prepares_each_configuration_once_in_this_process():
+    """Serially, a preparation runs where its first task needs it and is kept while later tasks use it
+    (a configuration's calibrations once, whatever number of batches its points fill); results in the
+    tasks' order."""
+    from dobguard.studies.execution import Plan, run_plan
+
+    prepared, results = [], []
+
+    def prepare(name):
+        prepared.append(name)
+        return name.upper()
+
+    plan = Plan(prepare=prepare, run=lambda ready, k: (ready, k), preparations=[("a",), ("b",)],
+                tasks=[(0, (1,)), (0, (2,)), (1, (3,)), (0, (4,)), (1, (5,))])
+    run_plan(plan, results.append, serial=True)
+    assert prepared == ["a", "b"]
+    assert results == [("A", 1), ("A", 2), ("B", 3), ("A", 4), ("B", 5)]

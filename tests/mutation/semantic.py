@@ -35,10 +35,16 @@ TESTS = {
     "detectors": ["tests/test_semantics.py", "tests/test_glr.py"],
     "master": ["tests/test_bench.py", "tests/test_host_step.py", "tests/test_fastpath.py", "tests/test_replay.py",
                "tests/test_user_errors.py"],
-    "analysis": ["tests/test_studies.py"],
+    "analysis": ["tests/test_study_answers.py", "tests/test_studies.py"],
+    "monitor": ["tests/test_monitor.py", "tests/test_machine.py"],
+    "setup": ["tests/test_part_programs.py", "tests/test_gcode.py", "tests/test_machine.py"],
+    "design": ["tests/test_study_answers.py", "tests/test_studies.py"],
+    "execution": ["tests/test_study_answers.py", "tests/test_studies.py"],
 }
 MODULES = {"budget": "dobguard/detection/budget.py", "detectors": "dobguard/detection/detectors.py",
-           "master": "dobguard/bench/master.py", "analysis": "dobguard/studies/analysis.py"}
+           "master": "dobguard/bench/master.py", "analysis": "dobguard/studies/analysis.py",
+           "monitor": "dobguard/detection/monitor.py", "setup": "dobguard/machine/setup.py",
+           "design": "dobguard/studies/design.py", "execution": "dobguard/studies/execution.py"}
 
 
 def catalogue() -> list[dict]:
