@@ -181,7 +181,9 @@ class Block:
         if self.center is not None:
             r = max(self.radius, self.end_radius)
             return math.hypot(r * self.sweep, dz)
-        return math.sqrt(sum((b - a) ** 2 for a, b in zip(self.start, self.end)))
+        dx, dy = self.end[0] - self.start[0], self.end[1] - self.start[1]
+        # added left to right, not by sum(): Python 3.12's sum of floats is compensated (other bits)
+        return math.sqrt((dx ** 2 + dy ** 2) + dz ** 2)
 
     @property
     def cutting(self) -> bool:
