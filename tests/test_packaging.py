@@ -89,3 +89,45 @@ def test_the_readmes_shipped_examples_resolve_from_any_folder(tmp_path, monkeypa
     assert "detection at t = 0.250375 s" in capsys.readouterr().out
     assert cli(["replay", "--spec", "dobguard/data/no_such.toml"]) == 2
     assert "no_such.toml" in capsys.readouterr().err
+
+
+def test_two_builds_writing_one_fmu_at_once_each_leave_a_whole_archive(tmp_path, monkeypatch):
+    """Two commands that build on demand in one fresh folder write the same FMU at once (seen: one
+    ended with "No such file or directory: '.../CollisionEstimator.fmu.part'", the other had renamed the
+    shared part away).  Both writers are held mid-archive together; each renames its own whole file into
+    place, and the FMU is a valid archive of what both wrote."""
+    import threading
+    import zipfile
+
+    from dobguard.fmi import fmubuild
+
+    both_writing = threading.Barrier(2, timeout=10)
+    real = zipfile.ZipFile.writestr
+    seen = set()
+
+    def writestr(self, info, data, *args, **kwargs):
+        if self.filename not in seen:
+            seen.add(self.filename)
+            both_writing.wait()  # the two writers overlap here, each with its part open
+        return real(self, info, data, *args, **kwargs)
+
+    monkeypatch.setattr(zipfile.ZipFile, "writestr", writestr)
+    dest = tmp_path / "Model.fmu"
+    entries = {"modelDescription.xml": b"<fmiModelDescription/>", "resources/a.txt": b"a" * 1000}
+    errors = []
+
+    def write():
+        try:
+            fmubuild.write_zip(dest, entries)
+        except Exception as exc:  # noqa: BLE001 - the test reports it
+            errors.append(exc)
+
+    threads = [threading.Thread(target=write) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    with zipfile.ZipFile(dest) as z:
+        assert {n: z.read(n) for n in z.namelist()} == entries
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["Model.fmu"]  # no part left behind

@@ -13,9 +13,11 @@ from __future__ import annotations
 
 import hashlib
 import io
+import os
 import shutil
 import sys
 import tempfile
+import threading
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
@@ -234,7 +236,9 @@ def write_zip(dest: Path, entries: Mapping[str, bytes], executable: tuple[str, .
     """
     dest = Path(dest)
     dest.parent.mkdir(parents=True, exist_ok=True)
-    part = dest.with_name(dest.name + ".part")
+    # a name of this writer's own (process and thread): two builds into one folder at once each write a
+    # whole archive and rename it into place, instead of one renaming the other's file away
+    part = dest.with_name(f"{dest.name}.{os.getpid()}-{threading.get_ident()}.part")
     with zipfile.ZipFile(part, "w", compression=zipfile.ZIP_DEFLATED) as zout:
         for name in sorted(entries):
             info = zipfile.ZipInfo(name, date_time=_FIXED_DATE)
